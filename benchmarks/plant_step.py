@@ -1,0 +1,126 @@
+"""Plant cost per 5 ms communication step: raw Exudyn, the Python core, the FMU under FMPy.
+
+Reports median and p99 in microseconds and each as a ratio to the raw-Exudyn baseline
+measured in the same run. Goal (issue [plant]): FMU doStep median <= 50 us.
+
+    python benchmarks/plant_step.py [--steps 4000] [--hand cad] [--json out.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+H = 0.005
+GOAL_US = 50.0
+INPUTS = [f"tau_{c}_{a}" for c in ("exo", "tremor", "user") for a in ("rud", "fe")]
+OUTPUTS = ["q_rud", "q_fe", "dq_rud", "dq_fe"]
+
+def torques(steps: int) -> np.ndarray:
+    """A held-then-changing torque profile that keeps the hand moving inside its range."""
+    t = H * np.arange(steps)
+    profile = np.zeros((steps, len(INPUTS)))
+    profile[:, 0] = 0.15 + 0.3 * np.sin(2 * np.pi * 1.3 * t)
+    profile[:, 1] = 0.4 + 0.5 * np.sin(2 * np.pi * 0.7 * t)
+    profile[:, 2:4] = 0.1 * np.sin(2 * np.pi * 5.0 * t)[:, None]
+    return profile
+
+def bench_exudyn(hand: str, profile) -> np.ndarray:
+    """Baseline: the same Exudyn model stepped directly (set load, SolveSteps)."""
+    from plant_exudyn import PlantSettings, WristPlantSimulator
+
+    plant = WristPlantSimulator(PlantSettings(hand_preset=hand))
+    hd, n = plant._handles, plant.internal_steps(H)
+    it = hd.solver.it
+    it.numberOfSteps, it.initialStepSize, it.maxStepSize = n, H / n, H / n
+    times = np.empty(len(profile))
+    for k, row in enumerate(profile):
+        t0 = time.perf_counter()
+        hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", [row[0] + row[2], row[1] + row[3]])
+        it.startTime, it.endTime = k * H, (k + 1) * H
+        hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
+        times[k] = time.perf_counter() - t0
+    return times
+
+def bench_core(hand: str, profile) -> np.ndarray:
+    from plant_exudyn import PlantSettings, WristPlantSimulator
+
+    plant = WristPlantSimulator(PlantSettings(hand_preset=hand))
+    times = np.empty(len(profile))
+    for k, row in enumerate(profile):
+        t0 = time.perf_counter()
+        plant.make_step(H, row[0:2], row[2:4], row[4:6])
+        times[k] = time.perf_counter() - t0
+    return times
+
+def bench_fmu(fmu_path: Path, hand: str, profile) -> tuple[np.ndarray, np.ndarray]:
+    """doStep alone, and one master step for this FMU (setReal, doStep, getReal)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    slave.instantiate()
+    slave.setString([vr["hand_preset"]], [hand])
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    in_vr, out_vr = [vr[n] for n in INPUTS], [vr[n] for n in OUTPUTS]
+    do_step, full = np.empty(len(profile)), np.empty(len(profile))
+    for k, row in enumerate(profile):
+        t0 = time.perf_counter()
+        slave.setReal(in_vr, list(row))
+        t1 = time.perf_counter()
+        slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        t2 = time.perf_counter()
+        slave.getReal(out_vr)
+        t3 = time.perf_counter()
+        do_step[k], full[k] = t2 - t1, t3 - t0
+    slave.terminate()
+    slave.freeInstance()
+    return do_step, full
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=4000, help="5 ms steps per case (default 4000)")
+    parser.add_argument("--hand", default="cad", help="hand preset (default cad)")
+    parser.add_argument("--json", help="also write the results to this JSON file")
+    args = parser.parse_args(argv)
+
+    from cosim_common.fmu_build import build_fmu
+    from orchestrator.catalog import default_fmu_dir, fmu_spec
+
+    fmu = build_fmu(fmu_spec("WristPlant"), default_fmu_dir()).path
+    profile = torques(args.steps)
+    warm = profile[:200]
+    bench_exudyn(args.hand, warm), bench_core(args.hand, warm), bench_fmu(fmu, args.hand, warm)
+    baseline = bench_exudyn(args.hand, profile)
+    core = bench_core(args.hand, profile)
+    do_step, master_step = bench_fmu(fmu, args.hand, profile)
+    rows = [("Exudyn SolveSteps (baseline)", baseline), ("core make_step", core),
+            ("FMU doStep under FMPy", do_step), ("FMU setReal+doStep+getReal", master_step)]
+    base_median = np.median(baseline)
+    print(f"plant cost per {H * 1e3:g} ms step, hand '{args.hand}', {args.steps} steps, "
+          f"{fmu.name}\n")
+    print(f"{'case':<30} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
+    results = {}
+    for name, times in rows:
+        med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
+        results[name] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
+        print(f"{name:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.2f}")
+    goal_met = results["FMU doStep under FMPy"]["median_us"] <= GOAL_US
+    print(f"\ngoal: FMU doStep median <= {GOAL_US:g} us: {'met' if goal_met else 'NOT met'}; "
+          f"real-time factor of the plant step: {H / np.median(master_step):.0f}x")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"hand": args.hand, "steps": args.steps,
+                                               "results": results, "goal_met": goal_met}, indent=1))
+    return 0
+
+if __name__ == "__main__":
+    sys.exit(main())

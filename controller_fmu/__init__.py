@@ -1,0 +1,1 @@
+"""MPC controller FMU (the [controller] issue): not built yet."""

@@ -1,0 +1,227 @@
+/*
+ * FMI 2.0 status shim for PythonFMU co-simulation FMUs (tremor-cosim).
+ *
+ * Why: the stock PythonFMU binary reports every Python exception as fmi2Fatal (and frees
+ * the Python instance), and a do_step that returns False as fmi2Discard. The FMI standard
+ * wants fmi2Error for "this instance cannot go on" (bad input, bad parameter). Our Python
+ * facades never raise: they log the problem with status fmi2Error and return False. This
+ * shim exports the FMI 2.0 functions, forwards each call to the stock binary (renamed
+ * pythonfmu-export.so beside this library) and returns the worse of the call's own
+ * status and the worst status logged during the call, with fmi2Discard promoted to
+ * fmi2Error when an error was logged. It also keeps the inner logger always on, so error
+ * messages reach the host even when debug logging is off (FMI 2.0 section 2.1.5).
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef void *fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char *fmi2String;
+typedef char fmi2Byte;
+typedef int fmi2Status; /* fmi2OK .. fmi2Pending */
+typedef int fmi2Type;
+typedef int fmi2StatusKind;
+
+enum { fmi2OK = 0, fmi2Warning = 1, fmi2Discard = 2, fmi2Error = 3, fmi2Fatal = 4, fmi2Pending = 5 };
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String,
+                                   fmi2String, ...);
+typedef struct {
+    fmi2CallbackLogger logger;
+    void *(*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void *);
+    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+/* One wrapped instance: the inner component and the logging state of the current call. */
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host;   /* the importer's callbacks */
+    fmi2CallbackFunctions mine;   /* handed to the inner binary; must outlive the instance */
+    char *instance_name;
+    int host_debug_logging;
+    int worst_logged;             /* worst status logged during the current call */
+} Shim;
+
+static void *inner_lib = NULL;
+
+static void *inner_symbol(const char *name) {
+    if (inner_lib == NULL) {
+        Dl_info info;
+        char path[4096];
+        if (dladdr((void *)&inner_symbol, &info) == 0 || info.dli_fname == NULL) return NULL;
+        snprintf(path, sizeof path, "%s", info.dli_fname);
+        char *slash = strrchr(path, '/');
+        if (slash == NULL) return NULL;
+        snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "pythonfmu-export.so");
+        inner_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+        if (inner_lib == NULL) return NULL;
+    }
+    return dlsym(inner_lib, name);
+}
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                        fmi2String category, fmi2String message, ...) {
+    Shim *s = (Shim *)env;
+    char text[8192];
+    va_list args;
+    va_start(args, message);
+    vsnprintf(text, sizeof text, message ? message : "", args);
+    va_end(args);
+    if (status > s->worst_logged) s->worst_logged = status;
+    if (s->host.logger != NULL && (status >= fmi2Warning || s->host_debug_logging)) {
+        /* the message argument is a printf format: pass the text with '%' escaped, not as
+           "%s" plus an argument, since hosts such as FMPy read no variadic arguments */
+        char escaped[2 * sizeof text];
+        size_t j = 0;
+        for (size_t i = 0; text[i] != '\0' && j + 2 < sizeof escaped; i++) {
+            if (text[i] == '%') escaped[j++] = '%';
+            escaped[j++] = text[i];
+        }
+        escaped[j] = '\0';
+        s->host.logger(s->host.componentEnvironment, instance, status, category ? category : "",
+                       escaped);
+    }
+}
+
+static fmi2Status merged(Shim *s, fmi2Status status) {
+    int logged = s->worst_logged;
+    s->worst_logged = fmi2OK;
+    if (status == fmi2Fatal || status == fmi2Pending) return status;
+    if (logged >= fmi2Error) return fmi2Error;      /* includes Discard from do_step False */
+    return logged > status ? logged : status;
+}
+
+#define INNER(name) ((name##_t)inner_symbol(#name))
+#define BEGIN(c) Shim *s = (Shim *)(c); s->worst_logged = fmi2OK
+
+typedef const char *(*fmi2GetTypesPlatform_t)(void);
+typedef const char *(*fmi2GetVersion_t)(void);
+typedef fmi2Component (*fmi2Instantiate_t)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                           const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
+typedef void (*fmi2FreeInstance_t)(fmi2Component);
+typedef fmi2Status (*fmi2SetDebugLogging_t)(fmi2Component, fmi2Boolean, size_t, const fmi2String[]);
+
+const char *fmi2GetTypesPlatform(void) { return "default"; }
+const char *fmi2GetVersion(void) { return "2.0"; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
+                              fmi2String resourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    fmi2Instantiate_t instantiate = INNER(fmi2Instantiate);
+    if (instantiate == NULL || functions == NULL) {
+        if (functions != NULL && functions->logger != NULL)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
+                              "cannot load pythonfmu-export.so beside the FMU binary: %s", dlerror());
+        return NULL;
+    }
+    Shim *s = (Shim *)calloc(1, sizeof(Shim));
+    if (s == NULL) return NULL;
+    s->host = *functions;
+    s->mine = *functions;
+    s->mine.logger = shim_logger;
+    s->mine.componentEnvironment = s;
+    s->host_debug_logging = loggingOn;
+    s->instance_name = strdup(instanceName ? instanceName : "");
+    /* the inner logger stays on: it is how errors are detected and reported */
+    s->inner = instantiate(instanceName, fmuType, guid, resourceLocation, &s->mine, visible, 1);
+    if (s->inner == NULL) {
+        free(s->instance_name);
+        free(s);
+        return NULL;
+    }
+    s->worst_logged = fmi2OK;
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (c == NULL) return;
+    Shim *s = (Shim *)c;
+    fmi2FreeInstance_t free_instance = INNER(fmi2FreeInstance);
+    if (free_instance != NULL) free_instance(s->inner);
+    free(s->instance_name);
+    free(s);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    BEGIN(c);
+    (void)nCategories;
+    (void)categories;
+    s->host_debug_logging = loggingOn;
+    return merged(s, INNER(fmi2SetDebugLogging)(s->inner, 1, 0, NULL));
+}
+
+/* Forwarders: every other FMI 2.0 function takes the component first and returns a status. */
+#define FORWARD(name, params, args)                                    \
+    typedef fmi2Status(*name##_t) params;                              \
+    fmi2Status name params {                                           \
+        BEGIN(c);                                                      \
+        name##_t f = INNER(name);                                      \
+        if (f == NULL) return fmi2Error;                               \
+        return merged(s, f args);                                      \
+    }
+
+FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+        fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime),
+        (s->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (s->inner))
+FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (s->inner))
+FORWARD(fmi2Terminate, (fmi2Component c), (s->inner))
+FORWARD(fmi2Reset, (fmi2Component c), (s->inner))
+FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]),
+        (s->inner, vr, nvr, value))
+FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *state), (s->inner, state))
+FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate state), (s->inner, state))
+FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), (s->inner, state))
+FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size),
+        (s->inner, state, size))
+FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte serialized[], size_t size),
+        (s->inner, state, serialized, size))
+FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte serialized[], size_t size, fmi2FMUstate *state),
+        (s->inner, serialized, size, state))
+FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
+        const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]),
+        (s->inner, vUnknown, nUnknown, vKnown, nKnown, dvKnown, dvUnknown))
+FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+        const fmi2Integer order[], const fmi2Real value[]), (s->inner, vr, nvr, order, value))
+FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+        const fmi2Integer order[], fmi2Real value[]), (s->inner, vr, nvr, order, value))
+FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+        fmi2Boolean noSetFMUStatePriorToCurrentPoint),
+        (s->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))
+FORWARD(fmi2CancelStep, (fmi2Component c), (s->inner))
+FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind kind, fmi2Status *value), (s->inner, kind, value))
+FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind kind, fmi2Real *value), (s->inner, kind, value))
+FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind kind, fmi2Integer *value),
+        (s->inner, kind, value))
+FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value),
+        (s->inner, kind, value))
+FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind kind, fmi2String *value),
+        (s->inner, kind, value))

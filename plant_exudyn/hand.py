@@ -1,0 +1,185 @@
+"""Rigid-body data and kinematics of the hand on the 2-DOF wrist (pure numpy, no Exudyn).
+
+Frames and conventions (the authors' model, reference document section 1):
+
+* Forearm frame F (IMU1): fixed, x across the forearm (to the right for a right arm),
+  y along the forearm towards the hand, z up; the palm faces down. Gravity is given in F,
+  default ``(0, 0, -9.80665)`` m/s^2. Pointing the forearm elsewhere = rotating gravity.
+* Wrist base frame W: rotation ``R_FW`` and origin ``p_W`` in F.
+* RUD joint (proximal): rotation about z of W by ``q_rud``. Positive = radial deviation
+  (the hand of a right arm turns towards the thumb), negative = ulnar deviation.
+* FE joint (distal): rotation about x of the RUD-rotated frame by ``q_fe``. Positive =
+  extension (the back of the hand rises when the palm faces down), negative = flexion.
+  So gravity pulls a palm-down hand towards flexion (negative ``q_fe``).
+* Distal frame E: ``R_FE(q) = R_FW Rz(q_rud) Rx(q_fe)``, origin ``p_W``. The hand's centre
+  of mass ``com_E`` and its inertia about the centre of mass ``inertia_E`` are given in E.
+* Joint torques are positive in the positive joint directions above (N*m).
+
+Pronation-supination is fixed (thesis assumption A3). All values in SI units.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+STANDARD_GRAVITY = 9.80665  # m/s^2
+DEFAULT_GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY)  # m/s^2 in the forearm frame (palm down)
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def ypr(rx: float, ry: float, rz: float) -> np.ndarray:
+    """The authors' ``ypr(rx, ry, rz) = Rz(rz) Ry(ry) Rx(rx)`` (angles in rad)."""
+    return rot_z(rz) @ rot_y(ry) @ rot_x(rx)
+
+
+@dataclass(frozen=True)
+class HandModel:
+    """Mass properties of the hand and the placement of the wrist axes.
+
+    Attributes:
+        name: preset name.
+        mass: hand mass (kg).
+        com_E: centre of mass in the distal frame E (m).
+        inertia_E: inertia tensor about the centre of mass, in E (kg*m^2).
+        R_FW: rotation of the wrist base frame W in the forearm frame F.
+        p_W: wrist joint centre in F (m); both axes pass through it.
+        description: where the numbers come from.
+    """
+
+    name: str
+    mass: float
+    com_E: np.ndarray
+    inertia_E: np.ndarray
+    R_FW: np.ndarray = field(default_factory=lambda: np.eye(3))
+    p_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    description: str = ""
+
+    def scaled(self, mass_scale: float) -> "HandModel":
+        """Same geometry, mass and inertia multiplied by ``mass_scale`` (-)."""
+        return replace(self, mass=self.mass * mass_scale, inertia_E=self.inertia_E * mass_scale)
+
+    def R_FE(self, q: np.ndarray) -> np.ndarray:
+        """Rotation of the distal frame E in F for joint angles ``q = [q_rud, q_fe]`` (rad)."""
+        return self.R_FW @ rot_z(q[0]) @ rot_x(q[1])
+
+    def axes(self, q: np.ndarray) -> np.ndarray:
+        """Unit joint axes in F as columns ``[a_rud, a_fe]``."""
+        a_rud = self.R_FW[:, 2]
+        a_fe = (self.R_FW @ rot_z(q[0]))[:, 0]
+        return np.column_stack([a_rud, a_fe])
+
+    def com_offset(self, q: np.ndarray) -> np.ndarray:
+        """Centre of mass relative to the wrist joint centre, in F (m)."""
+        return self.R_FE(q) @ self.com_E
+
+    def jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Angular and centre-of-mass velocity Jacobians (3x2 each) in F."""
+        J_w = self.axes(q)
+        r = self.com_offset(q)
+        J_v = np.column_stack([np.cross(J_w[:, i], r) for i in range(2)])
+        return J_w, J_v
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space mass matrix M(q) (kg*m^2)."""
+        J_w, J_v = self.jacobians(q)
+        R = self.R_FE(q)
+        inertia_F = R @ self.inertia_E @ R.T
+        return self.mass * J_v.T @ J_v + J_w.T @ inertia_F @ J_w
+
+    def gravity_torque(self, q: np.ndarray, gravity=DEFAULT_GRAVITY) -> np.ndarray:
+        """Joint torques that gravity exerts on the hand (N*m); holding needs the negative."""
+        _, J_v = self.jacobians(q)
+        return J_v.T @ (self.mass * np.asarray(gravity, dtype=float))
+
+    def energy(self, q: np.ndarray, dq: np.ndarray, gravity=DEFAULT_GRAVITY) -> float:
+        """Kinetic plus gravitational potential energy (J), zero potential at the joint centre."""
+        dq = np.asarray(dq, dtype=float)
+        kinetic = 0.5 * dq @ self.mass_matrix(q) @ dq
+        potential = -self.mass * np.dot(np.asarray(gravity, dtype=float), self.com_offset(q))
+        return float(kinetic + potential)
+
+
+# --- presets ---------------------------------------------------------------------------
+
+MM = 1e-3
+_CAD_R_FW = ypr(np.radians(-10.0), np.radians(15.0), np.radians(5.0))
+_CAD_P_W = np.array([-6.28, 70.0, -41.0]) * MM
+_R_HAND = ypr(0.0, 0.0, np.radians(-10.0))  # distal frame E -> hand frame IMU2
+
+
+def _cad_hand() -> HandModel:
+    """The authors' CAD hand (reference section 1): frames IMU1 -> wrist -> IMU2 -> COM."""
+    l12 = -_R_HAND @ (np.array([11.76, -60.87, -27.98]) * MM)  # E origin -> IMU2, in E
+    com_imu2 = np.array([-15.38, 16.49, -28.05]) * MM          # IMU2 -> COM, in IMU2
+    mass = 0.656
+    xx, xy, xz, yy, yz, zz = 2.259e-3, -5.823e-4, 1.027e-4, 1.430e-3, 2.206e-4, 3.354e-3
+    inertia_imu2 = mass * np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    return HandModel(
+        name="cad", mass=mass,
+        com_E=l12 + _R_HAND @ com_imu2,
+        inertia_E=_R_HAND @ inertia_imu2 @ _R_HAND.T,
+        R_FW=_CAD_R_FW, p_W=_CAD_P_W,
+        description="CAD hand of the TAWE authors: 0.656 kg, tilted wrist base ypr(-10, 15, 5) deg",
+    )
+
+
+# Thesis Table 3.1 (mm): length along the forearm, breadth across, depth vertical.
+MANNEQUIN_DIMENSIONS = (97.875, 81.69, 40.105)
+MANNEQUIN_MASS = 0.400  # kg
+PERCENTILE_DIMENSIONS = {
+    "p5_female": (83.45, 68.78, 32.62),
+    "p95_male": (115.69, 94.4, 47.82),
+}
+
+
+def cuboid_hand(name: str, length_mm: float, breadth_mm: float, depth_mm: float,
+                mass: float, description: str) -> HandModel:
+    """Uniform cuboid hand, wrist joint at the centre of its proximal face, axes aligned with
+    the forearm frame (W = F rotated by nothing), palm down."""
+    L, B, D = length_mm * MM, breadth_mm * MM, depth_mm * MM
+    inertia = mass / 12.0 * np.diag([L**2 + D**2, B**2 + D**2, L**2 + B**2])
+    return HandModel(name=name, mass=mass, com_E=np.array([0.0, L / 2.0, 0.0]),
+                     inertia_E=inertia, R_FW=np.eye(3), p_W=_CAD_P_W, description=description)
+
+
+def _mannequin_density() -> float:
+    L, B, D = (d * MM for d in MANNEQUIN_DIMENSIONS)
+    return MANNEQUIN_MASS / (L * B * D)
+
+
+def _cuboid_preset(name: str) -> HandModel:
+    if name == "mannequin":
+        return cuboid_hand(name, *MANNEQUIN_DIMENSIONS, MANNEQUIN_MASS,
+                           "thesis mannequin: uniform 400 g cuboid 97.875 x 81.69 x 40.105 mm")
+    dims = PERCENTILE_DIMENSIONS[name]
+    mass = _mannequin_density() * np.prod([d * MM for d in dims])
+    return cuboid_hand(name, *dims, float(mass),
+                       f"thesis Table 3.1 {name} dimensions at the mannequin's density "
+                       f"({mass / MANNEQUIN_MASS:.1%} of its mass)")
+
+
+HAND_PRESETS = ("cad", "mannequin", "p5_female", "p95_male")
+
+
+def hand_preset(name: str) -> HandModel:
+    """Return the named hand preset (one of ``HAND_PRESETS``)."""
+    if name == "cad":
+        return _cad_hand()
+    if name in ("mannequin", *PERCENTILE_DIMENSIONS):
+        return _cuboid_preset(name)
+    raise ValueError(f"hand_preset must be one of {', '.join(HAND_PRESETS)}, got {name!r}")

@@ -1,0 +1,55 @@
+"""WristPlant FMU facade: the Exudyn forearm-wrist plant as an FMI 2.0 co-simulation slave.
+
+The FMU's script is ``tremorcosim_wristplant.py``, which only imports this class (see there
+for why).
+"""
+from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
+from plant_exudyn.settings import PlantSettings
+
+AXES = ("rud", "fe")
+TORQUE_CHANNELS = {
+    "exo": "exoskeleton torque at the wrist joint",
+    "tremor": "involuntary (tremor) torque at the wrist joint",
+    "user": "voluntary torque at the wrist joint",
+}
+AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
+
+
+class WristPlantFacade(CosimFacade):
+    """Forearm-wrist plant (Exudyn, RK4 at <= 1 ms); inputs held over each step."""
+
+    description = ("Fixed forearm and 2-DOF wrist (RUD, FE) in Exudyn; torques in, joint "
+                   "angles and rates out. tremor-cosim.")
+    VARIABLES = (
+        *(Var(f"tau_{channel}_{axis}", "input", 0.0, "N.m", f"{text} {AXIS_WORDS[axis]}")
+          for channel, text in TORQUE_CHANNELS.items() for axis in AXES),
+        *(Var(f"q_{axis}", "output", 0.0, "rad", f"wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
+        *(Var(f"dq_{axis}", "output", 0.0, "rad/s", f"wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
+        *parameters_from_settings(PlantSettings),
+    )
+    OUTPUT_NAMES = ("q_rud", "q_fe", "dq_rud", "dq_fe")
+
+    def make_core(self):
+        from plant_exudyn.simulator import WristPlantSimulator
+
+        settings = settings_from_parameters(PlantSettings, self.values)
+        return WristPlantSimulator(settings, start_time=self.start_time)
+
+    def publish_initial_outputs(self) -> None:
+        self._publish(self.core.state)
+
+    def _publish(self, state) -> None:
+        values = self.values
+        for name, value in zip(self.OUTPUT_NAMES, state):
+            values[name] = float(value)
+
+    def step(self, current_time: float, step_size: float) -> None:
+        core = self.core
+        if abs(current_time - core.time) > 1e-9 * max(1.0, abs(current_time)):
+            raise ValueError(f"currentCommunicationPoint must equal the plant time "
+                             f"{core.time:.9g} s (no jumps), got {current_time:.9g} s")
+        v = self.values
+        self._publish(core.make_step(step_size,
+                                     (v["tau_exo_rud"], v["tau_exo_fe"]),
+                                     (v["tau_tremor_rud"], v["tau_tremor_fe"]),
+                                     (v["tau_user_rud"], v["tau_user_fe"])))

@@ -1,0 +1,1 @@
+"""Tremor predictor FMU (the [tremor] issue): not built yet."""

@@ -1,0 +1,26 @@
+"""Shared fixtures: the project's FMUs built once per test session into a temporary folder."""
+from __future__ import annotations
+
+import pytest
+
+from tests.fmu_harness import FmuHarness
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("fmus")
+
+
+@pytest.fixture(scope="session")
+def wristplant_fmu(fmu_dir):
+    from cosim_common.fmu_build import build_fmu
+    from orchestrator.catalog import fmu_spec
+
+    result = build_fmu(fmu_spec("WristPlant"), fmu_dir, force=True)
+    assert result.status_shim, "the fmi2Error status shim must be built on this platform"
+    return result.path
+
+
+@pytest.fixture(scope="session")
+def wristplant(wristplant_fmu):
+    return FmuHarness(wristplant_fmu)

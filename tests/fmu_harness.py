@@ -1,0 +1,62 @@
+"""A small FMPy harness for the integration tests: instances with captured log lines."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+
+@dataclass
+class Instance:
+    slave: FMU2Slave
+    vr: dict
+    logs: list = field(default_factory=list)
+    callbacks: object = None  # the ctypes logger must live as long as the FMU instance
+
+    def set(self, **values) -> None:
+        reals = {k: v for k, v in values.items() if isinstance(v, float)}
+        strings = {k: v for k, v in values.items() if isinstance(v, str)}
+        bools = {k: v for k, v in values.items() if isinstance(v, bool)}
+        if reals:
+            self.slave.setReal([self.vr[k] for k in reals], list(reals.values()))
+        if strings:
+            self.slave.setString([self.vr[k] for k in strings], list(strings.values()))
+        if bools:
+            self.slave.setBoolean([self.vr[k] for k in bools], list(bools.values()))
+
+    def get(self, *names) -> list[float]:
+        return self.slave.getReal([self.vr[n] for n in names])
+
+
+class FmuHarness:
+    def __init__(self, path):
+        self.path = path
+        self.md = read_model_description(str(path))
+        self.unzipped = extract(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+
+    def instantiate(self, name: str = "instance") -> Instance:
+        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,
+                          modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        inst = Instance(slave, self.vr)
+
+        def logger(env, instance_name, status, category, message):
+            inst.logs.append((status, message.decode()))
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        inst.callbacks = callbacks
+        slave.instantiate(loggingOn=False, callbacks=callbacks)
+        return inst
+
+    def initialized(self, name: str = "instance", start_time: float = 0.0, **parameters) -> Instance:
+        inst = self.instantiate(name)
+        inst.set(**parameters)
+        inst.slave.setupExperiment(startTime=start_time)
+        inst.slave.enterInitializationMode()
+        inst.slave.exitInitializationMode()
+        return inst

@@ -1,0 +1,163 @@
+"""Unit tests of the Exudyn plant core (no FMI)."""
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from cosim_common.settings import SettingsError
+from plant_exudyn import HAND_PRESETS, PlantSettings, WristPlantSimulator
+from plant_exudyn.hand import MANNEQUIN_DIMENSIONS, STANDARD_GRAVITY
+from plant_exudyn.simulator import build_exudyn_model, exudyn_simulation_settings
+
+H = 0.005  # s, the communication step
+HANGING = (0.0, STANDARD_GRAVITY, 0.0)  # forearm pointing down: the hand hangs at q = 0
+POSES = [(0.0, 0.0), (0.3, -0.6), (-0.6, 1.1), (0.4, 0.9)]
+
+
+@pytest.mark.parametrize("preset", HAND_PRESETS)
+def test_static_gravity_torque_is_analytical(preset):
+    """The analytical holding torque keeps the Exudyn hand at rest (|dq| after one step
+    below 1e-12 rad/s means the torques agree to about 2e-13 N*m)."""
+    for q in POSES:
+        settings = PlantSettings(hand_preset=preset, q0_rud=q[0], q0_fe=q[1])
+        plant = WristPlantSimulator(settings)
+        holding = -plant.hand.gravity_torque(np.array(q), settings.gravity)
+        state = plant.make_step(H, holding)
+        assert_allclose(state[:2], q, atol=1e-14)
+        assert_allclose(state[2:], 0.0, atol=1e-12)
+        assert np.linalg.norm(holding) > 0.02  # a real load, not a hand without gravity
+
+
+def test_mannequin_gravity_torque_closed_form_in_exudyn():
+    # palm down: tau_fe = -m g L/2 cos(q_fe); hold it with exactly that torque
+    half_length = MANNEQUIN_DIMENSIONS[0] * 1e-3 / 2
+    for q in POSES:
+        plant = WristPlantSimulator(PlantSettings(hand_preset="mannequin", q0_rud=q[0], q0_fe=q[1]))
+        tau_fe = 0.400 * STANDARD_GRAVITY * half_length * math.cos(q[1])
+        assert_allclose(plant.make_step(H, (0.0, tau_fe))[2:], 0.0, atol=1e-12)
+
+
+def _zero_crossing_period(t, x):
+    idx = np.where((x[:-1] < 0) & (x[1:] >= 0))[0]
+    crossings = t[idx] - x[idx] * (t[idx + 1] - t[idx]) / (x[idx + 1] - x[idx])
+    return np.mean(np.diff(crossings))
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_small_oscillation_period_of_the_mannequin(axis):
+    """Undamped hanging mannequin: T = 2 pi sqrt(I_pivot / (m g L/2)) within 0.5 %."""
+    L, B, D = (d * 1e-3 for d in MANNEQUIN_DIMENSIONS)
+    m = 0.400
+    side = B if axis == 0 else D  # RUD swings about z (L x B face), FE about x (L x D face)
+    inertia_pivot = m * (L**2 + side**2) / 12 + m * (L / 2) ** 2
+    expected = 2 * math.pi * math.sqrt(inertia_pivot / (m * STANDARD_GRAVITY * L / 2))
+    q0 = [0.0, 0.0]
+    q0[axis] = 0.01
+    plant = WristPlantSimulator(PlantSettings(
+        hand_preset="mannequin", damping_rud=0.0, damping_fe=0.0, gravity_x=HANGING[0],
+        gravity_y=HANGING[1], gravity_z=HANGING[2], q0_rud=q0[0], q0_fe=q0[1]))
+    steps = int(10.0 / H)
+    trajectory = np.array([plant.make_step(H, (0.0, 0.0))[axis] for _ in range(steps)])
+    t = H * np.arange(1, steps + 1)
+    assert_allclose(_zero_crossing_period(t, trajectory), expected, rtol=5e-3)
+
+
+@pytest.mark.parametrize("preset,gravity,q0,dq0", [
+    ("mannequin", HANGING, (0.4, -0.5), (1.0, 0.5)),
+    ("cad", HANGING, (0.3, 0.6), (-0.5, 1.0)),
+    ("cad", (0.0, 0.0, -STANDARD_GRAVITY), (0.2, 0.4), (0.0, 0.0)),  # palm down, no stops
+])
+def test_energy_is_conserved_without_damping(preset, gravity, q0, dq0):
+    """Zero damping, no end stops: mechanical energy drift over 10 s below 1e-4 of the
+    energy above the hanging rest position."""
+    plant = WristPlantSimulator(PlantSettings(
+        hand_preset=preset, damping_rud=0.0, damping_fe=0.0, end_stops=False,
+        gravity_x=gravity[0], gravity_y=gravity[1], gravity_z=gravity[2],
+        q0_rud=q0[0], q0_fe=q0[1], dq0_rud=dq0[0], dq0_fe=dq0[1]))
+    rest = -plant.hand.mass * STANDARD_GRAVITY * np.linalg.norm(plant.hand.com_E)
+    e0 = plant.energy()
+    drift = []
+    for _ in range(int(10.0 / H)):
+        plant.make_step(H, (0.0, 0.0))
+        drift.append(plant.energy() - e0)
+    assert np.max(np.abs(drift)) / (e0 - rest) < 1e-4
+
+
+def test_macro_steps_equal_one_continuous_exudyn_run():
+    """5 ms macro steps with held torques reproduce one continuous SolveDynamic run of the
+    same model with the same piecewise-constant torque (< 1e-8 rad)."""
+    import exudyn as exu
+
+    rng = np.random.default_rng(7)
+    n_macro = 400
+    profile = rng.uniform(-0.6, 0.6, size=(n_macro, 2))
+    settings = PlantSettings(hand_preset="cad", q0_rud=0.1, q0_fe=-0.2)
+    plant = WristPlantSimulator(settings)
+    stepped = np.array([plant.make_step(H, profile[k]) for k in range(n_macro)])
+
+    sc, mbs, node, tree = build_exudyn_model(settings, plant.hand)
+    recorded = {}
+    steps_per_macro = plant.internal_steps(H)
+    dt = H / steps_per_macro
+
+    def pre_step(mbs_, t):
+        start = t - dt  # Exudyn passes the time at the end of the coming step
+        k = int(round(start / H))
+        if abs(start - k * H) < 1e-12:
+            recorded[k] = np.concatenate([mbs_.systemData.GetODE2Coordinates(),
+                                          mbs_.systemData.GetODE2Coordinates_t()])
+        mbs_.SetObjectParameter(tree, "jointForceVector", list(profile[int(start / H + 1e-9)]))
+        return True
+
+    mbs.SetPreStepUserFunction(pre_step)
+    mbs.Assemble()
+    ss = exudyn_simulation_settings(end_time=n_macro * H, number_of_steps=n_macro * steps_per_macro)
+    mbs.SolveDynamic(ss, solverType=exu.DynamicSolverType.RK44)
+    final = np.concatenate([mbs.systemData.GetODE2Coordinates(), mbs.systemData.GetODE2Coordinates_t()])
+    continuous = np.array([recorded[k] for k in range(1, n_macro)] + [final])
+    assert np.max(np.abs(stepped[:, :2] - continuous[:, :2])) < 1e-8
+    assert_allclose(stepped[:, 2:], continuous[:, 2:], atol=1e-7)
+
+
+def test_end_stops_catch_a_hand_pushed_past_the_range_of_motion():
+    push = (-3.0, -5.0)  # N*m, towards ulnar and flexion
+    settings = PlantSettings(hand_preset="mannequin")
+    plant = WristPlantSimulator(settings)
+    for _ in range(400):
+        state = plant.make_step(H, push)
+    # static penetration ~ torque / stiffness (3 / 100 and 5 / 100 rad) plus gravity
+    assert settings.stop_rud_lower - 0.05 < state[0] < settings.stop_rud_lower
+    assert settings.stop_fe_lower - 0.07 < state[1] < settings.stop_fe_lower
+    free = WristPlantSimulator(PlantSettings(hand_preset="mannequin", end_stops=False))
+    for _ in range(400):
+        free_state = free.make_step(H, push)
+    assert free_state[1] < settings.stop_fe_lower - 0.5
+
+
+def test_time_follows_an_integer_step_counter():
+    plant = WristPlantSimulator(PlantSettings(), start_time=1.0)
+    for _ in range(2000):
+        plant.make_step(H, (0.0, 0.0))
+    assert plant.time == 1.0 + 2000 * H  # exact: t = t0 + k*h, no accumulated sum
+    plant.make_step(0.002, (0.0, 0.0))
+    assert_allclose(plant.time, 11.002, rtol=0, atol=1e-12)
+
+
+def test_settings_report_every_problem_at_once():
+    bad = PlantSettings(hand_preset="robot", mass_scale=-1.0, internal_step=0.01,
+                        damping_fe=float("nan"), q0_fe=2.0, with_exoskeleton=True)
+    with pytest.raises(SettingsError) as info:
+        WristPlantSimulator(bad)
+    problems = "\n".join(info.value.problems)
+    assert len(info.value.problems) == 6
+    for text in ("hand_preset must be one of 'cad'", "mass_scale must be in (0, 10]",
+                 "internal_step must be in (0, 0.001] s", "damping_fe must be a finite number",
+                 "q0_fe must be in [-1.39626, 1.39626] rad", "with_exoskeleton must be False"):
+        assert text in problems
+
+
+def test_internal_step_longer_than_the_macro_step_is_rejected():
+    plant = WristPlantSimulator(PlantSettings(internal_step=1e-3))
+    with pytest.raises(ValueError, match=r"internal_step must be in \(0, 0.0005\] s"):
+        plant.make_step(0.0005, (0.0, 0.0))
