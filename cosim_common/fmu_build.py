@@ -65,13 +65,11 @@ class FmuSpec:
         name: model identifier and file stem (``WristPlant`` -> ``WristPlant.fmu``).
         script: the facade script (a module name unique to this project).
         packages: package directories carried in the FMU's resources.
-        summary: one line for listings.
     """
 
     name: str
     script: Path
     packages: tuple[Path, ...]
-    summary: str = ""
 
 
 @dataclass(frozen=True)
@@ -103,11 +101,6 @@ def read_build_info(fmu_path: Path) -> dict | None:
             return json.loads(archive.read(BUILD_INFO))
     except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
         return None
-
-
-def is_stale(spec: FmuSpec, dest_dir: Path) -> bool:
-    info = read_build_info(Path(dest_dir) / f"{spec.name}.fmu")
-    return info is None or info.get("source_hash") != source_hash(spec)
 
 
 def build_fmu(spec: FmuSpec, dest_dir: Path, force: bool = False) -> BuildResult:

@@ -6,11 +6,8 @@ value received. ``SettingsError`` (a ``ValueError``) carries that list.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
-from typing import Any, Iterable, Mapping, TypeVar
-
-T = TypeVar("T")
+from typing import Any, Iterable
 
 
 class SettingsError(ValueError):
@@ -67,17 +64,3 @@ def _interval(low, high, low_open, high_open) -> str:
     hi = "inf" if high is None else f"{high:g}"
     return f"{left}{lo}, {hi}{right}"
 
-
-def settings_from_mapping(cls: type[T], values: Mapping[str, Any], context: str | None = None) -> T:
-    """Build dataclass ``cls`` from ``values``, rejecting unknown keys (listed all at once),
-    then validate the result."""
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise SettingsError([f"unknown option {k!r}; known options: {', '.join(sorted(known))}"
-                             for k in unknown], context or cls.__name__)
-    obj = cls(**values)
-    validate = getattr(obj, "validate_or_raise", None)
-    if validate is not None:
-        validate()
-    return obj

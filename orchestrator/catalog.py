@@ -7,15 +7,14 @@ from pathlib import Path
 from cosim_common.fmu_build import FmuSpec
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
-_PACKAGE = PROJECT_ROOT / "cosim_common"
+_COMMON = PROJECT_ROOT / "cosim_common"
 
 
 def project_fmus() -> tuple[FmuSpec, ...]:
     """Every FMU of the project, in build order."""
     plant = PROJECT_ROOT / "plant_exudyn"
     return (
-        FmuSpec("WristPlant", plant / "tremorcosim_wristplant.py", (plant, _PACKAGE),
-                "Exudyn forearm-wrist plant: torques in, wrist angles and rates out"),
+        FmuSpec("WristPlant", plant / "tremorcosim_wristplant.py", (plant, _COMMON)),
     )
 
 

@@ -90,10 +90,10 @@ def _rss_bytes() -> int:
 
 
 def test_fifty_instantiate_free_cycles_do_not_grow_memory(wristplant):
-    """RSS after 50 more cycles stays within 1 MiB. PythonFMU 0.7 itself keeps a few KiB
-    per fmi2Instantiate (the re-executed script's class, its sys.path entry); the script is
-    kept minimal for that reason (measured: about 0.3 MiB per 50 cycles, 3.3 MiB with the
-    facade defined in the script)."""
+    """RSS after 50 more cycles stays within 1 MiB. PythonFMU 0.7 itself keeps about 6 KiB
+    per fmi2Instantiate (the re-executed script's class and the objects its class search
+    leaks); the script is kept minimal for that reason (measured here: 0.62-0.66 MiB per 50
+    cycles after 10 warm-up cycles, 3.3 MiB with the facade defined in the script)."""
     def cycle(i):
         inst = wristplant.initialized(f"cycle{i}", hand_preset="cad")
         for k in range(20):
