@@ -4,6 +4,6 @@
 PythonFMU base class every FMU script derives from; ``fmu_build`` packages a facade into a
 standard-compliant FMU. Only ``settings`` is imported here, so cores stay free of FMI imports.
 """
-from cosim_common.settings import SettingsError, ProblemList
+from cosim_common.settings import ProblemList, SettingsError, setting
 
-__all__ = ["SettingsError", "ProblemList"]
+__all__ = ["ProblemList", "SettingsError", "setting"]

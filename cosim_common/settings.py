@@ -7,6 +7,7 @@ value received. ``SettingsError`` (a ``ValueError``) carries that list.
 from __future__ import annotations
 
 import math
+from dataclasses import field
 from typing import Any, Iterable
 
 
@@ -64,3 +65,10 @@ def _interval(low, high, low_open, high_open) -> str:
     hi = "inf" if high is None else f"{high:g}"
     return f"{left}{lo}, {hi}{right}"
 
+
+
+def setting(default, unit: str, description: str):
+    """A settings dataclass field with its FMI unit (``""`` for non-Real) and a one-line
+    description; ``cosim_common.fmi_facade.parameters_from_settings`` turns such fields
+    into FMU parameters, so names, defaults and units have one source."""
+    return field(default=default, metadata={"unit": unit, "description": description})

@@ -7,14 +7,20 @@ from pathlib import Path
 from cosim_common.fmu_build import FmuSpec
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
-_COMMON = PROJECT_ROOT / "cosim_common"
+
+
+def _fmu(name: str, package: str, *carried: str) -> FmuSpec:
+    """An FMU whose script is ``<package>/tremorcosim_<name lower-case>.py``; it carries its
+    own package, ``cosim_common``, ``wrist_model`` and the packages in ``carried``."""
+    packages = (package, "cosim_common", "wrist_model", *carried)
+    return FmuSpec(name, PROJECT_ROOT / package / f"tremorcosim_{name.lower()}.py",
+                   tuple(PROJECT_ROOT / p for p in packages))
 
 
 def project_fmus() -> tuple[FmuSpec, ...]:
     """Every FMU of the project, in build order."""
-    plant = PROJECT_ROOT / "plant_exudyn"
     return (
-        FmuSpec("WristPlant", plant / "tremorcosim_wristplant.py", (plant, _COMMON)),
+        _fmu("WristPlant", "plant_exudyn"),
     )
 
 

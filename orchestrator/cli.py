@@ -64,7 +64,7 @@ def cmd_plant_demo(args) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from plant_exudyn.hand import HAND_PRESETS
+    from wrist_model.hand import HAND_PRESETS
 
     parser = argparse.ArgumentParser(
         prog="tremorsim", description="tremor-cosim: co-simulation of tremor-suppressing wrist "

@@ -26,7 +26,7 @@ def run_plant_demo(fmu_path: Path, out_dir: Path, hand_preset: str = "cad",
     the constant torque that balances gravity at ``HOLD_POSE``; write CSV and PNG."""
     from fmpy import simulate_fmu
 
-    from plant_exudyn.hand import hand_preset as make_hand
+    from wrist_model.hand import hand_preset as make_hand
 
     hand = make_hand(hand_preset)
     holding = -hand.gravity_torque(np.array(HOLD_POSE))

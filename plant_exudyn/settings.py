@@ -1,53 +1,49 @@
 """Settings of the forearm-wrist plant (SI units; every problem reported at once).
 
-Each field carries its FMI unit and a one-line description in its metadata; the plant FMU
-turns the fields into its parameters, so names, defaults and units have one source.
+Each field carries its FMI unit and a one-line description (``setting``); the plant FMU
+turns the fields into its parameters.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from cosim_common.settings import ProblemList
-from plant_exudyn.hand import DEFAULT_GRAVITY, HAND_PRESETS
+from cosim_common.settings import ProblemList, setting
+from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
 MAX_INTERNAL_STEP = 1e-3  # s: the plant integrates at 1 ms or finer
 
 
-def _p(default, unit: str, description: str):
-    return field(default=default, metadata={"unit": unit, "description": description})
-
-
 @dataclass
 class PlantSettings:
-    """Forearm-wrist plant options; see ``plant_exudyn.hand`` for frames and signs.
+    """Forearm-wrist plant options; see ``wrist_model.hand`` for frames and signs.
 
     The end stops begin 5 deg beyond the thesis's range of motion (RUD -45..25 deg,
     FE -75..75 deg). Gravity is given in the forearm frame: the default is palm down with
     a horizontal forearm; ``(0, 9.80665, 0)`` hangs the hand from a forearm pointing down.
     """
 
-    hand_preset: str = _p("cad", "", "hand preset: cad, mannequin, p5_female, p95_male")
-    mass_scale: float = _p(1.0, "1", "factor on the preset's mass and inertia, (0, 10]")
-    damping_rud: float = _p(0.1, "N.m.s/rad", "wrist viscous damping about RUD, [0, 10]")
-    damping_fe: float = _p(0.1, "N.m.s/rad", "wrist viscous damping about FE, [0, 10]")
-    with_exoskeleton: bool = _p(False, "", "add the TAWE closed chain (not available yet)")
-    q0_rud: float = _p(0.0, "rad", "initial RUD angle (+ radial), inside the end stops")
-    q0_fe: float = _p(0.0, "rad", "initial FE angle (+ extension), inside the end stops")
-    dq0_rud: float = _p(0.0, "rad/s", "initial RUD rate, |.| <= 50")
-    dq0_fe: float = _p(0.0, "rad/s", "initial FE rate, |.| <= 50")
-    internal_step: float = _p(MAX_INTERNAL_STEP, "s",
+    hand_preset: str = setting("cad", "", "hand preset: cad, mannequin, p5_female, p95_male")
+    mass_scale: float = setting(1.0, "1", "factor on the preset's mass and inertia, (0, 10]")
+    damping_rud: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about RUD, [0, 10]")
+    damping_fe: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about FE, [0, 10]")
+    with_exoskeleton: bool = setting(False, "", "add the TAWE closed chain (not available yet)")
+    q0_rud: float = setting(0.0, "rad", "initial RUD angle (+ radial), inside the end stops")
+    q0_fe: float = setting(0.0, "rad", "initial FE angle (+ extension), inside the end stops")
+    dq0_rud: float = setting(0.0, "rad/s", "initial RUD rate, |.| <= 50")
+    dq0_fe: float = setting(0.0, "rad/s", "initial FE rate, |.| <= 50")
+    internal_step: float = setting(MAX_INTERNAL_STEP, "s",
                               "largest RK4 step inside a macro step, (0, 1e-3] and <= macro step")
-    gravity_x: float = _p(DEFAULT_GRAVITY[0], "m/s2", "gravity along forearm x (across), [-100, 100]")
-    gravity_y: float = _p(DEFAULT_GRAVITY[1], "m/s2", "gravity along forearm y (distal), [-100, 100]")
-    gravity_z: float = _p(DEFAULT_GRAVITY[2], "m/s2", "gravity along forearm z (up), [-100, 100]")
-    end_stops: bool = _p(True, "", "soft end stops beyond the range of motion")
-    stop_rud_lower: float = _p(math.radians(-50.0), "rad", "ulnar end stop angle, [-pi, 0]")
-    stop_rud_upper: float = _p(math.radians(30.0), "rad", "radial end stop angle, [0, pi]")
-    stop_fe_lower: float = _p(math.radians(-80.0), "rad", "flexion end stop angle, [-pi, 0]")
-    stop_fe_upper: float = _p(math.radians(80.0), "rad", "extension end stop angle, [0, pi]")
-    stop_stiffness: float = _p(100.0, "N.m/rad", "end stop contact stiffness, (0, 1e4]")
-    stop_damping: float = _p(0.5, "N.m.s/rad", "end stop contact damping, [0, 100]")
+    gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "gravity along forearm x (across), [-100, 100]")
+    gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "gravity along forearm y (distal), [-100, 100]")
+    gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "gravity along forearm z (up), [-100, 100]")
+    end_stops: bool = setting(True, "", "soft end stops beyond the range of motion")
+    stop_rud_lower: float = setting(math.radians(-50.0), "rad", "ulnar end stop angle, [-pi, 0]")
+    stop_rud_upper: float = setting(math.radians(30.0), "rad", "radial end stop angle, [0, pi]")
+    stop_fe_lower: float = setting(math.radians(-80.0), "rad", "flexion end stop angle, [-pi, 0]")
+    stop_fe_upper: float = setting(math.radians(80.0), "rad", "extension end stop angle, [0, pi]")
+    stop_stiffness: float = setting(100.0, "N.m/rad", "end stop contact stiffness, (0, 1e4]")
+    stop_damping: float = setting(0.5, "N.m.s/rad", "end stop contact damping, [0, 100]")
 
     @property
     def gravity(self) -> tuple[float, float, float]:

@@ -2,7 +2,7 @@
 
 Model: the forearm is the fixed base; an ``ObjectKinematicTree`` in minimal coordinates
 ``[q_rud, q_fe]`` holds two revolute joints (RUD about z of the wrist base frame, then FE
-about the rotated x axis, see ``plant_exudyn.hand``) and the hand. A massless intermediate
+about the rotated x axis, see ``wrist_model.hand``) and the hand. A massless intermediate
 link carries the FE axis. Wrist viscous damping is the tree's joint D-term with zero
 velocity offset; the soft end stops are ``CoordinateSpringDamperExt`` limit stops, so all
 forces are evaluated in C++ inside every integrator stage (no Python callbacks).
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant_exudyn.hand import HandModel, hand_preset
+from wrist_model.hand import HandModel, hand_preset
 from plant_exudyn.settings import PlantSettings
 
 

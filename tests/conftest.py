@@ -1,4 +1,4 @@
-"""Shared fixtures: the project's FMUs built once per test session into a temporary folder."""
+"""Shared fixtures: the project's FMUs, built once per test session into a temporary folder."""
 from __future__ import annotations
 
 import pytest
@@ -12,13 +12,27 @@ def fmu_dir(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def wristplant_fmu(fmu_dir):
+def project_fmu(fmu_dir):
+    """``project_fmu("WristPlant")`` -> path of that FMU, built (with the status shim) on
+    first use in this session."""
     from cosim_common.fmu_build import build_fmu
     from orchestrator.catalog import fmu_spec
 
-    result = build_fmu(fmu_spec("WristPlant"), fmu_dir, force=True)
-    assert result.status_shim, "the fmi2Error status shim must be built on this platform"
-    return result.path
+    built = {}
+
+    def get(name: str):
+        if name not in built:
+            result = build_fmu(fmu_spec(name), fmu_dir, force=True)
+            assert result.status_shim, "the fmi2Error status shim must be built on this platform"
+            built[name] = result.path
+        return built[name]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def wristplant_fmu(project_fmu):
+    return project_fmu("WristPlant")
 
 
 @pytest.fixture(scope="session")

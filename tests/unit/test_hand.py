@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from plant_exudyn.hand import (DEFAULT_GRAVITY, HAND_PRESETS, MANNEQUIN_DIMENSIONS, STANDARD_GRAVITY,
+from wrist_model.hand import (DEFAULT_GRAVITY, HAND_PRESETS, MANNEQUIN_DIMENSIONS, STANDARD_GRAVITY,
                                hand_preset)
 
 POSES = [(0.0, 0.0), (0.3, -0.6), (-0.7, 1.1), (0.4, 0.9)]

@@ -6,8 +6,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cosim_common.settings import SettingsError
-from plant_exudyn import HAND_PRESETS, PlantSettings, WristPlantSimulator
-from plant_exudyn.hand import MANNEQUIN_DIMENSIONS, STANDARD_GRAVITY
+from plant_exudyn import PlantSettings, WristPlantSimulator
+from wrist_model import HAND_PRESETS
+from wrist_model.hand import MANNEQUIN_DIMENSIONS, STANDARD_GRAVITY
 from plant_exudyn.simulator import build_exudyn_model, exudyn_simulation_settings
 
 H = 0.005  # s, the communication step
