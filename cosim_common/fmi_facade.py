@@ -76,9 +76,10 @@ class CosimFacade(Fmi2Slave):
         self.start_time = 0.0
         for var in self.VARIABLES:
             self._register(var)
-        self.real_inputs_checked = {v.value_reference for v in self.vars.values()
-                                    if isinstance(v, Real) and
-                                    v.causality in (Fmi2Causality.input, Fmi2Causality.parameter)}
+        # value reference -> name, for the per-step getReal/setReal paths (no lambdas there)
+        self.real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
+        self.settable_reals = {vr: name for vr, name in self.real_names.items()
+                               if self.spec[name].causality != "output"}
 
     def _register(self, var: Var) -> None:
         fmi_class = _TYPES[type(var.start)]
@@ -112,13 +113,21 @@ class CosimFacade(Fmi2Slave):
         return False
 
     # --- FMI entry points -------------------------------------------------------------
+    def get_real(self, vrs):
+        values, names = self.values, self.real_names
+        return [float(values[names[vr]]) for vr in vrs]
+
     def set_real(self, vrs, values):
+        store, names = self.values, self.settable_reals
         for vr, value in zip(vrs, values):
-            if vr in self.real_inputs_checked and not math.isfinite(value):
-                var = self.spec[self.vars[vr].name]
-                self.fail(f"{var.name} must be a finite number ({var.unit or '1'}), got {value!r}")
-                continue
-            self.vars[vr].setter(value)
+            name = names.get(vr)
+            if name is None:
+                self.fail(f"value reference {vr} is not a Real input or parameter of this FMU")
+            elif not math.isfinite(value):
+                self.fail(f"{name} must be a finite number ({self.spec[name].unit or '1'}), "
+                          f"got {value!r}")
+            else:
+                store[name] = value
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self.start_time = float(start_time)

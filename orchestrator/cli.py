@@ -63,6 +63,11 @@ def cmd_plant_demo(args) -> int:
     return 0
 
 
+# Packages that add their own commands: each module has ``register_commands(subparsers)``,
+# which adds argparse sub-parsers (light imports only) whose ``func`` takes ``args``.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
 def make_parser() -> argparse.ArgumentParser:
     from wrist_model.hand import HAND_PRESETS
 
@@ -89,6 +94,11 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--hand", default="cad", choices=HAND_PRESETS, help="hand preset (default cad)")
     p.add_argument("--out", default="runs/plant-demo", help="output folder (default runs/plant-demo)")
     p.set_defaults(func=cmd_plant_demo)
+
+    import importlib
+
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).register_commands(sub)
     return parser
 
 

@@ -1,0 +1,1 @@
+"""Tremor datasets: loader, synthetic subjects, preprocessing (the [data] issue): not built yet."""

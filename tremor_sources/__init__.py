@@ -1,0 +1,1 @@
+"""Tremor source, reference trajectory and user-intent FMUs (the [tremor] issue): not built yet."""
