@@ -6,6 +6,9 @@ import sys
 from pathlib import Path
 
 EPILOG = """examples:
+  tremorsim scenarios                  list the shipped scenarios
+  tremorsim run pd_posture             run one; results in runs/pd_posture/
+  tremorsim plot runs/pd_posture 'plant.q_*'
   tremorsim build                      build every stale FMU into fmus/
   tremorsim build --force WristPlant   rebuild one FMU
   tremorsim info WristPlant            list its variables (or give a path to any .fmu)
@@ -68,6 +71,54 @@ def cmd_plant_demo(args) -> int:
 COMMAND_MODULES: tuple[str, ...] = ()
 
 
+def cmd_run(args) -> int:
+    from orchestrator.master import CosimulationFailed
+    from orchestrator.run import run_scenario
+
+    try:
+        result = run_scenario(args.scenario, Path(args.out) if args.out else None, args.stop_time,
+                              args.realtime, progress=not args.quiet)
+    except CosimulationFailed as exc:
+        print(f"tremorsim run: the run stopped: {exc}", file=sys.stderr)
+        print(f"kept {exc.result.steps_done} recorded step(s) in {exc.result.out_dir}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        for line in result.log:
+            print(f"note: {line}")
+        print(f"{result.steps_done} steps in {result.wall_time:.2f} s wall time; results in {result.out_dir}")
+        if result.realtime:
+            rt = result.realtime
+            print(f"real time x{rt.factor:g}: {rt.deadline_misses} deadline miss(es); lateness "
+                  f"p50 {rt.lateness_p50 * 1e3:.3f} ms, p99 {rt.lateness_p99 * 1e3:.3f} ms, "
+                  f"max {rt.lateness_max * 1e3:.3f} ms")
+    return 0
+
+
+def cmd_scenarios(args) -> int:
+    from orchestrator.scenario import shipped_scenarios
+
+    for name, description in shipped_scenarios():
+        print(f"{name}  {description}".rstrip())
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from orchestrator.plotting import plot_signals
+
+    runs = [Path(args.run)] + [Path(r) for r in args.compare]
+    out = Path(args.out) if args.out else Path(args.run) / "plot.png"
+    print(f"wrote {plot_signals(runs, args.signals, out)}")
+    return 0
+
+
+def cmd_export_ssp(args) -> int:
+    from orchestrator.scenario import load_scenario
+    from orchestrator.ssp import export_ssp
+
+    print(f"wrote {export_ssp(load_scenario(args.scenario), Path(args.out))}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     from wrist_model.hand import HAND_PRESETS
 
@@ -95,6 +146,41 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/plant-demo", help="output folder (default runs/plant-demo)")
     p.set_defaults(func=cmd_plant_demo)
 
+    p = sub.add_parser("run", help="run a scenario (TOML, .ssp or .ssd, or a shipped name)",
+                       epilog="examples:\n  tremorsim run pd_posture\n"
+                       "  tremorsim run my_scenario.toml --out runs/try1 --stop-time 2\n"
+                       "  tremorsim run pd_posture --realtime        # paced to the wall clock\n"
+                       "  tremorsim run pd_posture --realtime 4 --quiet",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="scenario file or shipped scenario name (tremorsim scenarios)")
+    p.add_argument("--out", help="run folder (default runs/<scenario name>)")
+    p.add_argument("--stop-time", type=float, help="stop here instead (s)")
+    p.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
+                   help="pace to the wall clock, FACTOR times faster (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("scenarios", help="list the shipped scenarios (name first on each line)")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("export-ssp", help="write a scenario as a standard SSP 1.0 archive",
+                       epilog="example: tremorsim export-ssp pd_posture --out pd_posture.ssp\n"
+                       "         tremorsim run pd_posture.ssp     # runs it back",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="scenario file or shipped scenario name")
+    p.add_argument("--out", required=True, help="the .ssp file to write")
+    p.set_defaults(func=cmd_export_ssp)
+
+    p = sub.add_parser("plot", help="plot recorded signals of a run to PNG",
+                       epilog="examples:\n  tremorsim plot runs/pd_posture 'plant.q_*'\n"
+                       "  tremorsim plot runs/a 'plant.q_fe' --compare runs/b --out fe.png",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run", help="run folder")
+    p.add_argument("signals", nargs="+", help="signal names or patterns ('*' matches any text)")
+    p.add_argument("--compare", nargs="*", default=[], help="more run folders to overlay")
+    p.add_argument("--out", help="PNG path (default RUN/plot.png)")
+    p.set_defaults(func=cmd_plot)
+
     import importlib
 
     for module in COMMAND_MODULES:
@@ -104,11 +190,12 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from cosim_common.fmu_build import FmuBuildError
+    from orchestrator.master import CosimulationError
 
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (KeyError, FileNotFoundError, ValueError, FmuBuildError) as exc:
+    except (KeyError, FileNotFoundError, ValueError, FmuBuildError, CosimulationError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"tremorsim {args.command}: error: {message}", file=sys.stderr)
         return 2

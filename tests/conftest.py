@@ -38,3 +38,11 @@ def wristplant_fmu(project_fmu):
 @pytest.fixture(scope="session")
 def wristplant(wristplant_fmu):
     return FmuHarness(wristplant_fmu)
+
+
+@pytest.fixture(scope="session")
+def test_fmu(fmu_dir):
+    """``test_fmu("TestPdController")`` -> path of a test FMU built in this session."""
+    from tests.cosim_test_fmus.build import build_test_fmu
+
+    return lambda name: build_test_fmu(name, fmu_dir)

@@ -1,0 +1,420 @@
+"""The co-simulation master: FMI 2.0 co-simulation FMUs stepped at fixed communication
+points ``t_k = t0 + k*h`` on FMPy's ``FMU2Slave``.
+
+Order within a step (Gauss-Seidel, the default): an FMU whose outputs depend directly on
+its inputs (declared in the model description) steps before the FMUs it feeds, and those
+read its fresh outputs; every other output is a value at the communication point t_k, so
+its consumers read it as it was at the start of the step. For the loop of the thesis this
+gives: sources and predictor, then the controller (reads the plant state at t_k, writes
+u_k), then the plant (integrates t_k -> t_k+1 with u_k held): no extra delay. With
+``algorithm = "jacobi"`` every FMU reads the values of the start of the step.
+
+Per FMU and step the master makes one fmi2SetReal call (its connected inputs) and one
+fmi2GetReal call (its needed outputs), on ctypes arrays prepared once.
+"""
+from __future__ import annotations
+
+import ctypes
+import datetime
+import hashlib
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.recorder import Recorder
+from orchestrator.scenario import FmuInstance, Scenario
+
+STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
+                5: "fmi2Pending"}
+
+
+class CosimulationError(RuntimeError):
+    """An FMU failed during the run; the message names the instance, the time and its log."""
+
+    def __init__(self, instance: str, function: str, time_s: float, status: int, log: list[str]):
+        self.instance, self.function, self.time, self.status, self.log = instance, function, time_s, status, log
+        lines = "".join(f"\n    {line}" for line in log[-20:]) or "\n    (no log lines)"
+        super().__init__(f"{instance}: {function} returned {STATUS_NAMES.get(status, status)} at "
+                         f"t = {time_s:.6g} s; its log:{lines}")
+
+
+class AlgebraicLoopError(ValueError):
+    """Direct-feedthrough FMUs feed each other in a cycle: no Gauss-Seidel order exists."""
+
+
+@dataclass
+class _Runtime:
+    """One instantiated FMU and its prepared per-step transfer arrays."""
+
+    instance: FmuInstance
+    slave: object
+    log: list[str]
+    callbacks: object
+    in_vrs: object = None
+    in_values: object = None
+    in_slots: list[int] = field(default_factory=list)
+    out_vrs: object = None
+    out_values: object = None
+    out_slots: list[int] = field(default_factory=list)
+    out_fresh: list[bool] = field(default_factory=list)  # visible within the same step
+
+
+@dataclass
+class RealtimeReport:
+    factor: float
+    deadline_misses: int
+    lateness_p50: float  # s
+    lateness_p99: float
+    lateness_max: float
+
+
+@dataclass
+class RunResult:
+    out_dir: Path | None
+    steps_done: int
+    completed: bool
+    wall_time: float  # s
+    message: str = ""
+    realtime: RealtimeReport | None = None
+    log: list[str] = field(default_factory=list)
+    columns: list[str] = field(default_factory=list)
+    rows: np.ndarray | None = None  # the recorded rows when no out_dir was given
+
+
+def gauss_seidel_order(scenario: Scenario) -> list[str]:
+    """Instance names ordered so that every direct-feedthrough output is computed before
+    its consumers step (Kahn's algorithm, ties in scenario order)."""
+    names = [i.name for i in scenario.instances]
+    edges = {n: set() for n in names}
+    for c in scenario.connections:
+        if c.source != c.target and scenario.instance(c.source).interface.variables[c.output].feedthrough:
+            edges[c.source].add(c.target)
+    indegree = {n: 0 for n in names}
+    for targets in edges.values():
+        for t in targets:
+            indegree[t] += 1
+    ready = [n for n in names if indegree[n] == 0]
+    order = []
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for t in sorted(edges[n], key=names.index):
+            indegree[t] -= 1
+            if indegree[t] == 0:
+                ready.append(t)
+        ready.sort(key=names.index)
+    if len(order) < len(names):
+        loop = [n for n in names if n not in order]
+        raise AlgebraicLoopError("algebraic loop between direct-feedthrough FMUs: "
+                                 + ", ".join(loop) + " (break it with a non-feedthrough FMU or "
+                                 "algorithm = \"jacobi\")")
+    return order
+
+
+class CoSimulation:
+    """Set up at construction (instantiate, parameters, initialisation), then
+    ``make_step()`` per communication step, or ``run()`` for the whole scenario."""
+
+    def __init__(self, scenario: Scenario, out_dir: Path | None = None):
+        from fmpy import extract
+
+        self.scenario = scenario
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.h = scenario.step_size
+        self.t0 = scenario.start_time
+        self.k = 0
+        self.run_log: list[str] = list(scenario.notes)
+        self.order = (gauss_seidel_order(scenario) if scenario.algorithm == "gauss-seidel"
+                      else [i.name for i in scenario.instances])
+        self._unzipped = {}
+        self.runtimes: dict[str, _Runtime] = {}
+        for inst in scenario.instances:
+            key = str(inst.interface.path)
+            if key not in self._unzipped:
+                self._unzipped[key] = extract(key)
+        self._slots: dict[tuple[str, str], int] = {}
+        self._plan_slots()
+        self.table = [0.0] * len(self._slots)
+        self._pending: list[tuple[int, float]] = []
+        self.dostep_times = [0.0] * len(self.order)
+        self.recorder: Recorder | None = None
+        self._record_slots = [self._slots[tuple(s.split(".", 1))] for s in scenario.record]
+        self._instantiate_and_initialize()
+
+    @property
+    def time(self) -> float:
+        return self.t0 + self.k * self.h
+
+    # --- setup ---------------------------------------------------------------------------
+    def _plan_slots(self) -> None:
+        needed = [(c.source, c.output) for c in self.scenario.connections]
+        needed += [tuple(s.split(".", 1)) for s in self.scenario.record]
+        for key in needed:
+            self._slots.setdefault(key, len(self._slots))
+
+    def _instantiate_and_initialize(self) -> None:
+        for inst in self.scenario.instances:
+            self.runtimes[inst.name] = self._instantiate(inst)
+        for name in self.order:
+            rt = self.runtimes[name]
+            self._call(rt, "fmi2SetupExperiment", lambda: rt.slave.setupExperiment(startTime=self.t0))
+            self._call(rt, "fmi2EnterInitializationMode", rt.slave.enterInitializationMode)
+        for name in self.order:  # upstream FMUs first, so inputs see initialised outputs
+            rt = self.runtimes[name]
+            self._prepare_transfers(rt)
+            if rt.in_slots:
+                for j, slot in enumerate(rt.in_slots):
+                    rt.in_values[j] = self.table[slot]
+                self._call(rt, "fmi2SetReal", lambda: rt.slave.fmi2SetReal(
+                    rt.slave.component, rt.in_vrs, len(rt.in_slots), rt.in_values))
+            self._call(rt, "fmi2ExitInitializationMode", rt.slave.exitInitializationMode)
+            self._read_initial_outputs(rt)
+
+    def _instantiate(self, inst: FmuInstance) -> _Runtime:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+        interface = inst.interface
+        slave = FMU2Slave(guid=interface.guid, unzipDirectory=self._unzipped[str(interface.path)],
+                          modelIdentifier=interface.model_identifier, instanceName=inst.name)
+        log: list[str] = []
+
+        def logger(env, instance_name, status, category, message):
+            text = message.decode(errors="replace") if message else ""
+            log.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        rt = _Runtime(inst, slave, log, callbacks)
+        try:
+            slave.instantiate(loggingOn=False, callbacks=callbacks)
+        except Exception:
+            raise CosimulationError(inst.name, "fmi2Instantiate", self.t0, 4, log) from None
+        parameters = dict(inst.parameters)
+        if "seed" in interface.variables and "seed" not in parameters:
+            parameters["seed"] = self.scenario.seed
+        for name, value in parameters.items():
+            var = interface.variables[name]
+            setter = {"Real": lambda: slave.setReal([var.value_reference], [float(value)]),
+                      "Integer": lambda: slave.setInteger([var.value_reference], [int(value)]),
+                      "Boolean": lambda: slave.setBoolean([var.value_reference], [bool(value)]),
+                      "String": lambda: slave.setString([var.value_reference], [str(value)])}[var.type]
+            self._call(rt, f"setting {name}", setter)
+        return rt
+
+    def _prepare_transfers(self, rt: _Runtime) -> None:
+        name, variables = rt.instance.name, rt.instance.interface.variables
+        inputs = [c for c in self.scenario.connections if c.target == name]
+        rt.in_slots = [self._slots[(c.source, c.output)] for c in inputs]
+        rt.in_vrs = (ctypes.c_uint * len(inputs))(*[variables[c.input].value_reference for c in inputs])
+        rt.in_values = (ctypes.c_double * len(inputs))()
+        outputs = [key for key in self._slots if key[0] == name]
+        rt.out_slots = [self._slots[key] for key in outputs]
+        rt.out_vrs = (ctypes.c_uint * len(outputs))(*[variables[v].value_reference for _, v in outputs])
+        rt.out_values = (ctypes.c_double * len(outputs))()
+        jacobi = self.scenario.algorithm == "jacobi"
+        rt.out_fresh = [variables[v].feedthrough and not jacobi for _, v in outputs]
+
+    def _call(self, rt: _Runtime, function: str, action):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return action()
+        except FMICallException as exc:
+            raise CosimulationError(rt.instance.name, function, self.time, exc.status, rt.log) from None
+
+    def _read_initial_outputs(self, rt: _Runtime) -> None:
+        if rt.out_slots:
+            self._call(rt, "fmi2GetReal", lambda: rt.slave.fmi2GetReal(
+                rt.slave.component, rt.out_vrs, len(rt.out_slots), rt.out_values))
+            for j, slot in enumerate(rt.out_slots):
+                self.table[slot] = rt.out_values[j]
+
+    # --- stepping ------------------------------------------------------------------------
+    def make_step(self) -> list[float]:
+        """Advance every FMU from t_k to t_k+1; return the row recorded for t_k."""
+        from fmpy.fmi1 import FMICallException
+
+        t, h, table = self.time, self.h, self.table
+        start = list(table) if self.scenario.algorithm == "jacobi" else table
+        rt, function = None, ""
+        try:
+            for i, name in enumerate(self.order):
+                rt = self.runtimes[name]
+                slave = rt.slave
+                if rt.in_slots:
+                    values = rt.in_values
+                    for j, slot in enumerate(rt.in_slots):
+                        values[j] = start[slot]
+                    function = "fmi2SetReal"
+                    slave.fmi2SetReal(slave.component, rt.in_vrs, len(rt.in_slots), values)
+                function = "fmi2DoStep"
+                t_start = time.perf_counter()
+                slave.fmi2DoStep(slave.component, t, h, 1)
+                self.dostep_times[i] = time.perf_counter() - t_start
+                if rt.out_slots:
+                    function = "fmi2GetReal"
+                    slave.fmi2GetReal(slave.component, rt.out_vrs, len(rt.out_slots), rt.out_values)
+                    values = rt.out_values
+                    for j, slot in enumerate(rt.out_slots):
+                        if rt.out_fresh[j]:
+                            table[slot] = values[j]
+                        else:
+                            self._pending.append((slot, values[j]))
+        except FMICallException as exc:
+            self._pending.clear()
+            raise CosimulationError(rt.instance.name, function, t, exc.status, rt.log) from None
+        row = [t] + [table[s] for s in self._record_slots] + self.dostep_times
+        for slot, value in self._pending:
+            table[slot] = value
+        self._pending.clear()
+        self.k += 1
+        return row
+
+    def columns(self) -> list[str]:
+        return (["time"] + list(self.scenario.record)
+                + [f"{name}.dostep_time" for name in self.order] + ["master.step_time"])
+
+    def run(self, stop_time: float | None = None, realtime: float | None = None,
+            progress: bool = True) -> RunResult:
+        """Run to ``stop_time`` (default: the scenario's), recording to ``out_dir`` when set.
+
+        ``realtime``: pace steps to the wall clock, ``factor`` times faster than real time.
+        """
+        stop = self.scenario.stop_time if stop_time is None else stop_time
+        n_steps = int(round((stop - self.time) / self.h))
+        if n_steps <= 0 or abs(self.time + n_steps * self.h - stop) > 1e-9 * max(1.0, abs(stop)):
+            raise ValueError(f"stop_time must be a whole number of {self.h:g} s steps after "
+                             f"t = {self.time:g} s, got {stop!r}")
+        recorder = Recorder(self.out_dir, self.columns()) if self.out_dir is not None else None
+        rows: list[list[float]] = []
+        lateness: list[float] = []
+        bar = _progress_bar(n_steps, progress)
+        wall_start = time.perf_counter()
+        failure = ""
+        try:
+            for k in range(n_steps):
+                step_start = time.perf_counter()
+                row = self.make_step()
+                row.append(time.perf_counter() - step_start)
+                if recorder is not None:
+                    recorder.append(row)
+                else:
+                    rows.append(row)
+                if realtime:
+                    lateness.append(_pace(wall_start + (k + 1) * self.h / realtime))
+                if bar is not None and k % 100 == 99:
+                    bar.update(100)
+        except CosimulationError as exc:
+            failure = str(exc)
+            self.run_log.append(failure)
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - wall_start
+        report = _realtime_report(realtime, lateness) if realtime else None
+        result = RunResult(self.out_dir, self.k, not failure, wall, failure, report, self.run_log,
+                           self.columns(), np.array(rows) if recorder is None else None)
+        if recorder is not None:
+            recorder.finalize(self.metadata(result))
+            (self.out_dir / "run.log").write_text("\n".join(self.run_log + self._fmu_logs()) + "\n")
+        if failure:
+            raise CosimulationFailed(result)
+        return result
+
+    def _fmu_logs(self) -> list[str]:
+        return [f"{name}: {line}" for name, rt in self.runtimes.items() for line in rt.log]
+
+    def metadata(self, result: RunResult) -> dict:
+        s = self.scenario
+        return {
+            "scenario": s.name, "description": s.description,
+            "source_file": str(s.source_file) if s.source_file else None,
+            "definition": s.definition,
+            "start_time": s.start_time, "stop_time": s.stop_time, "step_size": s.step_size,
+            "algorithm": s.algorithm, "seed": s.seed, "order": self.order,
+            "steps_done": result.steps_done, "completed": result.completed, "failure": result.message,
+            "wall_time_s": result.wall_time,
+            "real_time_factor": (result.steps_done * s.step_size / result.wall_time) if result.wall_time else None,
+            "realtime": result.realtime.__dict__ if result.realtime else None,
+            "fmus": {i.name: {"source": i.source, "path": str(i.interface.path),
+                              "sha256": _sha256(i.interface.path), "model": i.interface.model_name,
+                              "parameters": i.parameters} for i in s.instances},
+            "connections": [str(c) for c in s.connections],
+            "notes": list(s.notes),
+            "versions": _versions(),
+            "finished_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        }
+
+    def close(self) -> None:
+        """Terminate and free every instance (safe to call after a failure)."""
+        for rt in self.runtimes.values():
+            for action in (rt.slave.terminate, rt.slave.freeInstance):
+                try:
+                    action()
+                except Exception:
+                    pass  # an instance in error state may refuse terminate; free it anyway
+        self.runtimes.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class CosimulationFailed(RuntimeError):
+    """The run stopped on an FMU failure; ``result`` holds what was done (recorded)."""
+
+    def __init__(self, result: RunResult):
+        self.result = result
+        super().__init__(result.message)
+
+
+def _pace(deadline: float) -> float:
+    """Wait for ``deadline`` (perf_counter s); return how late the step finished (s)."""
+    now = time.perf_counter()
+    late = now - deadline
+    if late >= 0:
+        return late
+    if -late > 0.002:
+        time.sleep(-late - 0.001)  # coarse sleep, then spin for the last millisecond
+    while time.perf_counter() < deadline:
+        pass
+    return 0.0
+
+
+def _realtime_report(factor: float, lateness: list[float]) -> RealtimeReport:
+    late = np.asarray(lateness) if lateness else np.zeros(1)
+    return RealtimeReport(factor, int(np.count_nonzero(late > 0)), float(np.percentile(late, 50)),
+                          float(np.percentile(late, 99)), float(late.max()))
+
+
+def _progress_bar(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", delay=2.0, mininterval=0.5, leave=False)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = {"python": platform.python_version()}
+    for package in ("tremor-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "exudyn", "torch", "cvxpy", "piqp"):
+        try:
+            found[package] = version(package)
+        except PackageNotFoundError:
+            found[package] = None
+    return found

@@ -1,0 +1,452 @@
+"""Scenario files: which FMUs, how they are connected, how long, what to record.
+
+A scenario is a TOML file (or an SSP archive, see ``orchestrator.ssp``)::
+
+    name = "pd_posture"                   # default: the file name
+    description = "PD holds the wrist at zero"
+    start_time = 0.0                      # s
+    stop_time = 5.0                       # s
+    step_size = 0.005                     # s, the communication step (200 Hz)
+    seed = 0                              # given to every FMU with a 'seed' parameter
+    algorithm = "gauss-seidel"            # or "jacobi"
+    record = ["plant.*", "controller.tau_exo_*"]   # glob patterns; default: see below
+
+    [fmus.plant]                          # the instance name
+    fmu = "WristPlant"                    # a project FMU, or a path relative to this file
+    parameters = { hand_preset = "cad" }  # parameters, or constant values of inputs
+
+    [[connections]]
+    from = "plant.*"                      # every output of plant ...
+    to = "controller.*"                   # ... into the controller input of the same name
+
+    [[connections]]
+    from = "reference.ref_q_fe[*]"        # '*' matches the same text on both sides
+    to = "controller.ref_q_fe[*]"
+
+Loading checks everything and reports every problem at once (``ScenarioError``).
+By default every Real output whose name is not a preview element (``name[k]``) is
+recorded, with each FMU's doStep wall time.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+TOP_LEVEL_KEYS = {"name", "description", "start_time", "stop_time", "step_size", "seed",
+                  "algorithm", "record", "fmus", "connections"}
+FMU_KEYS = {"fmu", "parameters"}
+CONNECTION_KEYS = {"from", "to"}
+PYTHON_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+
+
+class ScenarioError(ValueError):
+    """The scenario is invalid; ``problems`` lists every problem found."""
+
+    def __init__(self, problems: list[str], source: str):
+        self.problems = list(problems)
+        self.source = source
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"{source}: {len(self.problems)} problem(s):\n{lines}")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable as the master sees it."""
+
+    name: str
+    value_reference: int
+    causality: str
+    type: str
+    unit: str
+    start: Any
+    feedthrough: bool  # outputs: depends directly on an input within a step
+
+
+@dataclass(frozen=True)
+class FmuInterface:
+    """What the master needs from one FMU's model description."""
+
+    path: Path
+    model_name: str
+    fmi_version: str
+    guid: str
+    model_identifier: str
+    variables: dict[str, Variable]
+
+    def outputs(self) -> list[Variable]:
+        return [v for v in self.variables.values() if v.causality == "output"]
+
+    def inputs(self) -> list[Variable]:
+        return [v for v in self.variables.values() if v.causality == "input"]
+
+
+@dataclass(frozen=True)
+class FmuInstance:
+    """An FMU instance of the scenario."""
+
+    name: str
+    source: str       # as written in the scenario (project name or path)
+    interface: FmuInterface
+    parameters: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: str   # instance
+    output: str
+    target: str   # instance
+    input: str
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    start_time: float
+    stop_time: float
+    step_size: float
+    seed: int
+    algorithm: str
+    instances: tuple[FmuInstance, ...]
+    connections: tuple[Connection, ...]
+    record: tuple[str, ...]          # "instance.variable"
+    notes: tuple[str, ...] = ()      # facts for the run log (unconnected inputs, skips)
+    source_file: Path | None = None
+    definition: dict = field(default_factory=dict)  # the parsed file, for the run metadata
+
+    @property
+    def n_steps(self) -> int:
+        return int(round((self.stop_time - self.start_time) / self.step_size))
+
+    def instance(self, name: str) -> FmuInstance:
+        return next(i for i in self.instances if i.name == name)
+
+
+def read_interface(path: Path) -> FmuInterface:
+    """Read an FMU's model description into the master's view of it."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path))
+    feedthrough = {u.variable.name for u in md.outputs if u.dependencies is None or u.dependencies}
+    variables = {}
+    for v in md.modelVariables:
+        variables[v.name] = Variable(v.name, v.valueReference, v.causality, _fmi2_type(v.type),
+                                     v.unit or (v.declaredType.unit if v.declaredType else "") or "",
+                                     v.start, v.name in feedthrough)
+    identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
+    return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables)
+
+
+def _fmi2_type(type_name: str) -> str:
+    return {"Float64": "Real", "Float32": "Real", "Int32": "Integer"}.get(type_name, type_name)
+
+
+# --- loading ---------------------------------------------------------------------------
+
+def load_scenario(source: str | Path) -> Scenario:
+    """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or a
+    shipped scenario by name (see ``shipped_scenarios``)."""
+    path = resolve_scenario_path(source)
+    if path.suffix in (".ssp", ".ssd"):
+        from orchestrator.ssp import read_ssp_definition
+
+        definition, base = read_ssp_definition(path)
+        return scenario_from_definition(definition, base, path)
+    try:
+        definition = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"not valid TOML: {exc}"], str(path)) from None
+    definition.setdefault("name", path.stem)
+    return scenario_from_definition(definition, path.parent, path)
+
+
+def shipped_scenario_dir() -> Path:
+    return Path(__file__).resolve().parent / "scenarios"
+
+
+def shipped_scenarios() -> list[tuple[str, str]]:
+    """(name, description) of every scenario shipped with the package."""
+    found = []
+    for path in sorted(shipped_scenario_dir().glob("*.toml")):
+        definition = tomllib.loads(path.read_text())
+        found.append((path.stem, str(definition.get("description", ""))))
+    return found
+
+
+def resolve_scenario_path(source: str | Path) -> Path:
+    path = Path(source)
+    if path.suffix in (".toml", ".ssp", ".ssd"):
+        if not path.exists():
+            raise ScenarioError([f"no such scenario file: {path}"], str(path))
+        return path
+    shipped = shipped_scenario_dir() / f"{source}.toml"
+    if shipped.exists():
+        return shipped
+    names = ", ".join(n for n, _ in shipped_scenarios())
+    raise ScenarioError([f"{source!r} is neither a scenario file (.toml, .ssp, .ssd) nor a "
+                         f"shipped scenario ({names})"], str(source))
+
+
+def scenario_from_definition(definition: dict, base: Path, source_file: Path | None = None) -> Scenario:
+    """Validate a parsed scenario and resolve its FMUs; every problem is reported at once."""
+    label = str(source_file) if source_file else "scenario"
+    problems: list[str] = []
+    notes: list[str] = []
+    for key in sorted(set(definition) - TOP_LEVEL_KEYS):
+        problems.append(f"unknown key {key!r}; allowed: {', '.join(sorted(TOP_LEVEL_KEYS))}")
+
+    start = _number(definition, "start_time", 0.0, problems)
+    stop = _number(definition, "stop_time", None, problems)
+    step = _number(definition, "step_size", 0.005, problems)
+    if step is not None and step <= 0:
+        problems.append(f"step_size must be > 0 s, got {step!r}")
+    if None not in (start, stop, step) and step > 0:
+        if stop <= start:
+            problems.append(f"stop_time must be > start_time ({start!r} s), got {stop!r}")
+        elif abs((stop - start) / step - round((stop - start) / step)) > 1e-9 * max(1.0, (stop - start) / step):
+            problems.append(f"stop_time - start_time ({stop - start!r} s) must be a whole number of "
+                            f"steps of {step!r} s")
+    seed = definition.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        problems.append(f"seed must be an integer >= 0, got {seed!r}")
+    algorithm = definition.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        problems.append(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+
+    instances = _instances(definition.get("fmus"), base, problems)
+    by_name = {i.name: i for i in instances}
+    connections = _connections(definition.get("connections", []), by_name, problems, notes)
+    _check_inputs_fed_once(connections, instances, problems)
+    record = _record(definition.get("record"), by_name, problems)
+    for inst in instances:
+        fed = {c.input for c in connections if c.target == inst.name} | set(inst.parameters)
+        free = [v.name for v in inst.interface.inputs() if v.name not in fed]
+        if free:
+            notes.append(f"{inst.name}: {len(free)} unconnected input(s) keep their start values: "
+                         + ", ".join(free))
+    if problems:
+        raise ScenarioError(problems, label)
+    return Scenario(str(definition.get("name", "scenario")), str(definition.get("description", "")),
+                    float(start), float(stop), float(step), int(seed), algorithm, tuple(instances),
+                    tuple(connections), tuple(record), tuple(notes), source_file, definition)
+
+
+def _number(definition, key, default, problems):
+    value = definition.get(key, default)
+    if value is None:
+        problems.append(f"{key} is required (s)")
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        problems.append(f"{key} must be a finite number (s), got {value!r}")
+        return None
+    return float(value)
+
+
+def _instances(fmus, base: Path, problems: list[str]) -> list[FmuInstance]:
+    if not isinstance(fmus, dict) or not fmus:
+        problems.append("[fmus] must define at least one FMU instance, e.g. [fmus.plant] fmu = \"WristPlant\"")
+        return []
+    instances = []
+    for name, entry in fmus.items():
+        where = f"fmus.{name}"
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            problems.append(f"{where}: instance names must be identifiers (letters, digits, _)")
+        if not isinstance(entry, dict):
+            problems.append(f"{where} must be a table with 'fmu' and optional 'parameters'")
+            continue
+        for key in sorted(set(entry) - FMU_KEYS):
+            problems.append(f"{where}: unknown key {key!r}; allowed: fmu, parameters")
+        source = entry.get("fmu")
+        if not isinstance(source, str):
+            problems.append(f"{where}.fmu must name a project FMU or a path to an .fmu file")
+            continue
+        try:
+            path = resolve_fmu_source(source, base)
+            interface = read_interface(path)
+        except (FileNotFoundError, KeyError, OSError) as exc:
+            problems.append(f"{where}.fmu: {exc.args[0] if exc.args else exc}")
+            continue
+        except Exception as exc:  # a corrupt archive or model description
+            problems.append(f"{where}.fmu: cannot read {source}: {exc}")
+            continue
+        if not interface.fmi_version.startswith("2."):
+            problems.append(f"{where}: FMI {interface.fmi_version} FMUs are not supported yet "
+                            "(this master runs FMI 2.0 co-simulation FMUs)")
+            continue
+        if not interface.model_identifier:
+            problems.append(f"{where}: {path.name} is not a co-simulation FMU")
+            continue
+        parameters = entry.get("parameters", {})
+        if not isinstance(parameters, dict):
+            problems.append(f"{where}.parameters must be a table of name = value")
+            parameters = {}
+        _check_parameters(where, interface, parameters, problems)
+        instances.append(FmuInstance(name, source, interface, dict(parameters)))
+    return instances
+
+
+def resolve_fmu_source(source: str, base: Path) -> Path:
+    """A path to an .fmu (relative to the scenario's folder), or a project FMU name (built
+    if stale)."""
+    if source.endswith(".fmu"):
+        path = (base / source) if not Path(source).is_absolute() else Path(source)
+        if not path.exists():
+            raise FileNotFoundError(f"no such FMU file: {path}")
+        return path
+    from cosim_common.fmu_build import build_fmu
+    from orchestrator.catalog import default_fmu_dir, fmu_spec
+
+    return build_fmu(fmu_spec(source), default_fmu_dir()).path
+
+
+def glob_regex(pattern: str, capture: bool = False) -> re.Pattern:
+    """``*`` matches any text; everything else (brackets of preview names too) is literal."""
+    star = "(.*)" if capture else ".*"
+    return re.compile(re.escape(pattern).replace(r"\*", star) + r"\Z")
+
+
+def _suggest(name: str, candidates) -> str:
+    close = difflib.get_close_matches(name, list(candidates), n=3)
+    return f" (did you mean {', '.join(close)}?)" if close else ""
+
+
+def _check_parameters(where: str, interface: FmuInterface, parameters: dict, problems: list[str]) -> None:
+    for name, value in parameters.items():
+        var = interface.variables.get(name)
+        if var is None:
+            problems.append(f"{where}.parameters: {interface.model_name} has no variable {name!r}"
+                            f"{_suggest(name, interface.variables)}")
+        elif var.causality not in ("parameter", "input"):
+            problems.append(f"{where}.parameters: {name} is an {var.causality}, only parameters and "
+                            "inputs can be set")
+        elif not isinstance(value, PYTHON_TYPES.get(var.type, ())) or (var.type != "Boolean" and isinstance(value, bool)):
+            problems.append(f"{where}.parameters: {name} is {var.type}, got {type(value).__name__} {value!r}")
+
+
+def _split(endpoint, where: str, problems: list[str]) -> tuple[str, str] | None:
+    if not isinstance(endpoint, str) or "." not in endpoint:
+        problems.append(f"{where}: endpoints are written 'instance.variable', got {endpoint!r}")
+        return None
+    instance, variable = endpoint.split(".", 1)
+    return instance, variable
+
+
+def _connections(entries, instances: dict[str, FmuInstance], problems, notes) -> list[Connection]:
+    if not isinstance(entries, list):
+        problems.append("connections must be an array of tables [[connections]] with 'from' and 'to'")
+        return []
+    found: list[Connection] = []
+    for n, entry in enumerate(entries, 1):
+        where = f"connection {n}"
+        if not isinstance(entry, dict):
+            problems.append(f"{where} must be a table with 'from' and 'to'")
+            continue
+        for key in sorted(set(entry) - CONNECTION_KEYS):
+            problems.append(f"{where}: unknown key {key!r}; allowed: from, to")
+        ends = [_split(entry.get(k), f"{where}.{k}", problems) for k in ("from", "to")]
+        if None in ends:
+            continue
+        (src, out_pattern), (dst, in_pattern) = ends
+        missing = [i for i in (src, dst) if i not in instances]
+        for inst in missing:
+            problems.append(f"{where}: no FMU instance {inst!r}{_suggest(inst, instances)}")
+        if missing:
+            continue
+        where = f"{where} ({entry['from']} -> {entry['to']})"
+        pairs = _expand(out_pattern, in_pattern, instances[src], instances[dst], where, problems, notes)
+        for output, input_ in pairs:
+            _check_pair(instances[src], output, instances[dst], input_, where, problems)
+            found.append(Connection(src, output, dst, input_))
+    return found
+
+
+def _expand(out_pattern, in_pattern, src: FmuInstance, dst: FmuInstance, where, problems, notes):
+    if out_pattern.count("*") != in_pattern.count("*") or out_pattern.count("*") > 1:
+        problems.append(f"{where}: use one '*' on both sides or none")
+        return []
+    if "*" not in out_pattern:
+        return [(out_pattern, in_pattern)]
+    regex = glob_regex(out_pattern, capture=True)
+    matched, pairs = [], []
+    for var in src.interface.outputs():
+        m = regex.match(var.name)
+        if m:
+            matched.append(var.name)
+            target = in_pattern.replace("*", m.group(1))
+            if target in dst.interface.variables and dst.interface.variables[target].causality == "input":
+                pairs.append((var.name, target))
+    if not pairs:
+        problems.append(f"{where}: the pattern connects nothing (outputs matched: {len(matched)}, "
+                        f"none has a matching input in {dst.name})")
+    elif len(pairs) < len(matched):
+        notes.append(f"{where}: {len(pairs)} connection(s); {len(matched) - len(pairs)} matching "
+                     f"output(s) have no input of that name in {dst.name}")
+    return pairs
+
+
+def _check_pair(src: FmuInstance, output: str, dst: FmuInstance, input_: str, where, problems) -> None:
+    out_var = src.interface.variables.get(output)
+    in_var = dst.interface.variables.get(input_)
+    if out_var is None:
+        problems.append(f"{where}: {src.name} ({src.interface.model_name}) has no variable {output!r}"
+                        f"{_suggest(output, src.interface.variables)}")
+    elif out_var.causality != "output":
+        problems.append(f"{where}: {src.name}.{output} is an {out_var.causality}, not an output")
+    if in_var is None:
+        problems.append(f"{where}: {dst.name} ({dst.interface.model_name}) has no variable {input_!r}"
+                        f"{_suggest(input_, dst.interface.variables)}")
+    elif in_var.causality != "input":
+        problems.append(f"{where}: {dst.name}.{input_} is an {in_var.causality}, not an input")
+    if out_var is None or in_var is None:
+        return
+    if out_var.type != in_var.type:
+        problems.append(f"{where}: type mismatch, {out_var.type} output into {in_var.type} input")
+    elif out_var.type != "Real":
+        problems.append(f"{where}: only Real variables can be connected, got {out_var.type}")
+    if out_var.unit and in_var.unit and out_var.unit != in_var.unit:
+        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input")
+
+
+def _check_inputs_fed_once(connections: list[Connection], instances, problems) -> None:
+    feeders: dict[tuple[str, str], list[str]] = {}
+    for c in connections:
+        feeders.setdefault((c.target, c.input), []).append(f"{c.source}.{c.output}")
+    for inst in instances:
+        for name in inst.parameters:
+            if (inst.name, name) in feeders:
+                feeders[(inst.name, name)].append("a constant in its parameters")
+    for (target, input_), sources in feeders.items():
+        if len(sources) > 1:
+            problems.append(f"input {target}.{input_} is fed twice: by {' and by '.join(sources)}")
+
+
+def _record(patterns, instances: dict[str, FmuInstance], problems) -> list[str]:
+    if patterns is None:
+        return [f"{i.name}.{v.name}" for i in instances.values() for v in i.interface.outputs()
+                if v.type == "Real" and not v.name.endswith("]")]
+    if not isinstance(patterns, list) or not all(isinstance(p, str) for p in patterns):
+        problems.append("record must be a list of 'instance.variable' patterns")
+        return []
+    chosen: list[str] = []
+    for pattern in patterns:
+        if "." not in pattern:
+            problems.append(f"record: {pattern!r} must be written 'instance.variable'")
+            continue
+        inst_pattern, var_pattern = pattern.split(".", 1)
+        inst_regex, var_regex = glob_regex(inst_pattern), glob_regex(var_pattern)
+        hits = [f"{i.name}.{v.name}" for i in instances.values() if inst_regex.match(i.name)
+                for v in i.interface.variables.values()
+                if v.causality == "output" and v.type == "Real" and var_regex.match(v.name)]
+        if not hits:
+            problems.append(f"record: {pattern!r} matches no Real output")
+        chosen += [h for h in hits if h not in chosen]
+    return chosen
