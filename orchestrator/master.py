@@ -353,7 +353,10 @@ class CoSimulation:
         }
 
     def close(self) -> None:
-        """Terminate and free every instance (safe to call after a failure)."""
+        """Terminate and free every instance (safe to call after a failure) and remove the
+        unpacked FMUs."""
+        import shutil
+
         for rt in self.runtimes.values():
             for action in (rt.slave.terminate, rt.slave.freeInstance):
                 try:
@@ -361,6 +364,9 @@ class CoSimulation:
                 except Exception:
                     pass  # an instance in error state may refuse terminate; free it anyway
         self.runtimes.clear()
+        for folder in self._unzipped.values():
+            shutil.rmtree(folder, ignore_errors=True)
+        self._unzipped.clear()
 
     def __enter__(self):
         return self

@@ -139,15 +139,11 @@ def read_interface(path: Path) -> FmuInterface:
     feedthrough = {u.variable.name for u in md.outputs if u.dependencies is None or u.dependencies}
     variables = {}
     for v in md.modelVariables:
-        variables[v.name] = Variable(v.name, v.valueReference, v.causality, _fmi2_type(v.type),
+        variables[v.name] = Variable(v.name, v.valueReference, v.causality, v.type,
                                      v.unit or (v.declaredType.unit if v.declaredType else "") or "",
                                      v.start, v.name in feedthrough)
     identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
     return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables)
-
-
-def _fmi2_type(type_name: str) -> str:
-    return {"Float64": "Real", "Float32": "Real", "Int32": "Integer"}.get(type_name, type_name)
 
 
 # --- loading ---------------------------------------------------------------------------

@@ -13,6 +13,7 @@ treats both alike. Flat systems of FMU components are supported.
 """
 from __future__ import annotations
 
+import atexit
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -118,6 +119,7 @@ def read_ssp_definition(path: Path) -> tuple[dict, Path]:
     path = Path(path)
     if path.suffix == ".ssp":
         base = Path(tempfile.mkdtemp(prefix=f"tremorcosim_{path.stem}_"))
+        atexit.register(shutil.rmtree, base, True)  # the run needs the FMUs until the end
         try:
             with zipfile.ZipFile(path) as archive:
                 archive.extractall(base)
