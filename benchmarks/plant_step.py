@@ -3,7 +3,10 @@
 Reports median and p99 in microseconds and each as a ratio to the raw-Exudyn baseline
 measured in the same run. Goal (issue [plant]): FMU doStep median <= 50 us.
 
-    python benchmarks/plant_step.py [--steps 4000] [--hand cad] [--json out.json]
+    python benchmarks/plant_step.py [--steps 4000] [--hand cad] [--exoskeleton] [--json out.json]
+
+With --exoskeleton the plant carries the TAWE closed chain (implicit integration of the
+index-3 loop); goal (issue [tawe]): FMU doStep median <= 300 us.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 H = 0.005
-GOAL_US = 50.0
+GOAL_US = {False: 50.0, True: 300.0}  # without / with the exoskeleton
 INPUTS = [f"tau_{c}_{a}" for c in ("exo", "tremor", "user") for a in ("rud", "fe")]
 OUTPUTS = ["q_rud", "q_fe", "dq_rud", "dq_fe"]
 
@@ -29,27 +32,28 @@ def torques(steps: int) -> np.ndarray:
     profile[:, 2:4] = 0.1 * np.sin(2 * np.pi * 5.0 * t)[:, None]
     return profile
 
-def bench_exudyn(hand: str, profile) -> np.ndarray:
+def bench_exudyn(settings, profile) -> np.ndarray:
     """Baseline: the same Exudyn model stepped directly (set load, SolveSteps)."""
-    from plant_exudyn import PlantSettings, WristPlantSimulator
+    from plant_exudyn import WristPlantSimulator
 
-    plant = WristPlantSimulator(PlantSettings(hand_preset=hand))
+    plant = WristPlantSimulator(settings)
     hd, n = plant._handles, plant.internal_steps(H)
     it = hd.solver.it
     it.numberOfSteps, it.initialStepSize, it.maxStepSize = n, H / n, H / n
     times = np.empty(len(profile))
+    padding = [0.0] * (6 if settings.with_exoskeleton else 0)
     for k, row in enumerate(profile):
         t0 = time.perf_counter()
-        hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", [row[0] + row[2], row[1] + row[3]])
+        hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", [row[0] + row[2], row[1] + row[3], *padding])
         it.startTime, it.endTime = k * H, (k + 1) * H
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
         times[k] = time.perf_counter() - t0
     return times
 
-def bench_core(hand: str, profile) -> np.ndarray:
-    from plant_exudyn import PlantSettings, WristPlantSimulator
+def bench_core(settings, profile) -> np.ndarray:
+    from plant_exudyn import WristPlantSimulator
 
-    plant = WristPlantSimulator(PlantSettings(hand_preset=hand))
+    plant = WristPlantSimulator(settings)
     times = np.empty(len(profile))
     for k, row in enumerate(profile):
         t0 = time.perf_counter()
@@ -57,7 +61,7 @@ def bench_core(hand: str, profile) -> np.ndarray:
         times[k] = time.perf_counter() - t0
     return times
 
-def bench_fmu(fmu_path: Path, hand: str, profile) -> tuple[np.ndarray, np.ndarray]:
+def bench_fmu(fmu_path: Path, settings, profile) -> tuple[np.ndarray, np.ndarray]:
     """doStep alone, and one master step for this FMU (setReal, doStep, getReal)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -67,7 +71,8 @@ def bench_fmu(fmu_path: Path, hand: str, profile) -> tuple[np.ndarray, np.ndarra
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
     slave.instantiate()
-    slave.setString([vr["hand_preset"]], [hand])
+    slave.setString([vr["hand_preset"]], [settings.hand_preset])
+    slave.setBoolean([vr["with_exoskeleton"]], [settings.with_exoskeleton])
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
@@ -90,35 +95,40 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4000, help="5 ms steps per case (default 4000)")
     parser.add_argument("--hand", default="cad", help="hand preset (default cad)")
+    parser.add_argument("--exoskeleton", action="store_true", help="with the TAWE closed chain")
     parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     from cosim_common.fmu_build import build_fmu
     from orchestrator.catalog import default_fmu_dir, fmu_spec
+    from plant_exudyn import PlantSettings
 
     fmu = build_fmu(fmu_spec("WristPlant"), default_fmu_dir()).path
+    settings = PlantSettings(hand_preset=args.hand, with_exoskeleton=args.exoskeleton)
     profile = torques(args.steps)
     warm = profile[:200]
-    bench_exudyn(args.hand, warm), bench_core(args.hand, warm), bench_fmu(fmu, args.hand, warm)
-    baseline = bench_exudyn(args.hand, profile)
-    core = bench_core(args.hand, profile)
-    do_step, master_step = bench_fmu(fmu, args.hand, profile)
+    bench_exudyn(settings, warm), bench_core(settings, warm), bench_fmu(fmu, settings, warm)
+    baseline = bench_exudyn(settings, profile)
+    core = bench_core(settings, profile)
+    do_step, master_step = bench_fmu(fmu, settings, profile)
     rows = [("Exudyn SolveSteps (baseline)", baseline), ("core make_step", core),
             ("FMU doStep under FMPy", do_step), ("FMU setReal+doStep+getReal", master_step)]
     base_median = np.median(baseline)
-    print(f"plant cost per {H * 1e3:g} ms step, hand '{args.hand}', {args.steps} steps, "
-          f"{fmu.name}\n")
+    print(f"plant cost per {H * 1e3:g} ms step, hand '{args.hand}'"
+          f"{', with the TAWE exoskeleton' if args.exoskeleton else ''}, {args.steps} steps, {fmu.name}\n")
     print(f"{'case':<30} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
     results = {}
     for name, times in rows:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[name] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
         print(f"{name:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.2f}")
-    goal_met = results["FMU doStep under FMPy"]["median_us"] <= GOAL_US
-    print(f"\ngoal: FMU doStep median <= {GOAL_US:g} us: {'met' if goal_met else 'NOT met'}; "
+    goal = GOAL_US[args.exoskeleton]
+    goal_met = results["FMU doStep under FMPy"]["median_us"] <= goal
+    print(f"\ngoal: FMU doStep median <= {goal:g} us: {'met' if goal_met else 'NOT met'}; "
           f"real-time factor of the plant step: {H / np.median(master_step):.0f}x")
     if args.json:
-        Path(args.json).write_text(json.dumps({"hand": args.hand, "steps": args.steps,
+        Path(args.json).write_text(json.dumps({"hand": args.hand, "exoskeleton": args.exoskeleton,
+                                               "steps": args.steps,
                                                "results": results, "goal_met": goal_met}, indent=1))
     return 0
 

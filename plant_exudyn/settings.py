@@ -27,7 +27,8 @@ class PlantSettings:
     mass_scale: float = setting(1.0, "1", "factor on the preset's mass and inertia, (0, 10]")
     damping_rud: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about RUD, [0, 10]")
     damping_fe: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about FE, [0, 10]")
-    with_exoskeleton: bool = setting(False, "", "add the TAWE closed chain (not available yet)")
+    with_exoskeleton: bool = setting(False, "", "add the TAWE closed chain; tau_exo_* then act at w1, w2")
+    exo_damping: float = setting(0.05, "N.m.s/rad", "viscous damping of each TAWE joint, [0, 10]")
     q0_rud: float = setting(0.0, "rad", "initial RUD angle (+ radial), inside the end stops")
     q0_fe: float = setting(0.0, "rad", "initial FE angle (+ extension), inside the end stops")
     dq0_rud: float = setting(0.0, "rad/s", "initial RUD rate, |.| <= 50")
@@ -58,9 +59,7 @@ class PlantSettings:
         p.check_range("damping_rud", self.damping_rud, 0.0, 10.0, "N*m*s/rad")
         p.check_range("damping_fe", self.damping_fe, 0.0, 10.0, "N*m*s/rad")
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
-        if self.with_exoskeleton is True:
-            p.append("with_exoskeleton must be False: the TAWE closed chain is not available yet "
-                     "(the [tawe] issue), got True")
+        p.check_range("exo_damping", self.exo_damping, 0.0, 10.0, "N*m*s/rad")
         p.check_range("internal_step", self.internal_step, 0.0, MAX_INTERNAL_STEP, "s",
                       low_open=True)
         p.check_range("dq0_rud", self.dq0_rud, -50.0, 50.0, "rad/s")

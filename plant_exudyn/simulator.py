@@ -7,11 +7,17 @@ link carries the FE axis. Wrist viscous damping is the tree's joint D-term with 
 velocity offset; the soft end stops are ``CoordinateSpringDamperExt`` limit stops, so all
 forces are evaluated in C++ inside every integrator stage (no Python callbacks).
 
-Integration: explicit RK4 with a fixed internal step ``h / ceil(h / internal_step)``,
-inputs held constant over the macro step (zero-order hold, as the FMI co-simulation step
-delivers them). RK4 was chosen over the implicit generalized-alpha solver because the wrist
-is not stiff at 1 ms (end stops included: omega*dt < 0.5 for every preset), it needs no
-Newton iterations and its energy error is of 4th order.
+With the TAWE exoskeleton (``with_exoskeleton``) six more joints w1..w6 branch from the
+forearm in the same tree and a ``JointGeneric`` closes the loop at the back of the hand
+(``wrist_model.tawe``); the initial exo angles are assembled from the wrist angles, with
+consistent rates.
+
+Integration: a fixed internal step ``h / ceil(h / internal_step)``, inputs held constant
+over the macro step (zero-order hold, as the FMI co-simulation step delivers them).
+Forearm only: explicit RK4, chosen over the implicit generalized-alpha solver because the
+wrist is not stiff at 1 ms (end stops included: omega*dt < 0.5 for every preset), it needs
+no Newton iterations and its energy error is of 4th order. With the closed chain: implicit
+generalized-alpha on the index-3 constraints (see ``exudyn_simulation_settings``).
 """
 from __future__ import annotations
 
@@ -20,8 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wrist_model.hand import HandModel, hand_preset
 from plant_exudyn.settings import PlantSettings
+from wrist_model.hand import HandModel, hand_preset
+from wrist_model.tawe import ATTACH_POINT, TAWE_JOINTS, assemble, closure_residual, consistent_rates
 
 
 @dataclass
@@ -34,39 +41,54 @@ class _ExudynHandles:
     tree: int
 
 
-def build_exudyn_model(settings: PlantSettings, hand: HandModel):
+def build_exudyn_model(settings: PlantSettings, hand: HandModel, w0=None, dw0=None):
     """Create the Exudyn system for ``settings`` (not yet assembled into a solver).
 
-    Returns ``(system_container, mbs, node, tree)``; exposed so tests can run the very same
-    model through ``mbs.SolveDynamic`` in one continuous run.
+    Without the exoskeleton the tree holds the two wrist joints; with it, six more joints
+    w1..w6 branch from the forearm (``wrist_model.tawe``) and a ``JointGeneric`` closes the
+    loop at the back of the hand. ``w0``, ``dw0``: a consistent initial exoskeleton
+    configuration (rad, rad/s). Returns ``(system_container, mbs, node, tree)``; exposed so
+    tests can run the very same model through ``mbs.SolveDynamic`` in one continuous run.
     """
     import exudyn as exu
     import exudyn.itemInterface as eii
+    from exudyn.rigidBodyUtilities import HomogeneousTransformation
 
+    exo = TAWE_JOINTS if settings.with_exoskeleton else ()
+    n = 2 + len(exo)
+    joint_types = [exu.JointType.RevoluteZ, exu.JointType.RevoluteX]
+    joint_types += [getattr(exu.JointType, f"Revolute{j.axis.upper()}") for j in exo]
     system_container = exu.SystemContainer()
     mbs = system_container.AddSystem()
     node = mbs.AddNode(eii.NodeGenericODE2(
-        numberOfODE2Coordinates=2,
-        referenceCoordinates=[0.0, 0.0],
-        initialCoordinates=[settings.q0_rud, settings.q0_fe],
-        initialCoordinates_t=[settings.dq0_rud, settings.dq0_fe]))
-    damping = [settings.damping_rud, settings.damping_fe]
+        numberOfODE2Coordinates=n,
+        referenceCoordinates=[0.0] * n,
+        initialCoordinates=[settings.q0_rud, settings.q0_fe, *(w0 if exo else ())],
+        initialCoordinates_t=[settings.dq0_rud, settings.dq0_fe, *(dw0 if exo else ())]))
+    damping = [settings.damping_rud, settings.damping_fe] + [settings.exo_damping] * len(exo)
     tree = mbs.AddObject(eii.ObjectKinematicTree(
         nodeNumber=node,
-        jointTypes=[exu.JointType.RevoluteZ, exu.JointType.RevoluteX],
-        linkParents=[-1, 0],
-        jointTransformations=exu.Matrix3DList([hand.R_FW, np.eye(3)]),
-        jointOffsets=exu.Vector3DList([hand.p_W, [0.0, 0.0, 0.0]]),
-        linkInertiasCOM=exu.Matrix3DList([np.zeros((3, 3)), hand.inertia_E]),
-        linkCOMs=exu.Vector3DList([[0.0, 0.0, 0.0], hand.com_E]),
-        linkMasses=[0.0, hand.mass],
+        jointTypes=joint_types,
+        linkParents=[-1, 0] + [2 + j.parent if j.parent >= 0 else -1 for j in exo],
+        jointTransformations=exu.Matrix3DList([hand.R_FW, np.eye(3)] + [j.R_offset for j in exo]),
+        jointOffsets=exu.Vector3DList([hand.p_W, [0.0, 0.0, 0.0]] + [j.offset for j in exo]),
+        linkInertiasCOM=exu.Matrix3DList([np.zeros((3, 3)), hand.inertia_E] + [j.inertia for j in exo]),
+        linkCOMs=exu.Vector3DList([[0.0, 0.0, 0.0], hand.com_E] + [j.com for j in exo]),
+        linkMasses=[0.0, hand.mass] + [j.mass for j in exo],
         baseOffset=[0.0, 0.0, 0.0],
         gravity=list(settings.gravity),
-        jointForceVector=[0.0, 0.0],
-        jointPControlVector=[0.0, 0.0],
+        jointForceVector=[0.0] * n,
+        jointPControlVector=[0.0] * n,
         jointDControlVector=damping,
-        jointPositionOffsetVector=[0.0, 0.0],
-        jointVelocityOffsetVector=[0.0, 0.0]))
+        jointPositionOffsetVector=[0.0] * n,
+        jointVelocityOffsetVector=[0.0] * n))
+    if exo:
+        attach = mbs.AddMarker(eii.MarkerKinematicTreeRigid(objectNumber=tree, linkNumber=n - 1,
+                                                           localPosition=ATTACH_POINT))
+        dorsum = mbs.AddMarker(eii.MarkerKinematicTreeRigid(
+            objectNumber=tree, linkNumber=1,
+            localHT=HomogeneousTransformation(hand.dorsum_R_E, hand.dorsum_p_E)))
+        mbs.AddObject(eii.ObjectJointGeneric(markerNumbers=[attach, dorsum], constrainedAxes=[1] * 6))
     if settings.end_stops:
         ground = mbs.AddNode(eii.NodePointGround())
         ground_marker = mbs.AddMarker(eii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
@@ -86,8 +108,15 @@ def build_exudyn_model(settings: PlantSettings, hand: HandModel):
     return system_container, mbs, node, tree
 
 
-def exudyn_simulation_settings(end_time: float, number_of_steps: int):
-    """Solver settings shared by the stepped plant and a continuous reference run."""
+def exudyn_simulation_settings(end_time: float, number_of_steps: int, constrained: bool = False):
+    """Solver settings shared by the stepped plant and a continuous reference run.
+
+    Unconstrained (forearm only): explicit RK4. Constrained (with the TAWE loop): implicit
+    generalized-alpha on the index-3 closure (constraints hold at position level every
+    step, so nothing drifts and no projection is needed), spectral radius 0.9 for numerical
+    damping of the constraint's high-frequency modes, modified Newton converged well below
+    the 1e-9 closure tolerance.
+    """
     import exudyn as exu
 
     ss = exu.SimulationSettings()
@@ -96,8 +125,17 @@ def exudyn_simulation_settings(end_time: float, number_of_steps: int):
     ti.endTime = end_time
     ti.numberOfSteps = number_of_steps
     ti.verboseMode = 0
-    ti.solverType = exu.DynamicSolverType.RK44
-    ti.explicit.computeEndOfStepAccelerations = False
+    if constrained:
+        ti.solverType = exu.DynamicSolverType.GeneralizedAlpha
+        ti.generalizedAlpha.spectralRadius = 0.9
+        # measured: closure errors stay near 3e-11 m/rad (1e-8: 7e-13 at 45 % more cost)
+        ti.newton.relativeTolerance = 1e-6
+        ti.newton.absoluteTolerance = 1e-10
+        ti.newton.useModifiedNewton = True
+        ti.adaptiveStep = False
+    else:
+        ti.solverType = exu.DynamicSolverType.RK44
+        ti.explicit.computeEndOfStepAccelerations = False
     ss.solution.file.write = False
     ss.solution.sensors.writePeriod = 1e12
     ss.show.computationTime = False
@@ -119,15 +157,21 @@ class WristPlantSimulator:
         self._t_base = float(start_time)
         self._k = 0
         self._h = None
+        self.with_exoskeleton = self.settings.with_exoskeleton
         self._handles = self._setup()
 
     def _setup(self) -> _ExudynHandles:
         import exudyn as exu
 
-        sc, mbs, node, tree = build_exudyn_model(self.settings, self.hand)
+        w0 = dw0 = None
+        if self.with_exoskeleton:
+            q0 = np.array([self.settings.q0_rud, self.settings.q0_fe])
+            w0 = assemble(self.hand, q0)  # raises ClosureError naming the angles
+            dw0 = consistent_rates(self.hand, q0, w0, [self.settings.dq0_rud, self.settings.dq0_fe])
+        sc, mbs, node, tree = build_exudyn_model(self.settings, self.hand, w0, dw0)
         mbs.Assemble()
-        ss = exudyn_simulation_settings(end_time=1.0, number_of_steps=1)
-        solver = exu.MainSolverExplicit()
+        ss = exudyn_simulation_settings(end_time=1.0, number_of_steps=1, constrained=self.with_exoskeleton)
+        solver = exu.MainSolverImplicitSecondOrder() if self.with_exoskeleton else exu.MainSolverExplicit()
         solver.InitializeSolver(mbs, ss)
         return _ExudynHandles(sc, mbs, solver, ss, node, tree)
 
@@ -140,7 +184,18 @@ class WristPlantSimulator:
     def state(self) -> np.ndarray:
         """``[q_rud, q_fe, dq_rud, dq_fe]`` (rad, rad/s)."""
         data = self._handles.mbs.systemData
-        return np.concatenate([data.GetODE2Coordinates(), data.GetODE2Coordinates_t()])
+        return np.concatenate([data.GetODE2Coordinates()[:2], data.GetODE2Coordinates_t()[:2]])
+
+    @property
+    def exo_angles(self) -> np.ndarray:
+        """Exoskeleton joint angles w1..w6 (rad); empty without the exoskeleton."""
+        return np.asarray(self._handles.mbs.systemData.GetODE2Coordinates()[2:])
+
+    def closure_residual(self) -> np.ndarray:
+        """Loop-closure error now: position (m, 3) and orientation (rad, 3)."""
+        data = self._handles.mbs.systemData
+        coordinates = np.asarray(data.GetODE2Coordinates())
+        return closure_residual(self.hand, coordinates[:2], coordinates[2:])
 
     def internal_steps(self, h: float) -> int:
         """Number of integrator steps used for a macro step ``h`` (s)."""
@@ -150,6 +205,7 @@ class WristPlantSimulator:
         """Integrate from ``time`` to ``time + h`` with the torques held (N*m, [rud, fe]).
 
         Forearm model: the exoskeleton, tremor and user torques all act at the wrist joints.
+        With the exoskeleton, ``tau_exo`` acts at its actuated joints w1 and w2 instead.
         Returns the new state ``[q_rud, q_fe, dq_rud, dq_fe]``.
         """
         if not (h > 0.0 and math.isfinite(h)):
@@ -159,7 +215,11 @@ class WristPlantSimulator:
                              f"step), got {self.settings.internal_step!r}")
         if self._h is None or h != self._h:
             self._t_base, self._k, self._h = self.time, 0, h
-        torque = [float(tau_exo[i]) + float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]
+        wrist = [float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]
+        if self.with_exoskeleton:
+            torque = wrist + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
+        else:
+            torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
         hd = self._handles
         hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
         t0 = self.time
@@ -167,7 +227,7 @@ class WristPlantSimulator:
         hd.solver.it.endTime = self._t_base + (self._k + 1) * h
         n = self.internal_steps(h)
         hd.solver.it.numberOfSteps = n
-        # the explicit solver takes steps of maxStepSize (clipped to endTime), so set both
+        # the solvers take steps of maxStepSize (clipped to endTime), so set both
         hd.solver.it.initialStepSize = hd.solver.it.maxStepSize = h / n
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
         self._k += 1

@@ -8,7 +8,7 @@ from plant_exudyn.settings import PlantSettings
 
 AXES = ("rud", "fe")
 TORQUE_CHANNELS = {
-    "exo": "exoskeleton torque at the wrist joint",
+    "exo": "exoskeleton torque (at the wrist joint; with the TAWE about its joint w1 / w2)",
     "tremor": "involuntary (tremor) torque at the wrist joint",
     "user": "voluntary torque at the wrist joint",
 }
@@ -18,16 +18,19 @@ AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 class WristPlantFacade(CosimFacade):
     """Forearm-wrist plant (Exudyn, RK4 at <= 1 ms); inputs held over each step."""
 
-    description = ("Fixed forearm and 2-DOF wrist (RUD, FE) in Exudyn; torques in, joint "
-                   "angles and rates out. tremor-cosim.")
+    description = ("Fixed forearm and 2-DOF wrist (RUD, FE) in Exudyn, optionally with the TAWE "
+                   "exoskeleton (closed chain); torques in, joint angles and rates out. tremor-cosim.")
     VARIABLES = (
         *(Var(f"tau_{channel}_{axis}", "input", 0.0, "N.m", f"{text} {AXIS_WORDS[axis]}")
           for channel, text in TORQUE_CHANNELS.items() for axis in AXES),
         *(Var(f"q_{axis}", "output", 0.0, "rad", f"wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"dq_{axis}", "output", 0.0, "rad/s", f"wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
+        *(Var(f"q_exo_{i}", "output", 0.0, "rad", f"TAWE joint w{i} angle (0 without the exoskeleton)")
+          for i in range(1, 7)),
         *parameters_from_settings(PlantSettings),
     )
     OUTPUT_NAMES = ("q_rud", "q_fe", "dq_rud", "dq_fe")
+    EXO_NAMES = tuple(f"q_exo_{i}" for i in range(1, 7))
 
     def make_core(self):
         from plant_exudyn.simulator import WristPlantSimulator
@@ -42,6 +45,9 @@ class WristPlantFacade(CosimFacade):
         values = self.values
         for name, value in zip(self.OUTPUT_NAMES, state):
             values[name] = float(value)
+        if self.core.with_exoskeleton:
+            for name, value in zip(self.EXO_NAMES, self.core.exo_angles):
+                values[name] = float(value)
 
     def step(self, current_time: float, step_size: float) -> None:
         core = self.core

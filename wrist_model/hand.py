@@ -19,7 +19,7 @@ Pronation-supination is fixed (thesis assumption A3). All values in SI units.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -58,6 +58,8 @@ class HandModel:
         inertia_E: inertia tensor about the centre of mass, in E (kg*m^2).
         R_FW: rotation of the wrist base frame W in the forearm frame F.
         p_W: wrist joint centre in F (m); both axes pass through it.
+        dorsum_p_E, dorsum_R_E: the frame on the back of the hand (the authors' IMU2, where
+            the TAWE exoskeleton attaches), as origin and rotation in E.
         description: where the numbers come from.
     """
 
@@ -65,8 +67,10 @@ class HandModel:
     mass: float
     com_E: np.ndarray
     inertia_E: np.ndarray
-    R_FW: np.ndarray = field(default_factory=lambda: np.eye(3))
-    p_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R_FW: np.ndarray
+    p_W: np.ndarray
+    dorsum_p_E: np.ndarray
+    dorsum_R_E: np.ndarray
     description: str = ""
 
     def scaled(self, mass_scale: float) -> "HandModel":
@@ -82,6 +86,11 @@ class HandModel:
         a_rud = self.R_FW[:, 2]
         a_fe = (self.R_FW @ rot_z(q[0]))[:, 0]
         return np.column_stack([a_rud, a_fe])
+
+    def dorsum_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Origin (m) and rotation of the back-of-hand frame in F."""
+        R = self.R_FE(q)
+        return self.p_W + R @ self.dorsum_p_E, R @ self.dorsum_R_E
 
     def com_offset(self, q: np.ndarray) -> np.ndarray:
         """Centre of mass relative to the wrist joint centre, in F (m)."""
@@ -122,9 +131,12 @@ _CAD_P_W = np.array([-6.28, 70.0, -41.0]) * MM
 _R_HAND = ypr(0.0, 0.0, np.radians(-10.0))  # distal frame E -> hand frame IMU2
 
 
+_L12 = -_R_HAND @ (np.array([11.76, -60.87, -27.98]) * MM)  # E origin -> IMU2, in E (CAD)
+
+
 def _cad_hand() -> HandModel:
     """The authors' CAD hand (reference section 1): frames IMU1 -> wrist -> IMU2 -> COM."""
-    l12 = -_R_HAND @ (np.array([11.76, -60.87, -27.98]) * MM)  # E origin -> IMU2, in E
+    l12 = _L12
     com_imu2 = np.array([-15.38, 16.49, -28.05]) * MM          # IMU2 -> COM, in IMU2
     mass = 0.656
     xx, xy, xz, yy, yz, zz = 2.259e-3, -5.823e-4, 1.027e-4, 1.430e-3, 2.206e-4, 3.354e-3
@@ -133,7 +145,7 @@ def _cad_hand() -> HandModel:
         name="cad", mass=mass,
         com_E=l12 + _R_HAND @ com_imu2,
         inertia_E=_R_HAND @ inertia_imu2 @ _R_HAND.T,
-        R_FW=_CAD_R_FW, p_W=_CAD_P_W,
+        R_FW=_CAD_R_FW, p_W=_CAD_P_W, dorsum_p_E=l12, dorsum_R_E=_R_HAND,
         description="CAD hand of the TAWE authors: 0.656 kg, tilted wrist base ypr(-10, 15, 5) deg",
     )
 
@@ -153,8 +165,12 @@ def cuboid_hand(name: str, length_mm: float, breadth_mm: float, depth_mm: float,
     the forearm frame (W = F rotated by nothing), palm down."""
     L, B, D = length_mm * MM, breadth_mm * MM, depth_mm * MM
     inertia = mass / 12.0 * np.diag([L**2 + D**2, B**2 + D**2, L**2 + B**2])
+    # the back-of-hand frame where it is on the CAD hand at the zero pose, so an attached
+    # exoskeleton closes at the same place whatever the hand
     return HandModel(name=name, mass=mass, com_E=np.array([0.0, L / 2.0, 0.0]),
-                     inertia_E=inertia, R_FW=np.eye(3), p_W=_CAD_P_W, description=description)
+                     inertia_E=inertia, R_FW=np.eye(3), p_W=_CAD_P_W,
+                     dorsum_p_E=_CAD_R_FW @ _L12, dorsum_R_E=_CAD_R_FW @ _R_HAND,
+                     description=description)
 
 
 def _mannequin_density() -> float:

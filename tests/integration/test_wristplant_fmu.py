@@ -14,6 +14,7 @@ H = 0.005
 FMI2_ERROR = 3
 INPUTS = [f"tau_{c}_{a}" for c in ("exo", "tremor", "user") for a in ("rud", "fe")]
 OUTPUTS = ["q_rud", "q_fe", "dq_rud", "dq_fe"]
+EXO_OUTPUTS = [f"q_exo_{i}" for i in range(1, 7)]
 
 
 def torque_profile(n, seed=3):
@@ -45,9 +46,9 @@ def test_model_description_declares_units_and_no_feedthrough(wristplant):
     assert variables["dq_rud"].unit == "rad/s"
     assert variables["internal_step"].unit == "s"
     outputs = wristplant.md.outputs
-    assert [u.variable.name for u in outputs] == OUTPUTS
+    assert [u.variable.name for u in outputs] == OUTPUTS + EXO_OUTPUTS
     assert all(u.dependencies == [] for u in outputs)  # state outputs: no direct feedthrough
-    assert sorted(u.variable.name for u in wristplant.md.initialUnknowns) == sorted(OUTPUTS)
+    assert sorted(u.variable.name for u in wristplant.md.initialUnknowns) == sorted(OUTPUTS + EXO_OUTPUTS)
 
 
 def test_fmu_reproduces_the_core_trajectory(wristplant):
@@ -170,3 +171,15 @@ def test_runs_under_fmpy_simulate(wristplant_fmu):
                           start_values={"hand_preset": "mannequin"})
     assert_allclose(result["time"][-1], 0.5)
     assert result["q_fe"][-1] < -0.1  # released hand falls into flexion under gravity
+
+
+def test_fmu_with_the_exoskeleton_matches_the_core_and_outputs_the_linkage(wristplant):
+    profile = torque_profile(100)
+    inst = wristplant.initialized("tawe", with_exoskeleton=True, q0_fe=0.2)
+    fmu_states = run_fmu(inst, profile)
+    plant = WristPlantSimulator(PlantSettings(with_exoskeleton=True, q0_fe=0.2))
+    core_states = np.array([plant.make_step(H, row[0:2], row[2:4], row[4:6]) for row in profile])
+    assert_allclose(fmu_states, core_states, rtol=0, atol=1e-12)
+    assert_allclose(inst.get(*EXO_OUTPUTS), plant.exo_angles, rtol=0, atol=1e-12)
+    assert np.max(np.abs(plant.exo_angles)) > 0.01
+    inst.slave.freeInstance()

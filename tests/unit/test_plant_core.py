@@ -147,14 +147,14 @@ def test_time_follows_an_integer_step_counter():
 
 def test_settings_report_every_problem_at_once():
     bad = PlantSettings(hand_preset="robot", mass_scale=-1.0, internal_step=0.01,
-                        damping_fe=float("nan"), q0_fe=2.0, with_exoskeleton=True)
+                        damping_fe=float("nan"), q0_fe=2.0, exo_damping=-0.1)
     with pytest.raises(SettingsError) as info:
         WristPlantSimulator(bad)
     problems = "\n".join(info.value.problems)
     assert len(info.value.problems) == 6
     for text in ("hand_preset must be one of 'cad'", "mass_scale must be in (0, 10]",
                  "internal_step must be in (0, 0.001] s", "damping_fe must be a finite number",
-                 "q0_fe must be in [-1.39626, 1.39626] rad", "with_exoskeleton must be False"):
+                 "q0_fe must be in [-1.39626, 1.39626] rad", "exo_damping must be in [0, 10]"):
         assert text in problems
 
 
