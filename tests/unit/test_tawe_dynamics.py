@@ -1,0 +1,53 @@
+"""The reduced TAWE model (thesis eq. 3.2-3.5) against the Exudyn closed-chain plant."""
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from plant_exudyn import PlantSettings, WristPlantSimulator
+from wrist_model.tawe_dynamics import TaweReducedModel
+
+
+def exudyn_accelerations(plant, model, tau_wrist, u_exo):
+    """Wrist accelerations of the Exudyn model: its own mass matrix and right-hand side
+    (gravity, damping, Coriolis, loads) with the loop's acceleration constraint."""
+    hd = plant._handles
+    hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", [*tau_wrist, *u_exo, 0.0, 0.0, 0.0, 0.0])
+    hd.solver.ComputeMassMatrix(hd.mbs)
+    M = np.array(hd.solver.GetSystemMassMatrix())
+    hd.solver.ComputeODE2RHS(hd.mbs)
+    f = np.array(hd.solver.GetSystemResidual())[:8]
+    data = hd.mbs.systemData
+    x, v = np.asarray(data.GetODE2Coordinates()), np.asarray(data.GetODE2Coordinates_t())
+    J = np.hstack(model.closure_jacobian(x[:2], x[2:]))
+    eps = 1e-6
+    J_dot = (np.hstack(model.closure_jacobian(x[:2] + eps * v[:2], x[2:] + eps * v[2:]))
+             - np.hstack(model.closure_jacobian(x[:2] - eps * v[:2], x[2:] - eps * v[2:]))) / (2 * eps)
+    augmented = np.block([[M, J.T], [J, np.zeros((6, 6))]])
+    solution = np.linalg.solve(augmented, np.concatenate([f, -J_dot @ v]))
+    return solution[:2], M, x, v
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_reduced_model_accelerations_match_the_exudyn_plant(seed):
+    rng = np.random.default_rng(seed)
+    q0, dq0 = rng.uniform([-0.7, -1.2], [0.4, 1.2]), rng.uniform(-2.0, 2.0, 2)
+    tau_wrist, u_exo = rng.uniform(-0.3, 0.3, 2), rng.uniform(-1.0, 1.0, 2)
+    plant = WristPlantSimulator(PlantSettings(with_exoskeleton=True, q0_rud=q0[0], q0_fe=q0[1],
+                                              dq0_rud=dq0[0], dq0_fe=dq0[1]))
+    model = TaweReducedModel(plant.hand)
+    expected, M_exudyn, x, v = exudyn_accelerations(plant, model, tau_wrist, u_exo)
+    assert_allclose(model.mass_matrix(x), M_exudyn, rtol=0, atol=1e-12 * np.abs(M_exudyn).max())
+    accelerations = model.accelerations(x[:2], v[:2], x[2:], tau_wrist, u_exo)
+    assert np.max(np.abs(accelerations - expected)) < 1e-6 * np.max(np.abs(expected))
+
+
+def test_actuator_jacobian_maps_w1_w2_torques():
+    plant = WristPlantSimulator(PlantSettings(with_exoskeleton=True, q0_fe=0.2))
+    model = TaweReducedModel(plant.hand)
+    q, w = plant.state[:2], plant.exo_angles
+    _, _, J_uT = model.reduced(q, np.zeros(2), w)
+    # virtual work: u . dw = (J_u^T u) . dq for loop-consistent motion
+    dq = np.array([0.3, -0.7])
+    dw = model.exo_rates(q, w, dq)
+    u = np.array([0.8, -0.4])
+    assert_allclose(u @ dw[:2], (J_uT @ u) @ dq, rtol=1e-12)

@@ -1,0 +1,146 @@
+"""The reduced 2-DOF dynamics of forearm, wrist and TAWE (thesis eq. 3.2-3.5), in numpy.
+
+Open-tree coordinates ``theta = [q_rud, q_fe, w1..w6]``; the loop closure
+``J_q q' + J_w w' = 0`` (geometric, analytic Jacobians of the closure frame's velocity and
+angular velocity) leaves the wrist angles q independent:
+
+    theta' = J_c q',  J_c = [I; -J_w^-1 J_q],   theta'' = J_c q'' + b,   b = [0; -J_w^-1 (dJ/dt) theta']
+
+and projecting the open-tree dynamics ``M theta'' + c = Q + J^T lambda`` with ``J_c^T``:
+
+    (J_c^T M J_c) q'' = J_c^T (Q - c - M b)
+
+Q holds gravity, joint damping, the wrist torques (tremor, user) and the actuator torques
+about w1, w2. The open tree's mass matrix is analytic; its Coriolis vector and the closure's
+dJ/dt theta' are central differences of analytic quantities (errors far below 1e-6
+relative). This is the model a TAWE-aware controller linearises.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wrist_model.hand import DEFAULT_GRAVITY, HandModel
+from wrist_model.tawe import ATTACH_POINT, EXO_DAMPING, TAWE_JOINTS, exo_frames
+
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+
+
+def _exo_axes(frames):
+    """World axis and origin of every exo joint for the frames of ``exo_frames``."""
+    return [(R[:, AXIS_INDEX[j.axis]], p) for j, (p, R) in zip(TAWE_JOINTS, frames)]
+
+
+@dataclass(frozen=True)
+class TaweReducedModel:
+    """Forearm + wrist + TAWE dynamics in the wrist coordinates (SI units).
+
+    Attributes:
+        hand: the hand (its back-of-hand frame is where the linkage closes).
+        gravity: in the forearm frame (m/s^2).
+        wrist_damping: viscous damping of RUD and FE (N*m*s/rad).
+        exo_damping: viscous damping of each exo joint (N*m*s/rad).
+    """
+
+    hand: HandModel
+    gravity: tuple[float, float, float] = DEFAULT_GRAVITY
+    wrist_damping: tuple[float, float] = (0.1, 0.1)
+    exo_damping: float = EXO_DAMPING
+
+    # --- the loop ------------------------------------------------------------------------
+    def closure_jacobian(self, q, w) -> tuple[np.ndarray, np.ndarray]:
+        """(J_q 6x2, J_w 6x6): closure-frame velocity (3 rows) and angular velocity (3 rows)
+        of the exo side minus the hand side, per unit joint rate."""
+        frames = exo_frames(w)
+        p_attach, R_attach = frames[-1]
+        point = p_attach + R_attach @ ATTACH_POINT
+        J_w = np.zeros((6, 6))
+        for i, (axis, origin) in enumerate(_exo_axes(frames)):
+            J_w[:3, i] = np.cross(axis, point - origin)
+            J_w[3:, i] = axis
+        p_dorsum, _ = self.hand.dorsum_pose(q)
+        J_q = np.zeros((6, 2))
+        for j, axis in enumerate(self.hand.axes(q).T):
+            J_q[:3, j] = -np.cross(axis, p_dorsum - self.hand.p_W)
+            J_q[3:, j] = -axis
+        return J_q, J_w
+
+    def exo_rates(self, q, w, dq) -> np.ndarray:
+        """w' (rad/s) that keeps the loop closed for wrist rates dq."""
+        J_q, J_w = self.closure_jacobian(q, w)
+        return -np.linalg.solve(J_w, J_q @ np.asarray(dq, dtype=float))
+
+    # --- the open tree -------------------------------------------------------------------
+    def exo_link_jacobians(self, w) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(J_v 3x6, J_omega 3x6, COM position) of every exo link in the forearm frame."""
+        frames = exo_frames(w)
+        axes = _exo_axes(frames)
+        links = []
+        for k, (joint, (p, R)) in enumerate(zip(TAWE_JOINTS, frames)):
+            com = p + R @ joint.com
+            J_v, J_omega = np.zeros((3, 6)), np.zeros((3, 6))
+            for i in range(k + 1):  # a serial chain: every joint up to k moves link k
+                axis, origin = axes[i]
+                J_v[:, i] = np.cross(axis, com - origin)
+                J_omega[:, i] = axis
+            links.append((J_v, J_omega, com))
+        return links
+
+    def mass_matrix(self, theta) -> np.ndarray:
+        """Open-tree mass matrix (8x8, kg*m^2): the hand's and the linkage's blocks."""
+        theta = np.asarray(theta, dtype=float)
+        M = np.zeros((8, 8))
+        M[:2, :2] = self.hand.mass_matrix(theta[:2])
+        frames = exo_frames(theta[2:])
+        for joint, (J_v, J_omega, _), (_, R) in zip(TAWE_JOINTS, self.exo_link_jacobians(theta[2:]), frames):
+            inertia = R @ joint.inertia @ R.T
+            M[2:, 2:] += joint.mass * J_v.T @ J_v + J_omega.T @ inertia @ J_omega
+        return M
+
+    def gravity_forces(self, theta) -> np.ndarray:
+        theta = np.asarray(theta, dtype=float)
+        g = np.asarray(self.gravity, dtype=float)
+        forces = np.zeros(8)
+        forces[:2] = self.hand.gravity_torque(theta[:2], g)
+        for joint, (J_v, _, _) in zip(TAWE_JOINTS, self.exo_link_jacobians(theta[2:])):
+            forces[2:] += J_v.T @ (joint.mass * g)
+        return forces
+
+    def coriolis(self, theta, dtheta, eps: float = 1e-6) -> np.ndarray:
+        """c = M' theta' - 1/2 d(theta'^T M theta')/d theta (N*m), by central differences."""
+        theta, dtheta = np.asarray(theta, float), np.asarray(dtheta, float)
+        M_dot = (self.mass_matrix(theta + eps * dtheta) - self.mass_matrix(theta - eps * dtheta)) / (2 * eps)
+        gradient = np.array([(dtheta @ self.mass_matrix(theta + eps * e) @ dtheta
+                              - dtheta @ self.mass_matrix(theta - eps * e) @ dtheta) / (2 * eps)
+                             for e in np.eye(8)])
+        return M_dot @ dtheta - 0.5 * gradient
+
+    # --- reduced dynamics ----------------------------------------------------------------
+    def reduced(self, q, dq, w, tau_wrist=(0.0, 0.0), u_exo=(0.0, 0.0), eps: float = 1e-6):
+        """(M_r 2x2, f_r 2, J_u^T 2x2) with M_r q'' = f_r + J_u^T u_exo; f_r includes
+        gravity, damping, Coriolis and the wrist torques ``tau_wrist`` (N*m)."""
+        q, dq, w = np.asarray(q, float), np.asarray(dq, float), np.asarray(w, float)
+        J_q, J_w = self.closure_jacobian(q, w)
+        G = -np.linalg.solve(J_w, J_q)
+        J_c = np.vstack([np.eye(2), G])
+        dw = G @ dq
+        theta, dtheta = np.concatenate([q, w]), np.concatenate([dq, dw])
+        # dJ/dt theta' along the motion, then b = theta'' - J_c q''
+        plus = self.closure_jacobian(q + eps * dq, w + eps * dw)
+        minus = self.closure_jacobian(q - eps * dq, w - eps * dw)
+        J_dot_theta = ((np.hstack(plus) - np.hstack(minus)) / (2 * eps)) @ dtheta
+        b = np.concatenate([np.zeros(2), -np.linalg.solve(J_w, J_dot_theta)])
+        M = self.mass_matrix(theta)
+        damping = np.concatenate([self.wrist_damping, np.full(6, self.exo_damping)])
+        Q = self.gravity_forces(theta) - damping * dtheta
+        Q[:2] += np.asarray(tau_wrist, dtype=float)
+        M_r = J_c.T @ M @ J_c
+        f_r = J_c.T @ (Q - self.coriolis(theta, dtheta) - M @ b)
+        J_uT = J_c[2:4, :].T  # the actuators act about w1, w2 (theta indices 2, 3)
+        return M_r, f_r, J_uT
+
+    def accelerations(self, q, dq, w, tau_wrist=(0.0, 0.0), u_exo=(0.0, 0.0)) -> np.ndarray:
+        """Wrist accelerations q'' (rad/s^2)."""
+        M_r, f_r, J_uT = self.reduced(q, dq, w, tau_wrist)
+        return np.linalg.solve(M_r, f_r + J_uT @ np.asarray(u_exo, dtype=float))
