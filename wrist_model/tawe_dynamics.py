@@ -11,9 +11,9 @@ and projecting the open-tree dynamics ``M theta'' + c = Q + J^T lambda`` with ``
     (J_c^T M J_c) q'' = J_c^T (Q - c - M b)
 
 Q holds gravity, joint damping, the wrist torques (tremor, user) and the actuator torques
-about w1, w2. The open tree's mass matrix is analytic; its Coriolis vector and the closure's
-dJ/dt theta' are central differences of analytic quantities (errors far below 1e-6
-relative). This is the model a TAWE-aware controller linearises.
+about w1, w2. The open tree's mass matrix is analytic; in its velocity terms and in the closure's
+dJ/dt theta' only the Jacobians' time derivatives are central differences of analytic
+Jacobians along the motion (errors far below 1e-6 relative). This is the model a TAWE-aware controller linearises.
 """
 from __future__ import annotations
 
@@ -72,49 +72,52 @@ class TaweReducedModel:
         return -np.linalg.solve(J_w, J_q @ np.asarray(dq, dtype=float))
 
     # --- the open tree -------------------------------------------------------------------
-    def exo_link_jacobians(self, w) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """(J_v 3x6, J_omega 3x6, COM position) of every exo link in the forearm frame."""
+    def bodies(self, theta) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Every body of the open tree as (mass, inertia about the COM in F, J_v 3x8,
+        J_omega 3x8, COM position), the hand first."""
+        theta = np.asarray(theta, dtype=float)
+        q, w = theta[:2], theta[2:]
+        J_omega_hand, J_v_hand = self.hand.jacobians(q)
+        R_hand = self.hand.R_FE(q)
+        bodies = [(self.hand.mass, R_hand @ self.hand.inertia_E @ R_hand.T,
+                   np.hstack([J_v_hand, np.zeros((3, 6))]), np.hstack([J_omega_hand, np.zeros((3, 6))]),
+                   self.hand.p_W + self.hand.com_offset(q))]
         frames = exo_frames(w)
         axes = _exo_axes(frames)
-        links = []
         for k, (joint, (p, R)) in enumerate(zip(TAWE_JOINTS, frames)):
             com = p + R @ joint.com
-            J_v, J_omega = np.zeros((3, 6)), np.zeros((3, 6))
+            J_v, J_omega = np.zeros((3, 8)), np.zeros((3, 8))
             for i in range(k + 1):  # a serial chain: every joint up to k moves link k
                 axis, origin = axes[i]
-                J_v[:, i] = np.cross(axis, com - origin)
-                J_omega[:, i] = axis
-            links.append((J_v, J_omega, com))
-        return links
+                J_v[:, 2 + i] = np.cross(axis, com - origin)
+                J_omega[:, 2 + i] = axis
+            bodies.append((joint.mass, R @ joint.inertia @ R.T, J_v, J_omega, com))
+        return bodies
 
     def mass_matrix(self, theta) -> np.ndarray:
-        """Open-tree mass matrix (8x8, kg*m^2): the hand's and the linkage's blocks."""
-        theta = np.asarray(theta, dtype=float)
-        M = np.zeros((8, 8))
-        M[:2, :2] = self.hand.mass_matrix(theta[:2])
-        frames = exo_frames(theta[2:])
-        for joint, (J_v, J_omega, _), (_, R) in zip(TAWE_JOINTS, self.exo_link_jacobians(theta[2:]), frames):
-            inertia = R @ joint.inertia @ R.T
-            M[2:, 2:] += joint.mass * J_v.T @ J_v + J_omega.T @ inertia @ J_omega
-        return M
+        """Open-tree mass matrix (8x8, kg*m^2)."""
+        return sum(m * J_v.T @ J_v + J_omega.T @ inertia @ J_omega
+                   for m, inertia, J_v, J_omega, _ in self.bodies(theta))
 
     def gravity_forces(self, theta) -> np.ndarray:
-        theta = np.asarray(theta, dtype=float)
+        """Generalized gravity forces of the open tree (N*m)."""
         g = np.asarray(self.gravity, dtype=float)
-        forces = np.zeros(8)
-        forces[:2] = self.hand.gravity_torque(theta[:2], g)
-        for joint, (J_v, _, _) in zip(TAWE_JOINTS, self.exo_link_jacobians(theta[2:])):
-            forces[2:] += J_v.T @ (joint.mass * g)
-        return forces
+        return sum(J_v.T @ (m * g) for m, _, J_v, _, _ in self.bodies(theta))
 
     def coriolis(self, theta, dtheta, eps: float = 1e-6) -> np.ndarray:
-        """c = M' theta' - 1/2 d(theta'^T M theta')/d theta (N*m), by central differences."""
+        """Velocity terms c(theta, theta') (N*m): per body J_v^T m (dJ_v/dt theta')
+        + J_omega^T (I (dJ_omega/dt theta') + omega x I omega), with dJ/dt theta' by a central
+        difference along theta'."""
         theta, dtheta = np.asarray(theta, float), np.asarray(dtheta, float)
-        M_dot = (self.mass_matrix(theta + eps * dtheta) - self.mass_matrix(theta - eps * dtheta)) / (2 * eps)
-        gradient = np.array([(dtheta @ self.mass_matrix(theta + eps * e) @ dtheta
-                              - dtheta @ self.mass_matrix(theta - eps * e) @ dtheta) / (2 * eps)
-                             for e in np.eye(8)])
-        return M_dot @ dtheta - 0.5 * gradient
+        now = self.bodies(theta)
+        ahead, behind = self.bodies(theta + eps * dtheta), self.bodies(theta - eps * dtheta)
+        c = np.zeros(8)
+        for (m, inertia, J_v, J_omega, _), a, b in zip(now, ahead, behind):
+            linear = (a[2] - b[2]) @ dtheta / (2 * eps)
+            angular = (a[3] - b[3]) @ dtheta / (2 * eps)
+            omega = J_omega @ dtheta
+            c += m * J_v.T @ linear + J_omega.T @ (inertia @ angular + np.cross(omega, inertia @ omega))
+        return c
 
     # --- reduced dynamics ----------------------------------------------------------------
     def reduced(self, q, dq, w, tau_wrist=(0.0, 0.0), u_exo=(0.0, 0.0), eps: float = 1e-6):
