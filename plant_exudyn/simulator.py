@@ -223,7 +223,8 @@ class WristPlantSimulator:
         hd = self._handles
         hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
         t0 = self.time
-        hd.solver.it.startTime = t0
+        # the solvers start from their own current time, which only SolveSteps advances
+        hd.solver.it.currentTime = hd.solver.it.startTime = t0
         hd.solver.it.endTime = self._t_base + (self._k + 1) * h
         n = self.internal_steps(h)
         hd.solver.it.numberOfSteps = n

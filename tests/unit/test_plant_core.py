@@ -145,6 +145,16 @@ def test_time_follows_an_integer_step_counter():
     assert_allclose(plant.time, 11.002, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("with_exoskeleton", [False, True])
+def test_trajectory_does_not_depend_on_the_start_time(with_exoskeleton):
+    settings = PlantSettings(hand_preset="cad", q0_fe=0.2, with_exoskeleton=with_exoskeleton)
+    from_zero, from_later = WristPlantSimulator(settings), WristPlantSimulator(settings, start_time=-3.25)
+    for k in range(100):
+        torque = (0.2 * np.sin(0.1 * k), 0.4)
+        assert_allclose(from_later.make_step(H, torque), from_zero.make_step(H, torque), rtol=0, atol=1e-12)
+    assert_allclose(from_later.time, -3.25 + 100 * H, atol=1e-12)
+
+
 def test_settings_report_every_problem_at_once():
     bad = PlantSettings(hand_preset="robot", mass_scale=-1.0, internal_step=0.01,
                         damping_fe=float("nan"), q0_fe=2.0, exo_damping=-0.1)
