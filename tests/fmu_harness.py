@@ -3,9 +3,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import pytest
 from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+
+FMI2_WARNING, FMI2_ERROR = 1, 3
 
 
 @dataclass
@@ -17,10 +22,13 @@ class Instance:
 
     def set(self, **values) -> None:
         reals = {k: v for k, v in values.items() if isinstance(v, float)}
+        integers = {k: v for k, v in values.items() if isinstance(v, int) and not isinstance(v, bool)}
         strings = {k: v for k, v in values.items() if isinstance(v, str)}
         bools = {k: v for k, v in values.items() if isinstance(v, bool)}
         if reals:
             self.slave.setReal([self.vr[k] for k in reals], list(reals.values()))
+        if integers:
+            self.slave.setInteger([self.vr[k] for k in integers], list(integers.values()))
         if strings:
             self.slave.setString([self.vr[k] for k in strings], list(strings.values()))
         if bools:
@@ -60,3 +68,15 @@ class FmuHarness:
         inst.slave.enterInitializationMode()
         inst.slave.exitInitializationMode()
         return inst
+
+    def initialization_error_logs(self, **parameters) -> list:
+        """Logs of an instance whose exitInitializationMode must fail with fmi2Error."""
+        inst = self.instantiate("bad")
+        inst.set(**parameters)
+        inst.slave.setupExperiment(startTime=0.0)
+        inst.slave.enterInitializationMode()
+        with pytest.raises(FMICallException) as info:
+            inst.slave.exitInitializationMode()
+        assert info.value.status == FMI2_ERROR
+        inst.slave.freeInstance()
+        return inst.logs

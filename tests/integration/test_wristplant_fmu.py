@@ -9,9 +9,9 @@ from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
 from plant_exudyn import PlantSettings, WristPlantSimulator
+from tests.fmu_harness import FMI2_ERROR
 
 H = 0.005
-FMI2_ERROR = 3
 INPUTS = [f"tau_{c}_{a}" for c in ("exo", "tremor", "user") for a in ("rud", "fe")]
 OUTPUTS = ["q_rud", "q_fe", "dq_rud", "dq_fe"]
 EXO_OUTPUTS = [f"q_exo_{i}" for i in range(1, 7)]
@@ -132,15 +132,7 @@ def test_non_finite_input_is_an_fmi2_error_naming_the_variable(wristplant, value
     ({"q0_fe": 1.5}, "q0_fe must be in [-1.39626, 1.39626] rad (inside the end stops), got 1.5"),
 ])
 def test_bad_parameter_is_an_fmi2_error_at_initialization(wristplant, parameters, message):
-    inst = wristplant.instantiate("bad")
-    inst.set(**parameters)
-    inst.slave.setupExperiment(startTime=0.0)
-    inst.slave.enterInitializationMode()
-    with pytest.raises(FMICallException) as info:
-        inst.slave.exitInitializationMode()
-    assert info.value.status == FMI2_ERROR
-    assert (FMI2_ERROR, message) in inst.logs
-    inst.slave.freeInstance()
+    assert (FMI2_ERROR, message) in wristplant.initialization_error_logs(**parameters)
 
 
 def test_internal_step_longer_than_the_macro_step_is_an_fmi2_error(wristplant):

@@ -1,0 +1,14 @@
+"""PythonFMU script of TremorPredictor.fmu: a one-method subclass of the real facade.
+
+It defines nothing else on purpose; ``plant_exudyn/tremorcosim_wristplant.py`` explains
+why (PythonFMU re-executes the script at every instantiation, keeps what it defines, and
+over-releases the module namespace unless a function is defined here).
+"""
+from predictor_fmu.tremorpredictor_fmu import TremorPredictorFacade
+
+
+class TremorPredictor(TremorPredictorFacade):
+    """TremorPredictor.fmu (see predictor_fmu.tremorpredictor_fmu.TremorPredictorFacade)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)

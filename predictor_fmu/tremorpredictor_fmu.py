@@ -1,0 +1,68 @@
+"""TremorPredictor FMU facade: the tremor predictor core as an FMI 2.0 co-simulation slave.
+
+Timing: the inputs set before ``doStep(t, h)`` are the observed sample at t; after that
+step ``pred_tremor_*[k]`` is the forecast for t + k h (k = 1..20), ready for the
+controller's step at t (Gauss-Seidel order of the loop). Hence the outputs are declared
+with direct feedthrough. The FMU's script is ``tremorcosim_tremorpredictor.py``, which only
+subclasses this class (see ``plant_exudyn/tremorcosim_wristplant.py`` for why).
+"""
+from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
+from predictor_fmu.bmflc import BmflcSettings
+from predictor_fmu.predictor import (AXES, BMFLC_PREFIX, PREVIEW_STEPS, PredictorSettings,
+                                     TremorPredictorCore, bmflc_settings_from)
+
+AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
+TREMOR_INPUTS = tuple(f"tremor_{axis}" for axis in AXES)
+EMG_INPUTS = ("emg_flexor", "emg_extensor")
+
+
+def _bmflc_parameters() -> tuple[Var, ...]:
+    return tuple(Var(BMFLC_PREFIX + var.name, "parameter", var.start, var.unit, f"BMFLC {var.description}")
+                 for var in parameters_from_settings(BmflcSettings))
+
+
+def _preview_name(axis: str, k: int) -> str:
+    return f"pred_tremor_{axis}[{k}]"
+
+
+class TremorPredictorFacade(CosimFacade):
+    """Observed tremor torque in, forecast over the MPC horizon out; backend none | bmflc."""
+
+    description = ("Tremor predictor: observed wrist tremor torque in, forecast over the next "
+                   f"{PREVIEW_STEPS} samples out (backend none or BMFLC). tremor-cosim.")
+    VARIABLES = (
+        *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} at t")
+          for name, axis in zip(TREMOR_INPUTS, AXES)),
+        *(Var(name, "input", 0.0, "V", f"{name[4:]} EMG envelope at t (for the nn backend; "
+              "none and bmflc ignore it)") for name in EMG_INPUTS),
+        *(Var(_preview_name(axis, k), "output", 0.0, "N.m",
+              f"forecast tremor torque {AXIS_WORDS[axis]} at t + {k} h",
+              feedthrough=TREMOR_INPUTS + EMG_INPUTS)
+          for axis in AXES for k in range(1, PREVIEW_STEPS + 1)),
+        Var("prediction_ready", "output", False, "",
+            "True once the backend forecasts from data (bmflc: after bmflc_window samples)"),
+        *parameters_from_settings(PredictorSettings),
+        *_bmflc_parameters(),
+    )
+    PREVIEW_NAMES = tuple(tuple(_preview_name(axis, k) for k in range(1, PREVIEW_STEPS + 1)) for axis in AXES)
+
+    def make_core(self):
+        self.next_time = self.start_time
+        return TremorPredictorCore(settings_from_parameters(PredictorSettings, self.values),
+                                   bmflc_settings_from(self.values))
+
+    def step(self, current_time: float, step_size: float) -> None:
+        core, v = self.core, self.values
+        sample_time = core.settings.sample_time
+        if abs(step_size - sample_time) > 1e-9 * sample_time:
+            raise ValueError(f"communicationStepSize must equal sample_time ({sample_time:g} s), "
+                             f"got {step_size:.9g} s")
+        if abs(current_time - self.next_time) > 1e-9 * max(1.0, abs(current_time)):
+            raise ValueError(f"currentCommunicationPoint must be {self.next_time:.9g} s (one sample "
+                             f"after the last, no jumps), got {current_time:.9g} s")
+        preview = core.make_step((v["tremor_rud"], v["tremor_fe"]))
+        for column, names in enumerate(self.PREVIEW_NAMES):
+            for name, value in zip(names, preview[:, column].tolist()):
+                v[name] = value
+        v["prediction_ready"] = core.ready
+        self.next_time = current_time + step_size

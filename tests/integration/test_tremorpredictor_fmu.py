@@ -1,0 +1,136 @@
+"""Integration tests: the built TremorPredictor.fmu under FMPy."""
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+from numpy.testing import assert_allclose
+
+from predictor_fmu.bmflc import BmflcSettings
+from predictor_fmu.predictor import PredictorSettings, TremorPredictorCore
+from tests.fmu_harness import FMI2_ERROR, FmuHarness
+
+H = 0.005
+INPUTS = ["tremor_rud", "tremor_fe", "emg_flexor", "emg_extensor"]
+PREVIEW = [f"pred_tremor_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
+
+
+@pytest.fixture(scope="module")
+def predictor_fmu(project_fmu):
+    return project_fmu("TremorPredictor")
+
+
+@pytest.fixture(scope="module")
+def predictor(predictor_fmu):
+    return FmuHarness(predictor_fmu)
+
+
+def tremor(n, seed=0):
+    t = H * np.arange(n)
+    rng = np.random.default_rng(seed)
+    return np.column_stack([0.1 * np.sin(2 * np.pi * 4.15 * t + 1) + 0.03 * np.sin(2 * np.pi * 5.5 * t),
+                            0.08 * np.sin(2 * np.pi * 4.85 * t + 2)]) + 0.002 * rng.normal(size=(n, 2))
+
+
+def run_fmu(inst, samples):
+    previews, ready = [], []
+    for k, row in enumerate(samples):
+        inst.slave.setReal([inst.vr[n] for n in INPUTS], [row[0], row[1], 0.3, 0.1])
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
+        ready.append(inst.slave.getBoolean([inst.vr["prediction_ready"]])[0])
+    return np.array(previews), np.array(ready)
+
+
+def test_fmpy_validate_reports_no_problem(predictor_fmu):
+    assert validate_fmu(str(predictor_fmu)) == []
+
+
+def test_model_description_declares_units_and_feedthrough(predictor):
+    variables = {v.name: v for v in predictor.md.modelVariables}
+    assert variables["pred_tremor_fe[20]"].unit == "N.m"
+    assert variables["bmflc_f_high"].unit == "Hz"
+    assert variables["bmflc_window"].type == "Integer"
+    outputs = {u.variable.name: u for u in predictor.md.outputs}
+    assert set(PREVIEW) < set(outputs)
+    assert sorted(d.name for d in outputs["pred_tremor_rud[1]"].dependencies) == sorted(INPUTS)
+    assert outputs["prediction_ready"].dependencies == []
+
+
+def test_backend_none_outputs_zeros(predictor):
+    inst = predictor.initialized("none", backend="none")
+    previews, ready = run_fmu(inst, tremor(60))
+    assert_allclose(previews, 0.0, atol=0)
+    assert ready.all()
+    inst.slave.freeInstance()
+
+
+@pytest.mark.parametrize("parameters,bmflc,history", [
+    ({}, BmflcSettings(), 400),
+    ({"bmflc_window": 400, "bmflc_stride": 2, "bmflc_reg": 0.01, "history_length": 500},
+     BmflcSettings(window=400, stride=2, reg=0.01), 500),
+], ids=["thesis", "tuned"])
+def test_bmflc_matches_the_core(predictor, parameters, bmflc, history):
+    samples = tremor(600)
+    inst = predictor.initialized("bmflc", backend="bmflc", **parameters)
+    previews, ready = run_fmu(inst, samples)
+    core = TremorPredictorCore(PredictorSettings(history_length=history), bmflc)
+    expected = np.array([core.make_step(row).copy() for row in samples])
+    assert np.max(np.abs(previews - expected)) <= 1e-12
+    assert not ready[bmflc.window - 2] and ready[bmflc.window - 1]
+    assert np.max(np.abs(previews)) > 0.02  # real forecasts (the thesis ridge shrinks them)
+    inst.slave.freeInstance()
+
+
+@pytest.mark.parametrize("parameters,message", [
+    ({"backend": "nn"}, "backend 'nn' is not available yet (the network backend arrives with the "
+                        "[networks] issue); use one of 'none', 'bmflc'"),
+    ({"bmflc_window": 600}, "bmflc_window must be <= history_length (400 samples, the history buffer), got 600"),
+    ({"bmflc_f_high": 100.0}, "bmflc_f_high must be in [2, 100) Hz (from f_low to Nyquist), got 100.0"),
+    ({"bmflc_f_low": 0.0}, "bmflc_f_low must be in (0, 100) Hz (Nyquist at 0.005 s), got 0.0"),
+])
+def test_bad_parameters_are_an_fmi2_error_at_initialization(predictor, parameters, message):
+    assert (FMI2_ERROR, message) in predictor.initialization_error_logs(**parameters)
+
+
+def test_step_size_other_than_the_sample_time_is_an_fmi2_error(predictor):
+    inst = predictor.initialized("coarse")
+    with pytest.raises(FMICallException) as info:
+        inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    assert info.value.status == FMI2_ERROR
+    assert any("communicationStepSize must equal sample_time (0.005 s), got 0.01 s" in m for _, m in inst.logs)
+    inst.slave.freeInstance()
+
+
+def test_non_finite_tremor_input_is_an_fmi2_error(predictor):
+    inst = predictor.initialized("nan")
+    with pytest.raises(FMICallException) as info:
+        inst.set(tremor_fe=math.nan)
+    assert info.value.status == FMI2_ERROR
+    assert (FMI2_ERROR, "tremor_fe must be a finite number (N.m), got nan") in inst.logs
+    inst.slave.freeInstance()
+
+
+def test_predictor_fmu_fed_by_the_tremor_source_fmu(project_fmu, predictor):
+    """TremorSource -> TremorPredictor in one process: the forecasts equal the core's on
+    the synthetic tremor, and with the tuned settings they track the tremor 100 ms ahead."""
+    from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
+
+    source = FmuHarness(project_fmu("TremorSource")).initialized("source", seed=4)
+    inst = predictor.initialized("fed", bmflc_window=400, bmflc_stride=2, bmflc_reg=0.01)
+    steps = 800
+    forecasts = []
+    for k in range(steps):
+        tau = source.get("tau_tremor_rud", "tau_tremor_fe")  # the source's value at t = k h
+        inst.set(tremor_rud=tau[0], tremor_fe=tau[1])
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        source.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
+    truth = TremorSourceCore(TremorSourceSettings(seed=4)).signal.torque(H * np.arange(steps + 20))
+    core = TremorPredictorCore(PredictorSettings(), BmflcSettings(window=400, stride=2, reg=0.01))
+    assert_allclose(forecasts, [core.make_step(row).copy() for row in truth[:steps]], atol=1e-12)
+    ahead = np.array([f[19] for f in forecasts[400:]])
+    assert_allclose(ahead, truth[420:steps + 20], atol=0.05)  # made at k h, for (k + 20) h
+    for instance in (source, inst):
+        instance.slave.freeInstance()

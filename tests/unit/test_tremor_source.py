@@ -1,0 +1,103 @@
+"""Unit tests of the synthetic tremor source (no FMI)."""
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from cosim_common.settings import SettingsError
+from tremor_sources.synthetic_tremor import TREMOR_PRESETS
+from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
+
+H = 0.005
+DURATION = 40.0  # s: spectral resolution 0.025 Hz
+
+
+def band_power_fraction(torque, band):
+    """Share of the power (Hann-windowed periodogram) in [f_low, f_high] widened by the
+    Hann main-lobe half width (2 bins), per axis."""
+    n = len(torque)
+    spectrum = np.abs(np.fft.rfft(torque * np.hanning(n)[:, None], axis=0)) ** 2
+    frequencies = np.fft.rfftfreq(n, H)
+    lobe = 2.0 / (n * H)
+    inside = (frequencies >= band.f_low - lobe) & (frequencies <= band.f_high + lobe)
+    return spectrum[inside].sum(axis=0) / spectrum.sum(axis=0)
+
+
+@pytest.mark.parametrize("settings", [
+    TremorSourceSettings(preset="parkinsonian", seed=1),
+    TremorSourceSettings(preset="essential", seed=2),
+    TremorSourceSettings(preset="custom", f_low=7.0, f_high=9.0, components=5, amplitude=0.05,
+                         modulation_depth=0.8, modulation_frequency=0.5, seed=3),
+], ids=["parkinsonian", "essential", "custom"])
+def test_spectral_power_lies_in_the_requested_band(settings):
+    tremor = TremorSourceCore(settings).signal
+    fraction = band_power_fraction(tremor.torque(H * np.arange(int(DURATION / H))), tremor.band)
+    assert np.all(fraction >= 0.99), fraction
+    # the check can fail: a band one component narrower leaves power outside
+    narrower = type(tremor.band)(tremor.band.f_low + 1.0, tremor.band.f_high, 1, 0, 0, 0)
+    assert np.all(band_power_fraction(tremor.torque(H * np.arange(int(DURATION / H))), narrower) < 0.99)
+
+
+def test_parkinsonian_preset_is_the_authors_tremor():
+    tremor = TremorSourceCore(TremorSourceSettings(seed=5)).signal
+    assert_allclose(tremor.harmonics.frequencies, np.arange(3.0, 6.01, 0.5))
+    amplitudes = np.concatenate([tremor.harmonics.sin_amplitudes, tremor.harmonics.cos_amplitudes])
+    assert np.all(np.abs(amplitudes) <= 0.1) and np.abs(amplitudes).max() > 0.05
+    torque = tremor.torque(H * np.arange(int(DURATION / H)))
+    rms = np.sqrt(np.mean(torque**2, axis=0))
+    assert np.all((rms > 0.08) & (rms < 0.25))  # the authors' realised RMS: about 0.15-0.18 N*m
+    assert_allclose(tremor.envelope(np.linspace(0, 10, 7)), 1.0, atol=0)
+
+
+def test_essential_preset_varies_in_amplitude():
+    tremor = TremorSourceCore(TremorSourceSettings(preset="essential", seed=0)).signal
+    envelope = tremor.envelope(np.linspace(0, 4, 401))  # one envelope period: 1 +- 0.5
+    assert_allclose([envelope.min(), envelope.max()], [0.5, 1.5], atol=1e-3)
+    assert tremor.harmonics.frequencies[0] >= 4.0 and tremor.harmonics.frequencies[-1] <= 12.0
+
+
+def test_a_seed_reproduces_the_tremor_exactly_and_another_seed_differs():
+    t = H * np.arange(2000)
+    a = TremorSourceCore(TremorSourceSettings(preset="essential", seed=42)).signal.torque(t)
+    b = TremorSourceCore(TremorSourceSettings(preset="essential", seed=42)).signal.torque(t)
+    c = TremorSourceCore(TremorSourceSettings(preset="essential", seed=43)).signal.torque(t)
+    assert np.array_equal(a, b)
+    assert np.max(np.abs(a - c)) > 0.05
+
+
+def test_core_outputs_torque_and_zero_emg():
+    core = TremorSourceCore(TremorSourceSettings(seed=9))
+    sample = core.make_step(1.234)
+    assert_allclose(sample.torque, TremorSourceCore(TremorSourceSettings(seed=9)).signal.torque(1.234), atol=0)
+    assert_allclose(sample.emg, 0.0, atol=0)
+
+
+@pytest.mark.parametrize("settings,message", [
+    (TremorSourceSettings(mode="replay"), "record_file must name a tremor record in mode 'replay', got ''"),
+    (TremorSourceSettings(mode="replay", record_file="r.csv", preset="essential"),
+     "preset is set to 'essential' but is not used: mode 'replay' uses only record_file, replay_start, "
+     "replay_axes, hand_preset, replay_damping; leave it at 'parkinsonian'"),
+    (TremorSourceSettings(mode="replay", record_file="r.csv", replay_axes="rud"),
+     "replay_axes must be one of 'fe', 'both', got 'rud'"),
+    (TremorSourceSettings(replay_start=2.0),
+     "replay_start is set to 2.0 but is not used: preset 'parkinsonian' fixes the band and amplitude "
+     "(use preset 'custom') and replay fields need mode 'replay'; leave it at 0.0"),
+    (TremorSourceSettings(preset="essential", f_high=7.0),
+     "f_high is set to 7.0 but is not used: preset 'essential' fixes the band and amplitude "
+     "(use preset 'custom') and replay fields need mode 'replay'; leave it at 6.0"),
+    (TremorSourceSettings(preset="tremorish"),
+     "preset must be one of 'parkinsonian', 'essential', 'custom', got 'tremorish'"),
+    (TremorSourceSettings(preset="custom", f_low=5.0, f_high=4.0), "f_high must be in [5, 50) Hz, got 4.0"),
+    (TremorSourceSettings(preset="custom", modulation_depth=0.5, modulation_frequency=2.0),
+     "modulation_frequency must be <= (f_high - f_low) / 2 = 1.5 Hz so the envelope's sidebands "
+     "stay in the band, got 2.0"),
+    (TremorSourceSettings(seed=-1), "seed must be in [0, 2.14748e+09], got -1"),
+])
+def test_bad_settings_name_the_field(settings, message):
+    assert message in settings.validate()
+    with pytest.raises(SettingsError):
+        TremorSourceCore(settings)
+
+
+def test_presets_table_matches_the_documented_bands():
+    assert (TREMOR_PRESETS["parkinsonian"].f_low, TREMOR_PRESETS["parkinsonian"].f_high) == (3.0, 6.0)
+    assert (TREMOR_PRESETS["essential"].f_low, TREMOR_PRESETS["essential"].f_high) == (4.0, 12.0)

@@ -1,0 +1,28 @@
+"""Checks shared by the mode-based settings of the tremor sources and references."""
+from __future__ import annotations
+
+from dataclasses import fields
+
+from cosim_common.settings import ProblemList
+
+
+def check_unused_fields(problems: ProblemList, settings, used: set[str], reason: str) -> None:
+    """Report every field outside ``used`` whose value differs from its default: an option
+    that would be ignored (``reason`` says why, e.g. "mode 'constant' uses only ...")."""
+    defaults = type(settings)()
+    for f in fields(settings):
+        if f.name in used:
+            continue
+        value, default = getattr(settings, f.name), getattr(defaults, f.name)
+        if value != default:
+            problems.append(f"{f.name} is set to {value!r} but is not used: {reason}; "
+                            f"leave it at {default!r}")
+
+
+def check_integer(problems: ProblemList, name: str, value, low: int, high: int, unit: str = "") -> bool:
+    """An integer in [low, high]; returns whether it is one."""
+    if not isinstance(value, int) or isinstance(value, bool):
+        problems.append(f"{name} must be an integer, got {value!r}")
+        return False
+    problems.check_range(name, value, low, high, unit)
+    return low <= value <= high

@@ -1,0 +1,130 @@
+"""The tremor source: its settings (synthetic or replayed tremor) and its core.
+
+* ``mode='synthetic'``: ``tremor_sources.synthetic_tremor`` (Parkinsonian, essential or
+  custom band; seeded); EMG envelopes zero.
+* ``mode='replay'``: ``tremor_sources.recorded_tremor``: a subject recording's tremor
+  angles turned into a torque by inverse dynamics of the nominal hand, and its EMG
+  envelopes, on the loop's clock.
+
+Fields that the chosen mode (or preset) does not use must stay at their defaults, so no
+option is silently ignored; ``seed`` is accepted in every mode because the master gives
+the scenario's seed to every FMU that has one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim_common.settings import ProblemList, setting
+from tremor_sources.options import check_integer, check_unused_fields
+from tremor_sources.synthetic_tremor import TREMOR_PRESETS, SyntheticTremor, TremorPreset
+
+MODES = ("synthetic", "replay")
+BAND_FIELDS = ("f_low", "f_high", "components", "amplitude", "modulation_depth", "modulation_frequency")
+REPLAY_FIELDS = ("record_file", "replay_start", "replay_axes", "hand_preset", "replay_damping")
+REPLAY_AXES = ("fe", "both")
+
+
+@dataclass
+class TremorSourceSettings:
+    """Tremor source options. With a named preset the band fields must stay at their
+    defaults (the preset fixes them); ``preset='custom'`` uses them."""
+
+    mode: str = setting("synthetic", "", "synthetic or replay (of a subject recording)")
+    seed: int = setting(0, "", "synthetic: seed of the random amplitudes and envelope phase, [0, 2**31-1]")
+    preset: str = setting("parkinsonian", "", "synthetic: parkinsonian, essential or custom (band fields below)")
+    f_low: float = setting(3.0, "Hz", "custom: lowest component frequency, (0, 50)")
+    f_high: float = setting(6.0, "Hz", "custom: highest component frequency, [f_low, 50)")
+    components: int = setting(7, "", "custom: sinusoids per axis, [1, 200]")
+    amplitude: float = setting(0.1, "N.m", "custom: sine and cosine amplitudes uniform in +-this, [0, 10]")
+    modulation_depth: float = setting(0.0, "1", "custom: amplitude envelope depth, [0, 1)")
+    modulation_frequency: float = setting(0.0, "Hz", "custom: amplitude envelope frequency, [0, 2]")
+    record_file: str = setting("", "", "replay: tremor record (tremor_data CSV + sidecar, or dataset .mat)")
+    replay_start: float = setting(0.0, "s", "replay: record time replayed at loop time 0, [0, 1e5]")
+    replay_axes: str = setting("fe", "", "replay: fe (recorded FE motion, RUD held at 0, as the thesis) or both")
+    hand_preset: str = setting("cad", "", "replay: nominal hand of the inverse dynamics (wrist_model preset)")
+    replay_damping: float = setting(0.1, "N.m.s/rad", "replay: wrist damping of the inverse dynamics, [0, 10]")
+
+    def band(self) -> TremorPreset:
+        """The preset's values, or the band fields for ``custom``."""
+        if self.preset in TREMOR_PRESETS:
+            return TREMOR_PRESETS[self.preset]
+        return TremorPreset(*(getattr(self, name) for name in BAND_FIELDS))
+
+    def validate(self) -> list[str]:
+        p = ProblemList()
+        p.check_choice("mode", self.mode, MODES)
+        check_integer(p, "seed", self.seed, 0, 2**31 - 1)
+        if self.mode == "replay":
+            self._validate_replay(p)
+        elif self.mode == "synthetic":
+            self._validate_synthetic(p)
+        return p
+
+    def _validate_replay(self, p: ProblemList) -> None:
+        from wrist_model.hand import HAND_PRESETS
+
+        check_unused_fields(p, self, {"mode", "seed", *REPLAY_FIELDS},
+                            f"mode 'replay' uses only {', '.join(REPLAY_FIELDS)}")
+        if not self.record_file:
+            p.append("record_file must name a tremor record in mode 'replay', got ''")
+        p.check_range("replay_start", self.replay_start, 0.0, 1e5, "s")
+        p.check_choice("replay_axes", self.replay_axes, REPLAY_AXES)
+        p.check_choice("hand_preset", self.hand_preset, HAND_PRESETS)
+        p.check_range("replay_damping", self.replay_damping, 0.0, 10.0, "N*m*s/rad")
+
+    def _validate_synthetic(self, p: ProblemList) -> None:
+        p.check_choice("preset", self.preset, (*TREMOR_PRESETS, "custom"))
+        if self.preset != "custom":
+            check_unused_fields(p, self, {"mode", "preset", "seed"},
+                                f"preset {self.preset!r} fixes the band and amplitude (use preset 'custom') "
+                                f"and replay fields need mode 'replay'")
+            return
+        check_unused_fields(p, self, {"mode", "preset", "seed", *BAND_FIELDS}, "replay fields need mode 'replay'")
+        p.check_range("f_low", self.f_low, 0.0, 50.0, "Hz", low_open=True, high_open=True)
+        p.check_range("f_high", self.f_high, self.f_low if _finite(self.f_low) else 0.0, 50.0, "Hz",
+                      high_open=True)
+        check_integer(p, "components", self.components, 1, 200)
+        p.check_range("amplitude", self.amplitude, 0.0, 10.0, "N*m")
+        p.check_range("modulation_depth", self.modulation_depth, 0.0, 1.0, "(-)", high_open=True)
+        p.check_range("modulation_frequency", self.modulation_frequency, 0.0, 2.0, "Hz")
+        if not p and self.modulation_depth > 0 and 2 * self.modulation_frequency > self.f_high - self.f_low:
+            p.append(f"modulation_frequency must be <= (f_high - f_low) / 2 = "
+                     f"{(self.f_high - self.f_low) / 2:g} Hz so the envelope's sidebands stay in "
+                     f"the band, got {self.modulation_frequency!r}")
+        if not p and self.components == 1 and self.f_low != self.f_high:
+            p.append(f"f_high must equal f_low with one component, got {self.f_low!r} and {self.f_high!r} Hz")
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and np.isfinite(value)
+
+
+@dataclass(frozen=True)
+class TremorSample:
+    """Outputs of the tremor source at one time: torque [RUD, FE] (N*m) and the EMG
+    envelopes [flexor, extensor] (V)."""
+
+    torque: np.ndarray
+    emg: np.ndarray
+
+
+class TremorSourceCore:
+    """The tremor source of ``settings``; ``make_step(t)`` gives the outputs at time ``t`` (s).
+
+    ``signal`` is the ``SyntheticTremor`` or ``RecordedTremor`` behind it."""
+
+    def __init__(self, settings: TremorSourceSettings):
+        ProblemList(settings.validate()).raise_if_any("tremor source settings")
+        self.settings = settings
+        if settings.mode == "replay":
+            from tremor_sources.recorded_tremor import RecordedTremor
+
+            self.signal = RecordedTremor(settings.record_file, settings.hand_preset, settings.replay_damping,
+                                         settings.replay_axes, settings.replay_start)
+        else:
+            self.signal = SyntheticTremor(settings.band(), settings.seed)
+
+    def make_step(self, t: float) -> TremorSample:
+        return TremorSample(self.signal.torque(t), self.signal.envelopes(t))

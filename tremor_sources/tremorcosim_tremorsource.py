@@ -1,0 +1,14 @@
+"""PythonFMU script of TremorSource.fmu: a one-method subclass of the real facade.
+
+It defines nothing else on purpose; ``plant_exudyn/tremorcosim_wristplant.py`` explains
+why (PythonFMU re-executes the script at every instantiation, keeps what it defines, and
+over-releases the module namespace unless a function is defined here).
+"""
+from tremor_sources.tremorsource_fmu import TremorSourceFacade
+
+
+class TremorSource(TremorSourceFacade):
+    """TremorSource.fmu (see tremor_sources.tremorsource_fmu.TremorSourceFacade)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
