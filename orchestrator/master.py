@@ -10,7 +10,8 @@ u_k), then the plant (integrates t_k -> t_k+1 with u_k held): no extra delay. Wi
 ``algorithm = "jacobi"`` every FMU reads the values of the start of the step.
 
 Per FMU and step the master makes one fmi2SetReal call (its connected inputs) and one
-fmi2GetReal call (its needed outputs), on ctypes arrays prepared once.
+fmi2GetReal call (its needed outputs), on ctypes arrays prepared once; recorded Integer or
+Boolean outputs (diagnostics such as a QP status) add one fmi2GetInteger/fmi2GetBoolean.
 """
 from __future__ import annotations
 
@@ -46,6 +47,17 @@ class AlgebraicLoopError(ValueError):
 
 
 @dataclass
+class _OutputGroup:
+    """Outputs of one FMI type read with one call per step into prepared ctypes arrays."""
+
+    getter: str                # "fmi2GetReal", "fmi2GetInteger" or "fmi2GetBoolean"
+    vrs: object
+    values: object
+    slots: list[int]
+    fresh: list[bool]          # visible within the same step (direct feedthrough)
+
+
+@dataclass
 class _Runtime:
     """One instantiated FMU and its prepared per-step transfer arrays."""
 
@@ -56,10 +68,7 @@ class _Runtime:
     in_vrs: object = None
     in_values: object = None
     in_slots: list[int] = field(default_factory=list)
-    out_vrs: object = None
-    out_values: object = None
-    out_slots: list[int] = field(default_factory=list)
-    out_fresh: list[bool] = field(default_factory=list)  # visible within the same step
+    outputs: list[_OutputGroup] = field(default_factory=list)  # Real first; others only if recorded
 
 
 @dataclass
@@ -214,12 +223,17 @@ class CoSimulation:
         rt.in_slots = [self._slots[(c.source, c.output)] for c in inputs]
         rt.in_vrs = (ctypes.c_uint * len(inputs))(*[variables[c.input].value_reference for c in inputs])
         rt.in_values = (ctypes.c_double * len(inputs))()
-        outputs = [key for key in self._slots if key[0] == name]
-        rt.out_slots = [self._slots[key] for key in outputs]
-        rt.out_vrs = (ctypes.c_uint * len(outputs))(*[variables[v].value_reference for _, v in outputs])
-        rt.out_values = (ctypes.c_double * len(outputs))()
         jacobi = self.scenario.algorithm == "jacobi"
-        rt.out_fresh = [variables[v].feedthrough and not jacobi for _, v in outputs]
+        rt.outputs = []
+        for fmi_type, getter, c_type in (("Real", "fmi2GetReal", ctypes.c_double),
+                                         ("Integer", "fmi2GetInteger", ctypes.c_int),
+                                         ("Boolean", "fmi2GetBoolean", ctypes.c_int)):
+            keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type]
+            if keys:
+                rt.outputs.append(_OutputGroup(
+                    getter, (ctypes.c_uint * len(keys))(*[variables[v].value_reference for _, v in keys]),
+                    (c_type * len(keys))(), [self._slots[key] for key in keys],
+                    [variables[v].feedthrough and not jacobi for _, v in keys]))
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -230,11 +244,11 @@ class CoSimulation:
             raise CosimulationError(rt.instance.name, function, self.time, exc.status, rt.log) from None
 
     def _read_initial_outputs(self, rt: _Runtime) -> None:
-        if rt.out_slots:
-            self._call(rt, "fmi2GetReal", lambda: rt.slave.fmi2GetReal(
-                rt.slave.component, rt.out_vrs, len(rt.out_slots), rt.out_values))
-            for j, slot in enumerate(rt.out_slots):
-                self.table[slot] = rt.out_values[j]
+        for group in rt.outputs:
+            self._call(rt, group.getter, lambda: getattr(rt.slave, group.getter)(
+                rt.slave.component, group.vrs, len(group.slots), group.values))
+            for j, slot in enumerate(group.slots):
+                self.table[slot] = float(group.values[j])
 
     # --- stepping ------------------------------------------------------------------------
     def make_step(self) -> list[float]:
@@ -258,12 +272,12 @@ class CoSimulation:
                 t_start = time.perf_counter()
                 slave.fmi2DoStep(slave.component, t, h, 1)
                 self.dostep_times[i] = time.perf_counter() - t_start
-                if rt.out_slots:
-                    function = "fmi2GetReal"
-                    slave.fmi2GetReal(slave.component, rt.out_vrs, len(rt.out_slots), rt.out_values)
-                    values = rt.out_values
-                    for j, slot in enumerate(rt.out_slots):
-                        if rt.out_fresh[j]:
+                for group in rt.outputs:
+                    function = group.getter
+                    getattr(slave, function)(slave.component, group.vrs, len(group.slots), group.values)
+                    values = group.values
+                    for j, slot in enumerate(group.slots):
+                        if group.fresh[j]:
                             table[slot] = values[j]
                         else:
                             self._pending.append((slot, values[j]))

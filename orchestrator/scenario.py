@@ -24,8 +24,8 @@ A scenario is a TOML file (or an SSP archive, see ``orchestrator.ssp``)::
     to = "controller.ref_q_fe[*]"
 
 Loading checks everything and reports every problem at once (``ScenarioError``).
-By default every Real output whose name is not a preview element (``name[k]``) is
-recorded, with each FMU's doStep wall time.
+By default every Real, Integer and Boolean output whose name is not a preview element
+(``name[k]``) is recorded, with each FMU's doStep wall time.
 """
 from __future__ import annotations
 
@@ -43,6 +43,7 @@ TOP_LEVEL_KEYS = {"name", "description", "start_time", "stop_time", "step_size",
 FMU_KEYS = {"fmu", "parameters"}
 CONNECTION_KEYS = {"from", "to"}
 PYTHON_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+RECORDABLE = ("Real", "Integer", "Boolean")
 
 
 class ScenarioError(ValueError):
@@ -428,7 +429,7 @@ def _check_inputs_fed_once(connections: list[Connection], instances, problems) -
 def _record(patterns, instances: dict[str, FmuInstance], problems) -> list[str]:
     if patterns is None:
         return [f"{i.name}.{v.name}" for i in instances.values() for v in i.interface.outputs()
-                if v.type == "Real" and not v.name.endswith("]")]
+                if v.type in RECORDABLE and not v.name.endswith("]")]
     if not isinstance(patterns, list) or not all(isinstance(p, str) for p in patterns):
         problems.append("record must be a list of 'instance.variable' patterns")
         return []
@@ -441,8 +442,8 @@ def _record(patterns, instances: dict[str, FmuInstance], problems) -> list[str]:
         inst_regex, var_regex = glob_regex(inst_pattern), glob_regex(var_pattern)
         hits = [f"{i.name}.{v.name}" for i in instances.values() if inst_regex.match(i.name)
                 for v in i.interface.variables.values()
-                if v.causality == "output" and v.type == "Real" and var_regex.match(v.name)]
+                if v.causality == "output" and v.type in RECORDABLE and var_regex.match(v.name)]
         if not hits:
-            problems.append(f"record: {pattern!r} matches no Real output")
+            problems.append(f"record: {pattern!r} matches no Real, Integer or Boolean output")
         chosen += [h for h in hits if h not in chosen]
     return chosen

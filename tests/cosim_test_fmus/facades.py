@@ -43,15 +43,20 @@ class TestPdControllerFacade(CosimFacade):
 
 
 class TestGainFacade(CosimFacade):
-    description = "test gain y = k*u (tremor-cosim tests)"
+    description = "test gain y = k*u, with an Integer and a Boolean output (tremor-cosim tests)"
     VARIABLES = (Var("u", "input", 0.0, "1"), Var("y", "output", 0.0, "1", feedthrough=None),
+                 Var("steps", "output", 0, "", "doStep calls so far", feedthrough=()),
+                 Var("negative", "output", False, "", "y < 0", feedthrough=None),
                  Var("k", "parameter", 1.0, "1"))
 
     def make_core(self):
         return self.values["k"]
 
     def step(self, current_time, step_size):
-        self.values["y"] = self.core * self.values["u"]
+        v = self.values
+        v["y"] = self.core * v["u"]
+        v["steps"] += 1
+        v["negative"] = v["y"] < 0
 
 
 class TestFailingFacade(CosimFacade):

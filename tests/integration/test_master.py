@@ -183,7 +183,7 @@ MALFORMED = [
      "the pattern connects nothing (outputs matched: 10, none has a matching input in gain)"),
     ("record matches nothing",
      'stop_time = 1.0\nrecord = ["plant.angle*"]\n[fmus.plant]\nfmu = "{plant}"\n',
-     "record: 'plant.angle*' matches no Real output"),
+     "record: 'plant.angle*' matches no Real, Integer or Boolean output"),
 ]
 
 
@@ -225,3 +225,17 @@ def test_ssp_export_is_valid_and_runs_back_identically(tmp_path, pd_loop):
     a, b = load_run(tmp_path / "direct"), load_run(tmp_path / "via_ssp")
     for name in ("plant.q_rud", "plant.q_fe", "plant.dq_fe", "controller.tau_exo_fe"):
         assert_allclose(b[name], a[name], rtol=0, atol=0)  # identical, bit for bit
+
+
+def test_integer_and_boolean_outputs_are_recorded(tmp_path, test_fmu):
+    path = write_scenario(tmp_path, f"""
+        stop_time = 0.05
+        [fmus.gain]
+        fmu = "{test_fmu('TestGain')}"
+        parameters = {{ k = -2.0, u = 0.5 }}
+        """)
+    run_scenario(path, tmp_path / "out", progress=False)
+    run = load_run(tmp_path / "out")
+    assert_allclose(run["gain.y"], [-1.0] * 10)        # feedthrough: computed in step k
+    assert_allclose(run["gain.steps"], np.arange(10))  # not feedthrough: the value at t_k
+    assert_allclose(run["gain.negative"], [1.0] * 10)
