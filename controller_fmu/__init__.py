@@ -1,1 +1,10 @@
-"""MPC controller FMU (the [controller] issue): not built yet."""
+"""Wrist controller (the [controller] issue): the nominal model with analytical Jacobians,
+successive-linearisation MPC on PIQP (or cvxpy), PD + gravity feed-forward, and the
+MPCController FMU. Solvers are imported only when a controller is built."""
+from controller_fmu.controller import ControlStep, MPCController, PDController, make_controller
+from controller_fmu.nominal_model import AffineModel, NominalWristModel
+from controller_fmu.qp import QpStatus
+from controller_fmu.settings import ControllerSettings
+
+__all__ = ["AffineModel", "ControlStep", "ControllerSettings", "MPCController", "NominalWristModel",
+           "PDController", "QpStatus", "make_controller"]

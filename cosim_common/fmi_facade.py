@@ -64,6 +64,9 @@ class CosimFacade(Fmi2Slave):
     """Base class of every tremor-cosim FMU script (one thin subclass per FMU)."""
 
     VARIABLES: tuple[Var, ...] = ()
+    # inputs whose non-finite values the core handles itself (e.g. a controller riding
+    # through a sensor dropout); every other non-finite Real input is an fmi2Error
+    NON_FINITE_INPUTS: frozenset[str] = frozenset()
     author = "tremor-cosim"
     license = "MIT"
 
@@ -123,7 +126,7 @@ class CosimFacade(Fmi2Slave):
             name = names.get(vr)
             if name is None:
                 self.fail(f"value reference {vr} is not a Real input or parameter of this FMU")
-            elif not math.isfinite(value):
+            elif not math.isfinite(value) and name not in self.NON_FINITE_INPUTS:
                 self.fail(f"{name} must be a finite number ({self.spec[name].unit or '1'}), "
                           f"got {value!r}")
             else:

@@ -21,6 +21,7 @@ def project_fmus() -> tuple[FmuSpec, ...]:
     """Every FMU of the project, in build order."""
     return (
         _fmu("WristPlant", "plant_exudyn"),
+        _fmu("MPCController", "controller_fmu"),
         _fmu("TremorPredictor", "predictor_fmu"),
         _fmu("TremorSource", "tremor_sources", "tremor_data"),
         _fmu("ReferenceTrajectory", "tremor_sources"),

@@ -80,3 +80,18 @@ class FmuHarness:
         assert info.value.status == FMI2_ERROR
         inst.slave.freeInstance()
         return inst.logs
+
+
+def rss_growth_over_cycles(cycle, warmup: int = 10, cycles: int = 50) -> int:
+    """Resident memory growth (bytes) over ``cycles`` calls of ``cycle(i)`` after
+    ``warmup`` calls (imports and allocator pools settle during the warm-up)."""
+    def rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096
+
+    for i in range(warmup):
+        cycle(i)
+    before = rss()
+    for i in range(warmup, warmup + cycles):
+        cycle(i)
+    return rss() - before

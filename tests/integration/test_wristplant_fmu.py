@@ -9,7 +9,7 @@ from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
 from plant_exudyn import PlantSettings, WristPlantSimulator
-from tests.fmu_harness import FMI2_ERROR
+from tests.fmu_harness import FMI2_ERROR, rss_growth_over_cycles
 
 H = 0.005
 INPUTS = [f"tau_{c}_{a}" for c in ("exo", "tremor", "user") for a in ("rud", "fe")]
@@ -85,11 +85,6 @@ def run_fmu_step(inst, row, k):
     return inst.get(*OUTPUTS)
 
 
-def _rss_bytes() -> int:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096
-
-
 def test_fifty_instantiate_free_cycles_do_not_grow_memory(wristplant):
     """RSS after 50 more cycles stays within 1 MiB. PythonFMU 0.7 itself keeps about 6 KiB
     per fmi2Instantiate (the re-executed script's class and the objects its class search
@@ -102,12 +97,7 @@ def test_fifty_instantiate_free_cycles_do_not_grow_memory(wristplant):
         inst.slave.terminate()
         inst.slave.freeInstance()
 
-    for i in range(10):  # warm-up: imports, allocator pools
-        cycle(i)
-    before = _rss_bytes()
-    for i in range(10, 60):
-        cycle(i)
-    growth = _rss_bytes() - before
+    growth = rss_growth_over_cycles(cycle)
     assert growth < 1024 * 1024, f"RSS grew by {growth / 1024:.0f} KiB over 50 cycles"
 
 

@@ -1,0 +1,145 @@
+"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct against cvxpy+PIQP.
+
+A controller step is ``MPCController.make_step``: successive linearisation, discretisation,
+QP update and solve, fallback bookkeeping and clipping. Both paths run the same recorded
+instances (tests/data/controller/qp_instances.npz: tracking, range-of-motion, torque-limit
+and fast-with-tremor scenarios). Reported: median and p99 in microseconds, each as a ratio
+to the cvxpy+PIQP baseline measured in the same run, plus the parts of the PIQP-direct step
+and the FMU's doStep. Goal (issue [controller]): PIQP-direct step median <= 100 us,
+p99 <= 300 us.
+
+    python benchmarks/controller_step.py [--rounds 5] [--json out.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+INSTANCES = ROOT / "tests" / "data" / "controller" / "qp_instances.npz"
+GOAL_MEDIAN_US, GOAL_P99_US = 100.0, 300.0
+
+
+def load_instances():
+    with np.load(INSTANCES) as archive:  # an NpzFile re-reads its zip on every access
+        data = {name: archive[name] for name in archive.files}
+    overrides = [json.loads(str(text)) for text in data["scenario_settings"]]
+    return data, overrides
+
+
+def controllers_for(solver, overrides):
+    from controller_fmu import ControllerSettings, MPCController
+
+    # a generous budget: the benchmark measures every solve, it must not fall back
+    return [MPCController(ControllerSettings(solver=solver, time_budget=10.0, **o)) for o in overrides]
+
+
+def bench_steps(solver, data, overrides, rounds):
+    """Wall time of make_step per instance, and of its QP part (update + solve)."""
+    controllers = controllers_for(solver, overrides)
+    total, qp = [], []
+    for _ in range(rounds):
+        for i, scenario in enumerate(data["scenario"]):
+            controller = controllers[scenario]
+            controller.command.last = data["u_last"][i].copy()
+            x0, reference, tremor = data["x0"][i], data["reference"][i], data["tremor"][i]
+            t0 = time.perf_counter()
+            step = controller.make_step(x0, reference, tremor)
+            total.append(time.perf_counter() - t0)
+            qp.append(step.solve_time)
+            if step.fallback_active:
+                raise RuntimeError(f"instance {i} fell back ({step.status.name}) on {solver}")
+    return np.array(total), np.array(qp)
+
+
+def bench_linearisation(data, overrides, rounds):
+    controller = controllers_for("piqp", overrides[:1])[0]
+    s = controller.settings
+    times = []
+    for _ in range(rounds):
+        for i in range(len(data["x0"])):
+            t0 = time.perf_counter()
+            controller.model.discretize(data["x0"][i], data["u_last"][i], s.sample_time, s.discretisation)
+            times.append(time.perf_counter() - t0)
+    return np.array(times)
+
+
+def bench_fmu(data, rounds):
+    """The MPCController FMU's doStep (default settings) on the instances of the default
+    scenarios, with the inputs set before each call (not timed)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from controller_fmu.mpccontroller_fmu import REFERENCE_INPUTS, STATE_INPUTS, TREMOR_INPUTS
+    from cosim_common.fmu_build import build_fmu
+    from orchestrator.catalog import default_fmu_dir, fmu_spec
+
+    path = build_fmu(fmu_spec("MPCController"), default_fmu_dir()).path
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    slave.instantiate()
+    slave.setReal([vr["time_budget"]], [10.0])
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    names = [*STATE_INPUTS, *(n for row in REFERENCE_INPUTS for n in row),
+             *(n for row in TREMOR_INPUTS for n in row)]
+    in_vr = [vr[n] for n in names]
+    default_scenarios = [i for i, s in enumerate(data["scenario"])
+                         if json.loads(str(data["scenario_settings"][s])) == {}]
+    times, k = [], 0
+    for _ in range(rounds):
+        for i in default_scenarios:
+            values = [*data["x0"][i], *data["reference"][i].ravel(), *data["tremor"][i].ravel()]
+            slave.setReal(in_vr, [float(v) for v in values])
+            t0 = time.perf_counter()
+            slave.doStep(currentCommunicationPoint=k * 0.005, communicationStepSize=0.005)
+            times.append(time.perf_counter() - t0)
+            k += 1
+    slave.terminate()
+    slave.freeInstance()
+    return np.array(times)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rounds", type=int, default=5, help="passes over the instances (default 5)")
+    parser.add_argument("--json", help="also write the results to this JSON file")
+    args = parser.parse_args(argv)
+
+    data, overrides = load_instances()
+    bench_steps("piqp", data, overrides, 1), bench_steps("cvxpy", data, overrides, 1)  # warm-up
+    baseline, baseline_qp = bench_steps("cvxpy", data, overrides, args.rounds)
+    direct, direct_qp = bench_steps("piqp", data, overrides, args.rounds)
+    rows = [("cvxpy+PIQP step (baseline)", baseline), ("  of which QP update+solve", baseline_qp),
+            ("PIQP-direct step", direct), ("  of which QP update+solve", direct_qp),
+            ("  linearise + discretise", bench_linearisation(data, overrides, args.rounds)),
+            ("FMU doStep (PIQP-direct)", bench_fmu(data, args.rounds))]
+    base_median = np.median(baseline)
+    print(f"controller cost per step, {len(data['x0'])} recorded instances x {args.rounds} rounds\n")
+    print(f"{'case':<30} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
+    results = {}
+    for name, times in rows:
+        med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
+        results[name.strip()] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
+        print(f"{name:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
+    med, p99 = np.median(direct) * 1e6, np.percentile(direct, 99) * 1e6
+    goal_met = med <= GOAL_MEDIAN_US and p99 <= GOAL_P99_US
+    print(f"\nPIQP-direct is {base_median / np.median(direct):.1f}x faster than cvxpy+PIQP (median)")
+    print(f"goal: PIQP-direct median <= {GOAL_MEDIAN_US:g} us and p99 <= {GOAL_P99_US:g} us: "
+          f"{'met' if goal_met else 'NOT met'} ({med:.0f} us, {p99:.0f} us)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rounds": args.rounds, "results": results,
+                                               "goal_met": goal_met}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,161 @@
+"""The wrist controllers: successive-linearisation MPC (thesis 3.1.2-3.2.1) and PD + gravity
+feed-forward (3.2.3), each set up once and then stepped with ``make_step`` (do-mpc style).
+
+Safety rules that hold in every mode and on every path:
+
+* the command is always clipped to the torque limits;
+* a non-finite state holds the last command (status ``INVALID_STATE``, ``fallback_active``);
+* MPC: if the QP fails or its solution comes later than ``time_budget``, the previous plan,
+  shifted by the number of samples since it was computed, is applied (``fallback_active``);
+  with no plan yet, the last command is held.
+
+Timing convention of the previews (``signals.md``): row ``k-1`` of ``reference`` and
+``tremor`` is the value at ``t + k h``, k = 1..N. The reference rows are x_1^des..x_N^des of
+eq. 3.12. The tremor torque over the step t+jh -> t+(j+1)h is the value at its start, so the
+stage j uses row j-1 for j >= 1 and, lacking the value at t, row 0 (t + h) for j = 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller_fmu.nominal_model import N_INPUTS, N_STATES, nominal_model_from_settings
+from controller_fmu.qp import QpSolution, QpStatus, make_qp
+from controller_fmu.settings import ControllerSettings
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """The result of one controller step.
+
+    Attributes:
+        u: torque command [RUD, FE] (N*m), inside the torque limits.
+        status: ``QpStatus`` of this step.
+        iterations: QP iterations (0 without a QP).
+        solve_time: wall time of the QP update + solve (s; 0 without a QP).
+        slack_max: largest state-bound violation in the plan (rad or rad/s; 0 without one).
+        fallback_active: True when the command is not this step's optimal solution.
+        plan: this step's QP solution (MPC mode), for diagnostics and tests.
+        warning: a message for the log when the step had to fall back, else "".
+    """
+
+    u: np.ndarray
+    status: QpStatus
+    iterations: int = 0
+    solve_time: float = 0.0
+    slack_max: float = 0.0
+    fallback_active: bool = False
+    plan: QpSolution | None = None
+    warning: str = ""
+
+
+class _SafeCommand:
+    """Clipping and the last applied command, shared by both controllers."""
+
+    def __init__(self, settings: ControllerSettings):
+        self.lower, self.upper = settings.torque_bounds
+        self.last = np.zeros(N_INPUTS)
+
+    def apply(self, u) -> np.ndarray:
+        self.last = np.minimum(np.maximum(np.asarray(u, dtype=float), self.lower), self.upper)
+        return self.last
+
+    def hold_for_invalid_state(self, x0) -> ControlStep:
+        return ControlStep(self.last.copy(), QpStatus.INVALID_STATE, fallback_active=True,
+                           warning=f"non-finite state {np.asarray(x0).tolist()}: holding the "
+                                   f"last command {self.last.tolist()} N*m")
+
+
+def _check_previews(reference: np.ndarray, tremor: np.ndarray, horizon: int) -> None:
+    if reference.shape != (horizon, N_STATES):
+        raise ValueError(f"reference preview must have shape ({horizon}, {N_STATES}), got {reference.shape}")
+    if tremor.shape != (horizon, N_INPUTS):
+        raise ValueError(f"tremor preview must have shape ({horizon}, {N_INPUTS}), got {tremor.shape}")
+    if not (np.all(np.isfinite(reference)) and np.all(np.isfinite(tremor))):
+        raise ValueError("reference and tremor previews must be finite (rad, rad/s, N*m)")
+
+
+class MPCController:
+    """Successive-linearisation MPC: linearise at the current state and the last command,
+    discretise (Euler or ZOH), solve the soft-bounded QP, apply its first input."""
+
+    def __init__(self, settings: ControllerSettings | None = None):
+        self.settings = settings if settings is not None else ControllerSettings()
+        self.settings.validate_or_raise()
+        if self.settings.mode != "mpc":
+            raise ValueError(f"MPCController needs mode 'mpc', got {self.settings.mode!r}")
+        self.model = nominal_model_from_settings(self.settings)
+        self.qp = make_qp(self.settings)
+        self.command = _SafeCommand(self.settings)
+        self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
+        self._plan_age = 0                     # samples since it was computed
+
+    def make_step(self, x0, reference, tremor=None) -> ControlStep:
+        """One controller step at state ``x0`` = [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s),
+        ``reference`` (N, 4) = x_1^des..x_N^des and predicted tremor torque ``tremor``
+        (N, 2) N*m (None: no predictor, zero)."""
+        s = self.settings
+        N = s.horizon
+        x0 = np.asarray(x0, dtype=float)
+        reference = np.asarray(reference, dtype=float)
+        tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
+        _check_previews(reference, tremor, N)
+        if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
+            return self.command.hold_for_invalid_state(x0)
+        lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
+        stage_tremor = np.vstack([tremor[:1], tremor[:-1]])
+        affine = lin.K + stage_tremor @ lin.B.T
+        solution = self.qp.solve(lin.A, lin.B, x0, affine, reference)
+        late = solution.solve_time > s.time_budget
+        if solution.status is QpStatus.SOLVED and not late:
+            self._plan, self._plan_age = solution.u, 0
+            u = self.command.apply(solution.u[0])
+            return ControlStep(u, QpStatus.SOLVED, solution.iterations, solution.solve_time,
+                               float(solution.slack.max()), False, solution)
+        status = QpStatus.TIME_BUDGET if solution.status is QpStatus.SOLVED else solution.status
+        if self._plan is not None:
+            self._plan_age += 1
+            u = self.command.apply(self._plan[min(self._plan_age, N - 1)])
+            held = f"the previous plan shifted by {self._plan_age} sample(s)"
+        else:
+            u = self.command.apply(self.command.last)
+            held = "the last command (no plan yet)"
+        return ControlStep(u, status, solution.iterations, solution.solve_time, 0.0, True, solution,
+                           warning=f"QP {status.name.lower()} after {solution.solve_time * 1e3:.3f} ms "
+                                   f"({solution.iterations} iterations): applying {held}")
+
+
+class PDController:
+    """PD + gravity feed-forward (thesis 3.2.3; the authors' kp = kd = 0.1):
+    ``u = kp (r_q - q) + kd (r_dq - dq) - tau_g(q)``, with ``r`` the first preview row."""
+
+    def __init__(self, settings: ControllerSettings | None = None):
+        self.settings = settings if settings is not None else ControllerSettings(mode="pd")
+        self.settings.validate_or_raise()
+        if self.settings.mode != "pd":
+            raise ValueError(f"PDController needs mode 'pd', got {self.settings.mode!r}")
+        self.model = nominal_model_from_settings(self.settings)
+        self.kp, self.kd = self.settings.pd_gains
+        self.command = _SafeCommand(self.settings)
+
+    def make_step(self, x0, reference, tremor=None) -> ControlStep:
+        """Same arguments as ``MPCController.make_step``; the tremor preview is not used."""
+        x0 = np.asarray(x0, dtype=float)
+        reference = np.asarray(reference, dtype=float)
+        N = self.settings.horizon
+        tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
+        _check_previews(reference, tremor, N)
+        if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
+            return self.command.hold_for_invalid_state(x0)
+        target = reference[0]
+        u = self.kp * (target[:2] - x0[:2]) + self.kd * (target[2:] - x0[2:])
+        if self.settings.pd_gravity_feedforward:
+            u = u - self.model.gravity_torque(x0[:2])
+        return ControlStep(self.command.apply(u), QpStatus.NO_QP)
+
+
+def make_controller(settings: ControllerSettings):
+    """The controller for ``settings.mode``."""
+    settings.validate_or_raise()
+    return MPCController(settings) if settings.mode == "mpc" else PDController(settings)

@@ -1,0 +1,101 @@
+"""MPCController FMU facade: the wrist controller as an FMI 2.0 co-simulation slave.
+
+Variables follow ``signals.md``: the plant state and the N = 20 sample previews of the
+reference and of the predicted tremor torque in, the exoskeleton torques and the QP
+diagnostics out (every output depends directly on the inputs of the same step: the
+controller reads the state at t_k and writes u_k). Parameters mirror ``ControllerSettings``.
+The FMU's script is ``tremorcosim_mpccontroller.py``, which only subclasses this class (see
+plant_exudyn/tremorcosim_wristplant.py for why).
+"""
+import math
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from controller_fmu.settings import ControllerSettings
+from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
+
+PREVIEW_LENGTH = 20  # samples, index k = 1..N means t + k h
+AXES = ("rud", "fe")
+AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
+STATE_INPUTS = ("q_rud", "q_fe", "dq_rud", "dq_fe")
+# one row per preview sample, ordered as the state [q_rud, q_fe, dq_rud, dq_fe]
+REFERENCE_INPUTS = tuple(tuple(f"{prefix}_{axis}[{k}]" for prefix in ("ref_q", "ref_dq") for axis in AXES)
+                         for k in range(1, PREVIEW_LENGTH + 1))
+TREMOR_INPUTS = tuple(tuple(f"pred_tremor_{axis}[{k}]" for axis in AXES)
+                      for k in range(1, PREVIEW_LENGTH + 1))
+
+
+def _preview_vars():
+    for k in range(1, PREVIEW_LENGTH + 1):
+        for axis in AXES:
+            yield Var(f"ref_q_{axis}[{k}]", "input", 0.0, "rad",
+                      f"reference angle {AXIS_WORDS[axis]} at t + {k} h")
+        for axis in AXES:
+            yield Var(f"ref_dq_{axis}[{k}]", "input", 0.0, "rad/s",
+                      f"reference rate {AXIS_WORDS[axis]} at t + {k} h")
+        for axis in AXES:
+            yield Var(f"pred_tremor_{axis}[{k}]", "input", 0.0, "N.m",
+                      f"predicted tremor torque {AXIS_WORDS[axis]} at t + {k} h (0 when unconnected)")
+
+
+class MPCControllerFacade(CosimFacade):
+    """Wrist MPC (PIQP or cvxpy) or PD + gravity controller; one command per step."""
+
+    description = ("Successive-linearisation MPC of the 2-DOF wrist (thesis 3.1.2-3.2) with soft "
+                   "state bounds and hard torque limits, or PD + gravity feed-forward. tremor-cosim.")
+    VARIABLES = (
+        *(Var(f"q_{axis}", "input", 0.0, "rad", f"measured wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
+        *(Var(f"dq_{axis}", "input", 0.0, "rad/s", f"measured wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
+        *_preview_vars(),
+        *(Var(f"tau_exo_{axis}", "output", 0.0, "N.m",
+              f"exoskeleton torque command {AXIS_WORDS[axis]}, inside the torque limits", feedthrough=None)
+          for axis in AXES),
+        Var("solve_time", "output", 0.0, "s", "wall time of this step's QP update and solve",
+            feedthrough=None),
+        Var("qp_status", "output", -1, "", "QP status: -1 no QP (pd), 0 solved, 1 iteration limit, "
+            "2 infeasible, 3 numerical failure, 4 over the time budget, 5 non-finite state",
+            feedthrough=None),
+        Var("qp_iterations", "output", 0, "", "QP iterations of this step", feedthrough=None),
+        Var("slack_max", "output", 0.0, "", "largest planned state-bound violation (rad or rad/s)",
+            feedthrough=None),
+        Var("fallback_active", "output", False, "", "the command is not this step's optimal solution "
+            "(shifted previous plan or held command)", feedthrough=None),
+        *parameters_from_settings(ControllerSettings),
+    )
+    # a non-finite plant state is a measurement fault the controller rides through: it holds
+    # its last command and warns; any other non-finite input is an fmi2Error
+    NON_FINITE_INPUTS = frozenset(STATE_INPUTS)
+
+    def make_core(self):
+        from controller_fmu.controller import make_controller
+
+        settings = settings_from_parameters(ControllerSettings, self.values)
+        settings.validate_or_raise()
+        if settings.horizon > PREVIEW_LENGTH:
+            raise ValueError(f"horizon must be in [1, {PREVIEW_LENGTH}] samples (the preview "
+                             f"length of this FMU), got {settings.horizon!r}")
+        n = settings.horizon
+        self.reference_names = [name for row in REFERENCE_INPUTS[:n] for name in row]
+        self.tremor_names = [name for row in TREMOR_INPUTS[:n] for name in row]
+        return make_controller(settings)
+
+    def step(self, current_time: float, step_size: float) -> None:
+        core, v = self.core, self.values
+        h = core.settings.sample_time
+        if not math.isclose(step_size, h, rel_tol=1e-9):
+            raise ValueError(f"communicationStepSize must equal sample_time = {h:g} s (the "
+                             f"previews are sampled at it), got {step_size!r}")
+        n = core.settings.horizon
+        x0 = [v[name] for name in STATE_INPUTS]
+        reference = np.array([v[name] for name in self.reference_names]).reshape(n, 4)
+        tremor = np.array([v[name] for name in self.tremor_names]).reshape(n, 2)
+        result = core.make_step(x0, reference, tremor)
+        v["tau_exo_rud"], v["tau_exo_fe"] = float(result.u[0]), float(result.u[1])
+        v["solve_time"] = result.solve_time
+        v["qp_status"] = int(result.status)
+        v["qp_iterations"] = result.iterations
+        v["slack_max"] = result.slack_max
+        v["fallback_active"] = result.fallback_active
+        if result.warning:
+            self.log(f"t={current_time:g} s: {result.warning}", Fmi2Status.warning, "logStatusWarning")

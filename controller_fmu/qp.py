@@ -1,0 +1,325 @@
+"""The MPC quadratic programme (thesis eq. 3.12-3.15) with soft state bounds, two backends.
+
+Over the horizon N, with the successive linearisation ``x_{k+1} = A x_k + B u_k + e_k``
+(``e_k = K + B tau_tremor_k``, eq. 3.20/3.27):
+
+    min  sum_{k=1}^{N-1} |x_k - r_k|_Q^2 + |x_N - r_N|_P^2 + sum_{k=0}^{N-1} |u_k|_R^2
+         + sum_{k=1}^{N} (rho 1^T s_k + sigma |s_k|^2)
+    s.t. x_{k+1} = A x_k + B u_k + e_k,   U_l <= u_k <= U_u,
+         X_l - s_k <= x_k <= X_u + s_k,   s_k >= 0.
+
+With ``tremor_model = bmflc_naive`` (thesis 3.2.4) the BMFLC amplitudes phi are extra
+decision variables: ``e_k`` gains ``B J_phi,k^T phi`` (eq. 3.20) and the cost
+``bmflc_reg |phi|^2`` (eq. 3.21).
+
+The slacks make the QP feasible for any state (thesis future-work item 2a); the l1 term is an
+exact penalty: when the hard-bounded problem is feasible and ``rho`` exceeds its largest
+multiplier, the slacks are exactly zero. Torque bounds stay hard (they are box bounds).
+
+Backends share ``solve(A, B, x0, affine, reference) -> QpSolution``:
+
+* ``PiqpSparseQP``: the sparse form on PIQP's own API, set up once (at the first solve, so
+  its scaling fits real data); each later step writes the new A, B into the equality
+  matrix's value array (fixed sparsity pattern) and updates b and c.
+  Variables are ordered by stage, ``[u_0, x_1, s_1, u_1, x_2, s_2, ...]``, so the KKT system
+  is banded.
+* ``CvxpyQP``: the same problem in cvxpy, DPP-compliant (A, B, x0, e_k and r_k are
+  parameters), compiled once; the reference path and the door to OSQP and Clarabel.
+"""
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller_fmu.nominal_model import N_INPUTS, N_STATES
+
+STAGE_SIZE = N_INPUTS + 2 * N_STATES  # u_k, x_{k+1}, s_{k+1}
+# PIQP's relative tolerance: its residuals are relative to the largest cost and multiplier
+# terms (2 Q r ~ 3e3, the slack penalty ~ 1e4), and u0 is determined only to residual / 2R,
+# so the default 1e-9 leaves errors near 1e-5 N*m; 1e-11 gives about 4e-6 N*m on the
+# recorded instances for one or two more iterations.
+PIQP_EPS_REL = 1e-11
+
+
+class QpStatus(enum.IntEnum):
+    """Status codes of the ``qp_status`` output."""
+
+    NO_QP = -1            # PD mode: no optimisation
+    SOLVED = 0
+    MAX_ITERATIONS = 1
+    INFEASIBLE = 2        # cannot happen with soft state bounds unless the data are broken
+    NUMERICAL = 3
+    TIME_BUDGET = 4       # solved, but later than the time budget: the shifted plan was used
+    INVALID_STATE = 5     # non-finite state input: the last command was held
+
+
+@dataclass(frozen=True)
+class QpWeights:
+    """Constant data of the QP (SI units, diagonal weights on [q_rud, q_fe, dq_rud, dq_fe])."""
+
+    horizon: int
+    state_weights: np.ndarray      # Q
+    terminal_weights: np.ndarray   # P
+    input_weights: np.ndarray      # R
+    state_lower: np.ndarray
+    state_upper: np.ndarray
+    torque_lower: np.ndarray
+    torque_upper: np.ndarray
+    slack_linear: float
+    slack_quadratic: float
+    max_iterations: int
+    tremor_regressors: np.ndarray | None = None   # (N, 2, p) J_phi^T per stage (bmflc_naive)
+    tremor_regularisation: float = 0.0            # S = this * I on the p amplitudes
+
+    @classmethod
+    def from_settings(cls, settings) -> "QpWeights":
+        state_lower, state_upper = settings.state_bounds
+        torque_lower, torque_upper = settings.torque_bounds
+        return cls(settings.horizon, settings.state_weights, settings.terminal_weights,
+                   settings.input_weights, state_lower, state_upper, torque_lower, torque_upper,
+                   float(settings.slack_penalty_linear), float(settings.slack_penalty_quadratic),
+                   int(settings.max_iterations), settings.bmflc_regressors(), float(settings.bmflc_reg))
+
+    @property
+    def n_amplitudes(self) -> int:
+        """Number of BMFLC amplitudes phi in the QP (0 without the naive tremor model)."""
+        return 0 if self.tremor_regressors is None else self.tremor_regressors.shape[2]
+
+    def stage_weights(self) -> np.ndarray:
+        """Weights of x_1..x_N, shape (N, 4): Q, ..., Q, P."""
+        weights = np.tile(self.state_weights, (self.horizon, 1))
+        weights[-1] = self.terminal_weights
+        return weights
+
+
+@dataclass(frozen=True)
+class QpSolution:
+    """One QP solve: the plan (``u`` (N, 2) N*m, ``x`` = x_1..x_N (N, 4), ``slack`` (N, 4)
+    in rad or rad/s, ``phi`` the BMFLC amplitudes (N*m) or None), the status, the iteration
+    count and the wall time of update + solve (s). The arrays are None unless SOLVED."""
+
+    u: np.ndarray | None
+    x: np.ndarray | None
+    slack: np.ndarray | None
+    status: QpStatus
+    iterations: int
+    solve_time: float
+    phi: np.ndarray | None = None
+
+
+class PiqpSparseQP:
+    """The sparse MPC QP on PIQP's own API, set up at the first solve, then updated in place."""
+
+    def __init__(self, weights: QpWeights):
+        import piqp
+        import scipy.sparse as sp
+
+        self.weights = w = weights
+        N, n, m, n_phi = w.horizon, N_STATES, N_INPUTS, w.n_amplitudes
+        nz = N * STAGE_SIZE + n_phi  # the BMFLC amplitudes, if any, come last
+        self._phi_idx = N * STAGE_SIZE + np.arange(n_phi)
+        self._u_idx = np.array([k * STAGE_SIZE + np.arange(m) for k in range(N)])
+        self._x_idx = np.array([k * STAGE_SIZE + m + np.arange(n) for k in range(N)])
+        self._s_idx = self._x_idx + n
+
+        # cost: 1/2 z^T P z + c^T z, P diagonal
+        p_diag = np.zeros(nz)
+        p_diag[self._u_idx] = 2.0 * w.input_weights
+        p_diag[self._x_idx] = 2.0 * w.stage_weights()
+        p_diag[self._s_idx] = 2.0 * w.slack_quadratic
+        p_diag[self._phi_idx] = 2.0 * w.tremor_regularisation
+        self._cost_weights = w.stage_weights()
+        self._c = np.zeros(nz)
+        self._c[self._s_idx] = w.slack_linear
+
+        # equality x_{k+1} - A x_k - B u_k - B J_k phi = e_k (+ A x0 for k = 0): a fixed
+        # pattern whose values come from one vector
+        # [1 (identities), -B (N copies), -A (N-1 copies), -B J_k (k = 0..N-1, bmflc_naive)]
+        rows, cols = [], []
+        eq_rows = np.arange(N * n).reshape(N, n)
+        for k in range(N):
+            rows.append(eq_rows[k]); cols.append(self._x_idx[k])
+        for k in range(N):
+            r, c = np.meshgrid(eq_rows[k], self._u_idx[k], indexing="ij")
+            rows.append(r.ravel()); cols.append(c.ravel())
+        for k in range(1, N):
+            r, c = np.meshgrid(eq_rows[k], self._x_idx[k - 1], indexing="ij")
+            rows.append(r.ravel()); cols.append(c.ravel())
+        for k in range(N if n_phi else 0):
+            r, c = np.meshgrid(eq_rows[k], self._phi_idx, indexing="ij")
+            rows.append(r.ravel()); cols.append(c.ravel())
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        self._eq_order = np.lexsort((rows, cols))  # CSC order: by column, then row
+        self._eq_values = np.empty(rows.size)
+        self._eq_values[:N * n] = 1.0
+        self._b_start, self._a_start = N * n, N * n + N * n * m
+        self._phi_start = self._a_start + (N - 1) * n * n
+        self._Aeq = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(N * n, nz))
+        self._Aeq.sort_indices()
+        if self._Aeq.nnz != rows.size:  # the pattern must keep every structural entry
+            raise AssertionError("equality pattern lost entries")
+
+        # soft state bounds: x - s <= X_u and x + s >= X_l. (One two-sided row per state with
+        # separate upper and lower slacks solved 24 % faster, but it reached the iteration
+        # limit once in the 20 s closed loop and lost 3e-5 N*m of accuracy on the recorded
+        # instances, so it was dropped.)
+        g_rows, g_cols, g_vals = [], [], []
+        for k in range(N):
+            base = 2 * n * k
+            for i in range(n):
+                g_rows += [base + i, base + i, base + n + i, base + n + i]
+                g_cols += [self._x_idx[k, i], self._s_idx[k, i], self._x_idx[k, i], self._s_idx[k, i]]
+                g_vals += [1.0, -1.0, 1.0, 1.0]
+        G = sp.csc_matrix((g_vals, (g_rows, g_cols)), shape=(2 * n * N, nz))
+        inf = np.full(n, np.inf)
+        h_u = np.tile(np.concatenate([w.state_upper, inf]), N)
+        h_l = np.tile(np.concatenate([-inf, w.state_lower]), N)
+        x_l, x_u = np.full(nz, -np.inf), np.full(nz, np.inf)
+        x_l[self._u_idx], x_u[self._u_idx] = w.torque_lower, w.torque_upper
+        x_l[self._s_idx] = 0.0
+
+        self.solver = piqp.SparseSolver()
+        self.solver.settings.max_iter = w.max_iterations
+        self.solver.settings.eps_rel = PIQP_EPS_REL
+        self.solver.settings.verbose = False
+        # the default sparse LDL^T; PIQP's sparse_multistage measured ~40 % slower here
+        self.solver.settings.kkt_solver = piqp.KKTSolver.sparse_ldlt
+        # the Ruiz scaling is computed at setup from the first step's data and kept on
+        # updates (A, B change little between steps; recomputing it cost ~40 us per step)
+        self.solver.settings.preconditioner_reuse_on_update = True
+        self._constant_data = (sp.csc_matrix(sp.diags(p_diag)), G, h_l, h_u, x_l, x_u)
+        self._is_setup = False
+        self._status_map = {piqp.PIQP_SOLVED: QpStatus.SOLVED,
+                            piqp.PIQP_MAX_ITER_REACHED: QpStatus.MAX_ITERATIONS,
+                            piqp.PIQP_PRIMAL_INFEASIBLE: QpStatus.INFEASIBLE,
+                            piqp.PIQP_DUAL_INFEASIBLE: QpStatus.INFEASIBLE}
+
+    def _fill_equality(self, A: np.ndarray, B: np.ndarray) -> None:
+        values, N = self._eq_values, self.weights.horizon
+        values[self._b_start:self._a_start] = np.tile(-B.ravel(), N)
+        values[self._a_start:self._phi_start] = np.tile(-A.ravel(), N - 1)
+        if self._phi_idx.size:
+            values[self._phi_start:] = -np.einsum("ij,kjp->kip", B, self.weights.tremor_regressors).ravel()
+        self._Aeq.data[:] = values[self._eq_order]
+
+    def solve(self, A, B, x0, affine, reference) -> QpSolution:
+        """Solve for the linear model ``(A, B)``, initial state ``x0`` (4,), per-stage
+        affine terms ``affine`` (N, 4) and reference ``reference`` = r_1..r_N (N, 4)."""
+        start = time.perf_counter()
+        self._fill_equality(A, B)
+        b = np.array(affine, dtype=float)
+        b[0] += A @ x0
+        c = self._c
+        c[self._x_idx] = -2.0 * self._cost_weights * reference
+        if self._is_setup:
+            self.solver.update(c=c, A=self._Aeq, b=b.ravel())
+        else:
+            P, G, h_l, h_u, x_l, x_u = self._constant_data
+            self.solver.setup(P, c, self._Aeq, b.ravel(), G, h_l, h_u, x_l, x_u)
+            self._is_setup = True
+        status = self.solver.solve()
+        solve_time = time.perf_counter() - start
+        result = self.solver.result
+        qp_status = self._status_map.get(status, QpStatus.NUMERICAL)
+        if qp_status is not QpStatus.SOLVED:
+            return QpSolution(None, None, None, qp_status, int(result.info.iter), solve_time)
+        z = result.x
+        return QpSolution(z[self._u_idx], z[self._x_idx], np.maximum(z[self._s_idx], 0.0),
+                          qp_status, int(result.info.iter), solve_time,
+                          z[self._phi_idx] if self._phi_idx.size else None)
+
+
+class CvxpyQP:
+    """The same QP in cvxpy (DPP: compiled once, parameters updated per solve)."""
+
+    def __init__(self, weights: QpWeights, solver: str = "PIQP"):
+        import cvxpy as cp
+
+        self.weights = w = weights
+        self.solver_name = solver
+        N, n, m = w.horizon, N_STATES, N_INPUTS
+        self.A = cp.Parameter((n, n), name="A")
+        self.B = cp.Parameter((n, m), name="B")
+        self.x0 = cp.Parameter(n, name="x0")
+        self.affine = cp.Parameter((n, N), name="affine")
+        self.reference = cp.Parameter((n, N), name="reference")
+        self.X = cp.Variable((n, N + 1), name="x")
+        self.U = cp.Variable((m, N), name="u")
+        self.S = cp.Variable((n, N), nonneg=True, name="slack")
+        X1 = self.X[:, 1:]
+        dynamics = self.A @ self.X[:, :-1] + self.B @ self.U + self.affine
+        if w.n_amplitudes:
+            # B J_k stacked by stage (4 N x p): a parameter times the amplitude variable
+            self.tremor_input = cp.Parameter((n * N, w.n_amplitudes), name="B_J_phi")
+            self.phi = cp.Variable(w.n_amplitudes, name="phi")
+            dynamics = dynamics + cp.reshape(self.tremor_input @ self.phi, (n, N), order="F")
+        else:
+            self.phi = None
+        cost = (cp.sum_squares(cp.multiply(np.sqrt(w.stage_weights()).T, X1 - self.reference))
+                + cp.sum_squares(cp.multiply(np.sqrt(w.input_weights)[:, None], self.U))
+                + w.slack_linear * cp.sum(self.S) + w.slack_quadratic * cp.sum_squares(self.S))
+        if self.phi is not None:
+            cost = cost + w.tremor_regularisation * cp.sum_squares(self.phi)
+        constraints = [
+            self.X[:, 0] == self.x0,
+            X1 == dynamics,
+            self.U >= np.tile(w.torque_lower[:, None], (1, N)),
+            self.U <= np.tile(w.torque_upper[:, None], (1, N)),
+            X1 <= np.tile(w.state_upper[:, None], (1, N)) + self.S,
+            X1 >= np.tile(w.state_lower[:, None], (1, N)) - self.S,
+        ]
+        self.problem = cp.Problem(cp.Minimize(cost), constraints)
+        if not self.problem.is_dpp():
+            raise AssertionError("the cvxpy MPC problem must be DPP")
+        self._options = _cvxpy_options(solver, w.max_iterations)
+        self._cp = cp
+
+    def solve(self, A, B, x0, affine, reference) -> QpSolution:
+        """Same arguments as ``PiqpSparseQP.solve``."""
+        cp = self._cp
+        start = time.perf_counter()
+        self.A.value, self.B.value, self.x0.value = A, B, np.asarray(x0, dtype=float)
+        self.affine.value = np.asarray(affine, dtype=float).T
+        self.reference.value = np.asarray(reference, dtype=float).T
+        if self.phi is not None:
+            self.tremor_input.value = np.einsum("ij,kjp->kip", B, self.weights.tremor_regressors).reshape(
+                -1, self.weights.n_amplitudes)
+        try:
+            self.problem.solve(solver=self.solver_name, **self._options)
+            status = self.problem.status
+        except cp.error.SolverError:
+            status = "solver_error"
+        solve_time = time.perf_counter() - start
+        stats = self.problem.solver_stats
+        iterations = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
+        if status != cp.OPTIMAL:
+            qp_status = {cp.INFEASIBLE: QpStatus.INFEASIBLE, cp.UNBOUNDED: QpStatus.INFEASIBLE,
+                         cp.USER_LIMIT: QpStatus.MAX_ITERATIONS}.get(status, QpStatus.NUMERICAL)
+            return QpSolution(None, None, None, qp_status, iterations, solve_time)
+        return QpSolution(self.U.value.T.copy(), self.X.value[:, 1:].T.copy(),
+                          np.maximum(self.S.value.T, 0.0), QpStatus.SOLVED, iterations, solve_time,
+                          None if self.phi is None else self.phi.value.copy())
+
+
+def _cvxpy_options(solver: str, max_iterations: int) -> dict:
+    """Solver options that make the cvxpy path as tight as the PIQP-direct one."""
+    if solver == "PIQP":
+        return {"max_iter": max_iterations, "eps_rel": PIQP_EPS_REL}
+    if solver == "OSQP":  # first order: many cheap iterations, and only to about 1e-2 N*m here
+        return {"max_iter": 200 * max_iterations, "eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True}
+    if solver == "CLARABEL":
+        return {"max_iter": max_iterations, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+    raise ValueError(f"cvxpy_solver must be one of 'PIQP', 'OSQP', 'CLARABEL', got {solver!r}")
+
+
+def make_qp(settings):
+    """The QP backend named by ``settings.solver`` (and ``cvxpy_solver``)."""
+    weights = QpWeights.from_settings(settings)
+    if settings.solver == "piqp":
+        return PiqpSparseQP(weights)
+    if settings.solver == "cvxpy":
+        return CvxpyQP(weights, settings.cvxpy_solver)
+    raise ValueError(f"solver must be one of 'piqp', 'cvxpy', got {settings.solver!r}")

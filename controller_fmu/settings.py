@@ -1,0 +1,221 @@
+"""Settings of the wrist controller (SI units; every problem reported at once).
+
+Signs follow ``wrist_model.hand``: RUD + = radial deviation, FE + = extension; joint torques
+are positive in the positive joint directions. The thesis's limits (section 3.2.2) in that
+convention:
+
+* torque: flexion 12 N*m -> ``tau_fe_min = -12``, extension 7 N*m -> ``tau_fe_max = 7``,
+  radial 11 N*m -> ``tau_rud_max = 11``, ulnar 9.5 N*m -> ``tau_rud_min = -9.5``
+  (the authors' code: u_FE in [-12.2, 7.1], u_RUD in [-9.5, 11]);
+* range of motion: RUD -0.79..0.44 rad (ulnar 45 deg, radial 25 deg), FE -1.31..1.31 rad;
+* rates: +-3*pi/2 rad/s on both axes.
+
+Each field carries its FMI unit and a one-line description (``setting``); the controller
+FMU turns the fields into its parameters.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim_common.settings import ProblemList, setting
+from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+
+MODES = ("mpc", "pd")
+SOLVERS = ("piqp", "cvxpy")
+CVXPY_SOLVERS = ("PIQP", "OSQP", "CLARABEL")
+DISCRETISATIONS = ("euler", "zoh")
+TREMOR_MODELS = ("none", "bmflc_naive")
+MAX_HORIZON = 200
+RATE_LIMIT = 1.5 * math.pi  # rad/s, thesis 3.2.2
+
+
+@dataclass
+class ControllerSettings:
+    """Options of the MPC (thesis eq. 3.12-3.15) and PD + gravity controllers.
+
+    Weights: Q on the stages x_1..x_{N-1}, P on x_N, R on every u_k (diagonal, on
+    [RUD, FE, dRUD, dFE] and [u_RUD, u_FE]); the cost is dimensionless, so a weight's unit
+    is the inverse square of its variable's (written ``1`` for the FMU).
+    """
+
+    mode: str = setting("mpc", "", "control law: mpc (thesis 3.2.1) or pd (PD + gravity feed-forward, 3.2.3)")
+    solver: str = setting("piqp", "", "QP path: piqp (PIQP's own sparse API) or cvxpy (DPP reference path)")
+    cvxpy_solver: str = setting("PIQP", "", "solver behind the cvxpy path: PIQP, OSQP or CLARABEL")
+    discretisation: str = setting("euler", "", "euler (thesis eq. 3.9b) or zoh (exact zero-order hold)")
+    sample_time: float = setting(0.005, "s", "controller sample time = communication step, (0, 0.1]")
+    horizon: int = setting(20, "", f"prediction horizon N (samples), [1, {MAX_HORIZON}]; "
+                                   "at most 20 in the FMU (its preview length)")
+    nominal_preset: str = setting("cad", "", "hand preset of the nominal model: " + ", ".join(HAND_PRESETS))
+    nominal_mass_scale: float = setting(1.0, "1", "factor on the nominal preset's mass and inertia, (0, 10]")
+    nominal_damping_rud: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about RUD, [0, 10]")
+    nominal_damping_fe: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about FE, [0, 10]")
+    gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "nominal gravity along forearm x (across), [-100, 100]")
+    gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "nominal gravity along forearm y (distal), [-100, 100]")
+    gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "nominal gravity along forearm z (up), [-100, 100]")
+    q_weight_rud: float = setting(200.0, "1", "Q: weight on the RUD angle error, (0, 1e9]")
+    q_weight_fe: float = setting(1000.0, "1", "Q: weight on the FE angle error, (0, 1e9]")
+    dq_weight_rud: float = setting(0.1, "1", "Q: weight on the RUD rate error, (0, 1e9]")
+    dq_weight_fe: float = setting(0.1, "1", "Q: weight on the FE rate error, (0, 1e9]")
+    terminal_q_weight_rud: float = setting(200.0, "1", "P: terminal weight on the RUD angle error, (0, 1e9]")
+    terminal_q_weight_fe: float = setting(1000.0, "1", "P: terminal weight on the FE angle error, (0, 1e9]")
+    terminal_dq_weight_rud: float = setting(0.1, "1", "P: terminal weight on the RUD rate error, (0, 1e9]")
+    terminal_dq_weight_fe: float = setting(0.1, "1", "P: terminal weight on the FE rate error, (0, 1e9]")
+    r_weight_rud: float = setting(0.4, "1", "R: weight on the RUD torque, (0, 1e9]")
+    r_weight_fe: float = setting(0.4, "1", "R: weight on the FE torque, (0, 1e9]")
+    tau_rud_min: float = setting(-9.5, "N.m", "torque limit, ulnar (negative RUD), < tau_rud_max")
+    tau_rud_max: float = setting(11.0, "N.m", "torque limit, radial (positive RUD)")
+    tau_fe_min: float = setting(-12.0, "N.m", "torque limit, flexion (negative FE), < tau_fe_max")
+    tau_fe_max: float = setting(7.0, "N.m", "torque limit, extension (positive FE)")
+    q_rud_min: float = setting(-0.79, "rad", "range of motion, ulnar (soft bound), < q_rud_max")
+    q_rud_max: float = setting(0.44, "rad", "range of motion, radial (soft bound)")
+    q_fe_min: float = setting(-1.31, "rad", "range of motion, flexion (soft bound), < q_fe_max")
+    q_fe_max: float = setting(1.31, "rad", "range of motion, extension (soft bound)")
+    dq_rud_min: float = setting(-RATE_LIMIT, "rad/s", "RUD rate bound (soft), < dq_rud_max")
+    dq_rud_max: float = setting(RATE_LIMIT, "rad/s", "RUD rate bound (soft)")
+    dq_fe_min: float = setting(-RATE_LIMIT, "rad/s", "FE rate bound (soft), < dq_fe_max")
+    dq_fe_max: float = setting(RATE_LIMIT, "rad/s", "FE rate bound (soft)")
+    slack_penalty_linear: float = setting(1e4, "1", "exact (l1) penalty on state-bound slacks, (0, 1e9]")
+    slack_penalty_quadratic: float = setting(1.0, "1", "quadratic penalty on state-bound slacks, (0, 1e9]")
+    tremor_model: str = setting("none", "", "none, or bmflc_naive: BMFLC amplitudes as extra decision "
+                                "variables with the phi'S phi penalty (thesis 3.2.4, eq. 3.20-3.21)")
+    bmflc_components: int = setting(16, "", "bmflc_naive: frequency components per axis, [1, 64]")
+    bmflc_f_low: float = setting(2.0, "Hz", "bmflc_naive: lowest component frequency, (0, bmflc_f_high)")
+    bmflc_f_high: float = setting(7.0, "Hz", "bmflc_naive: highest component frequency, < 1 / (2 sample_time)")
+    bmflc_reg: float = setting(50.0, "1", "bmflc_naive: S = bmflc_reg * I on the amplitudes (1/(N*m)^2), (0, 1e9]")
+    time_budget: float = setting(0.005, "s", "QP wall-time budget; a later solution is replaced by "
+                                             "the shifted plan, (0, 10]")
+    max_iterations: int = setting(250, "", "QP iteration limit (PIQP's default), [1, 10000]")
+    pd_kp_rud: float = setting(0.1, "N.m/rad", "PD mode: proportional gain about RUD, [0, 1e4]")
+    pd_kp_fe: float = setting(0.1, "N.m/rad", "PD mode: proportional gain about FE, [0, 1e4]")
+    pd_kd_rud: float = setting(0.1, "N.m.s/rad", "PD mode: derivative gain about RUD, [0, 1e3]")
+    pd_kd_fe: float = setting(0.1, "N.m.s/rad", "PD mode: derivative gain about FE, [0, 1e3]")
+    pd_gravity_feedforward: bool = setting(True, "", "PD mode: add the nominal model's gravity compensation")
+
+    # --- derived arrays (SI units) ---------------------------------------------------
+    @property
+    def gravity(self) -> tuple[float, float, float]:
+        """Nominal gravity vector in the forearm frame (m/s^2)."""
+        return (self.gravity_x, self.gravity_y, self.gravity_z)
+
+    @property
+    def damping(self) -> tuple[float, float]:
+        """Nominal wrist viscous damping [RUD, FE] (N*m*s/rad)."""
+        return (self.nominal_damping_rud, self.nominal_damping_fe)
+
+    @property
+    def state_weights(self) -> np.ndarray:
+        """Diagonal of Q on [q_rud, q_fe, dq_rud, dq_fe]."""
+        return np.array([self.q_weight_rud, self.q_weight_fe, self.dq_weight_rud, self.dq_weight_fe])
+
+    @property
+    def terminal_weights(self) -> np.ndarray:
+        """Diagonal of P on [q_rud, q_fe, dq_rud, dq_fe]."""
+        return np.array([self.terminal_q_weight_rud, self.terminal_q_weight_fe,
+                         self.terminal_dq_weight_rud, self.terminal_dq_weight_fe])
+
+    @property
+    def input_weights(self) -> np.ndarray:
+        """Diagonal of R on [u_rud, u_fe]."""
+        return np.array([self.r_weight_rud, self.r_weight_fe])
+
+    @property
+    def torque_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) joint torque limits [RUD, FE] (N*m)."""
+        return (np.array([self.tau_rud_min, self.tau_fe_min]),
+                np.array([self.tau_rud_max, self.tau_fe_max]))
+
+    @property
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) soft state bounds on [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s)."""
+        return (np.array([self.q_rud_min, self.q_fe_min, self.dq_rud_min, self.dq_fe_min]),
+                np.array([self.q_rud_max, self.q_fe_max, self.dq_rud_max, self.dq_fe_max]))
+
+    def bmflc_regressors(self) -> np.ndarray | None:
+        """``J_phi^T`` of eq. 3.17-3.18 at the stage times k h, k = 0..N-1: shape
+        (N, 2, 4 n), torque [RUD, FE] (N*m) per unit amplitude; None without a tremor model.
+
+        Times are relative to the current sample: phi is a fresh decision variable at every
+        step and S is a multiple of I, so shifting the time origin only rotates each
+        (sin, cos) pair and leaves the optimum unchanged."""
+        if self.tremor_model != "bmflc_naive":
+            return None
+        n = self.bmflc_components
+        omega = 2.0 * np.pi * np.linspace(self.bmflc_f_low, self.bmflc_f_high, n)
+        phase = np.outer(self.sample_time * np.arange(self.horizon), omega)
+        basis = np.hstack([np.sin(phase), np.cos(phase)])           # (N, 2n)
+        regressors = np.zeros((self.horizon, 2, 4 * n))
+        regressors[:, 0, :2 * n] = basis                            # RUD amplitudes first
+        regressors[:, 1, 2 * n:] = basis
+        return regressors
+
+    @property
+    def pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(kp, kd) of PD mode, [RUD, FE] (N*m/rad, N*m*s/rad)."""
+        return (np.array([self.pd_kp_rud, self.pd_kp_fe]), np.array([self.pd_kd_rud, self.pd_kd_fe]))
+
+    # --- validation ------------------------------------------------------------------
+    def validate(self) -> list[str]:
+        """Return every problem found (empty when the settings are valid)."""
+        p = ProblemList()
+        p.check_choice("mode", self.mode, MODES)
+        p.check_choice("solver", self.solver, SOLVERS)
+        p.check_choice("cvxpy_solver", self.cvxpy_solver, CVXPY_SOLVERS)
+        p.check_choice("discretisation", self.discretisation, DISCRETISATIONS)
+        p.check_choice("tremor_model", self.tremor_model, TREMOR_MODELS)
+        _check_integer(p, "bmflc_components", self.bmflc_components, 1, 64, "per axis")
+        p.check_range("bmflc_reg", self.bmflc_reg, 0.0, 1e9, "(-)", low_open=True)
+        if p.check_finite("sample_time", self.sample_time, "s") and self.sample_time > 0:
+            nyquist = 0.5 / self.sample_time
+            p.check_range("bmflc_f_high", self.bmflc_f_high, 0.0, nyquist, "Hz (below the Nyquist "
+                          "frequency of sample_time)", low_open=True, high_open=True)
+            if p.check_finite("bmflc_f_low", self.bmflc_f_low, "Hz") and \
+                    isinstance(self.bmflc_f_high, (int, float)) and not 0.0 < self.bmflc_f_low < self.bmflc_f_high:
+                p.append(f"bmflc_f_low must be in (0, bmflc_f_high = {self.bmflc_f_high!r}) Hz, "
+                         f"got {self.bmflc_f_low!r}")
+        p.check_choice("nominal_preset", self.nominal_preset, HAND_PRESETS)
+        p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
+        _check_integer(p, "horizon", self.horizon, 1, MAX_HORIZON, "samples")
+        _check_integer(p, "max_iterations", self.max_iterations, 1, 10000, "iterations")
+        p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
+        p.check_range("nominal_damping_rud", self.nominal_damping_rud, 0.0, 10.0, "N*m*s/rad")
+        p.check_range("nominal_damping_fe", self.nominal_damping_fe, 0.0, 10.0, "N*m*s/rad")
+        for axis in "xyz":
+            p.check_range(f"gravity_{axis}", getattr(self, f"gravity_{axis}"), -100.0, 100.0, "m/s^2")
+        for name in ("q_weight_rud", "q_weight_fe", "dq_weight_rud", "dq_weight_fe",
+                     "terminal_q_weight_rud", "terminal_q_weight_fe", "terminal_dq_weight_rud",
+                     "terminal_dq_weight_fe", "r_weight_rud", "r_weight_fe",
+                     "slack_penalty_linear", "slack_penalty_quadratic"):
+            p.check_range(name, getattr(self, name), 0.0, 1e9, "(-)", low_open=True)
+        for prefix, unit in (("tau_rud", "N*m"), ("tau_fe", "N*m"), ("q_rud", "rad"),
+                             ("q_fe", "rad"), ("dq_rud", "rad/s"), ("dq_fe", "rad/s")):
+            _check_interval(p, prefix, getattr(self, f"{prefix}_min"), getattr(self, f"{prefix}_max"), unit)
+        p.check_range("time_budget", self.time_budget, 0.0, 10.0, "s", low_open=True)
+        p.check_range("pd_kp_rud", self.pd_kp_rud, 0.0, 1e4, "N*m/rad")
+        p.check_range("pd_kp_fe", self.pd_kp_fe, 0.0, 1e4, "N*m/rad")
+        p.check_range("pd_kd_rud", self.pd_kd_rud, 0.0, 1e3, "N*m*s/rad")
+        p.check_range("pd_kd_fe", self.pd_kd_fe, 0.0, 1e3, "N*m*s/rad")
+        p.check_bool("pd_gravity_feedforward", self.pd_gravity_feedforward)
+        return p
+
+    def validate_or_raise(self) -> None:
+        ProblemList(self.validate()).raise_if_any("controller settings")
+
+
+def _check_integer(p: ProblemList, name: str, value, low: int, high: int, unit: str) -> None:
+    if not isinstance(value, int) or isinstance(value, bool):
+        p.append(f"{name} must be an integer in [{low}, {high}] {unit}, got {value!r}")
+    elif not low <= value <= high:
+        p.append(f"{name} must be in [{low}, {high}] {unit}, got {value!r}")
+
+
+def _check_interval(p: ProblemList, prefix: str, lower, upper, unit: str) -> None:
+    """Both bounds finite and ``lower < upper`` (an empty or single-point box is rejected:
+    the QP would have no interior)."""
+    finite_lower = p.check_finite(f"{prefix}_min", lower, unit)
+    finite_upper = p.check_finite(f"{prefix}_max", upper, unit)
+    if finite_lower and finite_upper and not lower < upper:
+        p.append(f"{prefix}_min must be < {prefix}_max ({unit}): the bounds make the problem "
+                 f"empty, got {prefix}_min = {lower!r} and {prefix}_max = {upper!r}")

@@ -1,0 +1,215 @@
+"""Integration tests: the built MPCController.fmu under FMPy."""
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+from numpy.testing import assert_allclose
+
+from controller_fmu import ControllerSettings, QpStatus, make_controller
+from controller_fmu.mpccontroller_fmu import REFERENCE_INPUTS, STATE_INPUTS, TREMOR_INPUTS
+from tests.fmu_harness import FMI2_ERROR, FMI2_WARNING, FmuHarness, rss_growth_over_cycles
+
+H, N = 0.005, 20
+REFERENCE_NAMES = [name for row in REFERENCE_INPUTS for name in row]
+TREMOR_NAMES = [name for row in TREMOR_INPUTS for name in row]
+DIAGNOSTICS = ("qp_status", "qp_iterations")
+
+
+@pytest.fixture(scope="module")
+def controller_fmu(project_fmu):
+    return project_fmu("MPCController")
+
+
+@pytest.fixture(scope="module")
+def controller(controller_fmu):
+    return FmuHarness(controller_fmu)
+
+
+def preview(k):
+    times = k * H + H * np.arange(1, N + 1)
+    reference = np.column_stack([0.1 * np.sin(2 * times), 0.3 * np.sin(1.5 * times),
+                                 0.2 * np.cos(2 * times), 0.45 * np.cos(1.5 * times)])
+    tremor = 0.2 * np.column_stack([np.sin(30 * times), np.cos(25 * times)])
+    return reference, tremor
+
+
+def fmu_step(inst, k, x):
+    reference, tremor = preview(k)
+    inst.slave.setReal([inst.vr[n] for n in (*STATE_INPUTS, *REFERENCE_NAMES, *TREMOR_NAMES)],
+                       [*map(float, x), *reference.ravel(), *tremor.ravel()])
+    inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+    return np.array(inst.get("tau_exo_rud", "tau_exo_fe"))
+
+
+def integers(inst, *names):
+    return inst.slave.getInteger([inst.vr[n] for n in names])
+
+
+def boolean(inst, name):
+    return bool(inst.slave.getBoolean([inst.vr[name]])[0])
+
+
+def test_fmpy_validate_reports_no_problem(controller_fmu):
+    assert validate_fmu(str(controller_fmu)) == []
+
+
+def test_model_description_follows_the_contract(controller):
+    variables = {v.name: v for v in controller.md.modelVariables}
+    for name in ("q_rud", "ref_q_fe[20]"):
+        assert variables[name].unit == "rad" and variables[name].causality == "input"
+    for name in ("dq_fe", "ref_dq_rud[1]"):
+        assert variables[name].unit == "rad/s"
+    assert variables["pred_tremor_fe[7]"].unit == "N.m"
+    assert variables["tau_exo_fe"].unit == "N.m" and variables["solve_time"].unit == "s"
+    assert variables["qp_status"].type == "Integer" and variables["fallback_active"].type == "Boolean"
+    assert variables["mode"].type == "String" and variables["horizon"].type == "Integer"
+    assert variables["tau_fe_min"].start == "-12.0" and variables["tau_fe_max"].start == "7.0"
+    inputs = [v for v in controller.md.modelVariables if v.causality == "input"]
+    assert len(inputs) == 4 + 6 * N
+    # every output depends directly on the inputs of the same step (no dependency list = all)
+    names = [u.variable.name for u in controller.md.outputs]
+    assert names == ["tau_exo_rud", "tau_exo_fe", "solve_time", "qp_status", "qp_iterations",
+                     "slack_max", "fallback_active"]
+    assert all(u.dependencies is None for u in controller.md.outputs)
+
+
+@pytest.mark.parametrize("options", [{"mode": "mpc"}, {"mode": "pd"},
+                                     {"mode": "mpc", "tremor_model": "bmflc_naive", "discretisation": "zoh"}])
+def test_fmu_reproduces_the_core(controller, options):
+    from plant_exudyn import WristPlantSimulator
+
+    mode = options["mode"]
+    inst = controller.initialized(f"replay-{mode}", time_budget=10.0, **options)
+    core = make_controller(ControllerSettings(time_budget=10.0, **options))
+    plant = WristPlantSimulator()
+    x = plant.state
+    for k in range(100):
+        u_fmu = fmu_step(inst, k, x)
+        reference, tremor = preview(k)
+        u_core = core.make_step(x, reference, tremor).u
+        assert_allclose(u_fmu, u_core, rtol=0, atol=1e-12)
+        x = plant.make_step(H, u_fmu)
+    expected_status = QpStatus.SOLVED if mode == "mpc" else QpStatus.NO_QP
+    assert integers(inst, "qp_status")[0] == expected_status
+    assert not boolean(inst, "fallback_active")
+    inst.slave.terminate()
+    inst.slave.freeInstance()
+
+
+def test_nan_state_holds_the_last_command_and_logs_a_warning(controller):
+    inst = controller.initialized("nan-state", time_budget=10.0)
+    x = np.array([0.05, -0.2, 0.0, 0.0])
+    held = fmu_step(inst, 0, x)
+    bad = fmu_step(inst, 1, [0.05, math.nan, 0.0, 0.0])  # no exception: the step succeeds
+    assert_allclose(bad, held, rtol=0, atol=0)
+    assert integers(inst, "qp_status")[0] == QpStatus.INVALID_STATE
+    assert boolean(inst, "fallback_active")
+    warnings = [m for status, m in inst.logs if status == FMI2_WARNING]
+    assert len(warnings) == 1 and "t=0.005 s: non-finite state [0.05, nan, 0.0, 0.0]" in warnings[0]
+    fmu_step(inst, 2, x)  # and it recovers with the next finite state
+    assert integers(inst, "qp_status")[0] == QpStatus.SOLVED and not boolean(inst, "fallback_active")
+    inst.slave.freeInstance()
+
+
+def test_non_finite_preview_is_an_fmi2_error_naming_the_variable(controller):
+    inst = controller.initialized("nan-preview")
+    with pytest.raises(FMICallException) as info:
+        inst.set(**{"ref_q_fe[4]": math.inf})
+    assert info.value.status == FMI2_ERROR
+    assert (FMI2_ERROR, "ref_q_fe[4] must be a finite number (rad), got inf") in inst.logs
+    inst.slave.freeInstance()
+
+
+@pytest.mark.parametrize("parameters,messages", [
+    ({"tau_fe_min": 8.0}, ["tau_fe_min must be < tau_fe_max (N*m): the bounds make the problem empty, "
+                           "got tau_fe_min = 8.0 and tau_fe_max = 7.0"]),
+    ({"q_weight_fe": 0.0, "r_weight_rud": -0.4},
+     ["q_weight_fe must be in (0, 1e+09] (-), got 0.0", "r_weight_rud must be in (0, 1e+09] (-), got -0.4"]),
+    ({"mode": "lqr"}, ["mode must be one of 'mpc', 'pd', got 'lqr'"]),
+    ({"solver": "daqp"}, ["solver must be one of 'piqp', 'cvxpy', got 'daqp'"]),
+])
+def test_bad_parameters_are_fmi2_errors_at_initialization(controller, parameters, messages):
+    logs = controller.initialization_error_logs(**parameters)
+    for message in messages:
+        assert (FMI2_ERROR, message) in logs
+
+
+def test_horizon_longer_than_the_preview_is_rejected(controller):
+    assert (FMI2_ERROR, "horizon must be in [1, 20] samples (the preview length of this FMU), "
+                        "got 30") in controller.initialization_error_logs(horizon=30)
+
+
+def test_step_size_other_than_the_sample_time_is_an_fmi2_error(controller):
+    inst = controller.initialized("step-size")
+    with pytest.raises(FMICallException) as info:
+        inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    assert info.value.status == FMI2_ERROR
+    assert any("communicationStepSize must equal sample_time = 0.005 s" in m for _, m in inst.logs)
+    inst.slave.freeInstance()
+
+
+def test_closed_loop_with_the_plant_fmu(controller, wristplant):
+    """Both FMUs in one process, stepped Gauss-Seidel as signals.md orders them (a short
+    stand-in for the master's closed loop)."""
+    from tremor_sources.harmonics import quasi_periodic_reference
+
+    reference = quasi_periodic_reference(seed=1)
+    q0 = reference.value(0.0)
+    plant = wristplant.initialized("plant", q0_rud=float(q0[0]), q0_fe=float(q0[1]))
+    ctrl = controller.initialized("ctrl", time_budget=10.0)
+    outputs = ["q_rud", "q_fe", "dq_rud", "dq_fe"]
+    x, errors = np.array(plant.get(*outputs)), []
+    for k in range(400):
+        times = k * H + H * np.arange(1, N + 1)
+        values = np.hstack([reference.value(times), reference.rate(times)]).ravel()
+        ctrl.slave.setReal([ctrl.vr[n] for n in (*STATE_INPUTS, *REFERENCE_NAMES)], [*x, *values])
+        ctrl.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        plant.set(tau_exo_rud=ctrl.get("tau_exo_rud")[0], tau_exo_fe=ctrl.get("tau_exo_fe")[0])
+        plant.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        x = np.array(plant.get(*outputs))
+        errors.append(x[:2] - reference.value((k + 1) * H))
+    assert np.sqrt(np.mean(np.square(errors[200:]), axis=0)).max() < 0.005
+    for inst in (plant, ctrl):
+        inst.slave.terminate()
+        inst.slave.freeInstance()
+
+
+def test_fifty_instantiate_free_cycles_do_not_grow_memory(controller):
+    """As for the plant (see tests/integration/test_wristplant_fmu.py): RSS after 50 more
+    cycles, each with a PIQP solver set up and stepped, stays within 1 MiB."""
+    def cycle(i):
+        inst = controller.initialized(f"cycle{i}", time_budget=10.0)
+        for k in range(5):
+            inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        inst.slave.terminate()
+        inst.slave.freeInstance()
+
+    growth = rss_growth_over_cycles(cycle)
+    assert growth < 1024 * 1024, f"RSS grew by {growth / 1024:.0f} KiB over 50 cycles"
+
+
+@pytest.mark.parametrize("preset", ["cad", "p5_female"])
+def test_nominal_model_predicts_one_step_of_the_plant_fmu(wristplant, preset):
+    """The controller's nominal dynamics (RK4 at 1 ms, as the plant integrates) against one
+    5 ms doStep of WristPlant.fmu with the same preset: < 1e-6 rad (the issue's bound)."""
+    from controller_fmu.nominal_model import nominal_model_from_settings
+
+    model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset))
+    x0, torque = np.array([-0.3, 0.6, 1.2, -2.0]), np.array([0.7, -1.1])
+    plant = wristplant.initialized(f"one-step-{preset}", hand_preset=preset, q0_rud=x0[0],
+                                   q0_fe=x0[1], dq0_rud=x0[2], dq0_fe=x0[3])
+    plant.set(tau_exo_rud=torque[0], tau_exo_fe=torque[1])
+    plant.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    measured = np.array(plant.get("q_rud", "q_fe", "dq_rud", "dq_fe"))
+    x, dt = x0.copy(), H / 5
+    for _ in range(5):
+        k1 = model.dynamics(x, torque)
+        k2 = model.dynamics(x + dt / 2 * k1, torque)
+        k3 = model.dynamics(x + dt / 2 * k2, torque)
+        k4 = model.dynamics(x + dt * k3, torque)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert np.abs(x[:2] - measured[:2]).max() < 1e-6
+    assert_allclose(x[2:], measured[2:], rtol=0, atol=1e-6)
+    plant.slave.freeInstance()

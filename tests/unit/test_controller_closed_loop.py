@@ -1,0 +1,110 @@
+"""Closed loop of the controller core with the Exudyn plant core in a plain Python loop
+(5 ms steps, the authors' quasi-periodic reference, thesis weights, no tremor): the
+issue's tracking bounds, the torque limits, and a recorded reference run.
+
+Record the reference run again with
+``python -m tests.data.controller.record_qp_instances`` (it also writes
+closed_loop_tracking.npz).
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from controller_fmu import ControllerSettings, QpStatus, make_controller
+
+H, N = 0.005, 20
+REFERENCE_RUN = Path(__file__).resolve().parents[1] / "data" / "controller" / "closed_loop_tracking.npz"
+TRACKING_RMS_BOUND = 0.005        # rad per axis after the first second (the issue)
+TRACKING_MAX_BOUND = 0.05         # rad (the thesis's bound)
+CLOSED_LOOP_ANGLE_TOLERANCE = 1e-7    # rad, against the recorded run
+CLOSED_LOOP_TORQUE_TOLERANCE = 1e-5   # N*m, against the recorded run
+
+
+def run_closed_loop(seconds=20.0, seed=1, plant_preset="cad", **controller_options):
+    """Returns times t_k+1, states x_k+1, references r(t_k+1), commands u_k and statuses."""
+    from plant_exudyn import PlantSettings, WristPlantSimulator
+    from tremor_sources.harmonics import quasi_periodic_reference
+
+    settings = ControllerSettings(**{"time_budget": 10.0, **controller_options})
+    controller = make_controller(settings)
+    reference = quasi_periodic_reference(seed)
+    q0 = reference.value(0.0)
+    plant = WristPlantSimulator(PlantSettings(hand_preset=plant_preset, q0_rud=float(q0[0]),
+                                              q0_fe=float(q0[1])))
+    x = plant.state
+    steps = int(round(seconds / H))
+    times = H * np.arange(1, steps + 1)
+    states, commands, statuses = [], [], []
+    for k in range(steps):
+        preview_times = k * H + H * np.arange(1, N + 1)
+        preview = np.hstack([reference.value(preview_times), reference.rate(preview_times)])
+        step = controller.make_step(x, preview)
+        x = plant.make_step(H, step.u)
+        states.append(x)
+        commands.append(step.u)
+        statuses.append(int(step.status))
+    refs = np.hstack([reference.value(times), reference.rate(times)])
+    return times, np.array(states), refs, np.array(commands), np.array(statuses), settings
+
+
+def tracking_metrics(times, states, refs):
+    error = (states - refs)[times > 1.0, :2]
+    return np.sqrt(np.mean(error ** 2, axis=0)), np.abs(error).max(axis=0)
+
+
+@pytest.fixture(scope="module")
+def piqp_run():
+    return run_closed_loop()
+
+
+def test_tracking_meets_the_thesis_bounds(piqp_run):
+    times, states, refs, commands, statuses, settings = piqp_run
+    rms, worst = tracking_metrics(times, states, refs)
+    assert np.all(rms <= TRACKING_RMS_BOUND), rms
+    assert np.all(worst <= TRACKING_MAX_BOUND), worst
+    assert np.all(statuses == QpStatus.SOLVED)
+
+
+def test_no_command_outside_the_torque_limits(piqp_run):
+    *_, commands, _, settings = piqp_run
+    lower, upper = settings.torque_bounds
+    outside = np.sum(np.any((commands < lower) | (commands > upper), axis=1))
+    assert outside == 0
+
+
+def test_closed_loop_reproduces_the_recorded_run(piqp_run):
+    _, states, _, commands, _, _ = piqp_run
+    recorded = np.load(REFERENCE_RUN)
+    assert_allclose(states[:, :2], recorded["angles"], rtol=0, atol=CLOSED_LOOP_ANGLE_TOLERANCE)
+    assert_allclose(commands, recorded["commands"], rtol=0, atol=CLOSED_LOOP_TORQUE_TOLERANCE)
+
+
+@pytest.mark.parametrize("options", [{"discretisation": "zoh"}, {"solver": "cvxpy"}])
+def test_other_paths_track_as_well(options):
+    times, states, refs, *_ = run_closed_loop(seconds=3.0, **options)
+    rms, worst = tracking_metrics(times, states, refs)
+    assert np.all(rms <= TRACKING_RMS_BOUND) and np.all(worst <= TRACKING_MAX_BOUND), (rms, worst)
+
+
+def test_reference_beyond_the_range_of_motion_is_the_only_large_error(piqp_run):
+    """The RUD reference of seed 1 reaches 0.457 rad, beyond the 0.44 rad radial bound; the
+    largest error is exactly that excess (the plan stops at the bound)."""
+    times, states, refs, _, _, settings = piqp_run
+    excess = np.maximum(refs[:, 0] - settings.q_rud_max, 0.0).max()
+    assert excess > 0.01
+    _, worst = tracking_metrics(times, states, refs)
+    assert worst[0] == pytest.approx(excess, abs=1e-4)
+    assert states[:, 0].max() <= settings.q_rud_max + 1e-4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant_preset", ["p5_female", "p95_male"])
+def test_nominal_mannequin_model_tracks_other_hands(plant_preset):
+    """Model mismatch as in thesis 3.4: the controller keeps the mannequin (58 % and 163 %
+    of its mass in the plant). Measured over 20 s: FE RMS 0.008 / 0.009 rad, so only the
+    thesis's 0.05 rad maximum is asserted."""
+    times, states, refs, *_ = run_closed_loop(plant_preset=plant_preset, nominal_preset="mannequin")
+    _, worst = tracking_metrics(times, states, refs)
+    assert np.all(worst <= TRACKING_MAX_BOUND), worst

@@ -1,0 +1,343 @@
+"""The MPC core: LQR equivalence, the two QP paths on recorded instances, soft state
+bounds, fallbacks, clipping, NaN states, the tremor preview and the PD baseline."""
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from controller_fmu import ControllerSettings, MPCController, PDController, QpStatus
+from controller_fmu.qp import QpSolution
+
+H, N = 0.005, 20
+DATA = Path(__file__).resolve().parents[1] / "data" / "controller" / "qp_instances.npz"
+LQR_TOLERANCE = 1e-6             # N*m, QP vs Riccati on the whole plan
+PATHS_U0_TOLERANCE = 1e-5        # N*m, PIQP-direct vs cvxpy+PIQP (the issue's bound)
+REGRESSION_U0_TOLERANCE = 1e-6   # N*m, PIQP-direct vs the recorded PIQP-direct u0
+BOUND_TOLERANCE = 1e-7           # rad, rad/s: interior-point feasibility
+WIDE = dict(tau_rud_min=-1e6, tau_rud_max=1e6, tau_fe_min=-1e6, tau_fe_max=1e6,
+            q_rud_min=-1e6, q_rud_max=1e6, q_fe_min=-1e6, q_fe_max=1e6,
+            dq_rud_min=-1e6, dq_rud_max=1e6, dq_fe_min=-1e6, dq_fe_max=1e6, time_budget=10.0)
+
+
+def hold_reference(q_rud=0.0, q_fe=0.0):
+    return np.tile([q_rud, q_fe, 0.0, 0.0], (N, 1))
+
+
+@pytest.mark.parametrize("solver", ["piqp", "cvxpy"])
+def test_unconstrained_mpc_equals_finite_horizon_lqr(solver):
+    settings = ControllerSettings(solver=solver, **WIDE)
+    controller = MPCController(settings)
+    x0 = np.array([0.1, -0.3, 0.8, -1.2])
+    u_last = np.array([0.3, -0.4])
+    lin = controller.model.discretize(x0, u_last, H, "euler")
+    tremor = 0.2 * np.sin(np.arange(N)[:, None] * [0.7, 1.3])
+    affine = lin.K + tremor @ lin.B.T
+    reference = np.column_stack([0.2 * np.sin(0.1 * np.arange(1, N + 1)), np.linspace(-0.2, 0.4, N),
+                                 np.full(N, 0.5), np.full(N, -0.5)])
+    solution = controller.qp.solve(lin.A, lin.B, x0, affine, reference)
+    assert solution.status is QpStatus.SOLVED
+    Q, P, R = (np.diag(w) for w in (settings.state_weights, settings.terminal_weights,
+                                    settings.input_weights))
+    expected = lqr_plan(lin.A, lin.B, affine, x0, reference, Q, P, R)
+    assert_allclose(solution.u, expected, rtol=0, atol=LQR_TOLERANCE)
+    assert solution.slack.max() < 1e-9
+
+
+def lqr_plan(A, B, affine, x0, reference, Q, P, R):
+    """Finite-horizon LQ tracking with affine dynamics x+ = A x + B u + e_k, by backward
+    recursion of V_k(x) = x'S_k x - 2 s_k'x + const (independent of any QP solver)."""
+    S, s = P.copy(), P @ reference[-1]
+    gains = [None] * N
+    for k in range(N - 1, -1, -1):
+        G = R + B.T @ S @ B
+        L = np.linalg.solve(G, B.T @ S @ A)
+        l = np.linalg.solve(G, B.T @ (S @ affine[k] - s))
+        gains[k] = (L, l)
+        A_cl, c = A - B @ L, affine[k] - B @ l
+        Q_k, r_k = (Q, reference[k - 1]) if k >= 1 else (np.zeros_like(Q), np.zeros(4))
+        S, s = (Q_k + L.T @ R @ L + A_cl.T @ S @ A_cl,
+                Q_k @ r_k + A_cl.T @ (s - S @ c) - L.T @ R @ l)
+    x, plan = x0, []
+    for k in range(N):
+        L, l = gains[k]
+        u = -L @ x - l
+        plan.append(u)
+        x = A @ x + B @ u + affine[k]
+    return np.array(plan)
+
+
+# --- the two QP paths on the recorded instances ------------------------------------------
+def recorded_instances():
+    data = np.load(DATA)
+    return data, [json.loads(str(text)) for text in data["scenario_settings"]]
+
+
+def replay(data, overrides, solver):
+    """u0 and plan of every recorded instance, one controller per scenario."""
+    controllers = {}
+    u0, plans = [], []
+    for i, scenario in enumerate(data["scenario"]):
+        if scenario not in controllers:
+            controllers[scenario] = MPCController(ControllerSettings(
+                solver=solver, time_budget=10.0, **overrides[scenario]))
+        controller = controllers[scenario]
+        controller.command.last = data["u_last"][i].copy()  # the linearisation input
+        step = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+        assert step.status is QpStatus.SOLVED
+        u0.append(step.u)
+        plans.append(step.plan)
+    return np.array(u0), plans
+
+
+@pytest.fixture(scope="module")
+def piqp_replay():
+    data, overrides = recorded_instances()
+    return data, overrides, replay(data, overrides, "piqp")
+
+
+def test_recorded_instances_cover_active_state_and_torque_bounds(piqp_replay):
+    data, overrides, (_, plans) = piqp_replay
+    assert len(data["x0"]) >= 200
+    state_active = torque_active = 0
+    for scenario, plan in zip(data["scenario"], plans):
+        settings = ControllerSettings(**overrides[scenario])
+        lower, upper = settings.state_bounds
+        t_lower, t_upper = settings.torque_bounds
+        state_active += bool(np.any(np.abs(plan.x - lower) < 1e-6) or np.any(np.abs(plan.x - upper) < 1e-6)
+                             or plan.slack.max() > 1e-6)
+        torque_active += bool(np.any(np.abs(plan.u - t_lower) < 1e-6) or np.any(np.abs(plan.u - t_upper) < 1e-6))
+    assert state_active >= 40 and torque_active >= 20, (state_active, torque_active)
+
+
+def test_piqp_direct_reproduces_the_recorded_solutions(piqp_replay):
+    data, _, (u0, _) = piqp_replay
+    assert_allclose(u0, data["u0"], rtol=0, atol=REGRESSION_U0_TOLERANCE)
+
+
+def test_piqp_direct_and_cvxpy_paths_agree_on_every_recorded_instance(piqp_replay):
+    data, overrides, (u0_piqp, _) = piqp_replay
+    u0_cvxpy, _ = replay(data, overrides, "cvxpy")
+    assert_allclose(u0_cvxpy, u0_piqp, rtol=0, atol=PATHS_U0_TOLERANCE)
+
+
+@pytest.mark.parametrize("cvxpy_solver,tolerance", [("CLARABEL", 1e-5), ("OSQP", 1e-2)])
+def test_other_cvxpy_solvers_agree_on_sampled_instances(piqp_replay, cvxpy_solver, tolerance):
+    data, overrides, (u0_piqp, _) = piqp_replay
+    picks = np.arange(0, len(data["x0"]), 11)
+    controllers = {}
+    for i in picks:
+        scenario = data["scenario"][i]
+        if scenario not in controllers:
+            controllers[scenario] = MPCController(ControllerSettings(
+                solver="cvxpy", cvxpy_solver=cvxpy_solver, time_budget=10.0, **overrides[scenario]))
+        controller = controllers[scenario]
+        controller.command.last = data["u_last"][i].copy()
+        step = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+        assert step.status is QpStatus.SOLVED
+        assert_allclose(step.u, u0_piqp[i], rtol=0, atol=tolerance)
+
+
+# --- soft state bounds ---------------------------------------------------------------------
+@pytest.mark.parametrize("solver", ["piqp", "cvxpy"])
+def test_reference_beyond_the_range_of_motion_keeps_the_plan_inside_up_to_the_slack(solver):
+    settings = ControllerSettings(solver=solver, time_budget=10.0)
+    lower, upper = settings.state_bounds
+    controller = MPCController(settings)
+    # start near full extension, moving out, and ask for 2 rad of extension and ulnar 1.2 rad
+    step = controller.make_step([-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
+    plan = step.plan
+    assert step.status is QpStatus.SOLVED and not step.fallback_active
+    assert np.all(plan.x <= upper + plan.slack + BOUND_TOLERANCE)
+    assert np.all(plan.x >= lower - plan.slack - BOUND_TOLERANCE)
+    assert_allclose(step.slack_max, plan.slack.max())
+    # the hard-bounded problem is feasible here, so the exact penalty leaves no slack
+    assert step.slack_max < 1e-6
+    assert plan.x[:, 1].max() == pytest.approx(upper[1], abs=1e-6)   # it stops at the bound
+    assert plan.x[:, 0].min() == pytest.approx(lower[0], abs=1e-6)
+
+
+def test_state_outside_the_bounds_still_gives_a_solution_with_reported_slack():
+    settings = ControllerSettings(time_budget=10.0)
+    lower, upper = settings.state_bounds
+    controller = MPCController(settings)
+    step = controller.make_step([0.0, 1.4, 0.0, 6.0], hold_reference(0.0, 1.4))  # past 1.31 rad, 3pi/2 rad/s
+    plan = step.plan
+    assert step.status is QpStatus.SOLVED
+    assert step.slack_max > 0.05
+    assert np.all(plan.x <= upper + plan.slack + BOUND_TOLERANCE)
+    assert np.all(plan.x >= lower - plan.slack - BOUND_TOLERANCE)
+    assert np.all(plan.u >= settings.torque_bounds[0] - 1e-9)
+    assert np.all(plan.u <= settings.torque_bounds[1] + 1e-9)
+
+
+# --- fallbacks, clipping and bad input ---------------------------------------------------
+class ScriptedQp:
+    """Replays the real QP but can fail, be late or return a wild plan on chosen calls."""
+
+    def __init__(self, qp, script):
+        self.qp, self.script, self.calls = qp, list(script), 0
+
+    def solve(self, *args):
+        action = self.script[self.calls] if self.calls < len(self.script) else "ok"
+        self.calls += 1
+        solution = self.qp.solve(*args)
+        if action == "fail":
+            return QpSolution(None, None, None, QpStatus.NUMERICAL, 7, solution.solve_time)
+        if action == "late":
+            return replace(solution, solve_time=1.0)
+        if action == "wild":
+            return replace(solution, u=np.tile([100.0, -100.0], (N, 1)))
+        return solution
+
+
+def test_failed_and_late_solves_apply_the_shifted_previous_plan():
+    controller = MPCController(ControllerSettings(time_budget=0.5))
+    controller.qp = ScriptedQp(controller.qp, ["ok", "fail", "late", "ok"])
+    x, reference = np.array([0.0, 0.2, 0.0, 0.0]), hold_reference(0.1, -0.3)
+    first = controller.make_step(x, reference)
+    assert first.status is QpStatus.SOLVED and not first.fallback_active
+    plan = first.plan.u
+    failed = controller.make_step(x, reference)
+    assert failed.status is QpStatus.NUMERICAL and failed.fallback_active and failed.iterations == 7
+    assert_allclose(failed.u, plan[1])
+    assert "applying the previous plan shifted by 1 sample(s)" in failed.warning
+    late = controller.make_step(x, reference)
+    assert late.status is QpStatus.TIME_BUDGET and late.fallback_active
+    assert_allclose(late.u, plan[2])
+    recovered = controller.make_step(x, reference)
+    assert recovered.status is QpStatus.SOLVED and not recovered.fallback_active
+    assert recovered.warning == ""
+
+
+def test_failure_before_any_plan_holds_the_last_command():
+    controller = MPCController(ControllerSettings())
+    controller.qp = ScriptedQp(controller.qp, ["fail"])
+    step = controller.make_step(np.zeros(4), hold_reference())
+    assert step.fallback_active and "the last command (no plan yet)" in step.warning
+    assert_allclose(step.u, [0.0, 0.0])
+
+
+def test_command_is_clipped_to_the_torque_limits():
+    settings = ControllerSettings(time_budget=10.0)
+    controller = MPCController(settings)
+    controller.qp = ScriptedQp(controller.qp, ["wild"])
+    step = controller.make_step(np.zeros(4), hold_reference())
+    assert step.u.tolist() == [settings.tau_rud_max, settings.tau_fe_min]
+
+
+@pytest.mark.parametrize("controller_class,mode", [(MPCController, "mpc"), (PDController, "pd")])
+def test_nan_state_holds_the_last_safe_command(controller_class, mode):
+    controller = controller_class(ControllerSettings(mode=mode, time_budget=10.0))
+    good = controller.make_step([0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    bad = controller.make_step([np.nan, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    assert bad.status is QpStatus.INVALID_STATE and bad.fallback_active
+    assert_allclose(bad.u, good.u)
+    assert "non-finite state" in bad.warning and "holding the last command" in bad.warning
+    again = controller.make_step([0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    assert not again.fallback_active
+
+
+def test_non_finite_previews_are_rejected():
+    controller = MPCController(ControllerSettings())
+    reference = hold_reference()
+    reference[3, 1] = np.inf
+    with pytest.raises(ValueError, match="reference and tremor previews must be finite"):
+        controller.make_step(np.zeros(4), reference)
+    with pytest.raises(ValueError, match=r"reference preview must have shape \(20, 4\)"):
+        controller.make_step(np.zeros(4), reference[:5])
+
+
+# --- tremor preview and PD baseline ------------------------------------------------------
+def closed_loop_error(settings, tremor_known: bool, seconds=1.0):
+    """Angle RMS (rad) after 0.2 s holding zero against a 4-5 Hz, 0.4 N*m tremor torque."""
+    from plant_exudyn import WristPlantSimulator
+
+    controller = MPCController(settings)
+    plant = WristPlantSimulator()
+
+    def tremor(t):
+        return 0.4 * np.column_stack([np.sin(2 * np.pi * 5.0 * t), np.cos(2 * np.pi * 4.0 * t)])
+
+    x, errors = plant.state, []
+    for k in range(int(seconds / H)):
+        t = k * H
+        preview = tremor(t + H * np.arange(1, N + 1)) if tremor_known else None
+        step = controller.make_step(x, hold_reference(), preview)
+        x = plant.make_step(H, step.u, tremor(np.array([t]))[0])
+        errors.append(x[:2])
+    return np.sqrt(np.mean(np.square(errors[int(0.2 / H):]), axis=0))
+
+
+def test_predicted_tremor_enters_as_a_known_disturbance():
+    settings = ControllerSettings(time_budget=10.0)
+    unknown = closed_loop_error(settings, tremor_known=False)
+    known = closed_loop_error(settings, tremor_known=True)
+    # not better: the preview starts at t + h, so the first stage's tremor is 5 ms late
+    # (about 10 deg of phase at 5 Hz); measured ratios 0.25 (RUD) and 0.12 (FE)
+    assert np.all(known < 0.35 * unknown), (known, unknown)
+
+
+def test_pd_law_with_gravity_feed_forward():
+    settings = ControllerSettings(mode="pd", pd_kp_rud=2.0, pd_kp_fe=3.0, pd_kd_rud=0.5, pd_kd_fe=0.25)
+    controller = PDController(settings)
+    x = np.array([0.1, -0.2, 0.3, -0.4])
+    reference = hold_reference(0.2, 0.1)
+    reference[0, 2:] = [1.0, -1.0]
+    step = controller.make_step(x, reference)
+    expected = (np.array([2.0 * 0.1 + 0.5 * 0.7, 3.0 * 0.3 + 0.25 * -0.6])
+                - controller.model.gravity_torque(x[:2]))
+    assert_allclose(step.u, expected, rtol=1e-12)
+    assert step.status is QpStatus.NO_QP and step.iterations == 0
+
+
+def test_pd_gravity_feed_forward_alone_holds_the_hand_still():
+    from plant_exudyn import PlantSettings, WristPlantSimulator
+
+    controller = PDController(ControllerSettings(mode="pd", pd_kp_rud=0.0, pd_kp_fe=0.0,
+                                                 pd_kd_rud=0.0, pd_kd_fe=0.0))
+    plant = WristPlantSimulator(PlantSettings(q0_rud=0.2, q0_fe=-0.3))
+    x = plant.state
+    for _ in range(100):
+        x = plant.make_step(H, controller.make_step(x, hold_reference()).u)
+    assert_allclose(x, [0.2, -0.3, 0.0, 0.0], atol=1e-9)
+
+
+# --- the naive BMFLC-in-MPC variant (thesis 3.2.4) ----------------------------------------
+def test_bmflc_naive_paths_agree_and_use_the_amplitudes(piqp_replay):
+    data, _, _ = piqp_replay
+    controllers = {solver: MPCController(ControllerSettings(solver=solver, tremor_model="bmflc_naive",
+                                                            bmflc_components=6, time_budget=10.0))
+                   for solver in ("piqp", "cvxpy")}
+    for i in np.flatnonzero(data["scenario"] != 2)[::20]:  # default-settings scenarios
+        steps = {}
+        for solver, controller in controllers.items():
+            controller.command.last = data["u_last"][i].copy()
+            steps[solver] = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+            assert steps[solver].status is QpStatus.SOLVED
+        assert_allclose(steps["cvxpy"].u, steps["piqp"].u, rtol=0, atol=PATHS_U0_TOLERANCE)
+        assert steps["piqp"].plan.phi.shape == (4 * 6,)
+    assert np.abs(steps["piqp"].plan.phi).max() > 1e-4
+
+
+def test_bmflc_naive_with_a_huge_penalty_is_the_plain_mpc():
+    x0, reference = np.array([0.1, -0.2, 0.5, 1.0]), hold_reference(0.0, 0.3)
+    plain = MPCController(ControllerSettings(time_budget=10.0)).make_step(x0, reference)
+    stiff = MPCController(ControllerSettings(tremor_model="bmflc_naive", bmflc_reg=1e9,
+                                             time_budget=10.0)).make_step(x0, reference)
+    assert np.abs(stiff.plan.phi).max() < 1e-6
+    assert_allclose(stiff.u, plain.u, rtol=0, atol=1e-5)
+
+
+def test_bmflc_regressors_are_eq_3_18():
+    settings = ControllerSettings(tremor_model="bmflc_naive", bmflc_components=3, bmflc_f_low=2.0,
+                                  bmflc_f_high=4.0)
+    J = settings.bmflc_regressors()
+    assert J.shape == (N, 2, 12)
+    k, t = 5, 5 * H
+    omega = 2 * np.pi * np.array([2.0, 3.0, 4.0])
+    assert_allclose(J[k, 0], np.concatenate([np.sin(omega * t), np.cos(omega * t), np.zeros(6)]))
+    assert_allclose(J[k, 1], np.concatenate([np.zeros(6), np.sin(omega * t), np.cos(omega * t)]))
+    assert ControllerSettings().bmflc_regressors() is None
