@@ -229,7 +229,7 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
         free = [v.name for v in inst.interface.inputs() if v.name not in fed]
         if free:
             notes.append(f"{inst.name}: {len(free)} unconnected input(s) keep their start values: "
-                         + ", ".join(free))
+                         + ", ".join(compact_names(free)))
     if problems:
         raise ScenarioError(problems, label)
     return Scenario(str(definition.get("name", "scenario")), str(definition.get("description", "")),
@@ -303,6 +303,30 @@ def resolve_fmu_source(source: str, base: Path) -> Path:
     from orchestrator.catalog import default_fmu_dir, fmu_spec
 
     return build_fmu(fmu_spec(source), default_fmu_dir()).path
+
+
+def compact_names(names: list[str]) -> list[str]:
+    """Preview elements written as ranges: ``x[1], x[2], .., x[20]`` -> ``x[1..20]``."""
+    groups: dict[str, list[int]] = {}
+    order: list[str] = []
+    for name in names:
+        m = re.fullmatch(r"(.+)\[(\d+)\]", name)
+        key = m.group(1) if m else name
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        if m:
+            groups[key].append(int(m.group(2)))
+    out = []
+    for key in order:
+        indices = groups[key]
+        if not indices:
+            out.append(key)
+        elif indices == list(range(indices[0], indices[0] + len(indices))) and len(indices) > 1:
+            out.append(f"{key}[{indices[0]}..{indices[-1]}]")
+        else:
+            out += [f"{key}[{i}]" for i in indices]
+    return out
 
 
 def glob_regex(pattern: str, capture: bool = False) -> re.Pattern:
