@@ -149,21 +149,57 @@ def read_interface(path: Path) -> FmuInterface:
 
 # --- loading ---------------------------------------------------------------------------
 
-def load_scenario(source: str | Path) -> Scenario:
+def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or a
-    shipped scenario by name (see ``shipped_scenarios``)."""
+    shipped scenario by name (see ``shipped_scenarios``).
+
+    ``overrides`` set values before validation: ``{"stop_time": 5.0}`` for a top-level key,
+    ``{"plant.hand_preset": "p95_male"}`` for an FMU instance's parameter.
+    """
     path = resolve_scenario_path(source)
     if path.suffix in (".ssp", ".ssd"):
         from orchestrator.ssp import read_ssp_definition
 
         definition, base = read_ssp_definition(path)
-        return scenario_from_definition(definition, base, path)
+    else:
+        try:
+            definition = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError([f"not valid TOML: {exc}"], str(path)) from None
+        definition.setdefault("name", path.stem)
+        base = path.parent
+    apply_overrides(definition, overrides or {}, str(path))
+    return scenario_from_definition(definition, base, path)
+
+
+def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) -> None:
+    problems = []
+    for key, value in overrides.items():
+        if "." not in key:
+            definition[key] = value  # unknown keys are reported by the validation
+            continue
+        instance, parameter = key.split(".", 1)
+        entry = definition.get("fmus", {}).get(instance)
+        if not isinstance(entry, dict):
+            problems.append(f"override {key!r}: no FMU instance {instance!r}"
+                            f"{_suggest(instance, definition.get('fmus', {}))}")
+            continue
+        entry.setdefault("parameters", {})[parameter] = value
+    if problems:
+        raise ScenarioError(problems, source)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"plant.q0_fe=0.2"`` -> ``("plant.q0_fe", 0.2)``: the value is read as TOML
+    (numbers, true/false, quoted strings), else taken as a bare string."""
+    if "=" not in text:
+        raise ValueError(f"--set expects NAME=VALUE (e.g. plant.hand_preset=p95_male), got {text!r}")
+    key, raw = (part.strip() for part in text.split("=", 1))
     try:
-        definition = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError([f"not valid TOML: {exc}"], str(path)) from None
-    definition.setdefault("name", path.stem)
-    return scenario_from_definition(definition, path.parent, path)
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
 
 
 def shipped_scenario_dir() -> Path:
