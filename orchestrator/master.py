@@ -1,5 +1,6 @@
-"""The co-simulation master: FMI 2.0 co-simulation FMUs stepped at fixed communication
-points ``t_k = t0 + k*h`` on FMPy's ``FMU2Slave``.
+"""The co-simulation master: FMI 2.0 and 3.0 co-simulation FMUs stepped at fixed
+communication points ``t_k = t0 + k*h`` on FMPy's ``FMU2Slave`` / ``FMU3Slave``
+(``orchestrator.fmi_connections``).
 
 Order within a step (Gauss-Seidel, the default): an FMU whose outputs depend directly on
 its inputs (declared in the model description) steps before the FMUs it feeds, and those
@@ -9,13 +10,12 @@ gives: sources and predictor, then the controller (reads the plant state at t_k,
 u_k), then the plant (integrates t_k -> t_k+1 with u_k held): no extra delay. With
 ``algorithm = "jacobi"`` every FMU reads the values of the start of the step.
 
-Per FMU and step the master makes one fmi2SetReal call (its connected inputs) and one
-fmi2GetReal call (its needed outputs), on ctypes arrays prepared once; recorded Integer or
-Boolean outputs (diagnostics such as a QP status) add one fmi2GetInteger/fmi2GetBoolean.
+Per FMU and step the master makes one set call for its connected Real inputs and one get
+call for its needed Real outputs, on ctypes arrays prepared once; recorded Integer or
+Boolean outputs (diagnostics such as a QP status) add one get call of their type.
 """
 from __future__ import annotations
 
-import ctypes
 import datetime
 import hashlib
 import platform
@@ -25,20 +25,19 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.fmi_connections import connect, status_name
 from orchestrator.recorder import Recorder
 from orchestrator.scenario import FmuInstance, Scenario
-
-STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
-                5: "fmi2Pending"}
 
 
 class CosimulationError(RuntimeError):
     """An FMU failed during the run; the message names the instance, the time and its log."""
 
-    def __init__(self, instance: str, function: str, time_s: float, status: int, log: list[str]):
+    def __init__(self, instance: str, function: str, time_s: float, status: int, log: list[str],
+                 version: str = "2"):
         self.instance, self.function, self.time, self.status, self.log = instance, function, time_s, status, log
         lines = "".join(f"\n    {line}" for line in log[-20:]) or "\n    (no log lines)"
-        super().__init__(f"{instance}: {function} returned {STATUS_NAMES.get(status, status)} at "
+        super().__init__(f"{instance}: {function} returned {status_name(version, status)} at "
                          f"t = {time_s:.6g} s; its log:{lines}")
 
 
@@ -48,10 +47,9 @@ class AlgebraicLoopError(ValueError):
 
 @dataclass
 class _OutputGroup:
-    """Outputs of one FMI type read with one call per step into prepared ctypes arrays."""
+    """Outputs of one FMI type, read with one call per step into a prepared array."""
 
-    getter: str                # "fmi2GetReal", "fmi2GetInteger" or "fmi2GetBoolean"
-    vrs: object
+    read: object               # callable filling ``values``
     values: object
     slots: list[int]
     fresh: list[bool]          # visible within the same step (direct feedthrough)
@@ -59,16 +57,18 @@ class _OutputGroup:
 
 @dataclass
 class _Runtime:
-    """One instantiated FMU and its prepared per-step transfer arrays."""
+    """One instantiated FMU and its prepared per-step transfers."""
 
     instance: FmuInstance
-    slave: object
-    log: list[str]
-    callbacks: object
-    in_vrs: object = None
+    fmu: object                # an orchestrator.fmi_connections connection
     in_values: object = None
+    send_inputs: object = None
     in_slots: list[int] = field(default_factory=list)
     outputs: list[_OutputGroup] = field(default_factory=list)  # Real first; others only if recorded
+
+    @property
+    def log(self) -> list[str]:
+        return self.fmu.log
 
 
 @dataclass
@@ -169,71 +169,50 @@ class CoSimulation:
             self.runtimes[inst.name] = self._instantiate(inst)
         for name in self.order:
             rt = self.runtimes[name]
-            self._call(rt, "fmi2SetupExperiment", lambda: rt.slave.setupExperiment(startTime=self.t0))
-            self._call(rt, "fmi2EnterInitializationMode", rt.slave.enterInitializationMode)
+            self._call(rt, "enterInitializationMode", lambda: rt.fmu.enter_initialization(self.t0))
         for name in self.order:  # upstream FMUs first, so inputs see initialised outputs
             rt = self.runtimes[name]
             self._prepare_transfers(rt)
             if rt.in_slots:
                 for j, slot in enumerate(rt.in_slots):
                     rt.in_values[j] = self.table[slot]
-                self._call(rt, "fmi2SetReal", lambda: rt.slave.fmi2SetReal(
-                    rt.slave.component, rt.in_vrs, len(rt.in_slots), rt.in_values))
-            self._call(rt, "fmi2ExitInitializationMode", rt.slave.exitInitializationMode)
-            self._read_initial_outputs(rt)
+                self._call(rt, "set inputs", rt.send_inputs)
+            self._call(rt, "exitInitializationMode", rt.fmu.exit_initialization)
+            for group in rt.outputs:
+                self._call(rt, "get outputs", group.read)
+                for j, slot in enumerate(group.slots):
+                    self.table[slot] = float(group.values[j])
 
     def _instantiate(self, inst: FmuInstance) -> _Runtime:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-
         interface = inst.interface
-        slave = FMU2Slave(guid=interface.guid, unzipDirectory=self._unzipped[str(interface.path)],
-                          modelIdentifier=interface.model_identifier, instanceName=inst.name)
-        log: list[str] = []
-
-        def logger(env, instance_name, status, category, message):
-            text = message.decode(errors="replace") if message else ""
-            log.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        rt = _Runtime(inst, slave, log, callbacks)
         try:
-            slave.instantiate(loggingOn=False, callbacks=callbacks)
-        except Exception:
-            raise CosimulationError(inst.name, "fmi2Instantiate", self.t0, 4, log) from None
+            fmu = connect(interface, self._unzipped[str(interface.path)], inst.name)
+        except Exception as exc:
+            raise CosimulationError(inst.name, "instantiate", self.t0, 4, [str(exc)],
+                                    interface.fmi_version[0]) from None
+        rt = _Runtime(inst, fmu)
         parameters = dict(inst.parameters)
         if "seed" in interface.variables and "seed" not in parameters:
             parameters["seed"] = self.scenario.seed
         for name, value in parameters.items():
             var = interface.variables[name]
-            setter = {"Real": lambda: slave.setReal([var.value_reference], [float(value)]),
-                      "Integer": lambda: slave.setInteger([var.value_reference], [int(value)]),
-                      "Boolean": lambda: slave.setBoolean([var.value_reference], [bool(value)]),
-                      "String": lambda: slave.setString([var.value_reference], [str(value)])}[var.type]
-            self._call(rt, f"setting {name}", setter)
+            self._call(rt, f"setting {name}", lambda: fmu.set_parameter(var, value))
         return rt
 
     def _prepare_transfers(self, rt: _Runtime) -> None:
         name, variables = rt.instance.name, rt.instance.interface.variables
         inputs = [c for c in self.scenario.connections if c.target == name]
         rt.in_slots = [self._slots[(c.source, c.output)] for c in inputs]
-        rt.in_vrs = (ctypes.c_uint * len(inputs))(*[variables[c.input].value_reference for c in inputs])
-        rt.in_values = (ctypes.c_double * len(inputs))()
+        if inputs:
+            rt.in_values, rt.send_inputs = rt.fmu.real_setter([variables[c.input].value_reference for c in inputs])
         jacobi = self.scenario.algorithm == "jacobi"
         rt.outputs = []
-        for fmi_type, getter, c_type in (("Real", "fmi2GetReal", ctypes.c_double),
-                                         ("Integer", "fmi2GetInteger", ctypes.c_int),
-                                         ("Boolean", "fmi2GetBoolean", ctypes.c_int)):
+        for fmi_type in ("Real", "Integer", "Boolean"):
             keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type]
             if keys:
-                rt.outputs.append(_OutputGroup(
-                    getter, (ctypes.c_uint * len(keys))(*[variables[v].value_reference for _, v in keys]),
-                    (c_type * len(keys))(), [self._slots[key] for key in keys],
-                    [variables[v].feedthrough and not jacobi for _, v in keys]))
+                values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
+                rt.outputs.append(_OutputGroup(read, values, [self._slots[key] for key in keys],
+                                               [variables[v].feedthrough and not jacobi for _, v in keys]))
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -241,14 +220,8 @@ class CoSimulation:
         try:
             return action()
         except FMICallException as exc:
-            raise CosimulationError(rt.instance.name, function, self.time, exc.status, rt.log) from None
-
-    def _read_initial_outputs(self, rt: _Runtime) -> None:
-        for group in rt.outputs:
-            self._call(rt, group.getter, lambda: getattr(rt.slave, group.getter)(
-                rt.slave.component, group.vrs, len(group.slots), group.values))
-            for j, slot in enumerate(group.slots):
-                self.table[slot] = float(group.values[j])
+            raise CosimulationError(rt.instance.name, function, self.time, exc.status, rt.log,
+                                    rt.fmu.version) from None
 
     # --- stepping ------------------------------------------------------------------------
     def make_step(self) -> list[float]:
@@ -261,20 +234,19 @@ class CoSimulation:
         try:
             for i, name in enumerate(self.order):
                 rt = self.runtimes[name]
-                slave = rt.slave
                 if rt.in_slots:
                     values = rt.in_values
                     for j, slot in enumerate(rt.in_slots):
                         values[j] = start[slot]
-                    function = "fmi2SetReal"
-                    slave.fmi2SetReal(slave.component, rt.in_vrs, len(rt.in_slots), values)
-                function = "fmi2DoStep"
+                    function = "set inputs"
+                    rt.send_inputs()
+                function = "doStep"
                 t_start = time.perf_counter()
-                slave.fmi2DoStep(slave.component, t, h, 1)
+                rt.fmu.do_step(t, h)
                 self.dostep_times[i] = time.perf_counter() - t_start
+                function = "get outputs"
                 for group in rt.outputs:
-                    function = group.getter
-                    getattr(slave, function)(slave.component, group.vrs, len(group.slots), group.values)
+                    group.read()
                     values = group.values
                     for j, slot in enumerate(group.slots):
                         if group.fresh[j]:
@@ -283,7 +255,8 @@ class CoSimulation:
                             self._pending.append((slot, values[j]))
         except FMICallException as exc:
             self._pending.clear()
-            raise CosimulationError(rt.instance.name, function, t, exc.status, rt.log) from None
+            label = f"fmi{rt.fmu.version}DoStep" if function == "doStep" else function
+            raise CosimulationError(rt.instance.name, label, t, exc.status, rt.log, rt.fmu.version) from None
         row = [t] + [table[s] for s in self._record_slots] + self.dostep_times
         for slot, value in self._pending:
             table[slot] = value
@@ -372,11 +345,7 @@ class CoSimulation:
         import shutil
 
         for rt in self.runtimes.values():
-            for action in (rt.slave.terminate, rt.slave.freeInstance):
-                try:
-                    action()
-                except Exception:
-                    pass  # an instance in error state may refuse terminate; free it anyway
+            rt.fmu.close()
         self.runtimes.clear()
         for folder in self._unzipped.values():
             shutil.rmtree(folder, ignore_errors=True)

@@ -44,6 +44,8 @@ FMU_KEYS = {"fmu", "parameters"}
 CONNECTION_KEYS = {"from", "to"}
 PYTHON_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
 RECORDABLE = ("Real", "Integer", "Boolean")
+# FMI 3.0 types as the master handles them (FMI 2.0 names)
+FMI3_KINDS = {"Float64": "Real", "Int32": "Integer"}
 
 
 class ScenarioError(ValueError):
@@ -140,7 +142,7 @@ def read_interface(path: Path) -> FmuInterface:
     feedthrough = {u.variable.name for u in md.outputs if u.dependencies is None or u.dependencies}
     variables = {}
     for v in md.modelVariables:
-        variables[v.name] = Variable(v.name, v.valueReference, v.causality, v.type,
+        variables[v.name] = Variable(v.name, v.valueReference, v.causality, FMI3_KINDS.get(v.type, v.type),
                                      v.unit or (v.declaredType.unit if v.declaredType else "") or "",
                                      v.start, v.name in feedthrough)
     identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
@@ -311,9 +313,9 @@ def _instances(fmus, base: Path, problems: list[str]) -> list[FmuInstance]:
         except Exception as exc:  # a corrupt archive or model description
             problems.append(f"{where}.fmu: cannot read {source}: {exc}")
             continue
-        if not interface.fmi_version.startswith("2."):
-            problems.append(f"{where}: FMI {interface.fmi_version} FMUs are not supported yet "
-                            "(this master runs FMI 2.0 co-simulation FMUs)")
+        if not interface.fmi_version.startswith(("2.", "3.")):
+            problems.append(f"{where}: FMI {interface.fmi_version} FMUs are not supported "
+                            "(this master runs FMI 2.0 and 3.0 co-simulation FMUs)")
             continue
         if not interface.model_identifier:
             problems.append(f"{where}: {path.name} is not a co-simulation FMU")

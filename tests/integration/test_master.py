@@ -239,3 +239,25 @@ def test_integer_and_boolean_outputs_are_recorded(tmp_path, test_fmu):
     assert_allclose(run["gain.y"], [-1.0] * 10)        # feedthrough: computed in step k
     assert_allclose(run["gain.steps"], np.arange(10))  # not feedthrough: the value at t_k
     assert_allclose(run["gain.negative"], [1.0] * 10)
+
+
+def test_fmi3_and_fmi2_fmus_run_together(tmp_path, test_fmu):
+    path = write_scenario(tmp_path, f"""
+        stop_time = 0.05
+        [fmus.first]
+        fmu = "{test_fmu('TestGain')}"
+        parameters = {{ k = 3.0, u = 0.5 }}
+        [fmus.second]
+        fmu = "{test_fmu('TestFmi3Gain')}"
+        parameters = {{ k = -2.0 }}
+        [[connections]]
+        from = "first.y"
+        to = "second.u"
+        """)
+    scenario = load_scenario(path)
+    assert scenario.instance("second").interface.fmi_version.startswith("3.")
+    assert gauss_seidel_order(scenario) == ["first", "second"]
+    run_scenario(path, tmp_path / "out", progress=False)
+    run = load_run(tmp_path / "out")
+    assert_allclose(run["first.y"], 1.5)
+    assert_allclose(run["second.y"], -3.0)  # fresh within the step: y is computed from u
