@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 EPILOG = """examples:
+  tremorsim demo                       the main job: runs/demo/report.md
   tremorsim scenarios                  list the shipped scenarios
   tremorsim run pd_posture             run one; results in runs/pd_posture/
   tremorsim plot runs/pd_posture 'plant.q_*'
@@ -75,9 +76,12 @@ def cmd_run(args) -> int:
     from orchestrator.master import CosimulationFailed
     from orchestrator.run import run_scenario
 
+    from orchestrator.scenario import parse_override
+
+    overrides = dict(parse_override(text) for text in args.set)
     try:
         result = run_scenario(args.scenario, Path(args.out) if args.out else None, args.stop_time,
-                              args.realtime, progress=not args.quiet)
+                              args.realtime, progress=not args.quiet, overrides=overrides)
     except CosimulationFailed as exc:
         print(f"tremorsim run: the run stopped: {exc}", file=sys.stderr)
         print(f"kept {exc.result.steps_done} recorded step(s) in {exc.result.out_dir}", file=sys.stderr)
@@ -119,6 +123,33 @@ def cmd_export_ssp(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    from orchestrator.demo import run_demo
+
+    log = (lambda *_: None) if args.quiet else print
+    result = run_demo(Path(args.out), args.subject, args.stop_time, progress=not args.quiet, log=log)
+    print(result.table)
+    print(f"\nreport: {result.report}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from orchestrator.report import write_report
+
+    baselines = {"baseline": Path(args.baseline)} if args.baseline else None
+    out = Path(args.out) if args.out else Path(args.runs[0])
+    print(f"wrote {write_report([Path(r) for r in args.runs], out, baselines)}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from orchestrator.report import compare_table
+
+    baselines = {"baseline": Path(args.baseline)} if args.baseline else None
+    print(compare_table([Path(r) for r in args.runs], baselines))
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     from wrist_model.hand import HAND_PRESETS
 
@@ -150,18 +181,41 @@ def make_parser() -> argparse.ArgumentParser:
                        epilog="examples:\n  tremorsim run pd_posture\n"
                        "  tremorsim run my_scenario.toml --out runs/try1 --stop-time 2\n"
                        "  tremorsim run pd_posture --realtime        # paced to the wall clock\n"
-                       "  tremorsim run pd_posture --realtime 4 --quiet",
+                       "  tremorsim run pd_posture --realtime 4 --quiet\n"
+                       "  tremorsim run mpc_tracking --set plant.hand_preset=p95_male --set seed=3",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", help="scenario file or shipped scenario name (tremorsim scenarios)")
     p.add_argument("--out", help="run folder (default runs/<scenario name>)")
     p.add_argument("--stop-time", type=float, help="stop here instead (s)")
     p.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
                    help="pace to the wall clock, FACTOR times faster (default 1)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter (plant.hand_preset=p95_male) or a key (seed=3); repeatable")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios (name first on each line)")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("demo", help="the main job: PD, MPC, MPC + BMFLC on a synthetic Parkinsonian "
+                       "subject, with a report", epilog="examples:\n  tremorsim demo\n"
+                       "  tremorsim demo --out runs/demo2 --subject S4 --stop-time 10",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo)")
+    p.add_argument("--subject", default="S1", help="synthetic subject S1..S5 (default S1)")
+    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 20)")
+    p.add_argument("--quiet", action="store_true", help="only the table")
+    p.set_defaults(func=cmd_demo)
+
+    for name, func, text in (("report", cmd_report, "write report.md and figures for runs"),
+                             ("compare", cmd_compare, "print the metrics of runs side by side")):
+        p = sub.add_parser(name, help=text, epilog=f"example: tremorsim {name} runs/demo/pd runs/demo/mpc "
+                           "--baseline runs/demo/gravity_ff")
+        p.add_argument("runs", nargs="+", help="run folders")
+        p.add_argument("--baseline", help="run whose tremor-band RMS the ratios divide by")
+        if name == "report":
+            p.add_argument("--out", help="report folder (default: the first run's)")
+        p.set_defaults(func=func)
 
     p = sub.add_parser("export-ssp", help="write a scenario as a standard SSP 1.0 archive",
                        epilog="example: tremorsim export-ssp pd_posture --out pd_posture.ssp\n"

@@ -24,7 +24,9 @@ tests check against the cvxpy + PIQP solution of eq. 3.25.
 
 Per step the forecast of eq. 3.26 is then a fixed linear map of the fitted samples,
 ``preview = F @ window`` with ``F = Jfut (G^-1 weight Jw^T)`` of shape (N, m), computed at
-construction from the Cholesky factor. Before ``M`` samples have been seen there is no
+construction from the Cholesky factor. ``lead`` shifts the forecast times to
+``lead + k h``: with samples that a sensor delivers ``lead`` s late, the forecast is still
+for t + k h of the loop's clock. Before ``M`` samples have been seen there is no
 full window; the predictor says so (``ready``) and the caller forecasts zero.
 
 Units: samples and forecasts in the signal's unit (N*m for tremor torque), times in s,
@@ -121,12 +123,15 @@ class BmflcPredictor:
         settings: BMFLC options (validated here).
         sample_time: spacing of the samples (s), also the forecast step h.
         horizon: number of forecast steps N (t + h .. t + N h).
+        lead: age of the newest sample (s, >= 0): forecasts are for lead + k h after it.
     """
 
-    def __init__(self, settings: BmflcSettings, sample_time: float, horizon: int):
+    def __init__(self, settings: BmflcSettings, sample_time: float, horizon: int, lead: float = 0.0):
         import scipy.linalg
 
         ProblemList(settings.validate(sample_time)).raise_if_any("BMFLC settings")
+        if not lead >= 0.0:
+            raise ValueError(f"BMFLC lead must be >= 0 s, got {lead!r}")
         self.settings = settings
         self.sample_time = float(sample_time)
         self.horizon = int(horizon)
@@ -134,7 +139,7 @@ class BmflcPredictor:
         m, stride = settings.fit_points, settings.stride
         # lags of the fitted samples, oldest first, in time relative to the newest sample
         self.fit_times = -self.sample_time * stride * np.arange(m - 1, -1, -1)
-        self.forecast_times = self.sample_time * np.arange(1, self.horizon + 1)
+        self.forecast_times = lead + self.sample_time * np.arange(1, self.horizon + 1)
         J_fit = regressor(self.fit_times, self.frequencies)
         gram = settings.weight * J_fit.T @ J_fit + settings.reg * np.eye(J_fit.shape[1])
         condition = np.linalg.cond(gram)
@@ -158,7 +163,7 @@ class BmflcPredictor:
 
     def forecast(self, last_samples: np.ndarray) -> np.ndarray:
         """Forecast (N, axes) for t + h .. t + N h from the last M samples (M, axes),
-        oldest first, the newest taken at t."""
+        oldest first, the newest taken at t - lead."""
         return self.forecast_map @ last_samples[self.window_slice]
 
     def amplitudes(self, last_samples: np.ndarray) -> np.ndarray:

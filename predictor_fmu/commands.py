@@ -11,6 +11,8 @@ SIGNAL_HELP = ("tremor record: a CSV file (time_s, tremor_rud_Nm, tremor_fe_Nm a
 
 PREDICT_EVAL_EPILOG = """examples:
   tremorsim predict-eval                                   thesis BMFLC on the synthetic Parkinsonian tremor
+  tremorsim predict-eval --backend hold,bmflc,oracle       BMFLC between the trivial baseline and the upper bound
+  tremorsim predict-eval --delay 0.02 --noise 0.01         a 20 ms sensor delay and 0.01 N.m of sensor noise
   tremorsim predict-eval --signal drifting --window 400 --stride 2 --reg 0.01
   tremorsim predict-eval --signal tremor.csv --backend none --out runs/none
   tremorsim predict-eval --replay --signal data/synthetic/S1.csv --window 400 --stride 2 --reg 0.01
@@ -21,6 +23,7 @@ STUDY_EPILOG = """examples:
   tremorsim bmflc-study --mode grid --window 200,400 --stride 1,2 --reg 0.01,1 --band 2-7,3-6.5
   tremorsim bmflc-study --replay --signal data/synthetic/S5.csv --reg 50,1,0.01
 """
+DEFAULT_DELAY = 0.005  # s: TremorSourceSettings.tremor_delay's default (one step)
 SWEEP_DEFAULTS = {"window": "60,100,200,300,400", "stride": "1,2,5,10", "components": "8,12,24",
                   "reg": "0.01,1,10,100", "weight": "0.1,10", "band": "3-6,2.5-6.5,1-8"}
 
@@ -33,6 +36,12 @@ def _add_record_options(parser) -> None:
     parser.add_argument("--replay", action="store_true",
                         help="--signal is a subject recording (tremor_data: CSV + sidecar or .mat): score on the "
                         "tremor torque TremorSource replays from it (FE only, from 1 s into the record)")
+    parser.add_argument("--delay", type=float, default=DEFAULT_DELAY,
+                        help=f"sensor delay in s, a whole number of samples: the predictor sees the tremor this "
+                        f"late and forecasts t + k h of the loop's clock (default {DEFAULT_DELAY:g}: the "
+                        f"TremorSource's default; 0 forecasts from the current sample as in [tremor])")
+    parser.add_argument("--noise", type=float, default=0.0,
+                        help="standard deviation of white sensor noise in N.m, seeded by --seed (default 0)")
 
 
 def _record(args):
@@ -47,23 +56,45 @@ def _record(args):
 
 def cmd_predict_eval(args) -> int:
     from predictor_fmu.bmflc import BmflcSettings
-    from predictor_fmu.evaluation import evaluate, format_scores, plot_scores, write_scores_csv
+    from predictor_fmu.evaluation import (backend_label, evaluate, format_scores, format_summary, plot_scores,
+                                          write_scores_csv, write_summary_csv)
     from predictor_fmu.predictor import PredictorSettings
 
+    backends = _backends(args.backend)
     record = _record(args)
     bmflc = BmflcSettings(args.window, args.stride, args.components, args.f_low, args.f_high, args.reg, args.weight)
-    settings = PredictorSettings(args.backend, record.sample_time, args.history or max(400, args.window))
-    scores = evaluate(record, settings, bmflc, progress=True)
-    label = (f"bmflc M={bmflc.window} D={bmflc.stride} n={bmflc.components} {bmflc.f_low:g}-{bmflc.f_high:g} Hz "
-             f"S={bmflc.reg:g} U={bmflc.weight:g}" if args.backend == "bmflc" else args.backend)
     out = Path(args.out)
-    print(f"{label} on {record.name} ({len(record.time)} samples, {scores.forecasts} forecasts scored)\n")
-    print(format_scores(scores, record.sample_time))
-    print(f"\nstep cost: median {1e6 * scores.step_time_median:.1f} us, p99 {1e6 * scores.step_time_p99:.1f} us")
-    csv = write_scores_csv(scores, record.sample_time, out / "predict_eval.csv")
-    figure = plot_scores({label: scores}, record.sample_time, f"{label} on {record.name}", out / "predict_eval.png")
-    print(f"wrote {csv} and {figure}")
+    print(f"the predictor sees the tremor {1e3 * args.delay:g} ms late"
+          f"{f' with {args.noise:g} N.m noise' if args.noise else ''}; forecasts are scored at t + k h\n")
+    scores_by_label, files = {}, []
+    for backend in backends:
+        settings = PredictorSettings(backend, record.sample_time, args.history or max(400, args.window), args.delay)
+        scores = evaluate(record, settings, bmflc, progress=True, noise=args.noise, seed=args.seed)
+        label = backend_label(settings, bmflc)
+        scores_by_label[label] = scores
+        print(f"{label} on {record.name} ({len(record.time)} samples, {scores.forecasts} forecasts scored)\n")
+        print(format_scores(scores, record.sample_time))
+        print(f"\nstep cost: median {1e6 * scores.step_time_median:.1f} us, "
+              f"p99 {1e6 * scores.step_time_p99:.1f} us\n")
+        name = "predict_eval.csv" if len(backends) == 1 else f"predict_eval_{backend}.csv"
+        files.append(write_scores_csv(scores, record.sample_time, out / name))
+    print(format_summary(scores_by_label, record.sample_time))
+    files.append(write_summary_csv(scores_by_label, out / "predict_eval_summary.csv"))
+    title = (next(iter(scores_by_label)) if len(backends) == 1 else ", ".join(backends)) + f" on {record.name}"
+    files.append(plot_scores(scores_by_label, record.sample_time, title, out / "predict_eval.png"))
+    print(f"\nwrote {', '.join(map(str, files))}")
     return 0
+
+
+def _backends(text: str) -> list[str]:
+    from predictor_fmu.predictor import AVAILABLE_BACKENDS
+
+    backends = [item.strip() for item in text.split(",") if item.strip()]
+    unknown = [b for b in backends if b not in AVAILABLE_BACKENDS]
+    if unknown or not backends or len(set(backends)) < len(backends):
+        raise ValueError(f"--backend takes distinct comma-separated backends out of "
+                         f"{', '.join(AVAILABLE_BACKENDS)}, got {text!r}")
+    return backends
 
 
 def _list(kind):
@@ -98,10 +129,13 @@ def cmd_bmflc_study(args) -> int:
         raise ValueError(f"a study list is comma separated numbers: {exc}") from None
     record = _record(args)
     cases = study_settings(given, BmflcSettings(), args.mode)
-    results = run_study(record, cases)
+    results = run_study(record, cases, tremor_delay=args.delay, noise=args.noise, seed=args.seed)
     rows = study_rows(results)
-    print(f"BMFLC study ({args.mode}) on {record.name}: {len(record.time)} samples; R^2 and RMSE are means "
-          f"over RUD and FE at k = 1, 10, 20 (5, 50, 100 ms ahead); step = predictor make_step\n")
+    ms = 1e3 * record.sample_time
+    print(f"BMFLC study ({args.mode}) on {record.name}: {len(record.time)} samples seen {1e3 * args.delay:g} ms "
+          f"late{f' with {args.noise:g} N.m noise' if args.noise else ''}; R^2 and RMSE are means over RUD and "
+          f"FE at k = 1, 10, 20 ({ms:g}, {10 * ms:g}, {20 * ms:g} ms ahead) and over k = 1..20 pooled; "
+          f"step = predictor make_step\n")
     print(format_study(rows))
     best = best_case(results)
     if best is not None:
@@ -115,12 +149,16 @@ def cmd_bmflc_study(args) -> int:
 def register_commands(subparsers) -> None:
     from predictor_fmu.predictor import AVAILABLE_BACKENDS
 
+    backends = ", ".join(AVAILABLE_BACKENDS)
     fmt = argparse.RawDescriptionHelpFormatter
     p = subparsers.add_parser("predict-eval", help="score a tremor predictor's forecasts per horizon step",
                               description="RMSE, R^2 and Pearson r of the forecasts per horizon step k = 1..20, "
-                              "as a table, a CSV file and a plot.", epilog=PREDICT_EVAL_EPILOG, formatter_class=fmt)
+                              "and the 1-step-ahead error beside the full-horizon one, as tables, CSV files and a "
+                              "plot. The oracle backend reads the true future: an upper bound only simulations "
+                              "have.", epilog=PREDICT_EVAL_EPILOG, formatter_class=fmt)
     _add_record_options(p)
-    p.add_argument("--backend", default="bmflc", choices=AVAILABLE_BACKENDS, help="predictor backend (default bmflc)")
+    p.add_argument("--backend", default="bmflc",
+                   help=f"predictor backend, or several comma separated, out of {backends} (default bmflc)")
     p.add_argument("--window", type=int, default=150, help="BMFLC M, samples (default 150)")
     p.add_argument("--stride", type=int, default=5, help="BMFLC Delta (default 5)")
     p.add_argument("--components", type=int, default=16, help="BMFLC n (default 16)")

@@ -1,12 +1,18 @@
 """Offline evaluation of tremor predictors: forecasts on a tremor record, scored per horizon step.
 
-A record is the observed tremor torque [RUD, FE] (N*m) sampled every ``sample_time`` s:
+A record is the true tremor torque [RUD, FE] (N*m) sampled every ``sample_time`` s:
 one of the named signals (``SIGNALS``) or a CSV file with the columns
-``time_s``, ``tremor_rud_Nm``, ``tremor_fe_Nm``. The predictor core is stepped through the
-record exactly as the FMU steps it; every forecast made once the backend is ready (and
-whose whole horizon lies inside the record) is scored against the record: RMSE (N*m),
-R^2 = 1 - SS_res / SS_tot (about the mean of the true values) and Pearson's r, per
-horizon step k = 1..N (t + k h) and axis.
+``time_s``, ``tremor_rud_Nm``, ``tremor_fe_Nm``. The predictor sees it as the loop's
+sensor shows it (``observe``): ``tremor_delay`` of the predictor settings late (a whole
+number of samples here, since a record is sampled; 0 before the first measurement), with
+optional white noise. The predictor core is stepped through the record exactly as the FMU
+steps it (the ``oracle`` backend reads the record's true future); every forecast made once
+the backend is ready (and whose whole horizon lies inside the record) is scored against
+the true record at t + k h: RMSE (N*m), R^2 = 1 - SS_res / SS_tot (about the mean of the
+true values) and Pearson's r, per horizon step k = 1..N and axis, plus the 1-step-ahead
+error (k = 1: what the applied command depends on most) beside the full-horizon one
+(k = 1..N pooled). The oracle scores perfectly by construction: it is the upper bound
+that only simulations have, and its label says so.
 """
 from __future__ import annotations
 
@@ -17,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from predictor_fmu.bmflc import BmflcSettings, model_frequencies
-from predictor_fmu.predictor import AXES, PREVIEW_STEPS, PredictorSettings, TremorPredictorCore
+from predictor_fmu.predictor import (AXES, PREVIEW_STEPS, UPPER_BOUND_BACKENDS, PredictorSettings,
+                                     TremorPredictorCore)
 
 TREMOR_COLUMNS = ("tremor_rud_Nm", "tremor_fe_Nm")
 SIGNALS = {
@@ -97,15 +104,44 @@ def replayed_record(path, sample_time: float = 0.005, start: float = 1.0, axes: 
     return TremorRecord(Path(path).stem, t, core.signal.torque(t))
 
 
+def observe(record: TremorRecord, delay: float, noise: float = 0.0, seed: int = 0) -> np.ndarray:
+    """The record as the predictor's sensor reports it (n, 2): ``delay`` s late (a whole
+    number of samples; 0 before the first measurement) plus white noise of standard
+    deviation ``noise`` (N*m, seeded)."""
+    h = record.sample_time
+    lag = int(round(delay / h))
+    if delay < 0 or abs(lag * h - delay) > 1e-9 * max(h, delay):
+        raise ValueError(f"tremor_delay must be a whole number of samples of the record ({h:g} s) to "
+                         f"evaluate on a sampled record, got {delay!r} s")
+    observed = np.zeros_like(record.torque)
+    observed[lag:] = record.torque[:len(record.torque) - lag]
+    if noise > 0:
+        observed += np.random.default_rng(seed).normal(0.0, noise, observed.shape)
+    return observed
+
+
+def backend_label(settings: PredictorSettings, bmflc: BmflcSettings) -> str:
+    """How tables and plots name the predictor; the oracle is named an upper bound."""
+    if settings.backend == "bmflc":
+        return (f"bmflc M={bmflc.window} D={bmflc.stride} n={bmflc.components} {bmflc.f_low:g}-{bmflc.f_high:g} Hz "
+                f"S={bmflc.reg:g} U={bmflc.weight:g}")
+    if settings.backend in UPPER_BOUND_BACKENDS:
+        return f"{settings.backend} (true future: upper bound, simulation only)"
+    return settings.backend
+
+
 @dataclass(frozen=True)
 class ForecastScores:
-    """Scores per horizon step (rows k = 1..N) and axis (columns RUD, FE)."""
+    """Scores per horizon step (rows k = 1..N) and axis (columns RUD, FE), and over the
+    whole horizon (k = 1..N pooled, per axis)."""
 
     rmse: np.ndarray       # N*m
     r2: np.ndarray         # -
     pearson: np.ndarray    # -
     forecasts: int         # forecasts scored
     step_times: np.ndarray  # s, wall time of each make_step
+    rmse_horizon: np.ndarray  # N*m, (2,): sqrt of the mean squared error over k = 1..N
+    r2_horizon: np.ndarray    # -, (2,): 1 - sum_k SS_res,k / sum_k SS_tot,k
 
     @property
     def step_time_median(self) -> float:
@@ -117,15 +153,19 @@ class ForecastScores:
 
 
 def run_forecasts(record: TremorRecord, settings: PredictorSettings, bmflc: BmflcSettings,
-                  progress: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Step the predictor through ``record``: forecasts (n, N, 2), ready flags (n,) and the
-    wall time of each step (n,) s."""
+                  progress: bool = False, noise: float = 0.0, seed: int = 0
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step the predictor through ``record`` as its sensor reports it (``observe`` with the
+    settings' ``tremor_delay``, ``noise`` N*m): forecasts (n, N, 2), ready flags (n,) and
+    the wall time of each step (n,) s."""
     core = TremorPredictorCore(settings, bmflc)
     n = len(record.time)
     forecasts = np.zeros((n, PREVIEW_STEPS, 2))
     ready = np.zeros(n, dtype=bool)
     step_times = np.empty(n)
-    samples = record.torque
+    samples = observe(record, settings.tremor_delay, noise, seed)
+    # the true future of step i is rows i+1 .. i+N; past the record's end (never scored) zero
+    truth = np.vstack([record.torque, np.zeros((PREVIEW_STEPS, 2))]) if core.needs_future else None
     iterator = range(n)
     if progress:
         from tqdm import tqdm
@@ -134,7 +174,7 @@ def run_forecasts(record: TremorRecord, settings: PredictorSettings, bmflc: Bmfl
     clock = time.perf_counter
     for i in iterator:
         start = clock()
-        forecasts[i] = core.make_step(samples[i])
+        forecasts[i] = core.make_step(samples[i], None if truth is None else truth[i + 1:i + 1 + PREVIEW_STEPS])
         step_times[i] = clock() - start
         ready[i] = core.ready
     return forecasts, ready, step_times
@@ -149,24 +189,63 @@ def score_forecasts(record: TremorRecord, forecasts: np.ndarray, ready: np.ndarr
     if origins.size < 2:
         raise ValueError(f"record {record.name!r} ({n} samples) is too short to score any forecast "
                          f"after the predictor's warm-up ({int(np.argmax(ready)) if ready.any() else n} samples)")
-    rmse, r2, pearson = (np.empty((horizon, 2)) for _ in range(3))
+    rmse, r2, pearson, ss_res, ss_tot = (np.empty((horizon, 2)) for _ in range(5))
     for k in range(1, horizon + 1):
         truth = record.torque[origins + k]
         guess = forecasts[origins, k - 1]
         residual = truth - guess
-        rmse[k - 1] = np.sqrt(np.mean(residual**2, axis=0))
-        r2[k - 1] = 1.0 - np.sum(residual**2, axis=0) / np.sum((truth - truth.mean(axis=0)) ** 2, axis=0)
+        ss_res[k - 1] = np.sum(residual**2, axis=0)
+        ss_tot[k - 1] = np.sum((truth - truth.mean(axis=0)) ** 2, axis=0)
+        rmse[k - 1] = np.sqrt(ss_res[k - 1] / len(origins))
+        r2[k - 1] = 1.0 - ss_res[k - 1] / ss_tot[k - 1]
         for j in range(2):
             spread = np.std(guess[:, j]) * np.std(truth[:, j])
             pearson[k - 1, j] = (np.mean((guess[:, j] - guess[:, j].mean()) * (truth[:, j] - truth[:, j].mean()))
                                  / spread) if spread > 0 else np.nan
-    return ForecastScores(rmse, r2, pearson, int(origins.size), step_times)
+    rmse_horizon = np.sqrt(ss_res.sum(axis=0) / (horizon * len(origins)))
+    r2_horizon = 1.0 - ss_res.sum(axis=0) / ss_tot.sum(axis=0)
+    return ForecastScores(rmse, r2, pearson, int(origins.size), step_times, rmse_horizon, r2_horizon)
 
 
 def evaluate(record: TremorRecord, settings: PredictorSettings, bmflc: BmflcSettings,
-             progress: bool = False) -> ForecastScores:
-    """Forecasts of the predictor on ``record``, scored."""
-    return score_forecasts(record, *run_forecasts(record, settings, bmflc, progress))
+             progress: bool = False, noise: float = 0.0, seed: int = 0) -> ForecastScores:
+    """Forecasts of the predictor on ``record`` (observed ``settings.tremor_delay`` late,
+    with ``noise`` N*m), scored."""
+    return score_forecasts(record, *run_forecasts(record, settings, bmflc, progress, noise, seed))
+
+
+SUMMARY_HEADER = ("predictor", "RMSE@1 RUD", "R2@1 RUD", "RMSE@1 FE", "R2@1 FE",
+                  "RMSE 1-N RUD", "R2 1-N RUD", "RMSE 1-N FE", "R2 1-N FE")
+
+
+def _summary_values(s: ForecastScores) -> tuple[float, ...]:
+    """The columns of ``SUMMARY_HEADER`` after the label."""
+    return (s.rmse[0, 0], s.r2[0, 0], s.rmse[0, 1], s.r2[0, 1],
+            s.rmse_horizon[0], s.r2_horizon[0], s.rmse_horizon[1], s.r2_horizon[1])
+
+
+def format_summary(scores_by_label: dict[str, ForecastScores], sample_time: float) -> str:
+    """One row per predictor: the 1-step-ahead error beside the full-horizon one (pooled
+    over k = 1..N), RMSE in N*m."""
+    horizon = next(iter(scores_by_label.values())).r2.shape[0]
+    width = max(len(SUMMARY_HEADER[0]), *(len(label) for label in scores_by_label))
+    lines = [f"1 step = {1e3 * sample_time:g} ms ahead; 1-N = k = 1..{horizon} pooled "
+             f"({1e3 * sample_time:g}-{1e3 * horizon * sample_time:g} ms); RMSE in N.m",
+             f"{SUMMARY_HEADER[0]:<{width}} | " + " ".join(f"{h:>12}" for h in SUMMARY_HEADER[1:])]
+    for label, scores in scores_by_label.items():
+        lines.append(f"{label:<{width}} | " + " ".join(f"{v:>12.4f}" for v in _summary_values(scores)))
+    return "\n".join(lines)
+
+
+def write_summary_csv(scores_by_label: dict[str, ForecastScores], path: Path) -> Path:
+    """The table of ``format_summary`` as CSV (one row per predictor)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w") as handle:
+        handle.write("predictor,rmse_k1_rud_Nm,r2_k1_rud,rmse_k1_fe_Nm,r2_k1_fe,"
+                     "rmse_horizon_rud_Nm,r2_horizon_rud,rmse_horizon_fe_Nm,r2_horizon_fe\n")
+        for label, scores in scores_by_label.items():
+            handle.write(f'"{label}",' + ",".join(f"{v:.6g}" for v in _summary_values(scores)) + "\n")
+    return path
 
 
 def format_scores(scores: ForecastScores, sample_time: float) -> str:

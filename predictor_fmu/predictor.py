@@ -1,22 +1,34 @@
 """Tremor predictor core: a history of the observed tremor and a swappable forecasting backend.
 
 The predictor keeps the last ``history_length`` observed tremor samples [RUD, FE] (N*m,
-thesis assumption A5) in a ring buffer; at each step a backend turns that history into a
-forecast for t + h .. t + N h (N = ``PREVIEW_STEPS``), t being the time of the newest
-sample. Backends:
+thesis assumption A5) in a ring buffer; at each step t a backend turns that history into
+a forecast for t + h .. t + N h (N = ``PREVIEW_STEPS``) of the loop's clock. The samples
+come from a sensor (TremorSource ``tremor_obs_*``) that delivers them ``tremor_delay`` s
+late: the newest one was measured at t - tremor_delay, and the first
+``ceil(tremor_delay / h)`` inputs precede the first measurement (the source reports 0
+then), so no backend uses them. The predictor's ``tremor_delay`` must be set to the
+source's (its default 0 keeps the [tremor] meaning, forecasts k h after the newest sample;
+``tests/integration/test_predictor_timing.py`` checks that shipped scenarios agree).
+Backends:
 
 * ``none``: forecasts zero (the MPC without a tremor model);
-* ``bmflc``: ``predictor_fmu.bmflc`` (thesis eq. 3.16-3.26); zero until the first
-  ``bmflc_window`` samples have been observed (``ready`` is False until then), as the
-  thesis's loop waits for enough history before fitting;
+* ``hold``: the newest observed sample over the whole horizon (the trivial baseline);
+* ``bmflc``: ``predictor_fmu.bmflc`` (thesis eq. 3.16-3.26), forecasting tremor_delay + k h
+  past its newest sample; zero until ``bmflc_window`` measured samples have been observed
+  (``ready`` is False until then), as the thesis's loop waits for enough history;
+* ``oracle``: the true future tremor, read from the tremor source's preview
+  (``tau_tremor_future_*[k]``): an upper bound that only simulations have, for tables
+  that show how much room a predictor has;
 * ``nn``: the network backend of the [networks] issue, not available yet: rejected by
   ``PredictorSettings.validate`` with that reason.
 
-Every backend has the same contract (``forecast(history) -> (N, 2)``), so further ones
-(``hold``, ``oracle``) slot in beside these.
+Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
+and the same outputs; the oracle is handed the true future before each forecast
+(``set_future``), since no history holds it.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -26,7 +38,9 @@ from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 
 PREVIEW_STEPS = 20  # N: the MPC horizon of the contract (k = 1..N means t + k h)
 AXES = ("rud", "fe")
-AVAILABLE_BACKENDS = ("none", "bmflc")
+AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle")
+UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
+MAX_DELAY = 1.0  # s
 PLANNED_BACKENDS = {"nn": "the network backend arrives with the [networks] issue"}
 BMFLC_PREFIX = "bmflc_"
 
@@ -35,9 +49,18 @@ BMFLC_PREFIX = "bmflc_"
 class PredictorSettings:
     """Options common to every backend (the BMFLC ones are ``BmflcSettings``)."""
 
-    backend: str = setting("bmflc", "", "forecasting backend: none, bmflc (nn: later)")
+    backend: str = setting("bmflc", "", "forecasting backend: none, hold (newest sample over the horizon), "
+                           "bmflc, oracle (the true future: an upper bound only simulations have; nn: later)")
     sample_time: float = setting(0.005, "s", "spacing of the observed samples = communication step, (0, 1]")
     history_length: int = setting(400, "", "samples of observed tremor kept for the backends, [1, 100000]")
+    tremor_delay: float = setting(0.0, "s", "age of the observed tremor at the input: set it to the "
+                                  "TremorSource's tremor_delay (default 0.005 s) so bmflc forecasts t + k h from "
+                                  "samples this old (0: forecasts k h after the newest sample); [0, 1]")
+
+    @property
+    def unmeasured_samples(self) -> int:
+        """Inputs before the sensor's first measurement: ceil(tremor_delay / h)."""
+        return math.ceil(self.tremor_delay / self.sample_time - 1e-9)
 
     def validate(self, bmflc: BmflcSettings | None = None) -> list[str]:
         """Every problem of these settings and of ``bmflc`` (named with the ``bmflc_`` prefix)."""
@@ -54,6 +77,7 @@ class PredictorSettings:
             p.append(f"history_length must be an integer, got {self.history_length!r}")
         else:
             p.check_range("history_length", self.history_length, 1, 100_000, "samples")
+        p.check_range("tremor_delay", self.tremor_delay, 0.0, MAX_DELAY, "s")
         if bmflc is not None and sample_time_ok:
             problems = bmflc.validate(self.sample_time, prefix=BMFLC_PREFIX)
             p.extend(problems)
@@ -104,24 +128,68 @@ class ZeroForecast:
         return self._zeros
 
 
-class BmflcForecast:
-    """Backend ``bmflc``: zero until a full window has been observed."""
+class HoldForecast:
+    """Backend ``hold``: the newest measured sample over the whole horizon (zero before
+    the first measurement)."""
 
-    def __init__(self, settings: BmflcSettings, sample_time: float, horizon: int, axes: int = 2):
-        self.model = BmflcPredictor(settings, sample_time, horizon)
+    def __init__(self, horizon: int, unmeasured: int, axes: int = 2):
+        self._preview = np.zeros((horizon, axes))
+        self.unmeasured = unmeasured
+
+    def ready(self, history: TremorHistory) -> bool:
+        return history.samples_seen > self.unmeasured
+
+    def forecast(self, history: TremorHistory) -> np.ndarray:
+        if self.ready(history):
+            self._preview[:] = history.last(1)
+        return self._preview
+
+
+class BmflcForecast:
+    """Backend ``bmflc``: zero until a full window of measured samples has been observed."""
+
+    def __init__(self, settings: BmflcSettings, sample_time: float, horizon: int, lead: float, unmeasured: int,
+                 axes: int = 2):
+        self.model = BmflcPredictor(settings, sample_time, horizon, lead)
+        self.needed = self.model.span + unmeasured
         self._zeros = np.zeros((horizon, axes))
 
     def ready(self, history: TremorHistory) -> bool:
-        return history.samples_seen >= self.model.span
+        return history.samples_seen >= self.needed
 
     def forecast(self, history: TremorHistory) -> np.ndarray:
-        if history.samples_seen < self.model.span:
+        if history.samples_seen < self.needed:
             return self._zeros
         return self.model.forecast(history.last(self.model.span))
 
 
+class OracleForecast:
+    """Backend ``oracle``: the true future tremor as given (an upper bound only
+    simulations have: no sensor sees the future)."""
+
+    def __init__(self, horizon: int, axes: int = 2):
+        self.shape = (horizon, axes)
+        self._future = None
+
+    def set_future(self, future) -> None:
+        """The true tremor at t + h .. t + N h, (N, 2) (N*m), for the next forecast."""
+        if future is None:
+            raise ValueError("backend 'oracle' needs the true future tremor (connect the TremorSource's "
+                             "tau_tremor_future_* with oracle_preview = true)")
+        future = np.asarray(future, dtype=float)
+        if future.shape != self.shape:
+            raise ValueError(f"the true future tremor must have shape {self.shape}, got {future.shape}")
+        self._future = future
+
+    def ready(self, history: TremorHistory) -> bool:
+        return True
+
+    def forecast(self, history: TremorHistory) -> np.ndarray:
+        return self._future
+
+
 class TremorPredictorCore:
-    """History plus backend. Setup at construction; ``make_step(tremor)`` per sample.
+    """History plus backend. Setup at construction; ``make_step(tremor, future)`` per sample.
 
     Args:
         settings: common options (validated here, with ``bmflc``).
@@ -134,18 +202,32 @@ class TremorPredictorCore:
         ProblemList(settings.validate(bmflc)).raise_if_any("predictor settings")
         self.settings = settings
         self.history = TremorHistory(settings.history_length, len(AXES))
+        unmeasured = settings.unmeasured_samples
         if settings.backend == "bmflc":
-            self.backend = BmflcForecast(bmflc, settings.sample_time, PREVIEW_STEPS)
+            self.backend = BmflcForecast(bmflc, settings.sample_time, PREVIEW_STEPS, settings.tremor_delay,
+                                         unmeasured)
+        elif settings.backend == "hold":
+            self.backend = HoldForecast(PREVIEW_STEPS, unmeasured)
+        elif settings.backend == "oracle":
+            self.backend = OracleForecast(PREVIEW_STEPS)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
+
+    @property
+    def needs_future(self) -> bool:
+        """True when the backend reads the true future tremor (an upper bound)."""
+        return self.settings.backend in UPPER_BOUND_BACKENDS
 
     @property
     def ready(self) -> bool:
         """True once the backend forecasts from data (False: it outputs zeros)."""
         return self.backend.ready(self.history)
 
-    def make_step(self, tremor) -> np.ndarray:
-        """Take the observed tremor sample at t, [RUD, FE] (N*m); return the forecast for
-        t + h .. t + N h, shape (N, 2) (N*m; a view valid until the next step)."""
+    def make_step(self, tremor, future=None) -> np.ndarray:
+        """Take the observed tremor sample at t, [RUD, FE] (N*m), and for the oracle the
+        true tremor at t + h .. t + N h, (N, 2); return the forecast for t + h .. t + N h,
+        shape (N, 2) (N*m; a view valid until the next step)."""
         self.history.push(tremor)
+        if self.needs_future:
+            self.backend.set_future(future)
         return self.backend.forecast(self.history)

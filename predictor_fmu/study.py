@@ -3,7 +3,9 @@ over window M, stride Delta, components n, S and U, and the band.
 
 ``sweep`` varies one parameter at a time around a base setting (the thesis's way);
 ``grid`` takes every combination. Each case runs the predictor core over the same record
-(``predictor_fmu.evaluation``); a case whose settings are invalid is reported, not fatal.
+(``predictor_fmu.evaluation``, observed with the same sensor delay and noise); a case whose
+settings are invalid is reported, not fatal. The table gives the 1-step-ahead error (what
+the applied command depends on most) beside the full-horizon one (k = 1..N pooled).
 """
 from __future__ import annotations
 
@@ -56,8 +58,10 @@ def study_settings(values: dict[str, list], base: BmflcSettings, mode: str) -> l
     return cases
 
 
-def run_study(record: TremorRecord, cases: list[BmflcSettings], progress: bool = True) -> list[StudyCase]:
-    """Evaluate every case on ``record``; the history buffer is sized to each window."""
+def run_study(record: TremorRecord, cases: list[BmflcSettings], progress: bool = True, tremor_delay: float = 0.0,
+              noise: float = 0.0, seed: int = 0) -> list[StudyCase]:
+    """Evaluate every case on ``record`` observed ``tremor_delay`` s late with ``noise``
+    N*m (``evaluation.observe``); the history buffer is sized to each window."""
     iterator = cases
     if progress:
         from tqdm import tqdm
@@ -66,9 +70,9 @@ def run_study(record: TremorRecord, cases: list[BmflcSettings], progress: bool =
     results = []
     for settings in iterator:
         common = PredictorSettings(backend="bmflc", sample_time=record.sample_time,
-                                   history_length=max(1, settings.window))
+                                   history_length=max(1, settings.window), tremor_delay=tremor_delay)
         try:
-            results.append(StudyCase(settings, evaluate(record, common, settings)))
+            results.append(StudyCase(settings, evaluate(record, common, settings, noise=noise, seed=seed)))
         except SettingsError as exc:
             results.append(StudyCase(settings, None, "; ".join(exc.problems)))
         except ValueError as exc:
@@ -76,11 +80,14 @@ def run_study(record: TremorRecord, cases: list[BmflcSettings], progress: bool =
     return results
 
 
-HEADER = ("M", "Delta", "n", "band Hz", "S", "U", "R2@1", "R2@10", "R2@20", "RMSE@20 N.m", "step us", "p99 us")
+HEADER = ("M", "Delta", "n", "band Hz", "S", "U", "R2@1", "R2@10", "R2@20", "R2 1-20", "RMSE@1 N.m",
+          "RMSE@20 N.m", "RMSE 1-20 N.m", "step us", "p99 us")
+HEAD_COLUMNS = 6  # the settings; a row of an invalid case has one more: its error
 
 
 def study_rows(results: list[StudyCase]) -> list[tuple]:
-    """One row per case; R^2 and RMSE averaged over the two axes (k = 1, 10, 20)."""
+    """One row per case; R^2 and RMSE averaged over the two axes (k = 1, 10, 20, and the
+    whole horizon k = 1..20 pooled)."""
     rows = []
     for case in results:
         s = case.settings
@@ -88,34 +95,40 @@ def study_rows(results: list[StudyCase]) -> list[tuple]:
         if case.scores is None:
             rows.append(head + (case.error,))
             continue
-        r2, rmse = case.scores.r2.mean(axis=1), case.scores.rmse.mean(axis=1)
-        rows.append(head + (r2[0], r2[9], r2[19], rmse[19], 1e6 * case.scores.step_time_median,
-                            1e6 * case.scores.step_time_p99))
+        scores = case.scores
+        r2, rmse = scores.r2.mean(axis=1), scores.rmse.mean(axis=1)
+        rows.append(head + (r2[0], r2[9], r2[19], float(scores.r2_horizon.mean()), rmse[0], rmse[19],
+                            float(scores.rmse_horizon.mean()), 1e6 * scores.step_time_median,
+                            1e6 * scores.step_time_p99))
     return rows
 
 
 def format_study(rows: list[tuple]) -> str:
-    widths = (5, 5, 4, 8, 8, 6, 7, 7, 7, 11, 8, 8)
+    widths = (5, 5, 4, 8, 8, 6, 7, 7, 7, 7, 10, 11, 13, 8, 8)
+    formats = (".3f",) * 4 + (".4f",) * 3 + (".1f",) * 2
     lines = [" ".join(h.rjust(w) for h, w in zip(HEADER, widths))]
     for row in rows:
-        head = " ".join(str(v if not isinstance(v, float) else f"{v:g}").rjust(w) for v, w in zip(row[:6], widths))
-        if len(row) == 7:
-            lines.append(f"{head}  invalid: {row[6]}")
+        head = " ".join(str(v if not isinstance(v, float) else f"{v:g}").rjust(w)
+                        for v, w in zip(row[:HEAD_COLUMNS], widths))
+        if len(row) == HEAD_COLUMNS + 1:
+            lines.append(f"{head}  invalid: {row[HEAD_COLUMNS]}")
             continue
-        tail = " ".join(f"{v:.3f}".rjust(w) for v, w in zip(row[6:9], widths[6:9]))
-        lines.append(f"{head} {tail} {row[9]:>11.4f} {row[10]:>8.1f} {row[11]:>8.1f}")
+        tail = " ".join(f"{v:{f}}".rjust(w) for v, w, f in zip(row[HEAD_COLUMNS:], widths[HEAD_COLUMNS:], formats))
+        lines.append(f"{head} {tail}")
     return "\n".join(lines)
 
 
 def write_study_csv(rows: list[tuple], path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     names = ("window", "stride", "components", "band_Hz", "reg", "weight", "r2_k1", "r2_k10", "r2_k20",
-             "rmse_k20_Nm", "step_median_us", "step_p99_us")
+             "r2_horizon", "rmse_k1_Nm", "rmse_k20_Nm", "rmse_horizon_Nm", "step_median_us", "step_p99_us")
     with path.open("w") as handle:
         handle.write(",".join(names) + ",error\n")
         for row in rows:
-            if len(row) == 7:
-                handle.write(",".join(map(str, row[:6])) + ",,,,,,," + '"' + row[6].replace('"', "'") + '"\n')
+            if len(row) == HEAD_COLUMNS + 1:
+                empty = "," * (len(names) - HEAD_COLUMNS + 1)
+                handle.write(",".join(map(str, row[:HEAD_COLUMNS])) + empty + '"'
+                             + row[HEAD_COLUMNS].replace('"', "'") + '"\n')
             else:
                 handle.write(",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row) + ",\n")
     return path

@@ -1,11 +1,18 @@
 """TremorPredictor FMU facade: the tremor predictor core as an FMI 2.0 co-simulation slave.
 
-Timing: the inputs set before ``doStep(t, h)`` are the observed sample at t; after that
+Timing: the inputs set before ``doStep(t, h)`` are the observed sample available at t
+(connect the TremorSource's ``tremor_obs_*``, measured ``tremor_delay`` s earlier, never
+its true ``tau_tremor_*``, which the plant integrates over this very step); after that
 step ``pred_tremor_*[k]`` is the forecast for t + k h (k = 1..20), ready for the
 controller's step at t (Gauss-Seidel order of the loop). Hence the outputs are declared
-with direct feedthrough. The FMU's script is ``tremorcosim_tremorpredictor.py``, which only
-subclasses this class (see ``plant_exudyn/tremorcosim_wristplant.py`` for why).
+with direct feedthrough. The ``oracle`` backend reads the true future tremor
+``tau_tremor_future_*[k]`` (TremorSource with ``oracle_preview``): an upper bound that only
+simulations have; the other backends ignore those inputs. The FMU's script is
+``tremorcosim_tremorpredictor.py``, which only subclasses this class (see
+``plant_exudyn/tremorcosim_wristplant.py`` for why).
 """
+import numpy as np
+
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
 from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.predictor import (AXES, BMFLC_PREFIX, PREVIEW_STEPS, PredictorSettings,
@@ -14,6 +21,9 @@ from predictor_fmu.predictor import (AXES, BMFLC_PREFIX, PREVIEW_STEPS, Predicto
 AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 TREMOR_INPUTS = tuple(f"tremor_{axis}" for axis in AXES)
 EMG_INPUTS = ("emg_flexor", "emg_extensor")
+# row k-1, column axis: the true tremor at t + k h (the TremorSource's names, so one
+# wildcard connection "source.tau_tremor_future_*" -> "predictor.tau_tremor_future_*" fits)
+FUTURE_INPUTS = tuple(tuple(f"tau_tremor_future_{axis}[{k}]" for axis in AXES) for k in range(1, PREVIEW_STEPS + 1))
 
 
 def _bmflc_parameters() -> tuple[Var, ...]:
@@ -26,18 +36,23 @@ def _preview_name(axis: str, k: int) -> str:
 
 
 class TremorPredictorFacade(CosimFacade):
-    """Observed tremor torque in, forecast over the MPC horizon out; backend none | bmflc."""
+    """Observed tremor torque in, forecast over the MPC horizon out; backend none | hold | bmflc | oracle."""
 
     description = ("Tremor predictor: observed wrist tremor torque in, forecast over the next "
-                   f"{PREVIEW_STEPS} samples out (backend none or BMFLC). tremor-cosim.")
+                   f"{PREVIEW_STEPS} samples out (backend none, hold, BMFLC, or oracle: the true future, "
+                   "an upper bound only simulations have). tremor-cosim.")
     VARIABLES = (
-        *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} at t")
+        *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} available at t "
+              "(TremorSource tremor_obs_*, measured tremor_delay s earlier)")
           for name, axis in zip(TREMOR_INPUTS, AXES)),
-        *(Var(name, "input", 0.0, "V", f"{name[4:]} EMG envelope at t (for the nn backend; "
-              "none and bmflc ignore it)") for name in EMG_INPUTS),
+        *(Var(name, "input", 0.0, "V", f"{name[4:]} EMG envelope available at t (TremorSource emg_obs_*; "
+              "for the nn backend, the others ignore it)") for name in EMG_INPUTS),
+        *(Var(name, "input", 0.0, "N.m", f"true tremor torque {AXIS_WORDS[axis]} at t + {k} h (TremorSource "
+              "tau_tremor_future_*; oracle backend only: an upper bound only simulations have)")
+          for k, row in enumerate(FUTURE_INPUTS, 1) for name, axis in zip(row, AXES)),
         *(Var(_preview_name(axis, k), "output", 0.0, "N.m",
               f"forecast tremor torque {AXIS_WORDS[axis]} at t + {k} h",
-              feedthrough=TREMOR_INPUTS + EMG_INPUTS)
+              feedthrough=TREMOR_INPUTS + EMG_INPUTS + tuple(n for row in FUTURE_INPUTS for n in row))
           for axis in AXES for k in range(1, PREVIEW_STEPS + 1)),
         Var("prediction_ready", "output", False, "",
             "True once the backend forecasts from data (bmflc: after bmflc_window samples)"),
@@ -60,7 +75,9 @@ class TremorPredictorFacade(CosimFacade):
         if abs(current_time - self.next_time) > 1e-9 * max(1.0, abs(current_time)):
             raise ValueError(f"currentCommunicationPoint must be {self.next_time:.9g} s (one sample "
                              f"after the last, no jumps), got {current_time:.9g} s")
-        preview = core.make_step((v["tremor_rud"], v["tremor_fe"]))
+        future = (np.array([[v[name] for name in row] for row in FUTURE_INPUTS]) if core.needs_future
+                  else None)
+        preview = core.make_step((v["tremor_rud"], v["tremor_fe"]), future)
         for column, names in enumerate(self.PREVIEW_NAMES):
             for name, value in zip(names, preview[:, column].tolist()):
                 v[name] = value

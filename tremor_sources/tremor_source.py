@@ -6,9 +6,19 @@
   angles turned into a torque by inverse dynamics of the nominal hand, and its EMG
   envelopes, on the loop's clock.
 
+Besides the true tremor (to the plant) the source gives what a sensor would report, for
+the predictor (``tremor_sources.observation``): the tremor torque ``tremor_delay`` s late
+(default one step, 5 ms) with optional white noise ``tremor_noise``, and the EMG envelopes
+``emg_delay`` s late. ``tremor_delay`` is at least one communication step, or 0 on purpose:
+then the predictor sees the very sample the plant integrates in the same step (an
+unrealisable, perfect cancellation), and ``warnings`` says so. With ``oracle_preview`` the
+source also gives the true tremor at t + k h, k = 1..N, for the predictor's ``oracle``
+backend: an upper bound that only simulations have.
+
 Fields that the chosen mode (or preset) does not use must stay at their defaults, so no
 option is silently ignored; ``seed`` is accepted in every mode because the master gives
-the scenario's seed to every FMU that has one.
+the scenario's seed to every FMU that has one, and the observation fields apply to every
+mode.
 """
 from __future__ import annotations
 
@@ -17,13 +27,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim_common.settings import ProblemList, setting
+from tremor_sources.observation import DelayedSensor
 from tremor_sources.options import check_integer, check_unused_fields
+from tremor_sources.reference import PREVIEW_STEPS
 from tremor_sources.synthetic_tremor import TREMOR_PRESETS, SyntheticTremor, TremorPreset
 
 MODES = ("synthetic", "replay")
 BAND_FIELDS = ("f_low", "f_high", "components", "amplitude", "modulation_depth", "modulation_frequency")
 REPLAY_FIELDS = ("record_file", "replay_start", "replay_axes", "hand_preset", "replay_damping")
 REPLAY_AXES = ("fe", "both")
+# used in every mode: the scenario's seed, and how the predictor observes the tremor
+COMMON_FIELDS = ("mode", "seed", "sample_time", "tremor_delay", "tremor_noise", "emg_delay", "oracle_preview")
+MAX_DELAY = 1.0  # s
+# the observation noise has its own stream ([seed, 1] is the envelope phase), so adding
+# noise never changes the true tremor
+NOISE_STREAM = 2
 
 
 @dataclass
@@ -45,6 +63,17 @@ class TremorSourceSettings:
     replay_axes: str = setting("fe", "", "replay: fe (recorded FE motion, RUD held at 0, as the thesis) or both")
     hand_preset: str = setting("cad", "", "replay: nominal hand of the inverse dynamics (wrist_model preset)")
     replay_damping: float = setting(0.1, "N.m.s/rad", "replay: wrist damping of the inverse dynamics, [0, 10]")
+    sample_time: float = setting(0.005, "s", "communication step h (doStep must use it): spacing of the "
+                                 "oracle preview, and the shortest non-zero tremor_delay, (0, 1]")
+    tremor_delay: float = setting(0.005, "s", "age of the observed tremor tremor_obs_* (sensor delay): 0 "
+                                  "(on purpose; the predictor then sees the sample the plant integrates) or "
+                                  "[sample_time, 1]; not a whole number of steps: the tremor at t - delay "
+                                  "(interpolated)")
+    tremor_noise: float = setting(0.0, "N.m", "standard deviation of white noise on tremor_obs_* (seeded), [0, 10]")
+    emg_delay: float = setting(0.005, "s", "age of the observed EMG envelopes emg_obs_*, [0, 1]")
+    oracle_preview: bool = setting(False, "", "output the true tremor at t + k h, k = 1..20 "
+                                   "(tau_tremor_future_*), for the predictor's oracle backend: an upper bound "
+                                   "only simulations have (replay: the record must reach 20 steps past the run)")
 
     def band(self) -> TremorPreset:
         """The preset's values, or the band fields for ``custom``."""
@@ -56,16 +85,27 @@ class TremorSourceSettings:
         p = ProblemList()
         p.check_choice("mode", self.mode, MODES)
         check_integer(p, "seed", self.seed, 0, 2**31 - 1)
+        self._validate_observation(p)
         if self.mode == "replay":
             self._validate_replay(p)
         elif self.mode == "synthetic":
             self._validate_synthetic(p)
         return p
 
+    def _validate_observation(self, p: ProblemList) -> None:
+        p.check_range("sample_time", self.sample_time, 0.0, 1.0, "s", low_open=True)
+        if p.check_finite("tremor_delay", self.tremor_delay, "s") and _finite(self.sample_time) \
+                and self.tremor_delay != 0.0 and not self.sample_time <= self.tremor_delay <= MAX_DELAY:
+            p.append(f"tremor_delay must be 0 (on purpose) or in [{self.sample_time:g}, {MAX_DELAY:g}] s "
+                     f"(at least one communication step, sample_time), got {self.tremor_delay!r}")
+        p.check_range("tremor_noise", self.tremor_noise, 0.0, 10.0, "N*m")
+        p.check_range("emg_delay", self.emg_delay, 0.0, MAX_DELAY, "s")
+        p.check_bool("oracle_preview", self.oracle_preview)
+
     def _validate_replay(self, p: ProblemList) -> None:
         from wrist_model.hand import HAND_PRESETS
 
-        check_unused_fields(p, self, {"mode", "seed", *REPLAY_FIELDS},
+        check_unused_fields(p, self, {*COMMON_FIELDS, *REPLAY_FIELDS},
                             f"mode 'replay' uses only {', '.join(REPLAY_FIELDS)}")
         if not self.record_file:
             p.append("record_file must name a tremor record in mode 'replay', got ''")
@@ -77,11 +117,11 @@ class TremorSourceSettings:
     def _validate_synthetic(self, p: ProblemList) -> None:
         p.check_choice("preset", self.preset, (*TREMOR_PRESETS, "custom"))
         if self.preset != "custom":
-            check_unused_fields(p, self, {"mode", "preset", "seed"},
+            check_unused_fields(p, self, {*COMMON_FIELDS, "preset"},
                                 f"preset {self.preset!r} fixes the band and amplitude (use preset 'custom') "
                                 f"and replay fields need mode 'replay'")
             return
-        check_unused_fields(p, self, {"mode", "preset", "seed", *BAND_FIELDS}, "replay fields need mode 'replay'")
+        check_unused_fields(p, self, {*COMMON_FIELDS, "preset", *BAND_FIELDS}, "replay fields need mode 'replay'")
         p.check_range("f_low", self.f_low, 0.0, 50.0, "Hz", low_open=True, high_open=True)
         p.check_range("f_high", self.f_high, self.f_low if _finite(self.f_low) else 0.0, 50.0, "Hz",
                       high_open=True)
@@ -103,19 +143,33 @@ def _finite(value) -> bool:
 
 @dataclass(frozen=True)
 class TremorSample:
-    """Outputs of the tremor source at one time: torque [RUD, FE] (N*m) and the EMG
-    envelopes [flexor, extensor] (V)."""
+    """Outputs of the tremor source at one time t.
+
+    Attributes:
+        torque: true tremor torque [RUD, FE] (N*m), for the plant.
+        emg: true EMG envelopes [flexor, extensor] (V).
+        torque_obs: the observed torque, ``tremor_delay`` s late, with noise (N*m).
+        emg_obs: the observed envelopes, ``emg_delay`` s late (V).
+        future: the true torque at t + k h, k = 1..N, shape (N, 2) (N*m); zeros without
+            ``oracle_preview``.
+    """
 
     torque: np.ndarray
     emg: np.ndarray
+    torque_obs: np.ndarray
+    emg_obs: np.ndarray
+    future: np.ndarray
 
 
 class TremorSourceCore:
-    """The tremor source of ``settings``; ``make_step(t)`` gives the outputs at time ``t`` (s).
+    """The tremor source of ``settings``, started at ``start_time`` (s); ``make_step(t)``
+    gives the outputs at time ``t`` (s). Call it once per communication point, in order:
+    each call draws the next observation noise sample.
 
-    ``signal`` is the ``SyntheticTremor`` or ``RecordedTremor`` behind it."""
+    ``signal`` is the ``SyntheticTremor`` or ``RecordedTremor`` behind it; ``warnings``
+    lists what a run log should flag (a zero tremor delay)."""
 
-    def __init__(self, settings: TremorSourceSettings):
+    def __init__(self, settings: TremorSourceSettings, start_time: float = 0.0):
         ProblemList(settings.validate()).raise_if_any("tremor source settings")
         self.settings = settings
         if settings.mode == "replay":
@@ -125,6 +179,19 @@ class TremorSourceCore:
                                          settings.replay_axes, settings.replay_start)
         else:
             self.signal = SyntheticTremor(settings.band(), settings.seed)
+        rng = np.random.default_rng([settings.seed, NOISE_STREAM])
+        self.tremor_sensor = DelayedSensor(self.signal.torque, 2, settings.tremor_delay, start_time,
+                                           settings.tremor_noise, rng)
+        self.emg_sensor = DelayedSensor(self.signal.envelopes, 2, settings.emg_delay, start_time)
+        self.preview_offsets = settings.sample_time * np.arange(1, PREVIEW_STEPS + 1)
+        self._no_preview = np.zeros((PREVIEW_STEPS, 2))
+        self.warnings = [] if settings.tremor_delay > 0 else [
+            "tremor_delay = 0: tremor_obs_* is the very sample the plant integrates over the same step, so a "
+            "predictor reading it cancels the tremor perfectly, which no sensor allows; set tremor_delay >= "
+            f"sample_time ({settings.sample_time:g} s) for an honest loop"]
 
     def make_step(self, t: float) -> TremorSample:
-        return TremorSample(self.signal.torque(t), self.signal.envelopes(t))
+        signal = self.signal
+        future = signal.torque(t + self.preview_offsets) if self.settings.oracle_preview else self._no_preview
+        return TremorSample(signal.torque(t), signal.envelopes(t), self.tremor_sensor.read(t),
+                            self.emg_sensor.read(t), future)

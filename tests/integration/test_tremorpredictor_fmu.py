@@ -14,6 +14,7 @@ from tests.fmu_harness import FMI2_ERROR, FmuHarness
 H = 0.005
 INPUTS = ["tremor_rud", "tremor_fe", "emg_flexor", "emg_extensor"]
 PREVIEW = [f"pred_tremor_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
+FUTURE = [f"tau_tremor_future_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +55,9 @@ def test_model_description_declares_units_and_feedthrough(predictor):
     assert variables["bmflc_window"].type == "Integer"
     outputs = {u.variable.name: u for u in predictor.md.outputs}
     assert set(PREVIEW) < set(outputs)
-    assert sorted(d.name for d in outputs["pred_tremor_rud[1]"].dependencies) == sorted(INPUTS)
+    assert sorted(d.name for d in outputs["pred_tremor_rud[1]"].dependencies) == sorted(INPUTS + FUTURE)
+    assert variables["tremor_delay"].unit == "s" and variables["tau_tremor_future_fe[7]"].unit == "N.m"
+    assert "upper bound only simulations have" in variables["tau_tremor_future_rud[1]"].description
     assert outputs["prediction_ready"].dependencies == []
 
 
@@ -85,7 +88,7 @@ def test_bmflc_matches_the_core(predictor, parameters, bmflc, history):
 
 @pytest.mark.parametrize("parameters,message", [
     ({"backend": "nn"}, "backend 'nn' is not available yet (the network backend arrives with the "
-                        "[networks] issue); use one of 'none', 'bmflc'"),
+                        "[networks] issue); use one of 'none', 'hold', 'bmflc', 'oracle'"),
     ({"bmflc_window": 600}, "bmflc_window must be <= history_length (400 samples, the history buffer), got 600"),
     ({"bmflc_f_high": 100.0}, "bmflc_f_high must be in [2, 100) Hz (from f_low to Nyquist), got 100.0"),
     ({"bmflc_f_low": 0.0}, "bmflc_f_low must be in (0, 100) Hz (Nyquist at 0.005 s), got 0.0"),
@@ -112,25 +115,64 @@ def test_non_finite_tremor_input_is_an_fmi2_error(predictor):
     inst.slave.freeInstance()
 
 
+@pytest.mark.parametrize("backend", ["hold", "oracle"])
+def test_baselines_match_the_core(predictor, backend):
+    samples = tremor(80)
+    future = np.stack([tremor(100)[k + 1:k + 21] for k in range(80)])  # the true tremor at t + k h
+    inst = predictor.initialized(backend, backend=backend, tremor_delay=0.01)
+    previews = []
+    for k, row in enumerate(samples):
+        inst.set(tremor_rud=row[0], tremor_fe=row[1], **dict(zip(FUTURE, future[k].T.reshape(-1).tolist())))
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
+    core = TremorPredictorCore(PredictorSettings(backend=backend, tremor_delay=0.01))
+    assert_allclose(previews, [core.make_step(row, f).copy() for row, f in zip(samples, future)], atol=0)
+    if backend == "oracle":
+        assert_allclose(previews, future, atol=0)
+    else:
+        assert_allclose(previews[2], np.repeat(samples[2][None], 20, axis=0), atol=0)
+    inst.slave.freeInstance()
+
+
 def test_predictor_fmu_fed_by_the_tremor_source_fmu(project_fmu, predictor):
-    """TremorSource -> TremorPredictor in one process: the forecasts equal the core's on
-    the synthetic tremor, and with the tuned settings they track the tremor 100 ms ahead."""
+    """TremorSource -> TremorPredictor in one process as in the loop: the predictor reads
+    the observed tremor (one step old, the source's default) and compensates that delay;
+    its forecasts equal the core's, and with the tuned settings they track the true
+    tremor 100 ms ahead of the loop's clock."""
     from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
 
     source = FmuHarness(project_fmu("TremorSource")).initialized("source", seed=4)
-    inst = predictor.initialized("fed", bmflc_window=400, bmflc_stride=2, bmflc_reg=0.01)
+    inst = predictor.initialized("fed", bmflc_window=400, bmflc_stride=2, bmflc_reg=0.01, tremor_delay=H)
     steps = 800
-    forecasts = []
+    forecasts, observed = [], []
     for k in range(steps):
-        tau = source.get("tau_tremor_rud", "tau_tremor_fe")  # the source's value at t = k h
-        inst.set(tremor_rud=tau[0], tremor_fe=tau[1])
+        observed.append(source.get("tremor_obs_rud", "tremor_obs_fe"))  # the source's reading at t = k h
+        inst.set(tremor_rud=observed[-1][0], tremor_fe=observed[-1][1])
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         source.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
     truth = TremorSourceCore(TremorSourceSettings(seed=4)).signal.torque(H * np.arange(steps + 20))
-    core = TremorPredictorCore(PredictorSettings(), BmflcSettings(window=400, stride=2, reg=0.01))
-    assert_allclose(forecasts, [core.make_step(row).copy() for row in truth[:steps]], atol=1e-12)
-    ahead = np.array([f[19] for f in forecasts[400:]])
-    assert_allclose(ahead, truth[420:steps + 20], atol=0.05)  # made at k h, for (k + 20) h
+    assert_allclose(observed[1:], truth[:steps - 1], atol=1e-13)
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=H), BmflcSettings(window=400, stride=2, reg=0.01))
+    assert_allclose(forecasts, [core.make_step(row).copy() for row in observed], atol=1e-12)
+    ahead = np.array([f[19] for f in forecasts[401:]])
+    assert_allclose(ahead, truth[421:steps + 20], atol=0.05)  # made at k h, for (k + 20) h
+    for instance in (source, inst):
+        instance.slave.freeInstance()
+
+
+def test_oracle_fed_by_the_source_preview_is_the_true_future(project_fmu, predictor):
+    source = FmuHarness(project_fmu("TremorSource")).initialized("source", seed=9, oracle_preview=True)
+    inst = predictor.initialized("oracle", backend="oracle")
+    forecasts, true = [], []
+    for k in range(60):
+        true.append(source.get("tau_tremor_rud", "tau_tremor_fe"))
+        inst.set(**dict(zip(FUTURE, source.get(*FUTURE))))
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        source.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
+    forecasts, true = np.array(forecasts), np.array(true)
+    for k in (1, 5, 20):  # made at step j for step j + k: what the plant will integrate then
+        assert_allclose(forecasts[:60 - k, k - 1], true[k:], atol=1e-15)
     for instance in (source, inst):
         instance.slave.freeInstance()

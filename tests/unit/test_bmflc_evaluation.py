@@ -1,4 +1,6 @@
 """Unit tests of the forecast evaluation (scores, tremor records from CSV) and the commands."""
+import csv
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -113,3 +115,59 @@ def test_predict_eval_on_a_replayed_subject_recording(tmp_path, capsys):
     assert "on S1 (600 samples" in capsys.readouterr().out  # about 3 s from 1 s into the record, at 200 Hz
     table = np.loadtxt(tmp_path / "out" / "predict_eval.csv", delimiter=",", skiprows=1)
     assert np.all(table[:, 6] > 0.5)  # FE R^2 per horizon step: real forecasts
+
+
+def test_predict_eval_sets_bmflc_between_hold_and_the_oracle_with_one_step_and_horizon_errors(tmp_path, capsys):
+    """Several backends in one call: a per-step table each, then the 1-step-ahead error
+    beside the full-horizon one per backend; the oracle is named an upper bound."""
+    from predictor_fmu.evaluation import evaluate
+    from predictor_fmu.predictor import PredictorSettings
+
+    assert main(["predict-eval", "--signal", "three-component", "--duration", "3", "--backend", "hold,bmflc,oracle",
+                 "--delay", "0.01", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "the predictor sees the tremor 10 ms late" in out
+    assert "1 step = 5 ms ahead; 1-N = k = 1..20 pooled (5-100 ms)" in out
+    assert "oracle (true future: upper bound, simulation only) |" in out
+    with (tmp_path / "predict_eval_summary.csv").open() as handle:
+        summary = list(csv.reader(handle))
+    assert summary[0][:3] == ["predictor", "rmse_k1_rud_Nm", "r2_k1_rud"]
+    assert [row[0] for row in summary[1:]] == [
+        "hold", "bmflc M=150 D=5 n=16 2-7 Hz S=50 U=1", "oracle (true future: upper bound, simulation only)"]
+    hold = evaluate(signal_record("three-component", 3.0), PredictorSettings("hold", H, 400, 0.01), BmflcSettings())
+    assert_allclose([float(v) for v in summary[1][1:]],
+                    [hold.rmse[0, 0], hold.r2[0, 0], hold.rmse[0, 1], hold.r2[0, 1], hold.rmse_horizon[0],
+                     hold.r2_horizon[0], hold.rmse_horizon[1], hold.r2_horizon[1]], rtol=1e-5)
+    assert_allclose([float(v) for v in summary[3][1:]], [0, 1, 0, 1, 0, 1, 0, 1], atol=0)
+    for backend in ("hold", "bmflc", "oracle"):
+        assert np.loadtxt(tmp_path / f"predict_eval_{backend}.csv", delimiter=",", skiprows=1).shape == (20, 8)
+
+
+@pytest.mark.parametrize("arguments,message", [
+    (["--backend", "hold,nn"], "--backend takes distinct comma-separated backends out of none, hold, bmflc, "
+                               "oracle, got 'hold,nn'"),
+    (["--delay", "0.0075"], "tremor_delay must be a whole number of samples of the record (0.005 s)"),
+])
+def test_predict_eval_rejects_bad_backends_and_delays(tmp_path, capsys, arguments, message):
+    assert main(["predict-eval", "--duration", "2", "--out", str(tmp_path), *arguments]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bmflc_study_reports_the_one_step_error_beside_the_horizon(tmp_path, capsys):
+    assert main(["bmflc-study", "--signal", "three-component", "--duration", "3", "--reg", "0.01",
+                 "--delay", "0.02", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "samples seen 20 ms late" in out
+    assert "R2 1-20" in out and "RMSE@1 N.m" in out and "RMSE 1-20 N.m" in out
+    lines = (tmp_path / "bmflc_study.csv").read_text().splitlines()
+    names = lines[0].split(",")
+    assert names[6:13] == ["r2_k1", "r2_k10", "r2_k20", "r2_horizon", "rmse_k1_Nm", "rmse_k20_Nm", "rmse_horizon_Nm"]
+    base = dict(zip(names, lines[1].split(",")))
+    assert float(base["rmse_k1_Nm"]) < float(base["rmse_horizon_Nm"])  # one step ahead is the easiest
+
+
+def test_the_commands_default_delay_is_the_tremor_sources():
+    from predictor_fmu.commands import DEFAULT_DELAY
+    from tremor_sources.tremor_source import TremorSourceSettings
+
+    assert DEFAULT_DELAY == TremorSourceSettings().tremor_delay

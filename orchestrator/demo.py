@@ -1,0 +1,56 @@
+"""``tremorsim demo``, the main job: the headline comparison of controllers and tremor
+predictors on a synthetic Parkinsonian subject, with a report.
+
+Builds the FMUs that are stale, writes synthetic subject S1 (``tremor_data``) into the run
+folder, runs the shipped ``posture_tremor_*`` scenarios with the tremor replayed from it, and writes
+``report.md`` with figures. The gravity-feed-forward-only run is the baseline of the
+suppression ratios (and the PD run a second one).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+DEMO_RUNS = (  # (label, shipped scenario)
+    ("gravity_ff", "posture_tremor_gravity_ff"),
+    ("pd", "posture_tremor_pd"),
+    ("mpc", "posture_tremor_mpc"),
+    ("mpc_bmflc", "posture_tremor_mpc_bmflc"),
+)
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    report: Path
+    table: str
+    run_dirs: dict[str, Path]
+
+
+def run_demo(out_dir: Path = Path("runs/demo"), subject: str = "S1", stop_time: float | None = None,
+             progress: bool = True, log=print) -> DemoResult:
+    from cosim_common.fmu_build import build_fmu
+    from orchestrator.catalog import default_fmu_dir, project_fmus
+    from orchestrator.report import compare_table, write_report
+    from orchestrator.run import run_scenario
+    from tremor_data.synthetic import default_subject, write_subject
+
+    out_dir = Path(out_dir)
+    for spec in project_fmus():
+        if build_fmu(spec, default_fmu_dir()).rebuilt:
+            log(f"built {spec.name}.fmu")
+    record = out_dir / "data" / f"{subject}.csv"
+    if not record.exists():
+        log(f"writing synthetic subject {subject} to {record.parent}")
+        write_subject(default_subject(subject), record.parent)
+    overrides = {"tremor.mode": "replay", "tremor.record_file": str(record.resolve())}
+    if stop_time is not None:
+        overrides["stop_time"] = stop_time
+    run_dirs = {}
+    for label, scenario in DEMO_RUNS:
+        log(f"running {scenario}")
+        result = run_scenario(scenario, out_dir / label, progress=progress, overrides=overrides)
+        run_dirs[label] = result.out_dir
+    baselines = {"gravity FF": run_dirs["gravity_ff"], "PD": run_dirs["pd"]}
+    report = write_report(list(run_dirs.values()), out_dir, baselines,
+                          title=f"tremor-cosim demo: synthetic Parkinsonian subject {subject}")
+    return DemoResult(report, compare_table(list(run_dirs.values()), baselines), run_dirs)
