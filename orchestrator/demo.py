@@ -1,5 +1,7 @@
 """``tremorsim demo``, the main job: the headline comparison of controllers and tremor
-predictors on a synthetic Parkinsonian subject, with a report.
+predictors on a synthetic Parkinsonian subject, with a report: gravity feed-forward only,
+PD, MPC, and MPC fed the tremor by the trivial hold, by BMFLC and by the oracle (the true
+future: the bound that shows how much room a predictor has).
 
 Builds the FMUs that are stale, writes synthetic subject S1 (``tremor_data``) into the run
 folder, runs the shipped ``posture_tremor_*`` scenarios with the tremor replayed from it, and writes
@@ -15,7 +17,9 @@ DEMO_RUNS = (  # (label, shipped scenario)
     ("gravity_ff", "posture_tremor_gravity_ff"),
     ("pd", "posture_tremor_pd"),
     ("mpc", "posture_tremor_mpc"),
+    ("mpc_hold", "posture_tremor_mpc_hold"),
     ("mpc_bmflc", "posture_tremor_mpc_bmflc"),
+    ("mpc_oracle", "posture_tremor_mpc_oracle"),  # the upper bound only simulations have
 )
 
 
