@@ -69,7 +69,8 @@ def cmd_plant_demo(args) -> int:
 
 # Packages that add their own commands: each module has ``register_commands(subparsers)``,
 # which adds argparse sub-parsers (light imports only) whose ``func`` takes ``args``.
-COMMAND_MODULES: tuple[str, ...] = ("plant_exudyn.commands", "tremor_data.commands", "predictor_fmu.commands")
+COMMAND_MODULES: tuple[str, ...] = ("plant_exudyn.commands", "tremor_data.commands", "predictor_fmu.commands",
+                                      "tremor_networks.commands")
 
 
 def cmd_run(args) -> int:

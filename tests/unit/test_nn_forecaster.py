@@ -1,0 +1,99 @@
+"""The in-loop forecaster: the predictor's forecast(history) contract, the torch model's
+forecast to 1e-5, and refusal of a checkpoint for another rate or horizon."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from numpy.testing import assert_allclose
+
+from cosim_common.settings import SettingsError
+from predictor_fmu.predictor import TremorHistory
+from tremor_networks import NetworkSettings
+from tremor_networks.architectures import build_network
+from tremor_networks.checkpoint import Checkpoint, save_checkpoint
+from tremor_networks.forecaster import NetworkForecast
+
+LOW, HIGH = -0.3, 0.5   # N*m: the min-max constants of the tremor torque channel
+
+
+def _checkpoint(rate_hz=200.0, horizon=20, input_samples=200, inputs=("tau_fe",)):
+    torch.manual_seed(4)
+    model = build_network(NetworkSettings("seq_cnn_lstm1"), input_samples, len(inputs), horizon)
+    with torch.no_grad():   # non-trivial BatchNorm statistics, as after training
+        for m in model.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+    scaler = {"low": {c: LOW for c in inputs}, "high": {c: HIGH for c in inputs}}
+    return Checkpoint(NetworkSettings("seq_cnn_lstm1"), input_samples, horizon, rate_hz, inputs, inputs[:1],
+                      scaler, model.state_dict())
+
+
+def _history(n, seed=0):
+    history = TremorHistory(400, 2)
+    rng = np.random.default_rng(seed)
+    t = 0.005 * np.arange(n)
+    for k in range(n):
+        history.push([0.1 * np.sin(2 * np.pi * 4.0 * t[k] + 1.0), 0.2 * np.sin(2 * np.pi * 5.0 * t[k])
+                      + 0.01 * rng.standard_normal()])
+    return history
+
+
+def _eager(checkpoint, window):
+    model = checkpoint.build_model()
+    x = torch.tensor((window - LOW) / (HIGH - LOW), dtype=torch.float32).reshape(1, -1, 1)
+    with torch.no_grad():
+        return model(x).numpy()[0] * (HIGH - LOW) + LOW
+
+
+@pytest.mark.parametrize("via_file", [False, True])
+def test_forecast_reproduces_the_torch_model(tmp_path, via_file):
+    checkpoint = _checkpoint()
+    source = save_checkpoint(tmp_path / "inloop.pt", checkpoint) if via_file else checkpoint
+    backend = NetworkForecast(source, sample_time=0.005, horizon=20)
+    history = _history(300)
+    forecast = backend.forecast(history)
+    assert forecast.shape == (20, 2)
+    assert_allclose(forecast[:, 1], _eager(checkpoint, history.last(200)[:, 1]), rtol=0, atol=1e-5)
+    assert_allclose(forecast[:, 0], 0.0)   # axes 'fe': RUD tremor taken as zero, as the thesis
+    assert np.ptp(forecast[:, 1]) > 0
+    history.push([0.0, 0.3])    # the next step sees the new sample
+    assert_allclose(backend.forecast(history)[:, 1], _eager(checkpoint, history.last(200)[:, 1]), atol=1e-5)
+
+
+def test_both_axes_use_the_same_network():
+    checkpoint = _checkpoint()
+    backend = NetworkForecast(checkpoint, 0.005, 20, axes="both")
+    history = _history(250, seed=2)
+    forecast = backend.forecast(history)
+    for column in (0, 1):
+        assert_allclose(forecast[:, column], _eager(checkpoint, history.last(200)[:, column]), atol=1e-5)
+
+
+def test_zero_until_one_second_of_history():
+    backend = NetworkForecast(_checkpoint(), 0.005, 20)
+    assert backend.input_samples == 200
+    history = _history(199)
+    assert not backend.ready(history)
+    assert_allclose(backend.forecast(history), 0.0)
+    history.push([0.0, 0.1])
+    assert backend.ready(history)
+    assert np.any(backend.forecast(history) != 0.0)
+
+
+def test_other_rate_and_horizon_are_refused_naming_both_values():
+    checkpoint = _checkpoint(rate_hz=1000.0, horizon=100)
+    with pytest.raises(SettingsError) as error:
+        NetworkForecast(checkpoint, sample_time=0.005, horizon=20)
+    problems = error.value.problems
+    assert len(problems) == 2
+    assert "1000 Hz" in problems[0] and "200 Hz" in problems[0]
+    assert "100 samples" in problems[1] and "20 samples" in problems[1]
+    with pytest.raises(SettingsError, match="trained at 200 Hz, but the predictor samples at 100 Hz"):
+        NetworkForecast(_checkpoint(), sample_time=0.01, horizon=20)
+
+
+def test_multichannel_checkpoint_is_refused():
+    with pytest.raises(SettingsError, match="one-channel network"):
+        NetworkForecast(_checkpoint(inputs=("emg_flexor", "tau_fe")), 0.005, 20)

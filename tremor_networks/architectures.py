@@ -1,0 +1,177 @@
+"""The eight networks of appendix A (Listings A.1-A.8) in torch, with Keras semantics.
+
+Tensors are laid out as in Keras: inputs ``(batch, input_samples, n_inputs)``, outputs
+``(batch, horizon)``. What "Keras semantics" means here, layer by layer:
+
+* ``Conv1D(filters, 5, activation='tanh')``: valid padding, tanh applied before the
+  ``BatchNormalization`` that follows it (Keras order), then ``MaxPooling1D(2)`` (floor).
+* ``BatchNormalization``: Keras's epsilon 1e-3 and momentum 0.99 (torch momentum 0.01).
+* ``LSTM(32, return_sequences=True)``: gates i, f, c, o as in Keras; Keras has one bias
+  vector per layer, torch two (``bias_ih`` + ``bias_hh`` are only ever summed), so
+  ``bias_hh`` is kept at zero and frozen: the same function and the same parameters as Keras.
+* ``Flatten`` of a ``(time, channels)`` tensor is time-major, as Keras flattens.
+* initial weights as Keras: Glorot-uniform kernels, orthogonal recurrent kernels, zero
+  biases, LSTM forget-gate bias 1 (``unit_forget_bias``).
+* Y networks (Listings A.7, A.8): the same window feeds a CNN branch (with Dropout(0.2)
+  after its first block, ending in a linear ``Dense(horizon)``) and an LSTM branch (ending
+  in ``Dense(horizon, tanh)``); both are concatenated into ``Dense(horizon, tanh)``.
+
+``parameter_counts`` reports parameters as Keras's ``model.summary()`` does: trainable
+ones, and non-trainable ones (the BatchNorm moving mean and variance).
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from cosim_common.settings import ProblemList, SettingsError
+from tremor_networks.settings import NetworkSettings
+
+KERAS_BN_EPSILON = 1e-3
+KERAS_BN_MOMENTUM = 0.01  # torch's convention: 1 - Keras's 0.99
+
+
+class ConvStack(nn.Module):
+    """Conv1D(tanh) -> BatchNorm -> MaxPool blocks; (batch, time, channels) in and out."""
+
+    def __init__(self, n_inputs: int, filters: tuple[int, ...], kernel_size: int, pool_size: int,
+                 dropout_after_first: float = 0.0):
+        super().__init__()
+        layers: list[nn.Module] = []
+        channels = n_inputs
+        for i, width in enumerate(filters):
+            layers += [nn.Conv1d(channels, width, kernel_size), nn.Tanh(),
+                       nn.BatchNorm1d(width, eps=KERAS_BN_EPSILON, momentum=KERAS_BN_MOMENTUM),
+                       nn.MaxPool1d(pool_size)]
+            if i == 0 and dropout_after_first > 0:
+                layers.append(nn.Dropout(dropout_after_first))
+            channels = width
+        self.layers = nn.Sequential(*layers)
+        self.kernel_size, self.pool_size, self.out_channels = kernel_size, pool_size, channels
+        self.n_blocks = len(filters)
+
+    def out_samples(self, samples: int) -> int:
+        for _ in range(self.n_blocks):
+            samples = (samples - self.kernel_size + 1) // self.pool_size
+        return samples
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x.transpose(1, 2)).transpose(1, 2)
+
+
+class KerasLSTM(nn.Module):
+    """Stacked ``LSTM(units, return_sequences=True)`` layers with Keras's single bias."""
+
+    def __init__(self, n_inputs: int, units: int, layers: int):
+        super().__init__()
+        self.lstm = nn.LSTM(n_inputs, units, num_layers=layers, batch_first=True)
+        self.units = units
+        for name, p in self.lstm.named_parameters():
+            if name.startswith("bias_hh"):
+                # zero and frozen: Keras's one bias is bias_ih; see the module docstring
+                nn.init.zeros_(p)
+                p.requires_grad_(False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.lstm(x)[0]
+
+
+class ForecastNet(nn.Module):
+    """Listings A.1-A.6: optional CNN blocks, optional LSTM layers, Flatten, optional hidden
+    tanh Dense layers (the MLP), ``Dense(horizon, tanh)``."""
+
+    def __init__(self, conv: ConvStack | None, lstm: KerasLSTM | None, flat_features: int,
+                 hidden: tuple[int, ...], horizon: int):
+        super().__init__()
+        self.conv, self.lstm = conv, lstm
+        widths = (flat_features, *hidden)
+        self.hidden = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+        self.out = nn.Linear(widths[-1], horizon)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.conv is not None:
+            x = self.conv(x)
+        if self.lstm is not None:
+            x = self.lstm(x)
+        x = x.flatten(1)
+        for layer in self.hidden:
+            x = torch.tanh(layer(x))
+        return torch.tanh(self.out(x))
+
+
+class YNet(nn.Module):
+    """Listings A.7, A.8: a CNN branch and an LSTM branch on the same window, concatenated."""
+
+    def __init__(self, conv: ConvStack, lstm: KerasLSTM, conv_features: int, lstm_features: int, horizon: int):
+        super().__init__()
+        self.conv, self.lstm = conv, lstm
+        self.conv_out = nn.Linear(conv_features, horizon)   # linear, as Listing A.7 line 8
+        self.lstm_out = nn.Linear(lstm_features, horizon)
+        self.top = nn.Linear(2 * horizon, horizon)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        left = self.conv_out(self.conv(x).flatten(1))
+        right = torch.tanh(self.lstm_out(self.lstm(x).flatten(1)))
+        return torch.tanh(self.top(torch.cat([left, right], dim=1)))
+
+
+def build_network(settings: NetworkSettings, input_samples: int, n_inputs: int, horizon: int) -> nn.Module:
+    """The network ``settings.architecture`` for windows of ``input_samples`` x ``n_inputs``
+    predicting ``horizon`` samples, with Keras's initial weights (seed torch first)."""
+    p = ProblemList(settings.validate())
+    for name, value in (("input_samples", input_samples), ("n_inputs", n_inputs), ("horizon", horizon)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            p.append(f"{name} must be a whole number >= 1, got {value!r}")
+    p.raise_if_any("network settings")
+    arch, s = settings.architecture, settings
+    blocks = 2 if arch.endswith("2") else 1
+    conv = lstm = None
+    if arch in ("cnn1", "cnn2", "seq_cnn_lstm1", "seq_cnn_lstm2", "y_cnn_lstm1", "y_cnn_lstm2"):
+        conv = ConvStack(n_inputs, s.conv_filters[:blocks], s.kernel_size, s.pool_size,
+                         s.dropout if arch.startswith("y_") else 0.0)
+        conv_samples = conv.out_samples(input_samples)
+        if conv_samples < 1:
+            raise SettingsError([f"{arch} needs more than {input_samples} input samples: its {blocks} Conv1D "
+                                 f"(kernel {s.kernel_size}) + MaxPool ({s.pool_size}) block(s) leave "
+                                 f"{conv_samples}"], "network settings")
+    if arch in ("lstm1", "seq_cnn_lstm1", "seq_cnn_lstm2", "y_cnn_lstm1", "y_cnn_lstm2"):
+        lstm_in = conv.out_channels if arch.startswith("seq_") else n_inputs
+        lstm = KerasLSTM(lstm_in, s.lstm_units, blocks)
+    if arch.startswith("y_"):
+        model = YNet(conv, lstm, conv_samples * conv.out_channels, input_samples * s.lstm_units, horizon)
+    elif arch == "mlp":
+        model = ForecastNet(None, None, input_samples * n_inputs, s.mlp_units, horizon)
+    else:
+        samples = conv_samples if conv is not None else input_samples
+        width = s.lstm_units if lstm is not None else conv.out_channels
+        model = ForecastNet(conv, lstm, samples * width, (), horizon)
+    keras_initialise(model)
+    return model
+
+
+def keras_initialise(model: nn.Module) -> None:
+    """Keras's default initial weights (the module docstring lists them)."""
+    for module in model.modules():
+        if isinstance(module, (nn.Linear, nn.Conv1d)):
+            nn.init.xavier_uniform_(module.weight)
+            nn.init.zeros_(module.bias)
+        elif isinstance(module, nn.LSTM):
+            units = module.hidden_size
+            for name, p in module.named_parameters():
+                if name.startswith("weight_ih"):
+                    nn.init.xavier_uniform_(p)
+                elif name.startswith("weight_hh"):
+                    nn.init.orthogonal_(p)
+                elif name.startswith("bias_ih"):
+                    with torch.no_grad():
+                        p.zero_()
+                        p[units:2 * units] = 1.0   # forget gate (i, f, c, o order)
+
+
+def parameter_counts(model: nn.Module) -> dict[str, int]:
+    """``trainable`` and ``non_trainable`` (BatchNorm moving statistics) parameters, as
+    Keras counts them; the frozen zero LSTM ``bias_hh`` is not a Keras parameter."""
+    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    moving = sum(m.running_mean.numel() + m.running_var.numel()
+                 for m in model.modules() if isinstance(m, nn.BatchNorm1d))
+    return {"trainable": trainable, "non_trainable": moving, "total": trainable + moving}

@@ -1,0 +1,98 @@
+"""Settings of the networks and of their training (torch-free, so the command line and
+checkpoint metadata can be checked without importing torch)."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from cosim_common.settings import ProblemList, SettingsError, setting
+
+# Command-line names of the appendix-A architectures, in the order of Table 2.1's list.
+ARCHITECTURES = ("mlp", "cnn1", "lstm1", "seq_cnn_lstm1", "y_cnn_lstm1", "cnn2", "seq_cnn_lstm2", "y_cnn_lstm2")
+DISPLAY_NAMES = {"mlp": "MLP", "cnn1": "CNN 1", "lstm1": "LSTM 1", "seq_cnn_lstm1": "Seq CNN-LSTM 1",
+                 "y_cnn_lstm1": "Y CNN-LSTM 1", "cnn2": "CNN 2", "seq_cnn_lstm2": "Seq CNN-LSTM 2",
+                 "y_cnn_lstm2": "Y CNN-LSTM 2"}
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def _from_mapping(cls, options: dict, context: str):
+    """``cls(**options)`` after rejecting unknown keys, validated; lists become tuples."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise SettingsError([f"unknown option {u!r}; options: {', '.join(sorted(known))}" for u in unknown],
+                            context)
+    settings = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+    ProblemList(settings.validate()).raise_if_any(context)
+    return settings
+
+
+def _check_count(p: ProblemList, name: str, value, low: int, high: int, unit: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        p.append(f"{name} must be a whole number in [{low}, {high}]{' ' + unit if unit else ''}, got {value!r}")
+
+
+@dataclass
+class NetworkSettings:
+    """One appendix-A architecture and its layer sizes (the thesis's values by default)."""
+
+    architecture: str = setting("seq_cnn_lstm1", "", f"one of {', '.join(ARCHITECTURES)}")
+    conv_filters: tuple = setting((32, 64), "", "filters of the first and second Conv1D layer")
+    kernel_size: int = setting(5, "", "Conv1D kernel length (valid padding), [1, 64] samples")
+    pool_size: int = setting(2, "", "MaxPooling1D window, [1, 16] samples")
+    lstm_units: int = setting(32, "", "units of every LSTM layer, [1, 1024]")
+    mlp_units: tuple = setting((1000, 500), "", "hidden Dense layers of the MLP")
+    dropout: float = setting(0.2, "1", "dropout after the first CNN block of the Y networks, [0, 1)")
+
+    @classmethod
+    def from_mapping(cls, options: dict) -> "NetworkSettings":
+        return _from_mapping(cls, options, "network settings")
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    def validate(self) -> list[str]:
+        p = ProblemList()
+        p.check_choice("architecture", self.architecture, ARCHITECTURES)
+        for name, count in (("conv_filters", 2), ("mlp_units", 2)):
+            value = getattr(self, name)
+            if (not isinstance(value, tuple) or len(value) != count
+                    or any(isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100_000 for v in value)):
+                p.append(f"{name} must be {count} whole numbers in [1, 100000], got {value!r}")
+        _check_count(p, "kernel_size", self.kernel_size, 1, 64, "samples")
+        _check_count(p, "pool_size", self.pool_size, 1, 16, "samples")
+        _check_count(p, "lstm_units", self.lstm_units, 1, 1024, "units")
+        p.check_range("dropout", self.dropout, 0.0, 1.0, "(-)", high_open=True)
+        return p
+
+
+@dataclass
+class TrainSettings:
+    """Training as section 2.4.1 (Adam, MSE, early stopping) plus eq. 2.11's weights."""
+
+    learning_rate: float = setting(1e-3, "1", "Adam learning rate, (0, 1]")
+    max_epochs: int = setting(100, "", "most epochs, [1, 100000]")
+    batch_size: int = setting(64, "", "windows per batch, [1, 65536]")
+    patience: int = setting(7, "", "epochs without a lower validation loss before stopping, [1, 1000]")
+    gamma1: float = setting(0.0, "1", "weight of the first-difference loss (eq. 2.9), [0, 1000]")
+    gamma2: float = setting(0.0, "1", "weight of the second-difference loss (eq. 2.10), [0, 1000]")
+    seed: int = setting(0, "", "seed of the initial weights, shuffling and dropout, [0, 2**32)")
+    device: str = setting("auto", "", "auto (a GPU when present), cpu or cuda")
+
+    @classmethod
+    def from_mapping(cls, options: dict) -> "TrainSettings":
+        return _from_mapping(cls, options, "training settings")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def validate(self) -> list[str]:
+        p = ProblemList()
+        p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
+        _check_count(p, "max_epochs", self.max_epochs, 1, 100_000, "epochs")
+        _check_count(p, "batch_size", self.batch_size, 1, 65_536, "windows")
+        _check_count(p, "patience", self.patience, 1, 1000, "epochs")
+        p.check_range("gamma1", self.gamma1, 0.0, 1000.0, "(-)")
+        p.check_range("gamma2", self.gamma2, 0.0, 1000.0, "(-)")
+        _check_count(p, "seed", self.seed, 0, 2**32 - 1, "")
+        p.check_choice("device", self.device, DEVICES)
+        return p
