@@ -22,7 +22,7 @@ def project_fmus() -> tuple[FmuSpec, ...]:
     return (
         _fmu("WristPlant", "plant_exudyn"),
         _fmu("MPCController", "controller_fmu"),
-        _fmu("TremorPredictor", "predictor_fmu"),
+        _fmu("TremorPredictor", "predictor_fmu", "tremor_networks"),
         _fmu("TremorSource", "tremor_sources", "tremor_data"),
         _fmu("ReferenceTrajectory", "tremor_sources"),
         _fmu("UserIntent", "tremor_sources"),

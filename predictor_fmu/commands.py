@@ -86,14 +86,16 @@ def cmd_predict_eval(args) -> int:
     return 0
 
 
-def _backends(text: str) -> list[str]:
-    from predictor_fmu.predictor import AVAILABLE_BACKENDS
+# the backends predict-eval can run without a model file (nn needs a checkpoint: not yet here)
+EVALUATED_BACKENDS = ("none", "hold", "bmflc", "oracle")
 
+
+def _backends(text: str) -> list[str]:
     backends = [item.strip() for item in text.split(",") if item.strip()]
-    unknown = [b for b in backends if b not in AVAILABLE_BACKENDS]
+    unknown = [b for b in backends if b not in EVALUATED_BACKENDS]
     if unknown or not backends or len(set(backends)) < len(backends):
         raise ValueError(f"--backend takes distinct comma-separated backends out of "
-                         f"{', '.join(AVAILABLE_BACKENDS)}, got {text!r}")
+                         f"{', '.join(EVALUATED_BACKENDS)}, got {text!r}")
     return backends
 
 
@@ -147,9 +149,7 @@ def cmd_bmflc_study(args) -> int:
 
 
 def register_commands(subparsers) -> None:
-    from predictor_fmu.predictor import AVAILABLE_BACKENDS
-
-    backends = ", ".join(AVAILABLE_BACKENDS)
+    backends = ", ".join(EVALUATED_BACKENDS)
     fmt = argparse.RawDescriptionHelpFormatter
     p = subparsers.add_parser("predict-eval", help="score a tremor predictor's forecasts per horizon step",
                               description="RMSE, R^2 and Pearson r of the forecasts per horizon step k = 1..20, "

@@ -19,8 +19,9 @@ Backends:
 * ``oracle``: the true future tremor, read from the tremor source's preview
   (``tau_tremor_future_*[k]``): an upper bound that only simulations have, for tables
   that show how much room a predictor has;
-* ``nn``: the network backend of the [networks] issue, not available yet: rejected by
-  ``PredictorSettings.validate`` with that reason.
+* ``nn``: a trained network (``tremor_networks.forecaster.NetworkForecast``, thesis 3.3)
+  from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
+  checkpoint trained for N + d samples ahead, of which it uses the last N.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
 and the same outputs; the oracle is handed the true future before each forecast
@@ -38,10 +39,10 @@ from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 
 PREVIEW_STEPS = 20  # N: the MPC horizon of the contract (k = 1..N means t + k h)
 AXES = ("rud", "fe")
-AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle")
+AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle", "nn")
 UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
 MAX_DELAY = 1.0  # s
-PLANNED_BACKENDS = {"nn": "the network backend arrives with the [networks] issue"}
+NN_AXES = ("fe", "both")
 BMFLC_PREFIX = "bmflc_"
 
 
@@ -50,12 +51,15 @@ class PredictorSettings:
     """Options common to every backend (the BMFLC ones are ``BmflcSettings``)."""
 
     backend: str = setting("bmflc", "", "forecasting backend: none, hold (newest sample over the horizon), "
-                           "bmflc, oracle (the true future: an upper bound only simulations have; nn: later)")
+                           "bmflc, oracle (the true future: an upper bound only simulations have), nn")
     sample_time: float = setting(0.005, "s", "spacing of the observed samples = communication step, (0, 1]")
     history_length: int = setting(400, "", "samples of observed tremor kept for the backends, [1, 100000]")
     tremor_delay: float = setting(0.0, "s", "age of the observed tremor at the input: set it to the "
                                   "TremorSource's tremor_delay (default 0.005 s) so bmflc forecasts t + k h from "
                                   "samples this old (0: forecasts k h after the newest sample); [0, 1]")
+    model_file: str = setting("", "", "nn: path of the tremor_networks checkpoint (trained at 1 / sample_time "
+                              "for 20 + tremor_delay / sample_time samples ahead)")
+    nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
 
     @property
     def unmeasured_samples(self) -> int:
@@ -65,11 +69,10 @@ class PredictorSettings:
     def validate(self, bmflc: BmflcSettings | None = None) -> list[str]:
         """Every problem of these settings and of ``bmflc`` (named with the ``bmflc_`` prefix)."""
         p = ProblemList()
-        if self.backend in PLANNED_BACKENDS:
-            p.append(f"backend {self.backend!r} is not available yet ({PLANNED_BACKENDS[self.backend]}); "
-                     f"use one of {', '.join(map(repr, AVAILABLE_BACKENDS))}")
-        else:
-            p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
+        p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
+        p.check_choice("nn_axes", self.nn_axes, NN_AXES)
+        if self.backend == "nn" and not self.model_file:
+            p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
         sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
         p.check_range("sample_time", self.sample_time, 0.0, 1.0, "s", low_open=True)
         history_ok = isinstance(self.history_length, int) and not isinstance(self.history_length, bool)
@@ -188,6 +191,27 @@ class OracleForecast:
         return self._future
 
 
+class DelayedNetworkForecast:
+    """The network backend on the loop's clock: the checkpoint forecasts N + d samples past
+    its newest (d-samples-old) input; the last N of them are t + h .. t + N h."""
+
+    def __init__(self, settings: PredictorSettings, delay_samples: int):
+        from tremor_networks.forecaster import NetworkForecast
+
+        self.network = NetworkForecast(settings.model_file, settings.sample_time,
+                                       PREVIEW_STEPS + delay_samples, settings.nn_axes)
+        if self.network.input_samples > settings.history_length:
+            raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
+                             f"network's input window), got {settings.history_length}")
+        self.skip = delay_samples
+
+    def ready(self, history) -> bool:
+        return self.network.ready(history)
+
+    def forecast(self, history) -> np.ndarray:
+        return self.network.forecast(history)[self.skip:]
+
+
 class TremorPredictorCore:
     """History plus backend. Setup at construction; ``make_step(tremor, future)`` per sample.
 
@@ -210,6 +234,8 @@ class TremorPredictorCore:
             self.backend = HoldForecast(PREVIEW_STEPS, unmeasured)
         elif settings.backend == "oracle":
             self.backend = OracleForecast(PREVIEW_STEPS)
+        elif settings.backend == "nn":
+            self.backend = DelayedNetworkForecast(settings, unmeasured)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
 

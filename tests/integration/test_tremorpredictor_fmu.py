@@ -87,8 +87,7 @@ def test_bmflc_matches_the_core(predictor, parameters, bmflc, history):
 
 
 @pytest.mark.parametrize("parameters,message", [
-    ({"backend": "nn"}, "backend 'nn' is not available yet (the network backend arrives with the "
-                        "[networks] issue); use one of 'none', 'hold', 'bmflc', 'oracle'"),
+    ({"backend": "nn"}, "model_file must name a tremor_networks checkpoint when backend is 'nn', got ''"),
     ({"bmflc_window": 600}, "bmflc_window must be <= history_length (400 samples, the history buffer), got 600"),
     ({"bmflc_f_high": 100.0}, "bmflc_f_high must be in [2, 100) Hz (from f_low to Nyquist), got 100.0"),
     ({"bmflc_f_low": 0.0}, "bmflc_f_low must be in (0, 100) Hz (Nyquist at 0.005 s), got 0.0"),
@@ -176,3 +175,18 @@ def test_oracle_fed_by_the_source_preview_is_the_true_future(project_fmu, predic
         assert_allclose(forecasts[:60 - k, k - 1], true[k:], atol=1e-15)
     for instance in (source, inst):
         instance.slave.freeInstance()
+
+
+def test_nn_backend_in_the_fmu_matches_the_core(tmp_path, predictor):
+    from tests.nn_fixtures import make_checkpoint
+    from tremor_networks.checkpoint import save_checkpoint
+
+    path = save_checkpoint(tmp_path / "inloop.pt", make_checkpoint(horizon=21))
+    samples = tremor(260)
+    inst = predictor.initialized("nn", backend="nn", model_file=str(path), tremor_delay=0.005)
+    previews, ready = run_fmu(inst, samples)
+    core = TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), tremor_delay=0.005))
+    expected = [core.make_step(row).copy() for row in samples]
+    assert ready[-1] and not ready[0]
+    assert_allclose(previews, expected, rtol=0, atol=1e-12)
+    inst.slave.freeInstance()

@@ -61,9 +61,9 @@ def test_bmflc_window_longer_than_the_history_buffer_is_rejected():
 
 @pytest.mark.parametrize("settings,bmflc,message", [
     (PredictorSettings(backend="nn"), BmflcSettings(),
-     "backend 'nn' is not available yet (the network backend arrives with the [networks] issue); "
-     "use one of 'none', 'hold', 'bmflc', 'oracle'"),
-    (PredictorSettings(backend="kalman"), BmflcSettings(), "backend must be one of 'none', 'hold', 'bmflc', 'oracle', got 'kalman'"),
+     "model_file must name a tremor_networks checkpoint when backend is 'nn', got ''"),
+    (PredictorSettings(backend="kalman"), BmflcSettings(),
+     "backend must be one of 'none', 'hold', 'bmflc', 'oracle', 'nn', got 'kalman'"),
     (PredictorSettings(), BmflcSettings(f_high=120.0),
      "bmflc_f_high must be in [2, 100) Hz (from f_low to Nyquist), got 120.0"),
     (PredictorSettings(sample_time=0.01), BmflcSettings(f_high=60.0),
