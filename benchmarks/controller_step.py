@@ -1,12 +1,14 @@
-"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct against cvxpy+PIQP.
+"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct and DAQP (condensed)
+against cvxpy+PIQP.
 
 A controller step is ``MPCController.make_step``: successive linearisation, discretisation,
-QP update and solve, fallback bookkeeping and clipping. Both paths run the same recorded
+QP update and solve, fallback bookkeeping and clipping. All paths run the same recorded
 instances (tests/data/controller/qp_instances.npz: tracking, range-of-motion, torque-limit
-and fast-with-tremor scenarios). Reported: median and p99 in microseconds, each as a ratio
-to the cvxpy+PIQP baseline measured in the same run, plus the parts of the PIQP-direct step
-and the FMU's doStep. Goal (issue [controller]): PIQP-direct step median <= 100 us,
-p99 <= 300 us.
+and fast-with-tremor scenarios), one controller per scenario, the paths taking turns round
+by round so that a change in the machine's load hits them alike. Reported: median and p99
+in microseconds, each median as a ratio to the cvxpy+PIQP baseline measured in the same run,
+plus the parts of the steps and the FMU's doStep. Goal (issue [controller]): step median
+<= 100 us, p99 <= 300 us.
 
     python benchmarks/controller_step.py [--rounds 5] [--json out.json]
 """
@@ -23,6 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 INSTANCES = ROOT / "tests" / "data" / "controller" / "qp_instances.npz"
 GOAL_MEDIAN_US, GOAL_P99_US = 100.0, 300.0
+PATHS = {"cvxpy": "cvxpy+PIQP (baseline)", "piqp": "PIQP-direct", "daqp": "DAQP condensed"}
 
 
 def load_instances():
@@ -39,22 +42,32 @@ def controllers_for(solver, overrides):
     return [MPCController(ControllerSettings(solver=solver, time_budget=10.0, **o)) for o in overrides]
 
 
-def bench_steps(solver, data, overrides, rounds):
-    """Wall time of make_step per instance, and of its QP part (update + solve)."""
-    controllers = controllers_for(solver, overrides)
-    total, qp = [], []
+def bench_pass(controllers, data, total, qp):
+    """One pass over the instances: wall time of make_step, and of its QP part (update +
+    solve), appended to ``total`` and ``qp``."""
+    for i, scenario in enumerate(data["scenario"]):
+        controller = controllers[scenario]
+        controller.command.last = data["u_last"][i].copy()
+        x0, reference, tremor = data["x0"][i], data["reference"][i], data["tremor"][i]
+        t0 = time.perf_counter()
+        step = controller.make_step(x0, reference, tremor)
+        total.append(time.perf_counter() - t0)
+        qp.append(step.solve_time)
+        if step.fallback_active:
+            raise RuntimeError(f"instance {i} fell back ({step.status.name}) on "
+                               f"{controller.settings.solver}")
+
+
+def bench_steps(solvers, data, overrides, rounds):
+    """{solver: (step times, QP times)}, the solvers taking turns, after one warm-up pass."""
+    controllers = {solver: controllers_for(solver, overrides) for solver in solvers}
+    times = {solver: ([], []) for solver in solvers}
+    for solver in solvers:
+        bench_pass(controllers[solver], data, [], [])
     for _ in range(rounds):
-        for i, scenario in enumerate(data["scenario"]):
-            controller = controllers[scenario]
-            controller.command.last = data["u_last"][i].copy()
-            x0, reference, tremor = data["x0"][i], data["reference"][i], data["tremor"][i]
-            t0 = time.perf_counter()
-            step = controller.make_step(x0, reference, tremor)
-            total.append(time.perf_counter() - t0)
-            qp.append(step.solve_time)
-            if step.fallback_active:
-                raise RuntimeError(f"instance {i} fell back ({step.status.name}) on {solver}")
-    return np.array(total), np.array(qp)
+        for solver in solvers:
+            bench_pass(controllers[solver], data, *times[solver])
+    return {solver: (np.array(total), np.array(qp)) for solver, (total, qp) in times.items()}
 
 
 def bench_linearisation(data, overrides, rounds):
@@ -69,9 +82,9 @@ def bench_linearisation(data, overrides, rounds):
     return np.array(times)
 
 
-def bench_fmu(data, rounds):
-    """The MPCController FMU's doStep (default settings) on the instances of the default
-    scenarios, with the inputs set before each call (not timed)."""
+def bench_fmu(data, rounds, solver):
+    """The MPCController FMU's doStep (default settings but ``solver``) on the instances of
+    the default scenarios, with the inputs set before each call (not timed)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -86,6 +99,7 @@ def bench_fmu(data, rounds):
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
     slave.instantiate()
     slave.setReal([vr["time_budget"]], [10.0])
+    slave.setString([vr["solver"]], [solver])
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
@@ -115,29 +129,35 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     data, overrides = load_instances()
-    bench_steps("piqp", data, overrides, 1), bench_steps("cvxpy", data, overrides, 1)  # warm-up
-    baseline, baseline_qp = bench_steps("cvxpy", data, overrides, args.rounds)
-    direct, direct_qp = bench_steps("piqp", data, overrides, args.rounds)
-    rows = [("cvxpy+PIQP step (baseline)", baseline), ("  of which QP update+solve", baseline_qp),
-            ("PIQP-direct step", direct), ("  of which QP update+solve", direct_qp),
-            ("  linearise + discretise", bench_linearisation(data, overrides, args.rounds)),
-            ("FMU doStep (PIQP-direct)", bench_fmu(data, args.rounds))]
-    base_median = np.median(baseline)
+    steps = bench_steps(list(PATHS), data, overrides, args.rounds)
+    rows = []  # (printed label, JSON key, times)
+    for solver, name in PATHS.items():
+        rows += [(f"{name} step", f"{name} step", steps[solver][0]),
+                 ("  of which QP update+solve", f"{name} QP update+solve", steps[solver][1])]
+    rows.append(("linearise + discretise", "linearise + discretise",
+                 bench_linearisation(data, overrides, args.rounds)))
+    for solver in ("piqp", "daqp"):
+        name = f"FMU doStep ({PATHS[solver]})"
+        rows.append((name, name, bench_fmu(data, args.rounds, solver)))
+    base_median = np.median(steps["cvxpy"][0])
     print(f"controller cost per step, {len(data['x0'])} recorded instances x {args.rounds} rounds\n")
     print(f"{'case':<30} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
     results = {}
-    for name, times in rows:
+    for label, key, times in rows:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
-        results[name.strip()] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
-        print(f"{name:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
-    med, p99 = np.median(direct) * 1e6, np.percentile(direct, 99) * 1e6
-    goal_met = med <= GOAL_MEDIAN_US and p99 <= GOAL_P99_US
-    print(f"\nPIQP-direct is {base_median / np.median(direct):.1f}x faster than cvxpy+PIQP (median)")
-    print(f"goal: PIQP-direct median <= {GOAL_MEDIAN_US:g} us and p99 <= {GOAL_P99_US:g} us: "
-          f"{'met' if goal_met else 'NOT met'} ({med:.0f} us, {p99:.0f} us)")
+        results[key] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
+        print(f"{label:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
+    print()
+    goals = {}
+    for solver in ("piqp", "daqp"):
+        med, p99 = np.median(steps[solver][0]) * 1e6, np.percentile(steps[solver][0], 99) * 1e6
+        goals[solver] = bool(med <= GOAL_MEDIAN_US and p99 <= GOAL_P99_US)
+        print(f"{PATHS[solver]} is {base_median * 1e6 / med:.1f}x faster than cvxpy+PIQP (median); goal "
+              f"median <= {GOAL_MEDIAN_US:g} us and p99 <= {GOAL_P99_US:g} us: "
+              f"{'met' if goals[solver] else 'NOT met'} ({med:.0f} us, {p99:.0f} us)")
     if args.json:
         Path(args.json).write_text(json.dumps({"rounds": args.rounds, "results": results,
-                                               "goal_met": goal_met}, indent=1))
+                                               "goal_met": goals}, indent=1))
     return 0
 
 

@@ -1,6 +1,6 @@
 """Wrist controller (the [controller] issue): the nominal model with analytical Jacobians,
-successive-linearisation MPC on PIQP (or cvxpy), PD + gravity feed-forward, and the
-MPCController FMU. Solvers are imported only when a controller is built."""
+successive-linearisation MPC on PIQP (or cvxpy, or DAQP on the condensed form), PD + gravity
+feed-forward, and the MPCController FMU. Solvers are imported only when a controller is built."""
 from controller_fmu.controller import ControlStep, MPCController, PDController, make_controller
 from controller_fmu.nominal_model import AffineModel, NominalWristModel
 from controller_fmu.qp import QpStatus

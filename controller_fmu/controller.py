@@ -72,7 +72,7 @@ def _check_previews(reference: np.ndarray, tremor: np.ndarray, horizon: int) -> 
         raise ValueError(f"reference preview must have shape ({horizon}, {N_STATES}), got {reference.shape}")
     if tremor.shape != (horizon, N_INPUTS):
         raise ValueError(f"tremor preview must have shape ({horizon}, {N_INPUTS}), got {tremor.shape}")
-    if not (np.all(np.isfinite(reference)) and np.all(np.isfinite(tremor))):
+    if not (np.isfinite(reference).all() and np.isfinite(tremor).all()):
         raise ValueError("reference and tremor previews must be finite (rad, rad/s, N*m)")
 
 
@@ -101,7 +101,7 @@ class MPCController:
         reference = np.asarray(reference, dtype=float)
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
+        if x0.shape != (N_STATES,) or not np.isfinite(x0).all():
             return self.command.hold_for_invalid_state(x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
         stage_tremor = np.vstack([tremor[:1], tremor[:-1]])

@@ -40,7 +40,7 @@ def _preview_vars():
 
 
 class MPCControllerFacade(CosimFacade):
-    """Wrist MPC (PIQP or cvxpy) or PD + gravity controller; one command per step."""
+    """Wrist MPC (PIQP, cvxpy or DAQP) or PD + gravity controller; one command per step."""
 
     description = ("Successive-linearisation MPC of the 2-DOF wrist (thesis 3.1.2-3.2) with soft "
                    "state bounds and hard torque limits, or PD + gravity feed-forward. tremor-cosim.")

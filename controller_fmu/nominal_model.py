@@ -29,6 +29,8 @@ from wrist_model.hand import DEFAULT_GRAVITY, HandModel
 
 N_STATES = 4
 N_INPUTS = 2
+# added to h [A, B, K] for forward Euler: A_d = I + A h (eq. 3.9b)
+_EULER_IDENTITY = np.concatenate([np.eye(N_STATES).ravel(), np.zeros(N_STATES * (N_INPUTS + 1))])
 
 
 @dataclass(frozen=True)
@@ -106,9 +108,10 @@ class NominalWristModel:
         Returns ``AffineModel(A=df/dx, B=df/du, K=f - A x - B (u + tau_tremor))``, so that
         ``x' ~ A x + B (u + tau_tremor) + K`` near the point.
         """
-        return self._evaluate(x, u, tau_tremor, jacobians=True)
+        return _split(self._evaluate(x, u, tau_tremor, jacobians=True))
 
     def _evaluate(self, x, u, tau_tremor, jacobians: bool):
+        """``f`` (4,), or with ``jacobians`` the flat ``[A, B, K]`` of the linearisation."""
         q_rud, q_fe, dq1, dq2 = (float(v) for v in x)
         m00, m01, m11, d00, d01, dd00, dd01 = self._mass_terms(q_fe)
         t1, t2, j00, j01, j11 = self._gravity_terms(q_rud, q_fe)
@@ -120,24 +123,23 @@ class NominalWristModel:
         b2 = tau2 + t2 + 0.5 * d00 * dq1 * dq1 - damp_fe * dq2
         det = m00 * m11 - m01 * m01
         i00, i01, i11 = m11 / det, -m01 / det, m00 / det
-        a1, a2 = i00 * b1 + i01 * b2, i01 * b1 + i11 * b2
-        f = np.array([dq1, dq2, a1, a2])
+        acc1, acc2 = i00 * b1 + i01 * b2, i01 * b1 + i11 * b2
         if not jacobians:
-            return f
+            return np.array([dq1, dq2, acc1, acc2])
         # d b / d q_fe, including -dM/dq_fe q'' from d(M^-1)/dq_fe = -M^-1 M' M^-1
-        bq1 = j01 - (dd00 * dq1 * dq2 + dd01 * dq2 * dq2) - (d00 * a1 + d01 * a2)
-        bq2 = j11 + 0.5 * dd00 * dq1 * dq1 - d01 * a1
+        bq1 = j01 - (dd00 * dq1 * dq2 + dd01 * dq2 * dq2) - (d00 * acc1 + d01 * acc2)
+        bq2 = j11 + 0.5 * dd00 * dq1 * dq1 - d01 * acc1
         # d b / d q' = -(d c / d q' + D)
         bv11, bv12 = -d00 * dq2 - damp_rud, -(d00 * dq1 + 2.0 * d01 * dq2)
         bv21, bv22 = d00 * dq1, -damp_fe
-        A = np.array([
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-            [i00 * j00 + i01 * j01, i00 * bq1 + i01 * bq2, i00 * bv11 + i01 * bv21, i00 * bv12 + i01 * bv22],
-            [i01 * j00 + i11 * j01, i01 * bq1 + i11 * bq2, i01 * bv11 + i11 * bv21, i01 * bv12 + i11 * bv22]])
-        B = np.array([[0.0, 0.0], [0.0, 0.0], [i00, i01], [i01, i11]])
-        K = f - A @ np.asarray(x, dtype=float) - B @ np.array([tau1, tau2])
-        return AffineModel(A, B, K)
+        row2 = (i00 * j00 + i01 * j01, i00 * bq1 + i01 * bq2, i00 * bv11 + i01 * bv21, i00 * bv12 + i01 * bv22)
+        row3 = (i01 * j00 + i11 * j01, i01 * bq1 + i11 * bq2, i01 * bv11 + i11 * bv21, i01 * bv12 + i11 * bv22)
+        # K = f - A x - B tau: zero in the kinematic rows (A picks dq there)
+        k2 = acc1 - (row2[0] * q_rud + row2[1] * q_fe + row2[2] * dq1 + row2[3] * dq2) - (i00 * tau1 + i01 * tau2)
+        k3 = acc2 - (row3[0] * q_rud + row3[1] * q_fe + row3[2] * dq1 + row3[3] * dq2) - (i01 * tau1 + i11 * tau2)
+        # one array of [A, B, K] (scalars into numpy once: this runs at every controller step)
+        return np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, *row2, *row3,
+                         0.0, 0.0, 0.0, 0.0, i00, i01, i01, i11, 0.0, 0.0, k2, k3])
 
     def discretize(self, x, u, h: float, method: str = "euler") -> AffineModel:
         """Discrete affine model over one sample ``h`` (s), linearised at ``(x, u)``.
@@ -146,9 +148,10 @@ class NominalWristModel:
         ``zoh``: exact zero-order hold of the linearised model (inputs and tremor held),
         from the matrix exponential of ``[[F, G, k], [0, 0, 0]] h``.
         """
-        lin = self.linearize(x, u)
+        terms = self._evaluate(x, u, (0.0, 0.0), jacobians=True)
         if method == "euler":
-            return AffineModel(np.eye(N_STATES) + lin.A * h, lin.B * h, lin.K * h)
+            return _split(terms * h + _EULER_IDENTITY)
+        lin = _split(terms)
         if method == "zoh":
             from scipy.linalg import expm
 
@@ -160,11 +163,10 @@ class NominalWristModel:
         raise ValueError(f"discretisation must be one of 'euler', 'zoh', got {method!r}")
 
 
-def _inv2(M: np.ndarray) -> np.ndarray:
-    """Inverse of a 2x2 matrix (M is symmetric positive definite here)."""
-    a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
-    det = a * d - b * c
-    return np.array([[d, -b], [-c, a]]) / det
+def _split(terms: np.ndarray) -> AffineModel:
+    """``AffineModel`` views of the flat ``[A (row-major), B (row-major), K]`` of ``_evaluate``."""
+    n, m = N_STATES, N_INPUTS
+    return AffineModel(terms[:n * n].reshape(n, n), terms[n * n:n * (n + m)].reshape(n, m), terms[n * (n + m):])
 
 
 def nominal_model_from_settings(settings) -> NominalWristModel:

@@ -1,4 +1,4 @@
-"""The MPC quadratic programme (thesis eq. 3.12-3.15) with soft state bounds, two backends.
+"""The MPC quadratic programme (thesis eq. 3.12-3.15) with soft state bounds, three backends.
 
 Over the horizon N, with the successive linearisation ``x_{k+1} = A x_k + B u_k + e_k``
 (``e_k = K + B tau_tremor_k``, eq. 3.20/3.27):
@@ -25,6 +25,11 @@ Backends share ``solve(A, B, x0, affine, reference) -> QpSolution``:
   is banded.
 * ``CvxpyQP``: the same problem in cvxpy, DPP-compliant (A, B, x0, e_k and r_k are
   parameters), compiled once; the reference path and the door to OSQP and Clarabel.
+* ``DaqpCondensedQP``: the states eliminated, ``X = G [U; phi] + c``, and the dense QP in
+  the 2 N inputs (and the amplitudes) solved by DAQP's dual active-set method, with the torque
+  bounds as hard box bounds and the state bounds as DAQP soft constraints weighted so that
+  their penalty is exactly ``rho s + sigma s^2``; the working set of the previous step is the
+  warm start of the next.
 """
 from __future__ import annotations
 
@@ -42,6 +47,7 @@ STAGE_SIZE = N_INPUTS + 2 * N_STATES  # u_k, x_{k+1}, s_{k+1}
 # so the default 1e-9 leaves errors near 1e-5 N*m; 1e-11 gives about 4e-6 N*m on the
 # recorded instances for one or two more iterations.
 PIQP_EPS_REL = 1e-11
+DAQP_SOFT = 8  # DAQP's sense flag of a soft constraint
 
 
 class QpStatus(enum.IntEnum):
@@ -54,6 +60,10 @@ class QpStatus(enum.IntEnum):
     NUMERICAL = 3
     TIME_BUDGET = 4       # solved, but later than the time budget: the shifted plan was used
     INVALID_STATE = 5     # non-finite state input: the last command was held
+
+
+# DAQP's failure exit flags (> 0 is optimal, 2 with some soft row violated)
+_DAQP_STATUS = {-1: QpStatus.INFEASIBLE, -4: QpStatus.MAX_ITERATIONS}
 
 
 @dataclass(frozen=True)
@@ -93,6 +103,11 @@ class QpWeights:
         weights = np.tile(self.state_weights, (self.horizon, 1))
         weights[-1] = self.terminal_weights
         return weights
+
+    def tremor_input(self, B: np.ndarray) -> np.ndarray:
+        """``B J_phi,k^T`` of eq. 3.20 per stage, shape (N, 4, p): the amplitudes' effect on
+        ``e_k`` (bmflc_naive only)."""
+        return np.einsum("ij,kjp->kip", B, self.tremor_regressors)
 
 
 @dataclass(frozen=True)
@@ -202,7 +217,7 @@ class PiqpSparseQP:
         values[self._b_start:self._a_start] = np.tile(-B.ravel(), N)
         values[self._a_start:self._phi_start] = np.tile(-A.ravel(), N - 1)
         if self._phi_idx.size:
-            values[self._phi_start:] = -np.einsum("ij,kjp->kip", B, self.weights.tremor_regressors).ravel()
+            values[self._phi_start:] = -self.weights.tremor_input(B).ravel()
         self._Aeq.data[:] = values[self._eq_order]
 
     def solve(self, A, B, x0, affine, reference) -> QpSolution:
@@ -285,8 +300,7 @@ class CvxpyQP:
         self.affine.value = np.asarray(affine, dtype=float).T
         self.reference.value = np.asarray(reference, dtype=float).T
         if self.phi is not None:
-            self.tremor_input.value = np.einsum("ij,kjp->kip", B, self.weights.tremor_regressors).reshape(
-                -1, self.weights.n_amplitudes)
+            self.tremor_input.value = self.weights.tremor_input(B).reshape(-1, self.weights.n_amplitudes)
         try:
             self.problem.solve(solver=self.solver_name, **self._options)
             status = self.problem.status
@@ -302,6 +316,136 @@ class CvxpyQP:
         return QpSolution(self.U.value.T.copy(), self.X.value[:, 1:].T.copy(),
                           np.maximum(self.S.value.T, 0.0), QpStatus.SOLVED, iterations, solve_time,
                           None if self.phi is None else self.phi.value.copy())
+
+
+class DaqpCondensedQP:
+    """The QP condensed onto the inputs (and the BMFLC amplitudes) and solved by DAQP.
+
+    With ``e'_0 = e_0 + A x0`` and ``e'_k = e_k`` otherwise,
+    ``x_{k+1} = sum_{j<=k} A^{k-j} (B u_j + e'_j)``, i.e. ``X = G z + c`` with ``T`` the block
+    lower-triangular Toeplitz matrix of the powers ``A^{k-j}``, ``G = T [I_N (x) B, BJ]`` and
+    ``c = T e'``. Substituting gives ``min 1/2 z'Hz + f'z`` with
+    ``H = 2 (G'WG + diag(R, ..., R, S))`` and ``f = 2 G'W (c - r)``; the torque bounds stay
+    hard and ``X_l - c <= G z <= X_u - c`` are soft rows. ``z`` holds the inputs by axis,
+    ``[u_rud,0..N-1, u_fe,0..N-1, phi]``, so that the Toeplitz blocks copy in runs of N.
+
+    DAQP gets the QP in its least-distance form: with ``H = L'L`` (Cholesky) and ``y = L z``,
+    ``min 1/2 |y|^2 + (L^-T f)'y`` over the same bounds on ``[L^-1 (input rows); G L^-1] y``.
+    DAQP would factorise H and form ``G L^-1`` itself, in plain loops; A and B change every
+    step, so that work cannot be reused, and LAPACK and BLAS do it faster (timeit here: 84 us
+    for DAQP's update with H and A against 33 us for Cholesky, inverse, product and DAQP's
+    update of the least-distance form). DAQP's Hessian is then the identity, set up once with
+    every index, weight, bound and flag; each step updates its linear cost, rows and bounds and
+    starts from the previous working set.
+    """
+
+    def __init__(self, weights: QpWeights):
+        import daqp
+
+        self.weights = w = weights
+        N, n, m, n_phi = w.horizon, N_STATES, N_INPUTS, w.n_amplitudes
+        self._n_inputs, n_z = N * m, N * m + n_phi
+        # S_k = A^k [I, B] for k = 0..N-1, and in ``_blocks[a, c, t]`` the entry (a, c) of
+        # S_{N-1-t} ahead of N - 1 zeros, so that block (k, j) of [T, I_N (x) B], which is
+        # S_{k-j} (zero for j > k), is the strided view ``_toeplitz[k, a, c, j]``
+        self._powers = np.zeros((N, n, n + m))
+        self._powers[0, :, :n] = np.eye(n)
+        self._blocks = np.zeros((n, n + m, 2 * N - 1))
+        item = self._blocks.strides[2]
+        self._toeplitz = np.lib.stride_tricks.as_strided(
+            self._blocks[:, :, N - 1:], shape=(N, n, n + m, N),
+            strides=(-item, *self._blocks.strides[:2], item), writeable=False)
+        self._G = np.zeros((N * n, n_z))
+        self._G_inputs = np.reshape(self._G[:, :N * m], (N, n, m, N), copy=False)
+        self._T = np.zeros((N * n, n * N))  # columns by (state, stage), as e'.T.ravel()
+        self._T_blocks = np.reshape(self._T, (N, n, n, N), copy=False)
+        self._weights = 2.0 * w.stage_weights().ravel()  # the 2 of H and f folded in
+        self._cost_inputs = 2.0 * np.concatenate([np.repeat(w.input_weights, N),
+                                                  np.full(n_phi, w.tremor_regularisation)])
+        self._x_lower, self._x_upper = np.tile(w.state_lower, N), np.tile(w.state_upper, N)
+        self._lower = np.concatenate([np.repeat(w.torque_lower, N), self._x_lower])
+        self._upper = np.concatenate([np.repeat(w.torque_upper, N), self._x_upper])
+        self._rows = np.zeros((N * (m + n), n_z))
+        self._sense = np.concatenate([np.zeros(N * m), np.full(N * n, DAQP_SOFT)]).astype(np.int32)
+        self.solver = daqp.Model()
+        self.solver.settings = {"iter_limit": w.max_iterations}
+        self._is_setup = False
+
+    def _fill_blocks(self, A: np.ndarray, B: np.ndarray) -> None:
+        """S_k for k = 0..N-1 by doubling, ceil(log2 N) batched products each filling f more
+        from the f known ones as ``S_{f+i} = A^f S_i``; then into ``_blocks``."""
+        S, N = self._powers, self.weights.horizon
+        S[0, :, N_STATES:] = B
+        filled, A_filled = 1, A
+        while filled < N:
+            count = min(filled, N - filled)
+            np.matmul(A_filled, S[:count], out=S[filled:filled + count])
+            filled += count
+            if filled < N:
+                A_filled = A_filled @ A_filled
+        self._blocks[:, :, N - 1::-1] = S.transpose(1, 2, 0)
+
+    def solve(self, A, B, x0, affine, reference) -> QpSolution:
+        """Same arguments as ``PiqpSparseQP.solve``."""
+        from scipy.linalg.lapack import dpotrf, dtrtri
+
+        start = time.perf_counter()
+        w, nu, n = self.weights, self._n_inputs, N_STATES
+        N = w.horizon
+        self._fill_blocks(A, B)
+        self._G_inputs[...] = self._toeplitz[:, :, n:]
+        self._T_blocks[...] = self._toeplitz[:, :, :n]
+        G = self._G
+        if w.n_amplitudes:  # T times the B J_k stacked by (state, stage), as T's columns
+            G[:, nu:] = self._T @ w.tremor_input(B).transpose(1, 0, 2).reshape(n * N, -1)
+        e = np.array(affine, dtype=float)
+        e[0] += A @ x0
+        c = self._T @ e.T.ravel()
+        WG = self._weights[:, None] * G
+        H = G.T @ WG
+        H.flat[::H.shape[0] + 1] += self._cost_inputs
+        L, failed = dpotrf(H, lower=0, clean=1, overwrite_a=1)  # upper: H = L'L
+        if not failed:
+            L_inv, failed = dtrtri(L, lower=0, overwrite_c=1)
+        if failed:  # H >= 2 R > 0, so only broken data get here
+            return QpSolution(None, None, None, QpStatus.NUMERICAL, 0, time.perf_counter() - start)
+        rows = self._rows
+        rows[:nu] = L_inv[:nu]
+        np.matmul(G, L_inv, out=rows[nu:])
+        linear = L_inv.T @ (WG.T @ (c - np.ravel(reference)))
+        lower, upper = self._lower, self._upper
+        lower[nu:] = self._x_lower - c
+        upper[nu:] = self._x_upper - c
+        if self._is_setup:
+            # no sense given: DAQP starts from the working set of the previous solve
+            self.solver.update(f=linear, A=rows, bupper=upper, blower=lower)
+        else:
+            self.solver.setup(np.eye(H.shape[0]), linear, rows, upper, lower, self._sense)
+            self._set_slack_penalty()
+            self._is_setup = True
+        y, _, exitflag, info = self.solver.solve()
+        solve_time = time.perf_counter() - start
+        iterations = int(info["iterations"])
+        if exitflag <= 0:
+            status = _DAQP_STATUS.get(exitflag, QpStatus.NUMERICAL)
+            return QpSolution(None, None, None, status, iterations, solve_time)
+        z = L_inv @ y
+        X = rows[nu:] @ y + c
+        slack = np.maximum(np.maximum(X - self._x_upper, self._x_lower - X), 0.0)
+        return QpSolution(z[:nu].reshape(N_INPUTS, N).T, X.reshape(N, n), slack.reshape(N, n),
+                          QpStatus.SOLVED, iterations, solve_time,
+                          z[nu:] if w.n_amplitudes else None)
+
+    def _set_slack_penalty(self) -> None:
+        """DAQP penalises a soft row's violation v by ``w v + v^2 / (2 rho)`` in the units of
+        the row (tests/unit/test_controller_daqp.py checks it against the sparse path's explicit
+        slacks with an inexact penalty), so
+        ``w = rho_linear`` and ``rho = 1 / (2 sigma)`` give the sparse path's penalty; the
+        values on the hard torque rows are unused."""
+        count = self._sense.size
+        reciprocal = np.full(count, 0.5 / self.weights.slack_quadratic)
+        linear = np.full(count, self.weights.slack_linear)
+        self.solver.soft_weights(rho_l=reciprocal, rho_u=reciprocal, w_l=linear, w_u=linear)
 
 
 def _cvxpy_options(solver: str, max_iterations: int) -> dict:
@@ -322,4 +466,6 @@ def make_qp(settings):
         return PiqpSparseQP(weights)
     if settings.solver == "cvxpy":
         return CvxpyQP(weights, settings.cvxpy_solver)
-    raise ValueError(f"solver must be one of 'piqp', 'cvxpy', got {settings.solver!r}")
+    if settings.solver == "daqp":
+        return DaqpCondensedQP(weights)
+    raise ValueError(f"solver must be one of 'piqp', 'cvxpy', 'daqp', got {settings.solver!r}")

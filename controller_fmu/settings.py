@@ -24,7 +24,7 @@ from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
 MODES = ("mpc", "pd")
-SOLVERS = ("piqp", "cvxpy")
+SOLVERS = ("piqp", "cvxpy", "daqp")
 CVXPY_SOLVERS = ("PIQP", "OSQP", "CLARABEL")
 DISCRETISATIONS = ("euler", "zoh")
 TREMOR_MODELS = ("none", "bmflc_naive")
@@ -42,7 +42,8 @@ class ControllerSettings:
     """
 
     mode: str = setting("mpc", "", "control law: mpc (thesis 3.2.1) or pd (PD + gravity feed-forward, 3.2.3)")
-    solver: str = setting("piqp", "", "QP path: piqp (PIQP's own sparse API) or cvxpy (DPP reference path)")
+    solver: str = setting("piqp", "", "QP path: piqp (PIQP's own sparse API), cvxpy (DPP reference "
+                                      "path) or daqp (DAQP on the condensed form)")
     cvxpy_solver: str = setting("PIQP", "", "solver behind the cvxpy path: PIQP, OSQP or CLARABEL")
     discretisation: str = setting("euler", "", "euler (thesis eq. 3.9b) or zoh (exact zero-order hold)")
     sample_time: float = setting(0.005, "s", "controller sample time = communication step, (0, 0.1]")
@@ -87,7 +88,8 @@ class ControllerSettings:
     bmflc_reg: float = setting(50.0, "1", "bmflc_naive: S = bmflc_reg * I on the amplitudes (1/(N*m)^2), (0, 1e9]")
     time_budget: float = setting(0.005, "s", "QP wall-time budget; a later solution is replaced by "
                                              "the shifted plan, (0, 10]")
-    max_iterations: int = setting(250, "", "QP iteration limit (PIQP's default), [1, 10000]")
+    max_iterations: int = setting(250, "", "QP iteration limit (PIQP's default; for daqp, active-set "
+                                           "changes), [1, 10000]")
     pd_kp_rud: float = setting(0.1, "N.m/rad", "PD mode: proportional gain about RUD, [0, 1e4]")
     pd_kp_fe: float = setting(0.1, "N.m/rad", "PD mode: proportional gain about FE, [0, 1e4]")
     pd_kd_rud: float = setting(0.1, "N.m.s/rad", "PD mode: derivative gain about RUD, [0, 1e3]")

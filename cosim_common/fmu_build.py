@@ -125,9 +125,15 @@ def build_fmu(spec: FmuSpec, dest_dir: Path, force: bool = False) -> BuildResult
         finally:
             sys.path[:] = saved_path
         shim = _compile_status_shim(tmp)
-        partial = dest_dir / f".{spec.name}.fmu.partial"
-        _rewrite(Path(stock), partial, facade, spec, shim, digest)
-        os.replace(partial, target)
+        # a partial file of its own, so concurrent builds never write into each other's
+        handle, partial = tempfile.mkstemp(prefix=f".{spec.name}.", suffix=".fmu.partial", dir=dest_dir)
+        os.close(handle)
+        partial = Path(partial)
+        try:
+            _rewrite(Path(stock), partial, facade, spec, shim, digest)
+            os.replace(partial, target)
+        finally:
+            partial.unlink(missing_ok=True)
     return BuildResult(target, rebuilt=True, status_shim=shim is not None)
 
 

@@ -76,7 +76,9 @@ def test_model_description_follows_the_contract(controller):
 
 
 @pytest.mark.parametrize("options", [{"mode": "mpc"}, {"mode": "pd"},
-                                     {"mode": "mpc", "tremor_model": "bmflc_naive", "discretisation": "zoh"}])
+                                     {"mode": "mpc", "tremor_model": "bmflc_naive", "discretisation": "zoh"},
+                                     {"mode": "mpc", "solver": "daqp"},
+                                     {"mode": "mpc", "solver": "daqp", "tremor_model": "bmflc_naive"}])
 def test_fmu_reproduces_the_core(controller, options):
     from plant_exudyn import WristPlantSimulator
 
@@ -128,7 +130,7 @@ def test_non_finite_preview_is_an_fmi2_error_naming_the_variable(controller):
     ({"q_weight_fe": 0.0, "r_weight_rud": -0.4},
      ["q_weight_fe must be in (0, 1e+09] (-), got 0.0", "r_weight_rud must be in (0, 1e+09] (-), got -0.4"]),
     ({"mode": "lqr"}, ["mode must be one of 'mpc', 'pd', got 'lqr'"]),
-    ({"solver": "daqp"}, ["solver must be one of 'piqp', 'cvxpy', got 'daqp'"]),
+    ({"solver": "qpoases"}, ["solver must be one of 'piqp', 'cvxpy', 'daqp', got 'qpoases'"]),
 ])
 def test_bad_parameters_are_fmi2_errors_at_initialization(controller, parameters, messages):
     logs = controller.initialization_error_logs(**parameters)
@@ -176,11 +178,12 @@ def test_closed_loop_with_the_plant_fmu(controller, wristplant):
         inst.slave.freeInstance()
 
 
-def test_fifty_instantiate_free_cycles_do_not_grow_memory(controller):
+@pytest.mark.parametrize("solver", ["piqp", "daqp"])
+def test_fifty_instantiate_free_cycles_do_not_grow_memory(controller, solver):
     """As for the plant (see tests/integration/test_wristplant_fmu.py): RSS after 50 more
-    cycles, each with a PIQP solver set up and stepped, stays within 1 MiB."""
+    cycles, each with a QP solver set up and stepped, stays within 1 MiB."""
     def cycle(i):
-        inst = controller.initialized(f"cycle{i}", time_budget=10.0)
+        inst = controller.initialized(f"cycle{i}", time_budget=10.0, solver=solver)
         for k in range(5):
             inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         inst.slave.terminate()

@@ -81,7 +81,23 @@ def test_closed_loop_reproduces_the_recorded_run(piqp_run):
     assert_allclose(commands, recorded["commands"], rtol=0, atol=CLOSED_LOOP_TORQUE_TOLERANCE)
 
 
-@pytest.mark.parametrize("options", [{"discretisation": "zoh"}, {"solver": "cvxpy"}])
+def test_daqp_path_tracks_as_well_over_the_whole_run():
+    """20 s on the condensed DAQP path: the issue's bounds, no fallback, no command outside
+    the limits, and the recorded PIQP-direct run up to the QP accuracy (measured: 1.1e-7 rad
+    and 1.3e-5 N*m, PIQP's ~4e-6 N*m per step carried through the loop)."""
+    times, states, refs, commands, statuses, settings = run_closed_loop(solver="daqp")
+    rms, worst = tracking_metrics(times, states, refs)
+    assert np.all(rms <= TRACKING_RMS_BOUND) and np.all(worst <= TRACKING_MAX_BOUND), (rms, worst)
+    assert np.all(statuses == QpStatus.SOLVED)
+    lower, upper = settings.torque_bounds
+    assert not np.any((commands < lower) | (commands > upper))
+    recorded = np.load(REFERENCE_RUN)
+    assert_allclose(states[:, :2], recorded["angles"], rtol=0, atol=10 * CLOSED_LOOP_ANGLE_TOLERANCE)
+    assert_allclose(commands, recorded["commands"], rtol=0, atol=10 * CLOSED_LOOP_TORQUE_TOLERANCE)
+
+
+@pytest.mark.parametrize("options", [{"discretisation": "zoh"}, {"solver": "cvxpy"},
+                                     {"solver": "daqp", "discretisation": "zoh"}])
 def test_other_paths_track_as_well(options):
     times, states, refs, *_ = run_closed_loop(seconds=3.0, **options)
     rms, worst = tracking_metrics(times, states, refs)

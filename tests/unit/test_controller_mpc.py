@@ -26,7 +26,7 @@ def hold_reference(q_rud=0.0, q_fe=0.0):
     return np.tile([q_rud, q_fe, 0.0, 0.0], (N, 1))
 
 
-@pytest.mark.parametrize("solver", ["piqp", "cvxpy"])
+@pytest.mark.parametrize("solver", ["piqp", "cvxpy", "daqp"])
 def test_unconstrained_mpc_equals_finite_horizon_lqr(solver):
     settings = ControllerSettings(solver=solver, **WIDE)
     controller = MPCController(settings)
@@ -141,7 +141,7 @@ def test_other_cvxpy_solvers_agree_on_sampled_instances(piqp_replay, cvxpy_solve
 
 
 # --- soft state bounds ---------------------------------------------------------------------
-@pytest.mark.parametrize("solver", ["piqp", "cvxpy"])
+@pytest.mark.parametrize("solver", ["piqp", "cvxpy", "daqp"])
 def test_reference_beyond_the_range_of_motion_keeps_the_plan_inside_up_to_the_slack(solver):
     settings = ControllerSettings(solver=solver, time_budget=10.0)
     lower, upper = settings.state_bounds
@@ -159,8 +159,9 @@ def test_reference_beyond_the_range_of_motion_keeps_the_plan_inside_up_to_the_sl
     assert plan.x[:, 0].min() == pytest.approx(lower[0], abs=1e-6)
 
 
-def test_state_outside_the_bounds_still_gives_a_solution_with_reported_slack():
-    settings = ControllerSettings(time_budget=10.0)
+@pytest.mark.parametrize("solver", ["piqp", "daqp"])
+def test_state_outside_the_bounds_still_gives_a_solution_with_reported_slack(solver):
+    settings = ControllerSettings(solver=solver, time_budget=10.0)
     lower, upper = settings.state_bounds
     controller = MPCController(settings)
     step = controller.make_step([0.0, 1.4, 0.0, 6.0], hold_reference(0.0, 1.4))  # past 1.31 rad, 3pi/2 rad/s
@@ -271,8 +272,9 @@ def closed_loop_error(settings, tremor_known: bool, seconds=1.0):
     return np.sqrt(np.mean(np.square(errors[int(0.2 / H):]), axis=0))
 
 
-def test_predicted_tremor_enters_as_a_known_disturbance():
-    settings = ControllerSettings(time_budget=10.0)
+@pytest.mark.parametrize("solver", ["piqp", "daqp"])
+def test_predicted_tremor_enters_as_a_known_disturbance(solver):
+    settings = ControllerSettings(solver=solver, time_budget=10.0)
     unknown = closed_loop_error(settings, tremor_known=False)
     known = closed_loop_error(settings, tremor_known=True)
     # not better: the preview starts at t + h, so the first stage's tremor is 5 ms late
@@ -310,7 +312,7 @@ def test_bmflc_naive_paths_agree_and_use_the_amplitudes(piqp_replay):
     data, _, _ = piqp_replay
     controllers = {solver: MPCController(ControllerSettings(solver=solver, tremor_model="bmflc_naive",
                                                             bmflc_components=6, time_budget=10.0))
-                   for solver in ("piqp", "cvxpy")}
+                   for solver in ("piqp", "cvxpy", "daqp")}
     for i in np.flatnonzero(data["scenario"] != 2)[::20]:  # default-settings scenarios
         steps = {}
         for solver, controller in controllers.items():
@@ -318,14 +320,17 @@ def test_bmflc_naive_paths_agree_and_use_the_amplitudes(piqp_replay):
             steps[solver] = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
             assert steps[solver].status is QpStatus.SOLVED
         assert_allclose(steps["cvxpy"].u, steps["piqp"].u, rtol=0, atol=PATHS_U0_TOLERANCE)
-        assert steps["piqp"].plan.phi.shape == (4 * 6,)
+        assert_allclose(steps["daqp"].u, steps["piqp"].u, rtol=0, atol=PATHS_U0_TOLERANCE)
+        assert_allclose(steps["daqp"].plan.phi, steps["piqp"].plan.phi, rtol=0, atol=1e-4)
+        assert steps["piqp"].plan.phi.shape == steps["daqp"].plan.phi.shape == (4 * 6,)
     assert np.abs(steps["piqp"].plan.phi).max() > 1e-4
 
 
-def test_bmflc_naive_with_a_huge_penalty_is_the_plain_mpc():
+@pytest.mark.parametrize("solver", ["piqp", "daqp"])
+def test_bmflc_naive_with_a_huge_penalty_is_the_plain_mpc(solver):
     x0, reference = np.array([0.1, -0.2, 0.5, 1.0]), hold_reference(0.0, 0.3)
-    plain = MPCController(ControllerSettings(time_budget=10.0)).make_step(x0, reference)
-    stiff = MPCController(ControllerSettings(tremor_model="bmflc_naive", bmflc_reg=1e9,
+    plain = MPCController(ControllerSettings(solver=solver, time_budget=10.0)).make_step(x0, reference)
+    stiff = MPCController(ControllerSettings(solver=solver, tremor_model="bmflc_naive", bmflc_reg=1e9,
                                              time_budget=10.0)).make_step(x0, reference)
     assert np.abs(stiff.plan.phi).max() < 1e-6
     assert_allclose(stiff.u, plain.u, rtol=0, atol=1e-5)

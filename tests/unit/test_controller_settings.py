@@ -48,7 +48,7 @@ def test_every_problem_is_reported_at_once():
     problems = info.value.problems
     assert len(problems) == 6
     assert "mode must be one of 'mpc', 'pd', got 'lqr'" in problems
-    assert "solver must be one of 'piqp', 'cvxpy', got 'qpoases'" in problems
+    assert "solver must be one of 'piqp', 'cvxpy', 'daqp', got 'qpoases'" in problems
     assert "horizon must be in [1, 200] samples, got 0" in problems
     assert "time_budget must be a finite number s, got nan" in problems
     assert any(p.startswith("nominal_preset must be one of 'cad'") for p in problems)

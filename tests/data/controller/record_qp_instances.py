@@ -16,7 +16,7 @@ in four scenarios chosen so that every kind of bound is active somewhere:
   torque of about 1 N*m in the plant and in the preview.
 
 Stored with each scenario's settings overrides (JSON) and the PIQP-direct solution (first
-input and whole plan), so the tests compare both QP paths with each other and with this
+input and whole plan), so the tests compare the QP paths with each other and with this
 record.
 """
 import json
