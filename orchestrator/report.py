@@ -72,48 +72,43 @@ def _save(plt, fig, path: Path) -> Path:
     return path
 
 
-def _plot_angles(runs, path):
-    plt, fig, axes = _figure(2, "Wrist angles")
+def _plot_per_axis(runs, path: Path, title: str, values, ylabel, reference: bool = False):
+    """One panel per axis, every run overlaid: ``values(run, axis)`` in the panel's unit."""
+    plt, fig, axes = _figure(2, title)
     for ax, axis in zip(axes, AXES):
-        reference = runs[0].signals.get(f"reference.ref_q_{axis}")
-        if reference is not None:
-            ax.plot(runs[0].time, np.degrees(reference), "k--", lw=1, label="reference")
+        ref = runs[0].signals.get(f"reference.ref_q_{axis}") if reference else None
+        if ref is not None:
+            ax.plot(runs[0].time, np.degrees(ref), "k--", lw=1, label="reference")
         for run in runs:
-            ax.plot(run.time, np.degrees(run[f"plant.q_{axis}"]), lw=0.8, label=run.path.name)
-        ax.set_ylabel(AXIS_LABELS[axis])
+            ax.plot(run.time, values(run, axis), lw=0.8, label=run.path.name)
+        ax.set_ylabel(ylabel(axis))
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time (s)")
     return _save(plt, fig, path)
+
+
+def _tracking_error(run, axis):
+    q = run[f"plant.q_{axis}"]
+    return np.degrees(run.signals.get(f"reference.ref_q_{axis}", np.zeros_like(q)) - q)
+
+
+def _plot_angles(runs, path):
+    return _plot_per_axis(runs, path, "Wrist angles", lambda run, axis: np.degrees(run[f"plant.q_{axis}"]),
+                          AXIS_LABELS.get, reference=True)
 
 
 def _plot_errors(runs, path):
-    plt, fig, axes = _figure(2, "Tracking error (reference - angle)")
-    for ax, axis in zip(axes, AXES):
-        for run in runs:
-            q = run[f"plant.q_{axis}"]
-            reference = run.signals.get(f"reference.ref_q_{axis}", np.zeros_like(q))
-            ax.plot(run.time, np.degrees(reference - q), lw=0.8, label=run.path.name)
-        ax.set_ylabel(AXIS_LABELS[axis])
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("time (s)")
-    return _save(plt, fig, path)
+    return _plot_per_axis(runs, path, "Tracking error (reference - angle)", _tracking_error, AXIS_LABELS.get)
 
 
 def _plot_torques(runs, path):
     with_torque = [r for r in runs if "controller.tau_exo_fe" in r.signals]
     if not with_torque:
         return None
-    plt, fig, axes = _figure(2, "Exoskeleton torque commands")
-    for ax, axis in zip(axes, AXES):
-        for run in with_torque:
-            ax.plot(run.time, run[f"controller.tau_exo_{axis}"], lw=0.8, label=run.path.name)
-        ax.set_ylabel(f"tau_exo_{axis} (N·m)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("time (s)")
-    return _save(plt, fig, path)
+    return _plot_per_axis(with_torque, path, "Exoskeleton torque commands",
+                          lambda run, axis: run[f"controller.tau_exo_{axis}"],
+                          lambda axis: f"tau_exo_{axis} (N·m)")
 
 
 def _plot_spectra(runs, path):
