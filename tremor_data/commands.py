@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from cosim_common.cli_types import positive
+
 DATA_EPILOG = """examples:
   tremorsim data synth                          5 default subjects, 60 s each, into data/synthetic/
   tremorsim data synth --subjects S2 --duration 20 --out /tmp/s2
@@ -75,13 +77,6 @@ def cmd_spectrogram(args) -> int:
     return 0
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
 def register_commands(subparsers) -> None:
     raw = argparse.RawDescriptionHelpFormatter
     data = subparsers.add_parser("data", help="tremor recordings: synthetic subjects, info, spectrograms",
@@ -95,7 +90,7 @@ def register_commands(subparsers) -> None:
     choice.add_argument("--subjects", nargs="+", metavar="NAME", help="default subjects to write (S1..S5; default all)")
     choice.add_argument("--config", metavar="JSON", help="a JSON list of subjects, each an object of "
                         "SubjectSettings fields (a default subject's name as 'subject' starts from it)")
-    p.add_argument("--duration", type=_positive, help="seconds per subject (default 60)")
+    p.add_argument("--duration", type=positive(), help="seconds per subject (default 60)")
     p.add_argument("--format", choices=("csv", "mat"), default="csv",
                    help="csv (plain format + JSON sidecar, default) or mat (the dataset's column layout)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -106,11 +101,11 @@ def register_commands(subparsers) -> None:
                               "the FE angle as one PNG (thesis Fig. 2.2)")):
         p = sub.add_parser(name, help=text, epilog=DATA_EPILOG, formatter_class=raw)
         p.add_argument("record", help="NAME.csv (with NAME.json) or NAME.mat")
-        p.add_argument("--rate", type=_positive, default=1000.0, help="processing rate in Hz (default 1000)")
+        p.add_argument("--rate", type=positive(), default=1000.0, help="processing rate in Hz (default 1000)")
         if name == "info":
             p.add_argument("--json", action="store_true", help="print the summary as JSON")
         else:
             p.add_argument("--out", help="PNG path (default NAME_spectrogram.png in the current folder)")
-            p.add_argument("--max-frequency", type=_positive, default=15.0, help="top of the plot in Hz (default 15)")
-            p.add_argument("--segment", type=_positive, default=2.0, help="STFT window in s (default 2)")
+            p.add_argument("--max-frequency", type=positive(), default=15.0, help="top of the plot in Hz (default 15)")
+            p.add_argument("--segment", type=positive(), default=2.0, help="STFT window in s (default 2)")
         p.set_defaults(func=func)

@@ -9,6 +9,7 @@ import shlex
 import time
 from pathlib import Path
 
+from cosim_common.cli_types import positive
 from tremor_networks.settings import ARCHITECTURES, DEVICES, DISPLAY_NAMES
 
 NN_EPILOG = """examples:
@@ -106,15 +107,6 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def _positive(kind):
-    def parse(text: str):
-        value = kind(text)
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return value
-    return parse
-
-
 def register_commands(subparsers) -> None:
     raw = argparse.RawDescriptionHelpFormatter
     nn = subparsers.add_parser("nn", help="tremor networks (thesis ch. 2): train, evaluate",
@@ -125,17 +117,17 @@ def register_commands(subparsers) -> None:
                        epilog=NN_EPILOG, formatter_class=raw)
     p.add_argument("record", help="NAME.csv (with NAME.json) or NAME.mat (tremor_data)")
     p.add_argument("--architecture", choices=ARCHITECTURES, default="seq_cnn_lstm1", help="default seq_cnn_lstm1")
-    p.add_argument("--rate", type=_positive(float), default=1000.0, help="processing rate in Hz (default 1000)")
-    p.add_argument("--input-s", type=_positive(float), default=1.0, help="input history in s (default 1.0)")
-    p.add_argument("--output-s", type=_positive(float), default=0.1, help="prediction horizon in s (default 0.1)")
-    p.add_argument("--stride", type=_positive(int), default=1, help="samples between windows (default 1)")
+    p.add_argument("--rate", type=positive(float), default=1000.0, help="processing rate in Hz (default 1000)")
+    p.add_argument("--input-s", type=positive(float), default=1.0, help="input history in s (default 1.0)")
+    p.add_argument("--output-s", type=positive(float), default=0.1, help="prediction horizon in s (default 0.1)")
+    p.add_argument("--stride", type=positive(int), default=1, help="samples between windows (default 1)")
     p.add_argument("--inputs", default="emg_flexor,emg_extensor,angle_fe",
                    help="input channels, comma-separated (default emg_flexor,emg_extensor,angle_fe)")
     p.add_argument("--target", default="angle_fe", help="predicted channel (default angle_fe)")
-    p.add_argument("--epochs", type=_positive(int), default=100, help="most epochs (default 100)")
-    p.add_argument("--batch-size", type=_positive(int), default=64, help="default 64")
-    p.add_argument("--lr", type=_positive(float), default=1e-3, help="Adam learning rate (default 0.001)")
-    p.add_argument("--patience", type=_positive(int), default=7, help="early-stopping patience in epochs (default 7)")
+    p.add_argument("--epochs", type=positive(int), default=100, help="most epochs (default 100)")
+    p.add_argument("--batch-size", type=positive(int), default=64, help="default 64")
+    p.add_argument("--lr", type=positive(float), default=1e-3, help="Adam learning rate (default 0.001)")
+    p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience in epochs (default 7)")
     p.add_argument("--gamma1", type=float, default=0.0, help="weight of the first-difference loss, eq. 2.9 (default 0)")
     p.add_argument("--gamma2", type=float, default=0.0,
                    help="weight of the second-difference loss, eq. 2.10 (default 0)")
