@@ -26,7 +26,8 @@ N_FMUS = 5
 
 
 def scenario_text(gain_fmu: Path, steps: int) -> str:
-    lines = [f"name = \"five_gains\"\nstop_time = {steps * 0.005!r}\n"]
+    # record the Real outputs only: the gains' Integer/Boolean diagnostics would add a get call each
+    lines = [f"name = \"five_gains\"\nstop_time = {steps * 0.005!r}\nrecord = [\"g*.y\"]\n"]
     for i in range(1, N_FMUS + 1):
         lines.append(f"[fmus.g{i}]\nfmu = \"{gain_fmu}\"\nparameters = {{ k = 0.9 }}\n")
     for i in range(1, N_FMUS):
