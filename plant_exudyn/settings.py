@@ -12,6 +12,7 @@ from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
 MAX_INTERNAL_STEP = 1e-3  # s: the plant integrates at 1 ms or finer
+TREMOR_HOLDS = ("zero", "first")
 
 
 @dataclass
@@ -33,6 +34,8 @@ class PlantSettings:
     q0_fe: float = setting(0.0, "rad", "initial FE angle (+ extension), inside the end stops")
     dq0_rud: float = setting(0.0, "rad/s", "initial RUD rate, |.| <= 50")
     dq0_fe: float = setting(0.0, "rad/s", "initial FE rate, |.| <= 50")
+    tremor_hold: str = setting("zero", "", "tremor torque inside a step: zero (held) or first (ramped "
+                               "with dtau_tremor_*, each internal step at its midpoint value)")
     internal_step: float = setting(MAX_INTERNAL_STEP, "s",
                               "largest RK4 step inside a macro step, (0, 1e-3] and <= macro step")
     gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "gravity along forearm x (across), [-100, 100]")
@@ -56,6 +59,7 @@ class PlantSettings:
         p = ProblemList()
         p.check_choice("hand_preset", self.hand_preset, HAND_PRESETS)
         p.check_range("mass_scale", self.mass_scale, 0.0, 10.0, "(-)", low_open=True)
+        p.check_choice("tremor_hold", self.tremor_hold, TREMOR_HOLDS)
         p.check_range("damping_rud", self.damping_rud, 0.0, 10.0, "N*m*s/rad")
         p.check_range("damping_fe", self.damping_fe, 0.0, 10.0, "N*m*s/rad")
         p.check_bool("with_exoskeleton", self.with_exoskeleton)

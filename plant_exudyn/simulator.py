@@ -201,12 +201,15 @@ class WristPlantSimulator:
         """Number of integrator steps used for a macro step ``h`` (s)."""
         return max(1, math.ceil(h / self.settings.internal_step - 1e-9))
 
-    def make_step(self, h: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0)) -> np.ndarray:
+    def make_step(self, h: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0),
+                  dtau_tremor=(0.0, 0.0)) -> np.ndarray:
         """Integrate from ``time`` to ``time + h`` with the torques held (N*m, [rud, fe]).
 
         Forearm model: the exoskeleton, tremor and user torques all act at the wrist joints.
         With the exoskeleton, ``tau_exo`` acts at its actuated joints w1 and w2 instead.
-        Returns the new state ``[q_rud, q_fe, dq_rud, dq_fe]``.
+        With ``tremor_hold = "first"`` the tremor torque ramps as ``tau_tremor + s *
+        dtau_tremor`` (N*m/s) over the step: each internal step gets the ramp's value at its
+        midpoint (its mean over that step). Returns the new state ``[q_rud, q_fe, dq_rud, dq_fe]``.
         """
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"macro step h must be a finite number > 0 s, got {h!r}")
@@ -216,23 +219,35 @@ class WristPlantSimulator:
         if self._h is None or h != self._h:
             self._t_base, self._k, self._h = self.time, 0, h
         wrist = [float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]
+        t0, t1, n = self.time, self._t_base + (self._k + 1) * h, self.internal_steps(h)
+        ramp = (float(dtau_tremor[0]), float(dtau_tremor[1]))
+        dt = h / n
+        if self.settings.tremor_hold == "first" and ramp != (0.0, 0.0):
+            for j in range(n):  # one solve per internal step, at the ramp's midpoint value
+                s = (j + 0.5) * dt
+                self._solve([wrist[0] + s * ramp[0], wrist[1] + s * ramp[1]], tau_exo,
+                            t0 + j * dt, t1 if j == n - 1 else t0 + (j + 1) * dt, 1, dt)
+        else:
+            self._solve(wrist, tau_exo, t0, t1, n, dt)
+        self._k += 1
+        return self.state
+
+    def _solve(self, wrist, tau_exo, t_start: float, t_end: float, n: int, dt: float) -> None:
+        """Integrate from t_start to t_end (s) in n steps of dt (s) with the joint torques held."""
         if self.with_exoskeleton:
             torque = wrist + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
         else:
             torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
         hd = self._handles
         hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
-        t0 = self.time
+        it = hd.solver.it
         # the solvers start from their own current time, which only SolveSteps advances
-        hd.solver.it.currentTime = hd.solver.it.startTime = t0
-        hd.solver.it.endTime = self._t_base + (self._k + 1) * h
-        n = self.internal_steps(h)
-        hd.solver.it.numberOfSteps = n
+        it.currentTime = it.startTime = t_start
+        it.endTime = t_end
+        it.numberOfSteps = n
         # the solvers take steps of maxStepSize (clipped to endTime), so set both
-        hd.solver.it.initialStepSize = hd.solver.it.maxStepSize = h / n
+        it.initialStepSize = it.maxStepSize = dt
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
-        self._k += 1
-        return self.state
 
     def energy(self) -> float:
         """Mechanical energy of the hand (J): kinetic plus gravity potential."""

@@ -152,6 +152,8 @@ class TremorSample:
         emg_obs: the observed envelopes, ``emg_delay`` s late (V).
         future: the true torque at t + k h, k = 1..N, shape (N, 2) (N*m); zeros without
             ``oracle_preview``.
+        torque_rate: (torque(t + h) - torque(t)) / h (N*m/s): the slope of the torque over
+            the coming step, for a plant that ramps it (first-order hold) instead of holding it.
     """
 
     torque: np.ndarray
@@ -159,6 +161,7 @@ class TremorSample:
     torque_obs: np.ndarray
     emg_obs: np.ndarray
     future: np.ndarray
+    torque_rate: np.ndarray
 
 
 class TremorSourceCore:
@@ -191,7 +194,8 @@ class TremorSourceCore:
             f"sample_time ({settings.sample_time:g} s) for an honest loop"]
 
     def make_step(self, t: float) -> TremorSample:
-        signal = self.signal
+        signal, h = self.signal, self.settings.sample_time
         future = signal.torque(t + self.preview_offsets) if self.settings.oracle_preview else self._no_preview
-        return TremorSample(signal.torque(t), signal.envelopes(t), self.tremor_sensor.read(t),
-                            self.emg_sensor.read(t), future)
+        torque = signal.torque(t)
+        return TremorSample(torque, signal.envelopes(t), self.tremor_sensor.read(t),
+                            self.emg_sensor.read(t), future, (signal.torque(t + h) - torque) / h)

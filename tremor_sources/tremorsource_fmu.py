@@ -4,6 +4,8 @@ Outputs are the values at the current communication point: at the start time aft
 initialisation, at t + h after ``doStep(t, h)`` (a source: no input, no feedthrough):
 
 * ``tau_tremor_*``: the true tremor torque, for the plant (it holds it over the step);
+* ``dtau_tremor_*``: its slope over the coming step, (tau(t + h) - tau(t)) / h, for a plant
+  with a first-order hold (``WristPlant`` with ``tremor_hold = "first"``);
 * ``tremor_obs_*``, ``emg_obs_*``: what a sensor reports, for the predictor: the torque
   ``tremor_delay`` s late with optional noise, the EMG envelopes ``emg_delay`` s late;
 * ``emg_*``: the true EMG envelopes (for recording);
@@ -25,6 +27,7 @@ MUSCLES = ("flexor", "extensor")
 AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 TORQUE_NAMES = tuple(f"tau_tremor_{axis}" for axis in AXES)
 EMG_NAMES = tuple(f"emg_{muscle}" for muscle in MUSCLES)
+TORQUE_RATE_NAMES = tuple(f"dtau_tremor_{axis}" for axis in AXES)
 TORQUE_OBS_NAMES = tuple(f"tremor_obs_{axis}" for axis in AXES)
 EMG_OBS_NAMES = tuple(f"emg_obs_{muscle}" for muscle in MUSCLES)
 # (axis, k) -> name; columns of TremorSample.future
@@ -40,6 +43,9 @@ class TremorSourceFacade(CosimFacade):
     VARIABLES = (
         *(Var(name, "output", 0.0, "N.m", f"true tremor torque {AXIS_WORDS[axis]} (for the plant)")
           for name, axis in zip(TORQUE_NAMES, AXES)),
+        *(Var(name, "output", 0.0, "N.m/s", f"slope of the true tremor torque {AXIS_WORDS[axis]} over the "
+              "coming step (for a plant with a first-order hold)")
+          for name, axis in zip(TORQUE_RATE_NAMES, AXES)),
         *(Var(name, "output", 0.0, "V", f"true {muscle} EMG envelope (replay; zero in synthetic mode)")
           for name, muscle in zip(EMG_NAMES, MUSCLES)),
         *(Var(name, "output", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]}: the true torque "
@@ -65,7 +71,8 @@ class TremorSourceFacade(CosimFacade):
     def _publish(self, t: float) -> None:
         sample = self.core.make_step(t)
         values = self.values
-        for names, row in ((TORQUE_NAMES, sample.torque), (EMG_NAMES, sample.emg),
+        for names, row in ((TORQUE_NAMES, sample.torque), (TORQUE_RATE_NAMES, sample.torque_rate),
+                           (EMG_NAMES, sample.emg),
                            (TORQUE_OBS_NAMES, sample.torque_obs), (EMG_OBS_NAMES, sample.emg_obs)):
             for name, value in zip(names, row.tolist()):
                 values[name] = value

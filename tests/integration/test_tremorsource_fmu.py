@@ -10,6 +10,7 @@ from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
 
 H = 0.005
 OUTPUTS = ["tau_tremor_rud", "tau_tremor_fe", "emg_flexor", "emg_extensor"]
+RATES = ["dtau_tremor_rud", "dtau_tremor_fe"]
 OBSERVED = ["tremor_obs_rud", "tremor_obs_fe", "emg_obs_flexor", "emg_obs_extensor"]
 FUTURE = [f"tau_tremor_future_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
 
@@ -30,7 +31,7 @@ def test_fmpy_validate_reports_no_problem(source_fmu):
 
 def test_outputs_are_sources_without_feedthrough(source):
     outputs = source.md.outputs
-    assert [u.variable.name for u in outputs] == OUTPUTS + OBSERVED + FUTURE
+    assert [u.variable.name for u in outputs] == OUTPUTS[:2] + RATES + OUTPUTS[2:] + OBSERVED + FUTURE
     assert all(u.dependencies == [] for u in outputs)
     variables = {v.name: v for v in source.md.modelVariables}
     units = {name: variables[name].unit for name in ("tau_tremor_fe", "tremor_obs_rud", "emg_obs_extensor",
@@ -47,12 +48,15 @@ def test_outputs_are_sources_without_feedthrough(source):
 def test_fmu_reproduces_the_core_at_each_communication_point(source, parameters):
     inst = source.initialized("source", **parameters)
     values = [inst.get(*OUTPUTS)]  # after initialisation: the value at the start time
+    rates = [inst.get(*RATES)]
     for k in range(200):
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         values.append(inst.get(*OUTPUTS))
+        rates.append(inst.get(*RATES))
     values = np.array(values)
-    expected = TremorSourceCore(TremorSourceSettings(**parameters)).signal.torque(H * np.arange(201))
-    assert_allclose(values[:, :2], expected, atol=1e-15)
+    expected = TremorSourceCore(TremorSourceSettings(**parameters)).signal.torque(H * np.arange(202))
+    assert_allclose(values[:, :2], expected[:-1], atol=1e-15)
+    assert_allclose(rates, np.diff(expected, axis=0) / H, rtol=1e-9, atol=1e-9)  # the slope to the next sample
     assert_allclose(values[:, 2:], 0.0, atol=0)
     assert np.max(np.abs(values[:, :2])) > 0.1
     inst.slave.freeInstance()

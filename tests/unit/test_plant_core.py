@@ -172,3 +172,34 @@ def test_internal_step_longer_than_the_macro_step_is_rejected():
     plant = WristPlantSimulator(PlantSettings(internal_step=1e-3))
     with pytest.raises(ValueError, match=r"internal_step must be in \(0, 0.0005\] s"):
         plant.make_step(0.0005, (0.0, 0.0))
+
+
+def test_first_order_hold_ramps_the_tremor_inside_the_step():
+    """A tremor torque ramped over each 5 ms step (dtau_tremor) against a 0.1 ms staircase of
+    the same ramps: 1e-5 rad apart, where the held (zero-order) torque is 1e-2 rad off
+    (measured 1.0e-5 and 9.9e-3 rad on the hanging mannequin)."""
+    from tremor_sources.harmonics import HarmonicSignal
+
+    tremor = HarmonicSignal.random(np.arange(3.0, 6.01, 0.5), 0.1, seed=0).value(H * np.arange(401))
+    hanging = dict(hand_preset="mannequin", gravity_x=0.0, gravity_y=STANDARD_GRAVITY, gravity_z=0.0)
+    ramped = WristPlantSimulator(PlantSettings(tremor_hold="first", **hanging))
+    held = WristPlantSimulator(PlantSettings(**hanging))
+    fine = WristPlantSimulator(PlantSettings(internal_step=1e-4, **hanging))
+    ramp_error = held_error = 0.0
+    for k in range(400):
+        slope = (tremor[k + 1] - tremor[k]) / H
+        a = ramped.make_step(H, (0.0, 0.0), tremor[k], (0.0, 0.0), slope)
+        b = held.make_step(H, (0.0, 0.0), tremor[k])
+        for j in range(50):
+            c = fine.make_step(1e-4, (0.0, 0.0), tremor[k] + (j + 0.5) * 1e-4 * slope)
+        ramp_error = max(ramp_error, np.max(np.abs(a - c)[:2]))
+        held_error = max(held_error, np.max(np.abs(b - c)[:2]))
+    assert ramp_error < 5e-5 and held_error > 100 * ramp_error
+
+
+def test_first_order_hold_without_a_slope_is_the_zero_order_hold():
+    ramped = WristPlantSimulator(PlantSettings(tremor_hold="first", q0_fe=0.2))
+    held = WristPlantSimulator(PlantSettings(q0_fe=0.2))
+    for k in range(50):
+        assert_allclose(ramped.make_step(H, (0.1, 0.2), (0.05, -0.05)), held.make_step(H, (0.1, 0.2), (0.05, -0.05)),
+                        rtol=0, atol=0)

@@ -101,3 +101,12 @@ def test_bad_settings_name_the_field(settings, message):
 def test_presets_table_matches_the_documented_bands():
     assert (TREMOR_PRESETS["parkinsonian"].f_low, TREMOR_PRESETS["parkinsonian"].f_high) == (3.0, 6.0)
     assert (TREMOR_PRESETS["essential"].f_low, TREMOR_PRESETS["essential"].f_high) == (4.0, 12.0)
+
+
+def test_torque_rate_is_the_slope_over_the_coming_step():
+    from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
+
+    core = TremorSourceCore(TremorSourceSettings(seed=3))
+    h = core.settings.sample_time
+    sample = core.make_step(0.4)
+    assert_allclose(sample.torque_rate, (core.signal.torque(0.4 + h) - core.signal.torque(0.4)) / h, rtol=1e-12)
