@@ -81,7 +81,7 @@ class BmflcSettings:
                       f"{sample_time:g} s)", low_open=True, high_open=True)
         if isinstance(self.f_low, (int, float)) and np.isfinite(self.f_low):
             p.check_range(prefix + "f_high", self.f_high, self.f_low, nyquist,
-                          f"Hz (from f_low to Nyquist)", high_open=True)
+                          "Hz (from f_low to Nyquist)", high_open=True)
         else:
             p.check_range(prefix + "f_high", self.f_high, 0.0, nyquist, "Hz", low_open=True, high_open=True)
         if self.components == 1 and self.f_low != self.f_high:
