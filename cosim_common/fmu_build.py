@@ -88,7 +88,7 @@ def source_hash(spec: FmuSpec) -> str:
     files = [spec.script, SHIM_SOURCE]
     for package in spec.packages:
         files += sorted(p for p in Path(package).rglob("*")
-                        if p.is_file() and p.suffix in (".py", ".c") and "__pycache__" not in p.parts)
+                        if p.is_file() and p.suffix in (".py", ".c", ".pt") and "__pycache__" not in p.parts)
     for path in files:
         digest.update(str(Path(path).name).encode())
         digest.update(Path(path).read_bytes())

@@ -1,7 +1,8 @@
 """``tremorsim demo``, the main job: the headline comparison of controllers and tremor
 predictors on a synthetic Parkinsonian subject, with a report: gravity feed-forward only,
-PD, MPC, and MPC fed the tremor by the trivial hold, by BMFLC and by the oracle (the true
-future: the bound that shows how much room a predictor has).
+PD, MPC, and MPC fed the tremor by the trivial hold, by BMFLC, by the shipped in-loop
+network and by the oracle (the true future: the bound that shows how much room a predictor
+has).
 
 Builds the FMUs that are stale, writes synthetic subject S1 (``tremor_data``) into the run
 folder, runs the shipped ``posture_tremor_*`` scenarios with the tremor replayed from it, and writes
@@ -19,6 +20,7 @@ DEMO_RUNS = (  # (label, shipped scenario)
     ("mpc", "posture_tremor_mpc"),
     ("mpc_hold", "posture_tremor_mpc_hold"),
     ("mpc_bmflc", "posture_tremor_mpc_bmflc"),
+    ("mpc_network", "posture_tremor_mpc_network"),
     ("mpc_oracle", "posture_tremor_mpc_oracle"),  # the upper bound only simulations have
 )
 

@@ -57,8 +57,9 @@ class PredictorSettings:
     tremor_delay: float = setting(0.0, "s", "age of the observed tremor at the input: set it to the "
                                   "TremorSource's tremor_delay (default 0.005 s) so bmflc forecasts t + k h from "
                                   "samples this old (0: forecasts k h after the newest sample); [0, 1]")
-    model_file: str = setting("", "", "nn: path of the tremor_networks checkpoint (trained at 1 / sample_time "
-                              "for 20 + tremor_delay / sample_time samples ahead)")
+    model_file: str = setting("", "", "nn: a tremor_networks checkpoint: a path, or the name of one shipped in "
+                              "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for 20 + "
+                              "tremor_delay / sample_time samples ahead")
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
 
     @property
@@ -197,8 +198,9 @@ class DelayedNetworkForecast:
 
     def __init__(self, settings: PredictorSettings, delay_samples: int):
         from tremor_networks.forecaster import NetworkForecast
+        from tremor_networks.models import resolve_model
 
-        self.network = NetworkForecast(settings.model_file, settings.sample_time,
+        self.network = NetworkForecast(resolve_model(settings.model_file), settings.sample_time,
                                        PREVIEW_STEPS + delay_samples, settings.nn_axes)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "

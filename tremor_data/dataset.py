@@ -22,6 +22,10 @@ import numpy as np
 from cosim_common.settings import ProblemList, SettingsError, setting
 from tremor_data.preprocessing import PROCESSED_CHANNELS, ProcessedRecord
 
+# channels a record gains from elsewhere: the tremor torque of the replay's inverse dynamics
+# (tremor_sources.recorded_tremor.with_tremor_torque), the input of in-loop networks
+DERIVED_CHANNELS = ("tau_tremor_rud", "tau_tremor_fe")
+
 SPLITS = ("train", "validation", "test")
 
 
@@ -65,8 +69,9 @@ class WindowSettings:
                 p.append(f"{name} must be a non-empty tuple of channel names, got {value!r}")
                 continue
             for channel in value:
-                if channel not in PROCESSED_CHANNELS:
-                    p.append(f"{name}: unknown channel {channel!r}; channels: {', '.join(PROCESSED_CHANNELS)}")
+                if channel not in PROCESSED_CHANNELS + DERIVED_CHANNELS:
+                    p.append(f"{name}: unknown channel {channel!r}; channels: "
+                             f"{', '.join(PROCESSED_CHANNELS + DERIVED_CHANNELS)}")
             if len(set(value)) != len(value):
                 p.append(f"{name} names a channel twice: {value!r}")
         return p

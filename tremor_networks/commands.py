@@ -47,9 +47,9 @@ def _print_scores(scores: dict, target: str) -> None:
 def cmd_train(args) -> int:
     from cosim_common.settings import ProblemList
     from tremor_data.dataset import TremorDataset, WindowSettings
-    from tremor_data.formats import load_record
-    from tremor_data.preprocessing import PreprocessSettings, preprocess
+    from tremor_data.preprocessing import PreprocessSettings
     from tremor_networks.checkpoint import save_checkpoint
+    from tremor_networks.evaluation import processed_signals
     from tremor_networks.settings import NetworkSettings, TrainSettings
     from tremor_networks.training import train_network
 
@@ -62,8 +62,9 @@ def cmd_train(args) -> int:
     # every problem of the three at once, before the record is read
     ProblemList([*window.validate(), *network.validate(), *settings.validate()]).raise_if_any("training options")
     started = time.perf_counter()
-    record = load_record(Path(args.record))
-    dataset = TremorDataset(preprocess(record, PreprocessSettings(rate_hz=args.rate)), window)
+    processed = processed_signals(Path(args.record), PreprocessSettings(rate_hz=args.rate),
+                                  (*window.inputs, *window.targets))
+    dataset = TremorDataset(processed, window)
     if not args.quiet:
         print(dataset.describe())
     result = train_network(dataset, network, settings, progress=not args.quiet)

@@ -10,15 +10,28 @@ import numpy as np
 from tremor_networks.checkpoint import Checkpoint
 
 
+def processed_signals(record_path, preprocess_settings, channels):
+    """A record's processed signals; with the tremor torque channels (``tau_tremor_*``,
+    the replay's inverse dynamics, for in-loop networks) when ``channels`` asks for them."""
+    from tremor_data.formats import load_record
+    from tremor_data.preprocessing import preprocess
+    from tremor_sources.recorded_tremor import TORQUE_CHANNELS, with_tremor_torque
+
+    if any(c in TORQUE_CHANNELS for c in channels):
+        return with_tremor_torque(record_path, preprocess_settings)
+    return preprocess(load_record(Path(record_path)), preprocess_settings)
+
+
 def checkpoint_windows(checkpoint: Checkpoint, record_path, split: str = "test"):
     """``(inputs, targets)`` of ``split`` of the record at ``record_path``, in the
     checkpoint's scaling: inputs ``(n, samples, channels)``, targets ``(n, horizon)``."""
     from tremor_data.dataset import TremorDataset, WindowSettings
-    from tremor_data.formats import load_record
-    from tremor_data.preprocessing import PreprocessSettings, preprocess
+    from tremor_data.preprocessing import PreprocessSettings
 
-    processed = preprocess(load_record(Path(record_path)), PreprocessSettings(**checkpoint.preprocess))
-    dataset = TremorDataset(processed, WindowSettings.from_mapping(checkpoint.window))
+    window = WindowSettings.from_mapping(checkpoint.window)
+    processed = processed_signals(record_path, PreprocessSettings(**checkpoint.preprocess),
+                                  (*window.inputs, *window.targets))
+    dataset = TremorDataset(processed, window)
     windows = dataset.split(split)
     # TremorDataset scales with this record's own training part; map those values back to
     # the channel's unit and into the checkpoint's scaling (the network's input contract)

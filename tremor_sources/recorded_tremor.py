@@ -103,3 +103,22 @@ class RecordedTremor:
     def envelopes(self, t) -> np.ndarray:
         """EMG envelopes [flexor, extensor] at loop times ``t`` (s), V."""
         return self._interpolate(self.emg, t)
+
+
+TORQUE_CHANNELS = ("tau_tremor_rud", "tau_tremor_fe")
+
+
+def with_tremor_torque(path, preprocess_settings, hand_preset: str = "cad", damping: float = 0.1,
+                       axes: str = "fe"):
+    """The record's processed signals (``tremor_data.preprocess``) plus its tremor torque as
+    the replay sees it (this module's inverse dynamics) in channels ``tau_tremor_rud`` and
+    ``tau_tremor_fe`` (N*m): what an in-loop network is trained on."""
+    from dataclasses import replace
+
+    from tremor_data import load_record, preprocess
+
+    signals = preprocess(load_record(Path(path)), preprocess_settings)
+    tremor = RecordedTremor(path, hand_preset, damping, axes)
+    torque = tremor.torque(np.clip(signals.t - signals.t[0], tremor.time[0], tremor.duration))
+    return replace(signals, channels={**signals.channels, TORQUE_CHANNELS[0]: torque[:, 0],
+                                      TORQUE_CHANNELS[1]: torque[:, 1]})

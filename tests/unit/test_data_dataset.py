@@ -115,7 +115,7 @@ def test_scaler_round_trips_through_a_dict(processed):
 def test_bad_window_settings(processed):
     problems = WindowSettings(input_s=0.0, stride=0, test_fraction=0.9, inputs=("emg", "angle_fe")).validate()
     assert len(problems) == 4
-    assert "inputs: unknown channel 'emg'; channels: emg_flexor, emg_extensor, angle_fe, angle_rud" in problems
+    assert "inputs: unknown channel 'emg'; channels: emg_flexor, emg_extensor, angle_fe, angle_rud, tau_tremor_rud, tau_tremor_fe" in problems
     with pytest.raises(SettingsError, match="unknown option 'horizon'"):
         WindowSettings.from_mapping({"horizon": 0.1})
     with pytest.raises(SettingsError, match="the test part holds 4000 samples .*fewer than one window of 5100"):

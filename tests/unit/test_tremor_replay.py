@@ -94,3 +94,20 @@ def test_time_past_the_record_end_names_the_file(subject_record):
     tremor = replay(subject_record, replay_start=START)
     with pytest.raises(ReplayRangeError, match=str(subject_record)):
         tremor.torque(tremor.duration + 0.01)
+
+
+def test_records_gain_the_replayed_tremor_torque_as_channels(tmp_path):
+    from tremor_data import PreprocessSettings, SubjectSettings, write_subject
+    from tremor_data.dataset import TremorDataset, WindowSettings
+    from tremor_sources.recorded_tremor import RecordedTremor, with_tremor_torque
+
+    path, _ = write_subject(SubjectSettings(subject="S1", duration_s=12.0), tmp_path)
+    signals = with_tremor_torque(path, PreprocessSettings(rate_hz=200.0))
+    replay = RecordedTremor(path)
+    t = signals.t - signals.t[0]
+    inside = t <= replay.duration
+    assert_allclose(signals.channels["tau_tremor_fe"][inside], replay.torque(t[inside])[:, 1], rtol=0, atol=1e-15)
+    assert np.max(np.abs(signals.channels["tau_tremor_fe"])) > 0.01
+    windows = TremorDataset(signals, WindowSettings(output_s=0.105, inputs=("tau_tremor_fe",),
+                                                    targets=("tau_tremor_fe",))).split("train")
+    assert windows.targets.shape[1:] == (21, 1)
