@@ -134,6 +134,22 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_delay_sweep(args) -> int:
+    from orchestrator.studies import delay_sweep
+
+    overrides = {}
+    if args.record:
+        overrides = {"tremor.mode": "replay", "tremor.record_file": str(Path(args.record).resolve())}
+    if args.stop_time:
+        overrides["stop_time"] = args.stop_time
+    log = (lambda *_: None) if args.quiet else print
+    result = delay_sweep(Path(args.out), tuple(d / 1e3 for d in args.delays_ms), overrides,
+                         progress=not args.quiet, log=log)
+    print(result.table)
+    print(f"wrote {result.figure}")
+    return 0
+
+
 def cmd_report(args) -> int:
     from orchestrator.report import write_report
 
@@ -207,6 +223,19 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 20)")
     p.add_argument("--quiet", action="store_true", help="only the table")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("delay-sweep", help="suppression ratio of MPC + hold / BMFLC / network against the "
+                       "sensor delay (figure and table)",
+                       epilog="examples:\n  tremorsim delay-sweep\n"
+                       "  tremorsim delay-sweep --record data/synthetic/S1.csv --delays-ms 5 10 20 40 80",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/delay_sweep", help="folder (default runs/delay_sweep)")
+    p.add_argument("--delays-ms", nargs="+", type=float, default=[5.0, 10.0, 20.0, 40.0],
+                   help="sensor delays in ms (whole 5 ms steps; default 5 10 20 40)")
+    p.add_argument("--record", help="replay this tremor record instead of the synthetic tremor")
+    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 20)")
+    p.add_argument("--quiet", action="store_true", help="only the table")
+    p.set_defaults(func=cmd_delay_sweep)
 
     for name, func, text in (("report", cmd_report, "write report.md and figures for runs"),
                              ("compare", cmd_compare, "print the metrics of runs side by side")):

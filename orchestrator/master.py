@@ -340,15 +340,18 @@ class CoSimulation:
         }
 
     def close(self) -> None:
-        """Terminate and free every instance (safe to call after a failure) and remove the
-        unpacked FMUs."""
+        """Terminate and free every instance (safe to call after a failure). The unpacked
+        FMUs are removed when the process exits, not now: a PythonFMU FMU runs in this
+        interpreter, whose module cache keeps pointing into its resources (a later run may
+        import a submodule or read a data file from there)."""
+        import atexit
         import shutil
 
         for rt in self.runtimes.values():
             rt.fmu.close()
         self.runtimes.clear()
         for folder in self._unzipped.values():
-            shutil.rmtree(folder, ignore_errors=True)
+            atexit.register(shutil.rmtree, folder, True)
         self._unzipped.clear()
 
     def __enter__(self):

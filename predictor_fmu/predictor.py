@@ -21,7 +21,7 @@ Backends:
   that show how much room a predictor has;
 * ``nn``: a trained network (``tremor_networks.forecaster.NetworkForecast``, thesis 3.3)
   from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
-  checkpoint trained for N + d samples ahead, of which it uses the last N.
+  checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
 and the same outputs; the oracle is handed the true future before each forecast
@@ -58,8 +58,8 @@ class PredictorSettings:
                                   "TremorSource's tremor_delay (default 0.005 s) so bmflc forecasts t + k h from "
                                   "samples this old (0: forecasts k h after the newest sample); [0, 1]")
     model_file: str = setting("", "", "nn: a tremor_networks checkpoint: a path, or the name of one shipped in "
-                              "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for 20 + "
-                              "tremor_delay / sample_time samples ahead")
+                              "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for at least "
+                              "20 + tremor_delay / sample_time samples ahead")
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
 
     @property
@@ -193,25 +193,33 @@ class OracleForecast:
 
 
 class DelayedNetworkForecast:
-    """The network backend on the loop's clock: the checkpoint forecasts N + d samples past
-    its newest (d-samples-old) input; the last N of them are t + h .. t + N h."""
+    """The network backend on the loop's clock: with the newest input d samples old, the
+    checkpoint's forecasts d+1 .. d+N past it are t + h .. t + N h, so a checkpoint with a
+    horizon of at least N + d serves (one long-horizon model serves several delays)."""
 
     def __init__(self, settings: PredictorSettings, delay_samples: int):
+        from tremor_networks.checkpoint import load_checkpoint
         from tremor_networks.forecaster import NetworkForecast
         from tremor_networks.models import resolve_model
 
-        self.network = NetworkForecast(resolve_model(settings.model_file), settings.sample_time,
-                                       PREVIEW_STEPS + delay_samples, settings.nn_axes)
+        path = resolve_model(settings.model_file)
+        checkpoint = load_checkpoint(path)
+        needed = PREVIEW_STEPS + delay_samples
+        if checkpoint.horizon < needed:
+            raise ValueError(f"model_file {path.name} forecasts {checkpoint.horizon} samples, but "
+                             f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples need at "
+                             f"least {needed}")
+        self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")
-        self.skip = delay_samples
+        self.rows = slice(delay_samples, needed)
 
     def ready(self, history) -> bool:
         return self.network.ready(history)
 
     def forecast(self, history) -> np.ndarray:
-        return self.network.forecast(history)[self.skip:]
+        return self.network.forecast(history)[self.rows]
 
 
 class TremorPredictorCore:

@@ -11,8 +11,8 @@ def test_a_name_resolves_to_the_shipped_checkpoint_and_a_typo_is_named():
         resolve_model("inloop_S9")
 
 
-def test_the_shipped_in_loop_model_fits_the_loop_with_a_5_ms_sensor_delay():
+def test_the_shipped_in_loop_model_serves_sensor_delays_up_to_40_ms():
     from tremor_networks.forecaster import NetworkForecast
 
-    forecast = NetworkForecast(resolve_model("inloop_S4"), 0.005, 21)  # 20 steps + 1 step of delay
+    forecast = NetworkForecast(resolve_model("inloop_S4"), 0.005, 28)  # 20 steps + up to 8 of delay
     assert forecast.input_samples == 200

@@ -34,11 +34,23 @@ def test_nn_backend_forecasts_the_loops_horizon(tmp_path, delay_samples):
     assert np.all(forecast[:, 0] == 0.0)  # axes 'fe': the RUD tremor forecast is zero, as the thesis
 
 
-def test_checkpoint_for_another_lead_is_refused(tmp_path):
+def test_checkpoint_with_too_short_a_horizon_is_refused(tmp_path):
     path = tmp_path / "net.pt"
     save_checkpoint(path, make_checkpoint(horizon=20))
-    with pytest.raises(Exception, match="21"):  # a 5 ms sensor delay needs 21 samples ahead
+    with pytest.raises(ValueError, match="forecasts 20 samples, but 20 samples behind a tremor_delay of 1 "
+                                         "samples need at least 21"):
         TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), tremor_delay=0.005))
+
+
+def test_a_long_horizon_checkpoint_serves_several_delays(tmp_path):
+    path = tmp_path / "net.pt"
+    save_checkpoint(path, make_checkpoint(horizon=28))
+    full = NetworkForecast(str(path), 0.005, 28)
+    for delay_samples in (1, 4, 8):
+        core = TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path),
+                                                     tremor_delay=0.005 * delay_samples))
+        forecast = feed(core, 250)
+        assert_allclose(forecast, full.forecast(core.history)[delay_samples:delay_samples + 20], rtol=0, atol=1e-12)
 
 
 def test_history_shorter_than_the_network_window_is_refused(tmp_path):
