@@ -13,12 +13,11 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from controller_fmu.settings import ControllerSettings
+from cosim_common.contract import AXES, AXIS_WORDS
+from cosim_common.contract import PREVIEW_STEPS as PREVIEW_LENGTH
+from cosim_common.contract import STATE_NAMES as STATE_INPUTS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
 
-PREVIEW_LENGTH = 20  # samples, index k = 1..N means t + k h
-AXES = ("rud", "fe")
-AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
-STATE_INPUTS = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 # one row per preview sample, ordered as the state [q_rud, q_fe, dq_rud, dq_fe]
 REFERENCE_INPUTS = tuple(tuple(f"{prefix}_{axis}[{k}]" for prefix in ("ref_q", "ref_dq") for axis in AXES)
                          for k in range(1, PREVIEW_LENGTH + 1))

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cosim_common.contract import AXES
 from orchestrator.recorder import RunData
 
-AXES = ("rud", "fe")
 TREMOR_BAND = (2.0, 8.0)  # Hz: where the tremor lives, far above the 0.2-0.4 Hz references
 RANGE_OF_MOTION = {"rud": (-0.79, 0.44), "fe": (-1.31, 1.31)}  # rad, thesis 3.2.2
 TORQUE_LIMITS = {"rud": (-9.5, 11.0), "fe": (-12.0, 7.0)}  # N*m, thesis (ulnar/radial, flexion/extension)

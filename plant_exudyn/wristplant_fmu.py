@@ -3,16 +3,15 @@
 The FMU's script is ``tremorcosim_wristplant.py``, which only imports this class (see there
 for why).
 """
+from cosim_common.contract import AXES, AXIS_WORDS, STATE_NAMES
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
 from plant_exudyn.settings import PlantSettings
 
-AXES = ("rud", "fe")
 TORQUE_CHANNELS = {
     "exo": "exoskeleton torque (at the wrist joint; with the TAWE about its joint w1 / w2)",
     "tremor": "involuntary (tremor) torque at the wrist joint",
     "user": "voluntary torque at the wrist joint",
 }
-AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 
 
 class WristPlantFacade(CosimFacade):
@@ -31,7 +30,7 @@ class WristPlantFacade(CosimFacade):
           for i in range(1, 7)),
         *parameters_from_settings(PlantSettings),
     )
-    OUTPUT_NAMES = ("q_rud", "q_fe", "dq_rud", "dq_fe")
+    OUTPUT_NAMES = STATE_NAMES
     EXO_NAMES = tuple(f"q_exo_{i}" for i in range(1, 7))
 
     def make_core(self):

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim_common.contract import AXES, PREVIEW_STEPS
 from predictor_fmu.bmflc import BmflcSettings, model_frequencies
-from predictor_fmu.predictor import (AXES, PREVIEW_STEPS, UPPER_BOUND_BACKENDS, PredictorSettings,
-                                     TremorPredictorCore)
+from predictor_fmu.predictor import UPPER_BOUND_BACKENDS, PredictorSettings, TremorPredictorCore
 
 TREMOR_COLUMNS = ("tremor_rud_Nm", "tremor_fe_Nm")
 SIGNALS = {

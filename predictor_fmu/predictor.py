@@ -34,11 +34,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from cosim_common.contract import AXES, PREVIEW_STEPS
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 
-PREVIEW_STEPS = 20  # N: the MPC horizon of the contract (k = 1..N means t + k h)
-AXES = ("rud", "fe")
 AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle", "nn")
 UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
 MAX_DELAY = 1.0  # s

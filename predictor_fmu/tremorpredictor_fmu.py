@@ -13,12 +13,11 @@ simulations have; the other backends ignore those inputs. The FMU's script is
 """
 import numpy as np
 
+from cosim_common.contract import AXES, AXIS_WORDS, PREVIEW_STEPS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
 from predictor_fmu.bmflc import BmflcSettings
-from predictor_fmu.predictor import (AXES, BMFLC_PREFIX, PREVIEW_STEPS, PredictorSettings,
-                                     TremorPredictorCore, bmflc_settings_from)
+from predictor_fmu.predictor import BMFLC_PREFIX, PredictorSettings, TremorPredictorCore, bmflc_settings_from
 
-AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 TREMOR_INPUTS = tuple(f"tremor_{axis}" for axis in AXES)
 EMG_INPUTS = ("emg_flexor", "emg_extensor")
 # row k-1, column axis: the true tremor at t + k h (the TremorSource's names, so one

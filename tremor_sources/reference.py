@@ -22,12 +22,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
+from cosim_common.contract import PREVIEW_STEPS  # N of the contract: ref_*[k], k = 1..N, at t + k h
 from cosim_common.settings import ProblemList, setting
 from tremor_sources.harmonics import quasi_periodic_reference
 from tremor_sources.csv_table import read_columns
 from tremor_sources.options import check_integer, check_unused_fields
 
-PREVIEW_STEPS = 20  # N of the contract: ref_*[k], k = 1..N, at t + k h
 MODES = ("quasi_periodic", "constant", "file")
 MODE_FIELDS = {
     "quasi_periodic": {"seed", "components", "f_low", "f_high", "amplitude", "rud_scale"},

@@ -6,10 +6,10 @@ UserIntent) and ``ref_q_*[k]``, ``ref_dq_*[k]`` at c + k h, k = 1..20 (the x_k^d
 eq. 3.12, read by the controller). No inputs. The FMU's script is
 ``tremorcosim_referencetrajectory.py`` (see ``plant_exudyn/tremorcosim_wristplant.py``).
 """
+from cosim_common.contract import AXES, PREVIEW_STEPS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from tremor_sources.reference import PREVIEW_STEPS, ReferenceSettings, ReferenceTrajectory
+from tremor_sources.reference import ReferenceSettings, ReferenceTrajectory
 
-AXES = ("rud", "fe")
 AXIS_WORDS = {"rud": "RUD (+ radial)", "fe": "FE (+ extension)"}
 QUANTITIES = (("q", "rad", "angle"), ("dq", "rad/s", "rate"))
 

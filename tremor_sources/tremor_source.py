@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim_common.contract import PREVIEW_STEPS
 from cosim_common.settings import ProblemList, setting
 from tremor_sources.observation import DelayedSensor
 from tremor_sources.options import check_integer, check_unused_fields
-from tremor_sources.reference import PREVIEW_STEPS
 from tremor_sources.synthetic_tremor import TREMOR_PRESETS, SyntheticTremor, TremorPreset
 
 MODES = ("synthetic", "replay")

@@ -18,13 +18,11 @@ The FMU's script is ``tremorcosim_tremorsource.py`` (see
 """
 from pythonfmu.enums import Fmi2Status
 
+from cosim_common.contract import AXES, AXIS_WORDS, PREVIEW_STEPS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from tremor_sources.reference import PREVIEW_STEPS
 from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
 
-AXES = ("rud", "fe")
 MUSCLES = ("flexor", "extensor")
-AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 TORQUE_NAMES = tuple(f"tau_tremor_{axis}" for axis in AXES)
 EMG_NAMES = tuple(f"emg_{muscle}" for muscle in MUSCLES)
 TORQUE_RATE_NAMES = tuple(f"dtau_tremor_{axis}" for axis in AXES)

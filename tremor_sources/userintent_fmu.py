@@ -6,11 +6,10 @@ depend directly on the inputs). After initialisation the outputs are the torque 
 initial inputs. The FMU's script is ``tremorcosim_userintent.py`` (see
 ``plant_exudyn/tremorcosim_wristplant.py``).
 """
+from cosim_common.contract import AXES, AXIS_WORDS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
 from tremor_sources.user_intent import UserIntent, UserIntentSettings
 
-AXES = ("rud", "fe")
-AXIS_WORDS = {"rud": "about RUD (+ radial)", "fe": "about FE (+ extension)"}
 INPUT_GROUPS = (("ref_q", "rad", "reference angle"), ("ref_dq", "rad/s", "reference rate"),
                 ("q", "rad", "wrist angle"), ("dq", "rad/s", "wrist rate"))
 INPUT_NAMES = tuple(tuple(f"{prefix}_{axis}" for axis in AXES) for prefix, _, _ in INPUT_GROUPS)

@@ -3,10 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cosim_common.contract import AXES, STATE_NAMES
 from cosim_common.fmi_facade import CosimFacade, Var
-
-AXES = ("rud", "fe")
-STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 
 
 @dataclass
@@ -26,7 +24,7 @@ class PdLaw:
 class TestPdControllerFacade(CosimFacade):
     description = "test PD controller (tremor-cosim tests)"
     VARIABLES = (
-        *(Var(name, "input", 0.0, "rad" if name.startswith("q") else "rad/s") for name in STATE),
+        *(Var(name, "input", 0.0, "rad" if name.startswith("q") else "rad/s") for name in STATE_NAMES),
         *(Var(f"tau_exo_{a}", "output", 0.0, "N.m", feedthrough=None) for a in AXES),
         Var("kp", "parameter", 5.0, "N.m/rad"), Var("kd", "parameter", 0.3, "N.m.s/rad"),
         *(Var(f"q_ref_{a}", "parameter", 0.0, "rad") for a in AXES),
@@ -38,7 +36,7 @@ class TestPdControllerFacade(CosimFacade):
         return PdLaw(v["kp"], v["kd"], (v["q_ref_rud"], v["q_ref_fe"]), (v["tau_ff_rud"], v["tau_ff_fe"]))
 
     def step(self, current_time, step_size):
-        tau = self.core.make_step([self.values[n] for n in STATE])
+        tau = self.core.make_step([self.values[n] for n in STATE_NAMES])
         self.values["tau_exo_rud"], self.values["tau_exo_fe"] = tau
 
 
