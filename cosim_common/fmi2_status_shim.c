@@ -72,6 +72,15 @@ static void *inner_symbol(const char *name) {
     return dlsym(inner_lib, name);
 }
 
+/* The stock binary lives exactly as long as this library, as it would without the shim: the
+   host unloads us after freeing the last instance, and the stock binary's static state (its
+   PyState and worker thread) must be torn down then, while the interpreter is still alive,
+   not at process exit after Python has finalised (seen: heap corruption at exit). */
+__attribute__((destructor)) static void unload_inner(void) {
+    if (inner_lib != NULL) dlclose(inner_lib);
+    inner_lib = NULL;
+}
+
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...) {
     Shim *s = (Shim *)env;
