@@ -6,7 +6,9 @@ measured in the same run. Goal (issue [plant]): FMU doStep median <= 50 us.
     python benchmarks/plant_step.py [--steps 4000] [--hand cad] [--exoskeleton] [--json out.json]
 
 With --exoskeleton the plant carries the TAWE closed chain (implicit integration of the
-index-3 loop); goal (issue [tawe]): FMU doStep median <= 300 us.
+index-3 loop); goal (issue [tawe]): FMU doStep median <= 300 us. The forearm-only FMU is then
+measured in the same run too, its doStep interleaved with the TAWE's, and the TAWE doStep
+is also reported as a ratio to it.
 """
 from __future__ import annotations
 
@@ -110,7 +112,15 @@ def main(argv=None) -> int:
     bench_exudyn(settings, warm), bench_core(settings, warm), bench_fmu(fmu, settings, warm)
     baseline = bench_exudyn(settings, profile)
     core = bench_core(settings, profile)
-    do_step, master_step = bench_fmu(fmu, settings, profile)
+    if args.exoskeleton:  # the forearm-only FMU in the same run, the two taking turns in blocks
+        forearm = PlantSettings(hand_preset=args.hand)
+        blocks = np.array_split(np.arange(len(profile)), 10)
+        parts = [(bench_fmu(fmu, settings, profile[b]), bench_fmu(fmu, forearm, profile[b])[0]) for b in blocks]
+        do_step = np.concatenate([tawe[0] for tawe, _ in parts])
+        master_step = np.concatenate([tawe[1] for tawe, _ in parts])
+        forearm_do_step = np.concatenate([f for _, f in parts])
+    else:
+        do_step, master_step = bench_fmu(fmu, settings, profile)
     rows = [("Exudyn SolveSteps (baseline)", baseline), ("core make_step", core),
             ("FMU doStep under FMPy", do_step), ("FMU setReal+doStep+getReal", master_step)]
     base_median = np.median(baseline)
@@ -122,8 +132,13 @@ def main(argv=None) -> int:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[name] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
         print(f"{name:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.2f}")
+    if args.exoskeleton:
+        med, p99 = np.median(forearm_do_step) * 1e6, np.percentile(forearm_do_step, 99) * 1e6
+        ratio = results["FMU doStep under FMPy"]["median_us"] / med
+        results["forearm-only FMU doStep"] = {"median_us": med, "p99_us": p99, "tawe_ratio": ratio}
+        print(f"{'forearm-only FMU doStep':<30} {med:>10.1f} {p99:>9.1f}   TAWE doStep / forearm-only: {ratio:.2f}")
     goal = GOAL_US[args.exoskeleton]
-    goal_met = results["FMU doStep under FMPy"]["median_us"] <= goal
+    goal_met = bool(results["FMU doStep under FMPy"]["median_us"] <= goal)
     print(f"\ngoal: FMU doStep median <= {goal:g} us: {'met' if goal_met else 'NOT met'}; "
           f"real-time factor of the plant step: {H / np.median(master_step):.0f}x")
     if args.json:

@@ -11,8 +11,10 @@ Safety rules that hold in every mode and on every path:
 
 Timing convention of the previews (``signals.md``): row ``k-1`` of ``reference`` and
 ``tremor`` is the value at ``t + k h``, k = 1..N. The reference rows are x_1^des..x_N^des of
-eq. 3.12. The tremor torque over the step t+jh -> t+(j+1)h is the value at its start, so the
-stage j uses row j-1 for j >= 1 and, lacking the value at t, row 0 (t + h) for j = 0.
+eq. 3.12. The stage j covers the step t+jh -> t+(j+1)h, over which the plant holds the tremor
+torque as ``tremor_hold`` says: its start value (``zero``) or the mean of its start and end
+values (``first``, a ramp). The contract has no sample for t itself, so it is extrapolated
+linearly from the first two forecasts (``stage_tremor``).
 """
 from __future__ import annotations
 
@@ -67,6 +69,19 @@ class _SafeCommand:
                                    f"last command {self.last.tolist()} N*m")
 
 
+def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
+    """The tremor torque (N*m) each stage j = 0..N-1 of the prediction should carry, from
+    the forecast rows for t + h .. t + N h: the value at t + j h (``hold = "zero"``), or the
+    mean over the step of a ramp through t + j h and t + (j+1) h (``"first"``). The value at
+    t is extrapolated linearly; a quadratic extrapolation would be exact to a higher order on
+    a smooth forecast but amplifies a noisy one (a network's) 4.4-fold rather than 2.2-fold."""
+    start = 2.0 * tremor[0] - tremor[1] if len(tremor) > 1 else tremor[0]
+    samples = np.vstack([start, tremor])          # t, t + h, .., t + N h
+    if hold == "first":
+        return 0.5 * (samples[:-1] + samples[1:])
+    return samples[:-1]
+
+
 def _check_previews(reference: np.ndarray, tremor: np.ndarray, horizon: int) -> None:
     if reference.shape != (horizon, N_STATES):
         raise ValueError(f"reference preview must have shape ({horizon}, {N_STATES}), got {reference.shape}")
@@ -104,9 +119,8 @@ class MPCController:
         if x0.shape != (N_STATES,) or not np.isfinite(x0).all():
             return self.command.hold_for_invalid_state(x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
-        stage_tremor = np.vstack([tremor[:1], tremor[:-1]])
-        affine = lin.K + stage_tremor @ lin.B.T
-        solution = self.qp.solve(lin.A, lin.B, x0, affine, reference)
+        affine = lin.K + stage_tremor(tremor, s.tremor_hold) @ lin.E.T
+        solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
         late = solution.solve_time > s.time_budget
         if solution.status is QpStatus.SOLVED and not late:
             self._plan, self._plan_age = solution.u, 0

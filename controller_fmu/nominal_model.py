@@ -20,30 +20,80 @@ symbolic inverse the thesis works around with eq. 3.11.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from wrist_model.hand import DEFAULT_GRAVITY, HandModel
+from wrist_model.hand import DEFAULT_GRAVITY, HandModel, hand_preset
 
 N_STATES = 4
 N_INPUTS = 2
-# added to h [A, B, K] for forward Euler: A_d = I + A h (eq. 3.9b)
-_EULER_IDENTITY = np.concatenate([np.eye(N_STATES).ravel(), np.zeros(N_STATES * (N_INPUTS + 1))])
+# added to h [A, B, E, K] for forward Euler: A_d = I + A h (eq. 3.9b)
+_EULER_IDENTITY = np.concatenate([np.eye(N_STATES).ravel(), np.zeros(N_STATES * (2 * N_INPUTS + 1))])
 
 
 @dataclass(frozen=True)
 class AffineModel:
-    """``x_{k+1} = A x_k + B (u_k + tau_tremor_k) + K`` (discrete) or
-    ``x' = A x + B (u + tau_tremor) + K`` (continuous); B maps joint torques (N*m)."""
+    """``x_{k+1} = A x_k + B u_k + E tau_tremor_k + K`` (discrete) or
+    ``x' = A x + B u + E tau_tremor + K`` (continuous). B maps the commands (N*m), E the
+    torques at the wrist joints (tremor); they are equal for the forearm model, where the
+    commands act at the wrist, and differ with the TAWE, whose actuators drive w1, w2."""
 
     A: np.ndarray
     B: np.ndarray
+    E: np.ndarray
     K: np.ndarray
 
 
-class NominalWristModel:
+class LinearisedModel:
+    """What the MPC needs of a model: continuous dynamics, their linearisation and its
+    discretisation. A subclass provides ``_evaluate(x, u, tau_tremor, jacobians)``: ``f``
+    (4,), or with ``jacobians`` the flat ``[A, B, E, K]`` (row-major) of the linearisation,
+    and ``gravity_torque(q)``: the commands whose effect equals gravity's (N*m; holding
+    needs the negative, PD mode's feed-forward)."""
+
+    def dynamics(self, x, u, tau_tremor=(0.0, 0.0)) -> np.ndarray:
+        """``f(x, u) = [q', q'']`` (eq. 3.6) for commands ``u`` and wrist torques ``tau_tremor`` (N*m)."""
+        return self._evaluate(x, u, tau_tremor, jacobians=False)
+
+    def linearize(self, x, u, tau_tremor=(0.0, 0.0)) -> AffineModel:
+        """Continuous linearisation at ``(x, u)`` (eq. 3.7-3.10).
+
+        Returns ``AffineModel(A=df/dx, B=df/du, E=df/dtau_tremor, K=f - A x - B u - E tau_tremor)``,
+        so that ``x' ~ A x + B u + E tau_tremor + K`` near the point.
+        """
+        return _split(self._evaluate(x, u, tau_tremor, jacobians=True))
+
+    def discretize(self, x, u, h: float, method: str = "euler") -> AffineModel:
+        """Discrete affine model over one sample ``h`` (s), linearised at ``(x, u)``.
+
+        ``euler``: eq. 3.9b, ``A = I + F h``, ``B = G h``, ``E = G_tremor h``,
+        ``K = (f - F x - G u) h``.
+        ``zoh``: exact zero-order hold of the linearised model (inputs and tremor held),
+        from the matrix exponential of ``[[F, G, G_tremor, k], [0, 0, 0, 0]] h``.
+        """
+        terms = self._evaluate(x, u, (0.0, 0.0), jacobians=True)
+        if method == "euler":
+            return _split(terms * h + _EULER_IDENTITY)
+        lin = _split(terms)
+        if method == "zoh":
+            from scipy.linalg import expm
+
+            n, m = N_STATES, N_INPUTS
+            block = np.zeros((n + 2 * m + 1, n + 2 * m + 1))
+            block[:n, :n], block[:n, n:n + m], block[:n, n + m:n + 2 * m] = lin.A, lin.B, lin.E
+            block[:n, -1] = lin.K
+            phi = expm(block * h)
+            return AffineModel(phi[:n, :n], phi[:n, n:n + m], phi[:n, n + m:n + 2 * m], phi[:n, -1])
+        raise ValueError(f"discretisation must be one of 'euler', 'zoh', got {method!r}")
+
+    def _evaluate(self, x, u, tau_tremor, jacobians: bool) -> np.ndarray:
+        raise NotImplementedError
+
+
+class NominalWristModel(LinearisedModel):
     """Rigid-body forearm-wrist dynamics for the controller (SI units, axis order RUD, FE).
 
     Args:
@@ -98,20 +148,9 @@ class NominalWristModel:
         return np.array(self._gravity_terms(float(q[0]), float(q[1]))[:2])
 
     # --- dynamics and linearisation ----------------------------------------------------
-    def dynamics(self, x, u, tau_tremor=(0.0, 0.0)) -> np.ndarray:
-        """``f(x, u) = [q', q'']`` (eq. 3.6) for torques ``u + tau_tremor`` (N*m)."""
-        return self._evaluate(x, u, tau_tremor, jacobians=False)
-
-    def linearize(self, x, u, tau_tremor=(0.0, 0.0)) -> AffineModel:
-        """Continuous linearisation at ``(x, u)`` (eq. 3.7-3.10).
-
-        Returns ``AffineModel(A=df/dx, B=df/du, K=f - A x - B (u + tau_tremor))``, so that
-        ``x' ~ A x + B (u + tau_tremor) + K`` near the point.
-        """
-        return _split(self._evaluate(x, u, tau_tremor, jacobians=True))
-
     def _evaluate(self, x, u, tau_tremor, jacobians: bool):
-        """``f`` (4,), or with ``jacobians`` the flat ``[A, B, K]`` of the linearisation."""
+        """``f`` (4,), or with ``jacobians`` the flat ``[A, B, E, K]`` of the linearisation
+        (E = B: every torque acts at the wrist)."""
         q_rud, q_fe, dq1, dq2 = (float(v) for v in x)
         m00, m01, m11, d00, d01, dd00, dd01 = self._mass_terms(q_fe)
         t1, t2, j00, j01, j11 = self._gravity_terms(q_rud, q_fe)
@@ -137,41 +176,34 @@ class NominalWristModel:
         # K = f - A x - B tau: zero in the kinematic rows (A picks dq there)
         k2 = acc1 - (row2[0] * q_rud + row2[1] * q_fe + row2[2] * dq1 + row2[3] * dq2) - (i00 * tau1 + i01 * tau2)
         k3 = acc2 - (row3[0] * q_rud + row3[1] * q_fe + row3[2] * dq1 + row3[3] * dq2) - (i01 * tau1 + i11 * tau2)
-        # one array of [A, B, K] (scalars into numpy once: this runs at every controller step)
+        # one array of [A, B, E, K] (scalars into numpy once: this runs at every controller step)
+        inverse = (0.0, 0.0, 0.0, 0.0, i00, i01, i01, i11)
         return np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, *row2, *row3,
-                         0.0, 0.0, 0.0, 0.0, i00, i01, i01, i11, 0.0, 0.0, k2, k3])
-
-    def discretize(self, x, u, h: float, method: str = "euler") -> AffineModel:
-        """Discrete affine model over one sample ``h`` (s), linearised at ``(x, u)``.
-
-        ``euler``: eq. 3.9b, ``A = I + F h``, ``B = G h``, ``K = (f - F x - G u) h``.
-        ``zoh``: exact zero-order hold of the linearised model (inputs and tremor held),
-        from the matrix exponential of ``[[F, G, k], [0, 0, 0]] h``.
-        """
-        terms = self._evaluate(x, u, (0.0, 0.0), jacobians=True)
-        if method == "euler":
-            return _split(terms * h + _EULER_IDENTITY)
-        lin = _split(terms)
-        if method == "zoh":
-            from scipy.linalg import expm
-
-            n, m = N_STATES, N_INPUTS
-            block = np.zeros((n + m + 1, n + m + 1))
-            block[:n, :n], block[:n, n:n + m], block[:n, -1] = lin.A, lin.B, lin.K
-            phi = expm(block * h)
-            return AffineModel(phi[:n, :n], phi[:n, n:n + m], phi[:n, -1])
-        raise ValueError(f"discretisation must be one of 'euler', 'zoh', got {method!r}")
+                         *inverse, *inverse, 0.0, 0.0, k2, k3])
 
 
 def _split(terms: np.ndarray) -> AffineModel:
-    """``AffineModel`` views of the flat ``[A (row-major), B (row-major), K]`` of ``_evaluate``."""
+    """``AffineModel`` views of the flat ``[A, B, E (row-major), K]`` of ``_evaluate``."""
     n, m = N_STATES, N_INPUTS
-    return AffineModel(terms[:n * n].reshape(n, n), terms[n * n:n * (n + m)].reshape(n, m), terms[n * (n + m):])
+    b, e = n * n, n * (n + m)
+    return AffineModel(terms[:b].reshape(n, n), terms[b:e].reshape(n, m), terms[e:e + n * m].reshape(n, m),
+                       terms[e + n * m:])
 
 
-def nominal_model_from_settings(settings) -> NominalWristModel:
-    """The nominal model of ``controller_fmu.settings.ControllerSettings``."""
-    from wrist_model.hand import hand_preset
-
+def nominal_model_from_settings(settings) -> LinearisedModel:
+    """The nominal model of ``controller_fmu.settings.ControllerSettings``: the forearm
+    model, or with ``with_exoskeleton`` the TAWE's (``controller_fmu.tawe_model``)."""
+    if settings.with_exoskeleton:
+        return _tawe_model(settings.nominal_preset, settings.nominal_mass_scale, settings.damping,
+                           settings.gravity, settings.nominal_exo_damping)
     hand = hand_preset(settings.nominal_preset).scaled(settings.nominal_mass_scale)
     return NominalWristModel(hand, settings.damping, settings.gravity)
+
+
+@functools.lru_cache(maxsize=8)
+def _tawe_model(preset: str, mass_scale: float, damping, gravity, exo_damping: float):
+    """The TAWE model's table takes about 2 s to build; controllers of one process with the
+    same nominal model share it (it is never modified after construction)."""
+    from controller_fmu.tawe_model import TaweNominalModel
+
+    return TaweNominalModel(hand_preset(preset).scaled(mass_scale), damping, gravity, exo_damping)

@@ -4,13 +4,18 @@ Over the horizon N, with the successive linearisation ``x_{k+1} = A x_k + B u_k 
 (``e_k = K + B tau_tremor_k``, eq. 3.20/3.27):
 
     min  sum_{k=1}^{N-1} |x_k - r_k|_Q^2 + |x_N - r_N|_P^2 + sum_{k=0}^{N-1} |u_k|_R^2
-         + sum_{k=1}^{N} (rho 1^T s_k + sigma |s_k|^2)
+         + sum_{k=0}^{N-1} |u_k - u_{k-1}|_{R_d}^2 + sum_{k=1}^{N} (rho 1^T s_k + sigma |s_k|^2)
     s.t. x_{k+1} = A x_k + B u_k + e_k,   U_l <= u_k <= U_u,
          X_l - s_k <= x_k <= X_u + s_k,   s_k >= 0.
 
 With ``tremor_model = bmflc_naive`` (thesis 3.2.4) the BMFLC amplitudes phi are extra
 decision variables: ``e_k`` gains ``B J_phi,k^T phi`` (eq. 3.20) and the cost
 ``bmflc_reg |phi|^2`` (eq. 3.21).
+
+``u_{-1}`` is the command applied last. The input-rate weight ``R_d`` (the thesis has none:
+zero by default, and then the QP is exactly the thesis's) damps step-to-step changes of the
+command, which a high-gain MPC on a plant lighter than its model otherwise alternates at
+the Nyquist frequency.
 
 The slacks make the QP feasible for any state (thesis future-work item 2a); the l1 term is an
 exact penalty: when the hard-bounded problem is feasible and ``rho`` exceeds its largest
@@ -83,6 +88,7 @@ class QpWeights:
     max_iterations: int
     tremor_regressors: np.ndarray | None = None   # (N, 2, p) J_phi^T per stage (bmflc_naive)
     tremor_regularisation: float = 0.0            # S = this * I on the p amplitudes
+    input_rate_weights: np.ndarray | None = None  # R_d on [u_rud, u_fe] changes; None: no such term
 
     @classmethod
     def from_settings(cls, settings) -> "QpWeights":
@@ -91,7 +97,8 @@ class QpWeights:
         return cls(settings.horizon, settings.state_weights, settings.terminal_weights,
                    settings.input_weights, state_lower, state_upper, torque_lower, torque_upper,
                    float(settings.slack_penalty_linear), float(settings.slack_penalty_quadratic),
-                   int(settings.max_iterations), settings.bmflc_regressors(), float(settings.bmflc_reg))
+                   int(settings.max_iterations), settings.bmflc_regressors(), float(settings.bmflc_reg),
+                   settings.input_rate_weights if np.any(settings.input_rate_weights) else None)
 
     @property
     def n_amplitudes(self) -> int:
@@ -103,6 +110,20 @@ class QpWeights:
         weights = np.tile(self.state_weights, (self.horizon, 1))
         weights[-1] = self.terminal_weights
         return weights
+
+    def rate_hessian(self) -> np.ndarray | None:
+        """The Hessian (in ``1/2 u'Pu``) of the input-rate term over the inputs ordered by
+        axis, ``[u_rud,0..N-1, u_fe,0..N-1]``: per axis ``2 R_d D'D`` with D the first
+        difference (u_{-1} fixed); None without the term."""
+        if self.input_rate_weights is None:
+            return None
+        N = self.horizon
+        D = np.eye(N) - np.eye(N, k=-1)
+        return np.kron(np.diag(2.0 * self.input_rate_weights), D.T @ D)
+
+    def rate_linear(self, previous_input) -> np.ndarray:
+        """The linear cost of the input-rate term on u_0 = [rud, fe]: ``-2 R_d u_{-1}``."""
+        return -2.0 * self.input_rate_weights * np.asarray(previous_input, dtype=float)
 
     def tremor_input(self, B: np.ndarray) -> np.ndarray:
         """``B J_phi,k^T`` of eq. 3.20 per stage, shape (N, 4, p): the amplitudes' effect on
@@ -205,7 +226,13 @@ class PiqpSparseQP:
         # the Ruiz scaling is computed at setup from the first step's data and kept on
         # updates (A, B change little between steps; recomputing it cost ~40 us per step)
         self.solver.settings.preconditioner_reuse_on_update = True
-        self._constant_data = (sp.csc_matrix(sp.diags(p_diag)), G, h_l, h_u, x_l, x_u)
+        P = sp.diags(p_diag)
+        rate = w.rate_hessian()
+        if rate is not None:  # rows and columns of ``rate`` by axis, of z by stage
+            by_axis = self._u_idx.T.ravel()
+            r, c = np.nonzero(rate)
+            P = P + sp.coo_matrix((rate[r, c], (by_axis[r], by_axis[c])), shape=(nz, nz))
+        self._constant_data = (sp.csc_matrix(sp.triu(P)), G, h_l, h_u, x_l, x_u)
         self._is_setup = False
         self._status_map = {piqp.PIQP_SOLVED: QpStatus.SOLVED,
                             piqp.PIQP_MAX_ITER_REACHED: QpStatus.MAX_ITERATIONS,
@@ -220,15 +247,18 @@ class PiqpSparseQP:
             values[self._phi_start:] = -self.weights.tremor_input(B).ravel()
         self._Aeq.data[:] = values[self._eq_order]
 
-    def solve(self, A, B, x0, affine, reference) -> QpSolution:
+    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
         """Solve for the linear model ``(A, B)``, initial state ``x0`` (4,), per-stage
-        affine terms ``affine`` (N, 4) and reference ``reference`` = r_1..r_N (N, 4)."""
+        affine terms ``affine`` (N, 4), reference ``reference`` = r_1..r_N (N, 4) and the
+        command applied last ``previous_input`` = u_{-1} (N*m; used by the input-rate term)."""
         start = time.perf_counter()
         self._fill_equality(A, B)
         b = np.array(affine, dtype=float)
         b[0] += A @ x0
         c = self._c
         c[self._x_idx] = -2.0 * self._cost_weights * reference
+        if self.weights.input_rate_weights is not None:
+            c[self._u_idx[0]] = self.weights.rate_linear(previous_input)
         if self._is_setup:
             self.solver.update(c=c, A=self._Aeq, b=b.ravel())
         else:
@@ -276,6 +306,10 @@ class CvxpyQP:
         cost = (cp.sum_squares(cp.multiply(np.sqrt(w.stage_weights()).T, X1 - self.reference))
                 + cp.sum_squares(cp.multiply(np.sqrt(w.input_weights)[:, None], self.U))
                 + w.slack_linear * cp.sum(self.S) + w.slack_quadratic * cp.sum_squares(self.S))
+        self.previous_input = cp.Parameter(m, name="u_previous")
+        if w.input_rate_weights is not None:
+            changes = self.U - cp.hstack([cp.reshape(self.previous_input, (m, 1), order="F"), self.U[:, :-1]])
+            cost = cost + cp.sum_squares(cp.multiply(np.sqrt(w.input_rate_weights)[:, None], changes))
         if self.phi is not None:
             cost = cost + w.tremor_regularisation * cp.sum_squares(self.phi)
         constraints = [
@@ -292,11 +326,12 @@ class CvxpyQP:
         self._options = _cvxpy_options(solver, w.max_iterations)
         self._cp = cp
 
-    def solve(self, A, B, x0, affine, reference) -> QpSolution:
+    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
         """Same arguments as ``PiqpSparseQP.solve``."""
         cp = self._cp
         start = time.perf_counter()
         self.A.value, self.B.value, self.x0.value = A, B, np.asarray(x0, dtype=float)
+        self.previous_input.value = np.asarray(previous_input, dtype=float)
         self.affine.value = np.asarray(affine, dtype=float).T
         self.reference.value = np.asarray(reference, dtype=float).T
         if self.phi is not None:
@@ -362,6 +397,8 @@ class DaqpCondensedQP:
         self._weights = 2.0 * w.stage_weights().ravel()  # the 2 of H and f folded in
         self._cost_inputs = 2.0 * np.concatenate([np.repeat(w.input_weights, N),
                                                   np.full(n_phi, w.tremor_regularisation)])
+        self._rate_hessian = w.rate_hessian()   # on the inputs, by axis as z
+        self._rate_linear = np.zeros(n_z)
         self._x_lower, self._x_upper = np.tile(w.state_lower, N), np.tile(w.state_upper, N)
         self._lower = np.concatenate([np.repeat(w.torque_lower, N), self._x_lower])
         self._upper = np.concatenate([np.repeat(w.torque_upper, N), self._x_upper])
@@ -385,7 +422,7 @@ class DaqpCondensedQP:
                 A_filled = A_filled @ A_filled
         self._blocks[:, :, N - 1::-1] = S.transpose(1, 2, 0)
 
-    def solve(self, A, B, x0, affine, reference) -> QpSolution:
+    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
         """Same arguments as ``PiqpSparseQP.solve``."""
         from scipy.linalg.lapack import dpotrf, dtrtri
 
@@ -404,6 +441,10 @@ class DaqpCondensedQP:
         WG = self._weights[:, None] * G
         H = G.T @ WG
         H.flat[::H.shape[0] + 1] += self._cost_inputs
+        linear = WG.T @ (c - np.ravel(reference))
+        if self._rate_hessian is not None:
+            H[:nu, :nu] += self._rate_hessian
+            linear[[0, N]] += w.rate_linear(previous_input)   # u_rud,0 and u_fe,0
         L, failed = dpotrf(H, lower=0, clean=1, overwrite_a=1)  # upper: H = L'L
         if not failed:
             L_inv, failed = dtrtri(L, lower=0, overwrite_c=1)
@@ -412,7 +453,7 @@ class DaqpCondensedQP:
         rows = self._rows
         rows[:nu] = L_inv[:nu]
         np.matmul(G, L_inv, out=rows[nu:])
-        linear = L_inv.T @ (WG.T @ (c - np.ravel(reference)))
+        linear = L_inv.T @ linear
         lower, upper = self._lower, self._upper
         lower[nu:] = self._x_lower - c
         upper[nu:] = self._x_upper - c

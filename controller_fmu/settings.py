@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim_common.contract import TREMOR_HOLDS
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
@@ -53,6 +54,11 @@ class ControllerSettings:
     nominal_mass_scale: float = setting(1.0, "1", "factor on the nominal preset's mass and inertia, (0, 10]")
     nominal_damping_rud: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about RUD, [0, 10]")
     nominal_damping_fe: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about FE, [0, 10]")
+    with_exoskeleton: bool = setting(False, "", "nominal model with the TAWE closed chain (its reduced "
+                                     "model); the commands and torque limits are then the actuator "
+                                     "torques at w1 (tau_exo_rud), w2 (tau_exo_fe)")
+    nominal_exo_damping: float = setting(0.05, "N.m.s/rad", "with_exoskeleton: nominal viscous damping "
+                                         "of each TAWE joint, [0, 10]")
     gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "nominal gravity along forearm x (across), [-100, 100]")
     gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "nominal gravity along forearm y (distal), [-100, 100]")
     gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "nominal gravity along forearm z (up), [-100, 100]")
@@ -66,6 +72,10 @@ class ControllerSettings:
     terminal_dq_weight_fe: float = setting(0.1, "1", "P: terminal weight on the FE rate error, (0, 1e9]")
     r_weight_rud: float = setting(0.4, "1", "R: weight on the RUD torque, (0, 1e9]")
     r_weight_fe: float = setting(0.4, "1", "R: weight on the FE torque, (0, 1e9]")
+    rate_weight_rud: float = setting(0.0, "1", "R_d: weight on the RUD torque's change per step (the "
+                                     "thesis: none), [0, 1e9]")
+    rate_weight_fe: float = setting(0.0, "1", "R_d: weight on the FE torque's change per step (the "
+                                    "thesis: none), [0, 1e9]")
     tau_rud_min: float = setting(-9.5, "N.m", "torque limit, ulnar (negative RUD), < tau_rud_max")
     tau_rud_max: float = setting(11.0, "N.m", "torque limit, radial (positive RUD)")
     tau_fe_min: float = setting(-12.0, "N.m", "torque limit, flexion (negative FE), < tau_fe_max")
@@ -86,6 +96,9 @@ class ControllerSettings:
     bmflc_f_low: float = setting(2.0, "Hz", "bmflc_naive: lowest component frequency, (0, bmflc_f_high)")
     bmflc_f_high: float = setting(7.0, "Hz", "bmflc_naive: highest component frequency, < 1 / (2 sample_time)")
     bmflc_reg: float = setting(50.0, "1", "bmflc_naive: S = bmflc_reg * I on the amplitudes (1/(N*m)^2), (0, 1e9]")
+    tremor_hold: str = setting("zero", "", "how the plant holds the tremor torque over a step: zero "
+                               "(its start value) or first (ramped to the next sample); set it as the "
+                               "plant's tremor_hold")
     time_budget: float = setting(0.005, "s", "QP wall-time budget; a later solution is replaced by "
                                              "the shifted plan, (0, 10]")
     max_iterations: int = setting(250, "", "QP iteration limit (PIQP's default; for daqp, active-set "
@@ -122,6 +135,11 @@ class ControllerSettings:
     def input_weights(self) -> np.ndarray:
         """Diagonal of R on [u_rud, u_fe]."""
         return np.array([self.r_weight_rud, self.r_weight_fe])
+
+    @property
+    def input_rate_weights(self) -> np.ndarray:
+        """Diagonal of R_d on the changes of [u_rud, u_fe] from one step to the next."""
+        return np.array([self.rate_weight_rud, self.rate_weight_fe])
 
     @property
     def torque_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -167,6 +185,7 @@ class ControllerSettings:
         p.check_choice("cvxpy_solver", self.cvxpy_solver, CVXPY_SOLVERS)
         p.check_choice("discretisation", self.discretisation, DISCRETISATIONS)
         p.check_choice("tremor_model", self.tremor_model, TREMOR_MODELS)
+        p.check_choice("tremor_hold", self.tremor_hold, TREMOR_HOLDS)
         _check_integer(p, "bmflc_components", self.bmflc_components, 1, 64, "per axis")
         p.check_range("bmflc_reg", self.bmflc_reg, 0.0, 1e9, "(-)", low_open=True)
         if p.check_finite("sample_time", self.sample_time, "s") and self.sample_time > 0:
@@ -184,6 +203,11 @@ class ControllerSettings:
         p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
         p.check_range("nominal_damping_rud", self.nominal_damping_rud, 0.0, 10.0, "N*m*s/rad")
         p.check_range("nominal_damping_fe", self.nominal_damping_fe, 0.0, 10.0, "N*m*s/rad")
+        p.check_bool("with_exoskeleton", self.with_exoskeleton)
+        p.check_range("nominal_exo_damping", self.nominal_exo_damping, 0.0, 10.0, "N*m*s/rad")
+        if self.with_exoskeleton is True and self.tremor_model == "bmflc_naive":
+            p.append("tremor_model = 'bmflc_naive' needs with_exoskeleton = false: its amplitudes "
+                     "enter through the command map, which with the TAWE is not the wrist's")
         for axis in "xyz":
             p.check_range(f"gravity_{axis}", getattr(self, f"gravity_{axis}"), -100.0, 100.0, "m/s^2")
         for name in ("q_weight_rud", "q_weight_fe", "dq_weight_rud", "dq_weight_fe",
@@ -191,6 +215,8 @@ class ControllerSettings:
                      "terminal_dq_weight_fe", "r_weight_rud", "r_weight_fe",
                      "slack_penalty_linear", "slack_penalty_quadratic"):
             p.check_range(name, getattr(self, name), 0.0, 1e9, "(-)", low_open=True)
+        for name in ("rate_weight_rud", "rate_weight_fe"):
+            p.check_range(name, getattr(self, name), 0.0, 1e9, "(-)")
         for prefix, unit in (("tau_rud", "N*m"), ("tau_fe", "N*m"), ("q_rud", "rad"),
                              ("q_fe", "rad"), ("dq_rud", "rad/s"), ("dq_fe", "rad/s")):
             _check_interval(p, prefix, getattr(self, f"{prefix}_min"), getattr(self, f"{prefix}_max"), unit)

@@ -150,6 +150,28 @@ def cmd_delay_sweep(args) -> int:
     return 0
 
 
+def cmd_real_tremor(args) -> int:
+    from orchestrator.studies import real_tremor_study
+
+    log = (lambda *_: None) if args.quiet else print
+    result = real_tremor_study(Path(args.out), tuple(args.subjects), tuple(args.record), args.stop_time,
+                               progress=not args.quiet, log=log)
+    print(result.table)
+    print(f"wrote {result.figure}")
+    return 0
+
+
+def cmd_robustness(args) -> int:
+    from orchestrator.studies import robustness_study
+
+    log = (lambda *_: None) if args.quiet else print
+    result = robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject, args.record,
+                              args.stop_time, progress=not args.quiet, log=log)
+    print(result.table)
+    print(f"wrote {result.figure}")
+    return 0
+
+
 def cmd_report(args) -> int:
     from orchestrator.report import write_report
 
@@ -165,6 +187,12 @@ def cmd_compare(args) -> int:
     baselines = {"baseline": Path(args.baseline)} if args.baseline else None
     print(compare_table([Path(r) for r in args.runs], baselines))
     return 0
+
+
+def _add_run_length_and_quiet(p: argparse.ArgumentParser) -> None:
+    """The options every multi-run command (demo, studies) shares."""
+    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 20)")
+    p.add_argument("--quiet", action="store_true", help="only the table")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -220,8 +248,7 @@ def make_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo)")
     p.add_argument("--subject", default="S1", help="synthetic subject S1..S5 (default S1)")
-    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 20)")
-    p.add_argument("--quiet", action="store_true", help="only the table")
+    _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("delay-sweep", help="suppression ratio of MPC + hold / BMFLC / network against the "
@@ -233,9 +260,35 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--delays-ms", nargs="+", type=float, default=[5.0, 10.0, 20.0, 40.0],
                    help="sensor delays in ms (whole 5 ms steps; default 5 10 20 40)")
     p.add_argument("--record", help="replay this tremor record instead of the synthetic tremor")
-    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 20)")
-    p.add_argument("--quiet", action="store_true", help="only the table")
+    _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_delay_sweep)
+
+    p = sub.add_parser("real-tremor", help="thesis Fig. 3.17: MPC with hold / BMFLC / network / oracle on "
+                       "replayed tremor, per subject (figure, table, a report per subject)",
+                       epilog="examples:\n  tremorsim real-tremor                       synthetic subjects S1, S4, S5\n"
+                       "  tremorsim real-tremor --subjects S2 --record patients/P07.csv   a synthetic and a real record",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/real_tremor", help="folder (default runs/real_tremor)")
+    p.add_argument("--subjects", nargs="*", default=["S1", "S4", "S5"],
+                   help="synthetic subjects S1..S5 (default S1 S4 S5, the thesis's; none with --subjects)")
+    p.add_argument("--record", action="append", default=[], help="a tremor record (CSV + JSON sidecar) to replay; repeatable")
+    _add_run_length_and_quiet(p)
+    p.set_defaults(func=cmd_real_tremor)
+
+    p = sub.add_parser("robustness", help="thesis Fig. 3.14: light and heavy hands under an MPC that keeps the "
+                       "mannequin model, tracking with and without tremor (figure, table)",
+                       epilog="examples:\n  tremorsim robustness\n"
+                       "  tremorsim robustness --predictor bmflc --record patients/P07.csv --stop-time 10",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/robustness", help="folder (default runs/robustness)")
+    p.add_argument("--hands", nargs="+", default=["mannequin", "p5_female", "p95_male"],
+                   help="plant hand presets (default mannequin p5_female p95_male)")
+    p.add_argument("--predictor", choices=("network", "bmflc"), default="network",
+                   help="the tremor runs' predictor (default network, as the thesis)")
+    p.add_argument("--subject", default="S5", help="synthetic subject whose tremor is replayed (default S5, as the thesis)")
+    p.add_argument("--record", help="replay this tremor record (a patient's) instead")
+    _add_run_length_and_quiet(p)
+    p.set_defaults(func=cmd_robustness)
 
     for name, func, text in (("report", cmd_report, "write report.md and figures for runs"),
                              ("compare", cmd_compare, "print the metrics of runs side by side")):

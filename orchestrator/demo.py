@@ -32,23 +32,50 @@ class DemoResult:
     run_dirs: dict[str, Path]
 
 
+def check_record(record: Path | None) -> None:
+    """Refuse a tremor record file that is not there, before any work starts."""
+    if record is not None and not Path(record).is_file():
+        raise FileNotFoundError(f"tremor record {record} does not exist (a CSV with its JSON sidecar, "
+                                "see tremorsim data --help)")
+
+
+def tremor_record(out_dir: Path, subject: str, record: Path | None, log=print) -> tuple[Path, str]:
+    """The record to replay and its title: ``record`` itself, else synthetic subject
+    ``subject``, written into ``out_dir/data`` unless it is there."""
+    from tremor_data.synthetic import default_subject, write_subject
+
+    check_record(record)
+    if record is not None:
+        return Path(record), f"tremor record {Path(record).name}"
+    path = Path(out_dir) / "data" / f"{subject}.csv"
+    if not path.exists():
+        log(f"writing synthetic subject {subject} to {path.parent}")
+        write_subject(default_subject(subject), path.parent)
+    return path, f"synthetic Parkinsonian subject {subject}"
+
+
+def replay_overrides(record: Path) -> dict:
+    """Scenario overrides that make the ``tremor`` instance replay ``record``."""
+    return {"tremor.mode": "replay", "tremor.record_file": str(Path(record).resolve())}
+
+
 def run_demo(out_dir: Path = Path("runs/demo"), subject: str = "S1", stop_time: float | None = None,
-             progress: bool = True, log=print) -> DemoResult:
+             progress: bool = True, log=print, record: Path | None = None) -> DemoResult:
+    """The headline comparison on synthetic subject ``subject`` (written into ``out_dir/data``
+    unless there), or on the tremor record ``record`` (a CSV + JSON sidecar of
+    ``tremor_data``, e.g. a patient's) when given."""
     from cosim_common.fmu_build import build_fmu
     from orchestrator.catalog import default_fmu_dir, project_fmus
     from orchestrator.report import compare_table, write_report
     from orchestrator.run import run_scenario
-    from tremor_data.synthetic import default_subject, write_subject
 
     out_dir = Path(out_dir)
+    check_record(record)
     for spec in project_fmus():
         if build_fmu(spec, default_fmu_dir()).rebuilt:
             log(f"built {spec.name}.fmu")
-    record = out_dir / "data" / f"{subject}.csv"
-    if not record.exists():
-        log(f"writing synthetic subject {subject} to {record.parent}")
-        write_subject(default_subject(subject), record.parent)
-    overrides = {"tremor.mode": "replay", "tremor.record_file": str(record.resolve())}
+    record, title = tremor_record(out_dir, subject, record, log)
+    overrides = replay_overrides(record)
     if stop_time is not None:
         overrides["stop_time"] = stop_time
     run_dirs = {}
@@ -58,5 +85,5 @@ def run_demo(out_dir: Path = Path("runs/demo"), subject: str = "S1", stop_time: 
         run_dirs[label] = result.out_dir
     baselines = {"gravity FF": run_dirs["gravity_ff"], "PD": run_dirs["pd"]}
     report = write_report(list(run_dirs.values()), out_dir, baselines,
-                          title=f"tremor-cosim demo: synthetic Parkinsonian subject {subject}")
+                          title=f"tremor-cosim demo: {title}")
     return DemoResult(report, compare_table(list(run_dirs.values()), baselines), run_dirs)

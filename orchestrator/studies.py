@@ -1,7 +1,11 @@
 """Studies over shipped scenarios: the suppression ratio against the sensor delay
-(``tremorsim delay-sweep``, issue [timing])."""
+(``tremorsim delay-sweep``, issue [timing]) and the real-tremor comparison of BMFLC against
+the network over subjects (``tremorsim real-tremor``, thesis Fig. 3.17), and the light and
+heavy hands under a controller that keeps the mannequin model (``tremorsim robustness``,
+thesis Fig. 3.14)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,10 +81,182 @@ def _plot(delays, ratios, references, path: Path) -> Path:
         ax.set_ylabel(f"{axis} tremor-band RMS / gravity FF only")
         ax.set_yscale("log")
         ax.grid(alpha=0.3, which="both")
+    return _save_figure(fig, axes, "Suppression against the sensor delay (lower is better)", path)
+
+
+def _save_figure(fig, axes, title: str, path: Path) -> Path:
+    """A legend on the first panel, the title, then ``path`` written and the figure closed."""
+    import matplotlib.pyplot as plt
+
     axes[0].legend(fontsize=8)
-    fig.suptitle("Suppression against the sensor delay (lower is better)")
+    fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+REAL_TREMOR_RUNS = ("mpc", "mpc_hold", "mpc_bmflc", "mpc_network", "mpc_oracle")  # labels of demo.DEMO_RUNS
+# rad: an axis whose tremor-band RMS under gravity feed-forward only stays below this in some
+# subject carries no tremor to suppress there (the records' RUD is nearly still), so its
+# ratios measure the controller's own motion and are left out of the figure
+MIN_BASELINE_TREMOR = math.radians(0.05)
+
+
+@dataclass(frozen=True)
+class RealTremorStudy:
+    ratios: dict[str, dict[str, tuple[float, float]]]   # subject -> run -> [RUD, FE] band RMS / gravity FF
+    band_rms: dict[str, dict[str, tuple[float, float]]]  # subject -> run -> [RUD, FE] band RMS (rad)
+    baseline_rms: dict[str, tuple[float, float]]         # subject -> [RUD, FE] band RMS, gravity FF only (rad)
+    figure: Path
+    table: str
+
+
+def real_tremor_study(out_dir: Path, subjects=("S1", "S4", "S5"), records=(), stop_time: float | None = None,
+                      progress: bool = True, log=print) -> RealTremorStudy:
+    """Thesis Fig. 3.17: the demo's headline comparison (``orchestrator.demo``) replayed for
+    each synthetic subject in ``subjects`` and each tremor record file in ``records`` (a
+    patient's), each with its own report in ``out_dir/<subject>``; then the tremor-band RMS
+    of MPC alone and with hold, BMFLC, the network and the oracle, over gravity feed-forward
+    only, side by side (table ``real_tremor.md`` and figure ``real_tremor.png``)."""
+    from orchestrator.demo import run_demo
+    from orchestrator.metrics import compute_metrics
+    from orchestrator.recorder import load_run
+
+    out_dir = Path(out_dir)
+    cases = [(name, {"subject": name}) for name in subjects]
+    cases += [(Path(r).stem, {"record": Path(r)}) for r in records]
+    if not cases:
+        raise ValueError("real_tremor_study needs at least one subject or record")
+    ratios, band, baseline = {}, {}, {}
+    for name, source in cases:
+        log(f"subject {name}")
+        demo = run_demo(out_dir / name, stop_time=stop_time, progress=progress, log=log, **source)
+        metrics = {label: compute_metrics(load_run(path)) for label, path in demo.run_dirs.items()}
+        base = baseline[name] = metrics["gravity_ff"].tremor_band_rms
+        band[name] = {label: metrics[label].tremor_band_rms for label in REAL_TREMOR_RUNS}
+        ratios[name] = {label: tuple(m / b for m, b in zip(band[name][label], base)) for label in REAL_TREMOR_RUNS}
+    figure = _plot_real_tremor(ratios, baseline, out_dir / "real_tremor.png")
+    header = "| subject | " + " | ".join(f"MPC + {label[4:]}" if label != "mpc" else "MPC alone"
+                                         for label in REAL_TREMOR_RUNS) + " |"
+    lines = ["tremor-band RMS in degrees, RUD / FE, with the ratio to gravity feed-forward only (FE)", "",
+             header, "|" + "---|" * (len(REAL_TREMOR_RUNS) + 1)]
+    for name in ratios:
+        cells = [f"{math.degrees(band[name][l][0]):.3f} / {math.degrees(band[name][l][1]):.3f} "
+                 f"({ratios[name][l][1]:.3f})" for l in REAL_TREMOR_RUNS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    table = "\n".join(lines)
+    (out_dir / "real_tremor.md").write_text(table + "\n")
+    return RealTremorStudy(ratios, band, baseline, figure, table)
+
+
+def _plot_real_tremor(ratios: dict, baseline: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    subjects = list(ratios)
+    width = 0.8 / len(REAL_TREMOR_RUNS)
+    shown = [(col, axis) for col, axis in enumerate(("RUD", "FE"))
+             if all(baseline[s][col] >= MIN_BASELINE_TREMOR for s in subjects)] or [(1, "FE")]
+    fig, axes = plt.subplots(1, len(shown), figsize=(5.5 * len(shown) + 0.5, 4.2), squeeze=False)
+    axes = axes[0]
+    for ax, (col, axis) in zip(axes, shown):
+        for i, label in enumerate(REAL_TREMOR_RUNS):
+            ax.bar(np.arange(len(subjects)) + (i - (len(REAL_TREMOR_RUNS) - 1) / 2) * width,
+                   [ratios[s][label][col] for s in subjects], width,
+                   label="MPC alone" if label == "mpc" else f"MPC + {label[4:]}")
+        ax.set_xticks(range(len(subjects)), subjects)
+        ax.set_yscale("log")
+        ax.set_ylabel(f"{axis} tremor-band RMS / gravity FF only")
+        ax.grid(alpha=0.3, axis="y", which="both")
+    return _save_figure(fig, axes, "Real-tremor suppression per subject (lower is better)", path)
+
+
+ROBUSTNESS_HANDS = ("mannequin", "p5_female", "p95_male")  # the nominal model's hand first
+
+
+@dataclass(frozen=True)
+class RobustnessStudy:
+    tracking: dict[str, object]          # hand -> RunMetrics, tracking without tremor
+    with_tremor: dict[str, object]       # hand -> RunMetrics, tracking with tremor and its predictor
+    predictor: str
+    figure: Path
+    table: str
+
+
+def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "network", subject: str = "S5",
+                     record: Path | None = None, stop_time: float | None = None, progress: bool = True,
+                     log=print) -> RobustnessStudy:
+    """Thesis Fig. 3.14: the plant's hand swapped (``hands``, presets of ``wrist_model.hand``)
+    while the MPC keeps the mannequin model; (a) tracking the quasi-periodic reference
+    without tremor (the shipped ``robustness_*`` scenarios' setup), (b) the same with the
+    tremor of synthetic subject ``subject`` (the thesis: subject 5), or of ``record``,
+    replayed, and the MPC fed by ``predictor`` (``network``: the shipped in-loop model, or
+    ``bmflc``)."""
+    from orchestrator.demo import check_record, replay_overrides, tremor_record
+    from orchestrator.metrics import compute_metrics
+    from orchestrator.recorder import load_run
+    from orchestrator.run import run_scenario
+
+    if predictor not in ("network", "bmflc"):
+        raise ValueError(f"predictor must be 'network' or 'bmflc', got {predictor!r}")
+    check_record(record)
+    out_dir = Path(out_dir)
+    common = {} if stop_time is None else {"stop_time": stop_time}
+    tremor = {"predictor.backend": "nn", "predictor.model_file": "inloop_S4"} if predictor == "network" else {}
+    tremor |= replay_overrides(tremor_record(out_dir, subject, record, log)[0])
+
+    def run(scenario: str, folder: str, overrides: dict):
+        log(f"running {scenario} -> {folder}")
+        result = run_scenario(scenario, out_dir / folder, progress=progress, overrides={**common, **overrides})
+        return compute_metrics(load_run(result.out_dir))
+
+    nominal = {"controller.nominal_preset": "mannequin"}
+    tracking, with_tremor = {}, {}
+    for hand in hands:
+        plant = {"plant.hand_preset": hand}
+        tracking[hand] = run("mpc_tracking", f"tracking_{hand}", {**plant, **nominal})
+        with_tremor[hand] = run("tracking_tremor_mpc_bmflc", f"tremor_{hand}", {**plant, **nominal, **tremor})
+    figure = _plot_robustness(tracking, with_tremor, predictor, out_dir / "robustness.png")
+    deg = math.degrees
+    lines = [f"MPC with the mannequin model; tremor runs: {tremor['tremor.record_file']} replayed, MPC + {predictor}. "
+             "Degrees, RUD / FE, after the first second", "",
+             "| plant hand | tracking RMS | tracking max | with tremor: tracking RMS | with tremor: tremor-band RMS "
+             "| torque RMS (N*m), no tremor |", "|---|---|---|---|---|---|"]
+    for hand in hands:
+        a, b = tracking[hand], with_tremor[hand]
+        lines.append(f"| {hand} | {deg(a.tracking_rms[0]):.3f} / {deg(a.tracking_rms[1]):.3f} "
+                     f"| {deg(a.tracking_max[0]):.3f} / {deg(a.tracking_max[1]):.3f} "
+                     f"| {deg(b.tracking_rms[0]):.3f} / {deg(b.tracking_rms[1]):.3f} "
+                     f"| {deg(b.tremor_band_rms[0]):.3f} / {deg(b.tremor_band_rms[1]):.3f} "
+                     f"| {a.torque_rms[0]:.3f} / {a.torque_rms[1]:.3f} |")
+    table = "\n".join(lines)
+    (out_dir / "robustness.md").write_text(table + "\n")
+    return RobustnessStudy(tracking, with_tremor, predictor, figure, table)
+
+
+def _plot_robustness(tracking: dict, with_tremor: dict, predictor: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    hands = list(tracking)
+    panels = (("tracking RMS, no tremor", tracking, "tracking_rms"),
+              (f"tracking RMS, tremor + {predictor}", with_tremor, "tracking_rms"),
+              (f"tremor-band RMS, tremor + {predictor}", with_tremor, "tremor_band_rms"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(13, 4.0))
+    x = np.arange(len(hands))
+    for ax, (title, runs, key) in zip(axes, panels):
+        for i, axis in enumerate(("RUD", "FE")):
+            ax.bar(x + (i - 0.5) * 0.38, [math.degrees(getattr(runs[h], key)[i]) for h in hands], 0.38, label=axis)
+        ax.set_xticks(x, hands)
+        ax.set_title(title, fontsize=10)
+        ax.set_ylabel("deg")
+        ax.grid(alpha=0.3, axis="y")
+    return _save_figure(fig, axes, "Robustness: the plant's hand changed, the MPC keeps the mannequin model", path)

@@ -8,11 +8,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from cosim_common.contract import TREMOR_HOLDS
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
 MAX_INTERNAL_STEP = 1e-3  # s: the plant integrates at 1 ms or finer
-TREMOR_HOLDS = ("zero", "first")
+MAX_EXO_INTERNAL_STEP = 5e-3  # s: with the TAWE (implicit, consistent accelerations at every load change)
 
 
 @dataclass
@@ -38,6 +39,8 @@ class PlantSettings:
                                "with dtau_tremor_*, each internal step at its midpoint value)")
     internal_step: float = setting(MAX_INTERNAL_STEP, "s",
                               "largest RK4 step inside a macro step, (0, 1e-3] and <= macro step")
+    exo_internal_step: float = setting(2.5e-3, "s", "with_exoskeleton: largest generalized-alpha step "
+                                       "inside a macro step, (0, 5e-3] and <= macro step")
     gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "gravity along forearm x (across), [-100, 100]")
     gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "gravity along forearm y (distal), [-100, 100]")
     gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "gravity along forearm z (up), [-100, 100]")
@@ -65,6 +68,8 @@ class PlantSettings:
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
         p.check_range("exo_damping", self.exo_damping, 0.0, 10.0, "N*m*s/rad")
         p.check_range("internal_step", self.internal_step, 0.0, MAX_INTERNAL_STEP, "s",
+                      low_open=True)
+        p.check_range("exo_internal_step", self.exo_internal_step, 0.0, MAX_EXO_INTERNAL_STEP, "s",
                       low_open=True)
         p.check_range("dq0_rud", self.dq0_rud, -50.0, 50.0, "rad/s")
         p.check_range("dq0_fe", self.dq0_fe, -50.0, 50.0, "rad/s")

@@ -17,7 +17,10 @@ over the macro step (zero-order hold, as the FMI co-simulation step delivers the
 Forearm only: explicit RK4, chosen over the implicit generalized-alpha solver because the
 wrist is not stiff at 1 ms (end stops included: omega*dt < 0.5 for every preset), it needs
 no Newton iterations and its energy error is of 4th order. With the closed chain: implicit
-generalized-alpha on the index-3 constraints (see ``exudyn_simulation_settings``).
+generalized-alpha on the index-3 constraints (see ``exudyn_simulation_settings``) at
+``h / ceil(h / exo_internal_step)`` (default 2.5 ms), restarted with consistent
+accelerations whenever the held torques change, which keeps it second order across the
+torque jumps between macro steps (see ``_restart_with_consistent_accelerations``).
 """
 from __future__ import annotations
 
@@ -128,8 +131,9 @@ def exudyn_simulation_settings(end_time: float, number_of_steps: int, constraine
     if constrained:
         ti.solverType = exu.DynamicSolverType.GeneralizedAlpha
         ti.generalizedAlpha.spectralRadius = 0.9
-        # measured: closure errors stay near 3e-11 m/rad (1e-8: 7e-13 at 45 % more cost)
-        ti.newton.relativeTolerance = 1e-6
+        # measured over 20 s at the default 2.5 ms step: closure errors at most 1.3e-10 m/rad
+        # (1e-6: 5.3e-10 at the same cost; 1e-8: 1e-11 at 4 % more)
+        ti.newton.relativeTolerance = 1e-7
         ti.newton.absoluteTolerance = 1e-10
         ti.newton.useModifiedNewton = True
         ti.adaptiveStep = False
@@ -197,9 +201,25 @@ class WristPlantSimulator:
         coordinates = np.asarray(data.GetODE2Coordinates())
         return closure_residual(self.hand, coordinates[:2], coordinates[2:])
 
+    def closure_error(self) -> float:
+        """Largest loop-closure error now (m or rad): the closing joint's algebraic
+        equations (position and orientation) as Exudyn evaluates them, about 7 us (a tenth
+        of ``closure_residual``, which they equal); 0 without the exoskeleton."""
+        if not self.with_exoskeleton:
+            return 0.0
+        hd = self._handles
+        hd.solver.ComputeAlgebraicEquations(hd.mbs)
+        return float(np.abs(hd.solver.GetSystemResidual()[-hd.solver.GetAEsize():]).max())
+
+    @property
+    def step_setting(self) -> str:
+        """The setting that bounds the integrator's step: ``internal_step`` (RK4) or, with
+        the exoskeleton, ``exo_internal_step`` (generalized-alpha)."""
+        return "exo_internal_step" if self.with_exoskeleton else "internal_step"
+
     def internal_steps(self, h: float) -> int:
         """Number of integrator steps used for a macro step ``h`` (s)."""
-        return max(1, math.ceil(h / self.settings.internal_step - 1e-9))
+        return max(1, math.ceil(h / getattr(self.settings, self.step_setting) - 1e-9))
 
     def make_step(self, h: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0),
                   dtau_tremor=(0.0, 0.0)) -> np.ndarray:
@@ -213,9 +233,10 @@ class WristPlantSimulator:
         """
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"macro step h must be a finite number > 0 s, got {h!r}")
-        if h < self.settings.internal_step * (1.0 - 1e-12):
-            raise ValueError(f"internal_step must be in (0, {h:g}] s (not longer than the macro "
-                             f"step), got {self.settings.internal_step!r}")
+        name = self.step_setting
+        if h < getattr(self.settings, name) * (1.0 - 1e-12):
+            raise ValueError(f"{name} must be in (0, {h:g}] s (not longer than the macro "
+                             f"step), got {getattr(self.settings, name)!r}")
         if self._h is None or h != self._h:
             self._t_base, self._k, self._h = self.time, 0, h
         wrist = [float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]
@@ -233,13 +254,17 @@ class WristPlantSimulator:
         return self.state
 
     def _solve(self, wrist, tau_exo, t_start: float, t_end: float, n: int, dt: float) -> None:
-        """Integrate from t_start to t_end (s) in n steps of dt (s) with the joint torques held."""
+        """Integrate from t_start to t_end (s) in n steps of dt (s) with the joint torques held
+        (new torques: the closed chain restarts with consistent accelerations, also at each
+        step of a tremor ramp, whose increments would otherwise add a first-order error)."""
         if self.with_exoskeleton:
             torque = wrist + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
         else:
             torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
         hd = self._handles
         hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
+        if self.with_exoskeleton:
+            self._restart_with_consistent_accelerations(t_start)
         it = hd.solver.it
         # the solvers start from their own current time, which only SolveSteps advances
         it.currentTime = it.startTime = t_start
@@ -248,6 +273,24 @@ class WristPlantSimulator:
         # the solvers take steps of maxStepSize (clipped to endTime), so set both
         it.initialStepSize = it.maxStepSize = dt
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
+
+    def _restart_with_consistent_accelerations(self, t_start: float) -> None:
+        """Restart generalized-alpha from the current state with accelerations consistent
+        with the new loads. Its algorithmic accelerations otherwise carry the previous loads
+        into the next step, a first-order error at every change of a held torque: over four
+        5 ms steps of jumps by up to 3 N*m, 1.7e-3 rad at 2.5 ms and 8e-4 rad at 1 ms against
+        the exact reduced model, restarted 2.8e-5 rad at 2.5 ms (tests/unit/test_tawe.py).
+        The restart costs about 90 us, fewer internal steps save more."""
+        import exudyn as exu
+
+        hd, initial = self._handles, exu.ConfigurationType.Initial
+        data = hd.mbs.systemData
+        data.SetODE2Coordinates(data.GetODE2Coordinates(), configuration=initial)
+        data.SetODE2Coordinates_t(data.GetODE2Coordinates_t(), configuration=initial)
+        data.SetAECoordinates(data.GetAECoordinates(), configuration=initial)
+        data.SetDataCoordinates(data.GetDataCoordinates(), configuration=initial)
+        hd.solver.it.currentTime = hd.solver.it.startTime = t_start
+        hd.solver.InitializeSolverInitialConditions(hd.mbs, hd.simulation_settings)
 
     def energy(self) -> float:
         """Mechanical energy of the hand (J): kinetic plus gravity potential."""

@@ -28,6 +28,8 @@ class WristPlantFacade(CosimFacade):
         *(Var(f"dq_{axis}", "output", 0.0, "rad/s", f"wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"q_exo_{i}", "output", 0.0, "rad", f"TAWE joint w{i} angle (0 without the exoskeleton)")
           for i in range(1, 7)),
+        Var("closure_residual", "output", 0.0, "m", "largest TAWE loop-closure error, position (m) or "
+            "orientation (rad) (0 without the exoskeleton)"),
         *parameters_from_settings(PlantSettings),
     )
     OUTPUT_NAMES = STATE_NAMES
@@ -49,6 +51,7 @@ class WristPlantFacade(CosimFacade):
         if self.core.with_exoskeleton:
             for name, value in zip(self.EXO_NAMES, self.core.exo_angles):
                 values[name] = float(value)
+            values["closure_residual"] = self.core.closure_error()
 
     def step(self, current_time: float, step_size: float) -> None:
         core = self.core

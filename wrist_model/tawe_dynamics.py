@@ -22,14 +22,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from wrist_model.hand import DEFAULT_GRAVITY, HandModel
-from wrist_model.tawe import ATTACH_POINT, EXO_DAMPING, TAWE_JOINTS, exo_frames
+from wrist_model.tawe import (ATTACH_POINT, EXO_DAMPING, TAWE_JOINTS, ClosureError, closure_residual,
+                              exo_frames)
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 
-def _exo_axes(frames):
-    """World axis and origin of every exo joint for the frames of ``exo_frames``."""
-    return [(R[:, AXIS_INDEX[j.axis]], p) for j, (p, R) in zip(TAWE_JOINTS, frames)]
+def _exo_axes(frames) -> tuple[np.ndarray, np.ndarray]:
+    """World axes and origins (6x3 each, a row per exo joint) for the frames of ``exo_frames``."""
+    return (np.array([R[:, AXIS_INDEX[j.axis]] for j, (_, R) in zip(TAWE_JOINTS, frames)]),
+            np.array([p for p, _ in frames]))
 
 
 @dataclass(frozen=True)
@@ -55,15 +57,11 @@ class TaweReducedModel:
         frames = exo_frames(w)
         p_attach, R_attach = frames[-1]
         point = p_attach + R_attach @ ATTACH_POINT
-        J_w = np.zeros((6, 6))
-        for i, (axis, origin) in enumerate(_exo_axes(frames)):
-            J_w[:3, i] = np.cross(axis, point - origin)
-            J_w[3:, i] = axis
+        axes, origins = _exo_axes(frames)
+        J_w = np.vstack([np.cross(axes, point - origins).T, axes.T])
         p_dorsum, _ = self.hand.dorsum_pose(q)
-        J_q = np.zeros((6, 2))
-        for j, axis in enumerate(self.hand.axes(q).T):
-            J_q[:3, j] = -np.cross(axis, p_dorsum - self.hand.p_W)
-            J_q[3:, j] = -axis
+        hand_axes = self.hand.axes(q).T
+        J_q = -np.vstack([np.cross(hand_axes, p_dorsum - self.hand.p_W).T, hand_axes.T])
         return J_q, J_w
 
     def exo_rates(self, q, w, dq) -> np.ndarray:
@@ -83,26 +81,25 @@ class TaweReducedModel:
                    np.hstack([J_v_hand, np.zeros((3, 6))]), np.hstack([J_omega_hand, np.zeros((3, 6))]),
                    self.hand.p_W + self.hand.com_offset(q))]
         frames = exo_frames(w)
-        axes = _exo_axes(frames)
+        axes, origins = _exo_axes(frames)
         for k, (joint, (p, R)) in enumerate(zip(TAWE_JOINTS, frames)):
             com = p + R @ joint.com
             J_v, J_omega = np.zeros((3, 8)), np.zeros((3, 8))
-            for i in range(k + 1):  # a serial chain: every joint up to k moves link k
-                axis, origin = axes[i]
-                J_v[:, 2 + i] = np.cross(axis, com - origin)
-                J_omega[:, 2 + i] = axis
+            # a serial chain: every joint up to k moves link k
+            J_v[:, 2:3 + k] = np.cross(axes[:k + 1], com - origins[:k + 1]).T
+            J_omega[:, 2:3 + k] = axes[:k + 1].T
             bodies.append((joint.mass, R @ joint.inertia @ R.T, J_v, J_omega, com))
         return bodies
 
-    def mass_matrix(self, theta) -> np.ndarray:
-        """Open-tree mass matrix (8x8, kg*m^2)."""
+    def mass_matrix(self, theta, bodies=None) -> np.ndarray:
+        """Open-tree mass matrix (8x8, kg*m^2); ``bodies``: ``self.bodies(theta)`` if known."""
         return sum(m * J_v.T @ J_v + J_omega.T @ inertia @ J_omega
-                   for m, inertia, J_v, J_omega, _ in self.bodies(theta))
+                   for m, inertia, J_v, J_omega, _ in bodies or self.bodies(theta))
 
-    def gravity_forces(self, theta) -> np.ndarray:
-        """Generalized gravity forces of the open tree (N*m)."""
+    def gravity_forces(self, theta, bodies=None) -> np.ndarray:
+        """Generalized gravity forces of the open tree (N*m); ``bodies`` as in ``mass_matrix``."""
         g = np.asarray(self.gravity, dtype=float)
-        return sum(J_v.T @ (m * g) for m, _, J_v, _, _ in self.bodies(theta))
+        return sum(J_v.T @ (m * g) for m, _, J_v, _, _ in bodies or self.bodies(theta))
 
     def coriolis(self, theta, dtheta, eps: float = 1e-6) -> np.ndarray:
         """Velocity terms c(theta, theta') (N*m): per body J_v^T m (dJ_v/dt theta')
@@ -120,14 +117,47 @@ class TaweReducedModel:
         return c
 
     # --- reduced dynamics ----------------------------------------------------------------
+    def constraint_map(self, q, w) -> np.ndarray:
+        """``J_c`` (8x2, rad/rad): open-tree rates per wrist rate on the closed loop."""
+        J_q, J_w = self.closure_jacobian(q, w)
+        return np.vstack([np.eye(2), -np.linalg.solve(J_w, J_q)])
+
+    def configuration_terms(self, q, w) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The reduced model's terms that depend on the configuration only, at a closed
+        pose: ``(M_r 2x2 kg*m^2, gravity torque 2 N*m, D_r 2x2 N*m*s/rad, J_u^T 2x2)``,
+        with ``M_r q'' = gravity - D_r q' - (velocity terms) + tau_wrist + J_u^T u_exo``."""
+        theta = np.concatenate([np.asarray(q, float), np.asarray(w, float)])
+        bodies = self.bodies(theta)
+        J_c = self.constraint_map(q, w)
+        damping = np.concatenate([self.wrist_damping, np.full(6, self.exo_damping)])
+        return (J_c.T @ self.mass_matrix(theta, bodies) @ J_c, J_c.T @ self.gravity_forces(theta, bodies),
+                J_c.T @ (damping[:, None] * J_c), J_c[2:4, :].T)
+
+    def close_loop(self, q, w_guess, tolerance: float = 1e-13, iterations: int = 20) -> np.ndarray:
+        """Exo angles w (rad) that close the loop at wrist angles q, by Newton's method from
+        ``w_guess`` on the same assembly branch (a nearby pose's angles, ideally moved by
+        ``J_c``) with the analytic Jacobian: ``J_w``, its rotation rows in the back-of-hand
+        frame as ``closure_residual``'s orientation error is (exact at convergence, so the
+        iteration converges fast). Raises ClosureError when it does not converge."""
+        q, w = np.asarray(q, float), np.array(w_guess, dtype=float)
+        R_dorsum = self.hand.dorsum_pose(q)[1]
+        for _ in range(iterations):
+            r = closure_residual(self.hand, q, w)
+            if np.max(np.abs(r)) <= tolerance:
+                return w
+            J_w = self.closure_jacobian(q, w)[1]
+            w = w - np.linalg.solve(np.vstack([J_w[:3], R_dorsum.T @ J_w[3:]]), r)
+        raise ClosureError(f"the TAWE loop does not close at q_rud = {q[0]:.4g} rad, q_fe = {q[1]:.4g} rad "
+                           f"from the guess {np.asarray(w_guess).round(4).tolist()} rad "
+                           f"(residual {np.max(np.abs(r)):.2g})")
+
     def reduced(self, q, dq, w, tau_wrist=(0.0, 0.0), u_exo=(0.0, 0.0), eps: float = 1e-6):
         """(M_r 2x2, f_r 2, J_u^T 2x2) with M_r q'' = f_r + J_u^T u_exo; f_r includes
         gravity, damping, Coriolis and the wrist torques ``tau_wrist`` (N*m)."""
         q, dq, w = np.asarray(q, float), np.asarray(dq, float), np.asarray(w, float)
-        J_q, J_w = self.closure_jacobian(q, w)
-        G = -np.linalg.solve(J_w, J_q)
-        J_c = np.vstack([np.eye(2), G])
-        dw = G @ dq
+        J_c = self.constraint_map(q, w)
+        J_w = self.closure_jacobian(q, w)[1]
+        dw = J_c[2:] @ dq
         theta, dtheta = np.concatenate([q, w]), np.concatenate([dq, dw])
         # dJ/dt theta' along the motion, then b = theta'' - J_c q''
         plus = self.closure_jacobian(q + eps * dq, w + eps * dw)

@@ -133,18 +133,33 @@ def wiring_problems(scenario: Scenario) -> list[str]:
     return problems
 
 
+def hold_problems(scenario: Scenario) -> list[str]:
+    """A controller fed a tremor forecast (``pred_tremor_*``) that assumes another
+    ``tremor_hold`` than the plant integrating the true tremor (``tau_tremor_*``): its
+    prediction would carry the tremor half a step early or late."""
+    def holds(input_prefix):
+        return [(inst.name, parameter(inst, "tremor_hold")) for inst in scenario.instances
+                if parameter(inst, "tremor_hold") is not None
+                and any(_feeder(scenario, inst.name, var.name) for var in inst.interface.inputs()
+                        if var.name.startswith(input_prefix))]
+    return [f"{controller}.tremor_hold = {assumed!r} but {plant}.tremor_hold = {applied!r}: set both alike"
+            for controller, assumed in holds("pred_tremor_") for plant, applied in holds("tau_tremor_")
+            if assumed != applied]
+
+
 @pytest.mark.parametrize("name", [name for name, _ in shipped_scenarios()])
 def test_no_shipped_scenario_lets_the_predictor_read_the_sample_the_plant_integrates(name):
     scenario = load_scenario(name)
     assert timing_problems(scenario) == []
     assert wiring_problems(scenario) == []
+    assert hold_problems(scenario) == []
 
 
 # --- the checks on scenarios written here ------------------------------------------------
 
 @pytest.fixture(scope="module")
 def loop_fmus(project_fmu):
-    return {name: project_fmu(name) for name in ("TremorSource", "TremorPredictor", "WristPlant")}
+    return {name: project_fmu(name) for name in ("TremorSource", "TremorPredictor", "WristPlant", "MPCController")}
 
 
 def write(tmp_path, loop_fmus, source="", predictor="", tremor_from="tremor_obs_*", extra="", record="",
@@ -210,6 +225,22 @@ def test_a_loop_reading_the_observed_tremor_passes(tmp_path, loop_fmus, options)
 ], ids=["true-tremor", "zero-delay", "delay-mismatch", "oracle-without-preview"])
 def test_a_loop_that_leaks_or_mislabels_the_tremor_fails(tmp_path, loop_fmus, options, check, problems):
     assert check(write(tmp_path, loop_fmus, **options)) == problems
+
+
+@pytest.mark.parametrize("controller_hold,problems", [
+    ("zero", []),
+    ("first", ["controller.tremor_hold = 'first' but plant.tremor_hold = 'zero': set both alike"]),
+])
+def test_a_controller_must_hold_the_tremor_as_the_plant_does(tmp_path, loop_fmus, controller_hold, problems):
+    controller = f"""
+        [fmus.controller]
+        fmu = "{loop_fmus['MPCController']}"
+        parameters = {{ tremor_hold = "{controller_hold}" }}
+        [[connections]]
+        from = "predictor.pred_tremor_*"
+        to = "controller.pred_tremor_*"
+"""
+    assert hold_problems(write(tmp_path, loop_fmus, extra=controller)) == problems
 
 
 def test_the_trace_goes_through_feedthrough_relays_and_stops_at_a_step_delay():

@@ -15,6 +15,7 @@ H = 0.005
 INPUTS = [f"tau_{c}_{a}" for c in ("exo", "tremor", "user") for a in ("rud", "fe")]
 OUTPUTS = ["q_rud", "q_fe", "dq_rud", "dq_fe"]
 EXO_OUTPUTS = [f"q_exo_{i}" for i in range(1, 7)]
+CLOSURE_OUTPUT = "closure_residual"  # m or rad, with the exoskeleton
 
 
 def torque_profile(n, seed=3):
@@ -46,9 +47,9 @@ def test_model_description_declares_units_and_no_feedthrough(wristplant):
     assert variables["dq_rud"].unit == "rad/s"
     assert variables["internal_step"].unit == "s"
     outputs = wristplant.md.outputs
-    assert [u.variable.name for u in outputs] == OUTPUTS + EXO_OUTPUTS
+    assert [u.variable.name for u in outputs] == OUTPUTS + EXO_OUTPUTS + [CLOSURE_OUTPUT]
     assert all(u.dependencies == [] for u in outputs)  # state outputs: no direct feedthrough
-    assert sorted(u.variable.name for u in wristplant.md.initialUnknowns) == sorted(OUTPUTS + EXO_OUTPUTS)
+    assert sorted(u.variable.name for u in wristplant.md.initialUnknowns) == sorted(OUTPUTS + EXO_OUTPUTS + [CLOSURE_OUTPUT])
 
 
 def test_fmu_reproduces_the_core_trajectory(wristplant):
@@ -164,4 +165,6 @@ def test_fmu_with_the_exoskeleton_matches_the_core_and_outputs_the_linkage(wrist
     assert_allclose(fmu_states, core_states, rtol=0, atol=1e-12)
     assert_allclose(inst.get(*EXO_OUTPUTS), plant.exo_angles, rtol=0, atol=1e-12)
     assert np.max(np.abs(plant.exo_angles)) > 0.01
+    assert_allclose(inst.get(CLOSURE_OUTPUT), [plant.closure_error()], rtol=0, atol=1e-15)
+    assert 0.0 < plant.closure_error() < 1e-9
     inst.slave.freeInstance()

@@ -124,3 +124,23 @@ def test_nominal_mannequin_model_tracks_other_hands(plant_preset):
     times, states, refs, *_ = run_closed_loop(plant_preset=plant_preset, nominal_preset="mannequin")
     _, worst = tracking_metrics(times, states, refs)
     assert np.all(worst <= TRACKING_MAX_BOUND), worst
+
+
+def test_an_input_rate_weight_stops_the_chatter_on_a_lighter_hand():
+    """The p5_female hand (58 % of the mannequin's mass) under an MPC with the mannequin model:
+    with the thesis's cost the FE command alternates at 100 Hz (the Nyquist frequency); an
+    input-rate weight R_d = 0.1 removes it and tracks better (measured over 20 s under the
+    master: FE torque RMS 3.6 -> 0.11 N*m, FE tracking RMS 0.46 -> 0.30 deg)."""
+    def run(**rate):
+        times, states, refs, commands, _, _ = run_closed_loop(
+            seconds=3.0, plant_preset="p5_female", nominal_preset="mannequin", solver="daqp", **rate)
+        late = times > 1.0
+        step_to_step = np.diff(commands[late, 1])
+        return np.sqrt(np.mean(step_to_step ** 2)), tracking_metrics(times, states, refs)[0][1]
+
+    chatter, fe_rms = run()
+    damped, damped_fe_rms = run(rate_weight_rud=0.1, rate_weight_fe=0.1)
+    # measured over these 3 s: 6.2 and 6.1e-4 N*m per step; FE RMS 7.7e-3 and 5.4e-3 rad
+    assert chatter > 1.0                  # N*m per step: the sign flips every step
+    assert damped < 0.01 * chatter
+    assert damped_fe_rms < fe_rms

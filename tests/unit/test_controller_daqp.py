@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from controller_fmu import ControllerSettings, MPCController, QpStatus
+from controller_fmu.controller import stage_tremor
 from tests.unit.test_controller_mpc import PATHS_U0_TOLERANCE, hold_reference, recorded_instances, replay
 
 SLACK_TOLERANCE = 1e-6      # rad, rad/s: planned violations of the two paths
@@ -48,7 +49,7 @@ def test_plan_states_are_the_prediction_of_the_linear_model(both_replays):
         s = controller.settings
         lin = controller.model.discretize(data["x0"][i], data["u_last"][i], s.sample_time, s.discretisation)
         tremor = data["tremor"][i]
-        affine = lin.K + np.vstack([tremor[:1], tremor[:-1]]) @ lin.B.T
+        affine = lin.K + stage_tremor(tremor, s.tremor_hold) @ lin.B.T
         x, rollout = data["x0"][i], []
         for k in range(s.horizon):
             x = lin.A @ x + lin.B @ step.plan.u[k] + affine[k]

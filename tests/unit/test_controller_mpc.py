@@ -346,3 +346,57 @@ def test_bmflc_regressors_are_eq_3_18():
     assert_allclose(J[k, 0], np.concatenate([np.sin(omega * t), np.cos(omega * t), np.zeros(6)]))
     assert_allclose(J[k, 1], np.concatenate([np.zeros(6), np.sin(omega * t), np.cos(omega * t)]))
     assert ControllerSettings().bmflc_regressors() is None
+
+
+@pytest.mark.parametrize("hold,offset", [("zero", 0.0), ("first", 0.5)])
+def test_stage_tremor_is_the_torque_the_plant_applies_over_each_stage(hold, offset):
+    """A ramp forecast tau(t + k h), k = 1..N: stage j carries tau(t + j h) with the tremor
+    held (the value at t extrapolated), and tau(t + (j + 1/2) h), the ramp's mean over
+    the stage, with it ramped (first-order hold)."""
+    from controller_fmu.controller import stage_tremor
+
+    slope, start = np.array([3.0, -2.0]), np.array([0.1, 0.4])       # N*m/s, N*m at t
+    forecast = start + slope * H * np.arange(1, N + 1)[:, None]
+    expected = start + slope * H * (np.arange(N)[:, None] + offset)
+    assert_allclose(stage_tremor(forecast, hold), expected, rtol=0, atol=1e-14)
+
+
+def test_tremor_hold_is_checked():
+    problems = ControllerSettings(tremor_hold="linear").validate()
+    assert any("tremor_hold" in p and "first" in p for p in problems)
+
+
+RATE_WEIGHTS = dict(rate_weight_rud=5.0, rate_weight_fe=20.0)
+# N*m: with R_d the cost is flatter along some plans; on one tremor_fast instance PIQP-direct
+# stops 1.46e-4 N*m from DAQP and cvxpy (which agree to 2e-7) at a cost only 2.6e-8 relative
+# higher, inside its relative tolerance (measured); everywhere else the paths agree to 2.1e-5
+RATE_PATHS_U0_TOLERANCE = 3e-4
+
+
+def test_the_input_rate_term_is_the_same_problem_on_every_path():
+    """With R_d > 0 the sparse PIQP path, the condensed DAQP path and the cvxpy model
+    (written apart, with the change u_k - u_{k-1} spelled out) agree on every recorded
+    instance (u_{-1} = the recorded last command)."""
+    data, overrides = recorded_instances()
+    with_rate = [{**o, **RATE_WEIGHTS} for o in overrides]
+    reference, _ = replay(data, with_rate, "cvxpy")
+    for solver in ("piqp", "daqp"):
+        u0, _ = replay(data, with_rate, solver)
+        assert_allclose(u0, reference, rtol=0, atol=RATE_PATHS_U0_TOLERANCE, err_msg=solver)
+    without, _ = replay(data, overrides, "piqp")
+    assert np.abs(without - reference).max() > 10 * RATE_PATHS_U0_TOLERANCE   # the term does act
+
+
+@pytest.mark.parametrize("solver", ["piqp", "daqp", "cvxpy"])
+def test_a_heavy_input_rate_weight_keeps_the_last_command(solver):
+    settings = ControllerSettings(solver=solver, rate_weight_rud=1e7, rate_weight_fe=1e7, **WIDE)
+    controller = MPCController(settings)
+    controller.command.last = np.array([0.3, -0.4])
+    step = controller.make_step(np.array([0.1, -0.3, 0.8, -1.2]), hold_reference(0.2, 0.1))
+    changes = np.diff(np.vstack([[0.3, -0.4], step.plan.u]), axis=0)
+    assert np.abs(changes).max() < 5e-4   # N*m per step (measured 3.0e-4; 15.5 without R_d)
+
+
+def test_input_rate_weights_are_checked():
+    problems = ControllerSettings(rate_weight_rud=-1.0, rate_weight_fe=float("nan")).validate()
+    assert sum("rate_weight_" in p for p in problems) == 2

@@ -59,6 +59,17 @@ def test_closure_holds_within_1e9_over_a_60_s_run():
     assert worst < 1e-9
 
 
+def test_closure_error_is_the_largest_closure_residual():
+    """The plant's fast closure output (the closing joint's own displacement and rotation in
+    Exudyn) against the kinematic residual of wrist_model; 0 without the exoskeleton."""
+    plant = _plant(dq0_fe=2.0)
+    for k in range(40):
+        plant.make_step(H, (0.5, -0.4), (0.1 * np.sin(31.4 * k * H), 0.0))
+        assert_allclose(plant.closure_error(), np.max(np.abs(plant.closure_residual())), rtol=1e-3, atol=1e-14)
+    assert plant.closure_error() > 0.0
+    assert WristPlantSimulator(PlantSettings()).closure_error() == 0.0
+
+
 def _total_energy(plant) -> float:
     """Hand plus every exoskeleton link: kinetic and gravity potential (J)."""
     data = plant._handles.mbs.systemData
@@ -76,19 +87,55 @@ def _total_energy(plant) -> float:
     return energy
 
 
-@pytest.mark.parametrize("gravity_z,internal_step,tolerance", [(0.0, 1e-3, 1e-7), (-9.80665, 2.5e-4, 2e-4)])
+@pytest.mark.parametrize("gravity_z,internal_step,tolerance", [(0.0, 2.5e-3, 5e-7), (-9.80665, 2.5e-4, 2e-4)])
 def test_closed_chain_conserves_energy_without_damping(gravity_z, internal_step, tolerance):
     """Constraint forces do no work: with all damping off, the energy of hand and linkage
-    stays constant (measured: 2.4e-9 relative without gravity at 1 ms; with gravity the
-    hand swings through full turns and the error, 5e-5 at 0.25 ms, falls as dt^2)."""
+    stays constant (measured: 7e-8 relative without gravity at the default 2.5 ms; with
+    gravity the hand swings through full turns and the error, 6e-5 at 0.25 ms, falls as dt^2)."""
     plant = _plant(exo_damping=0.0, damping_rud=0.0, damping_fe=0.0, end_stops=False,
-                   dq0_rud=0.2, dq0_fe=0.5, gravity_z=gravity_z, internal_step=internal_step)
+                   dq0_rud=0.2, dq0_fe=0.5, gravity_z=gravity_z, exo_internal_step=internal_step)
     e0 = _total_energy(plant)
     drift = 0.0
     for _ in range(200):
         plant.make_step(H, (0.0, 0.0))
         drift = max(drift, abs(_total_energy(plant) - e0))
     assert drift / abs(e0) < tolerance
+
+
+JUMP_TOLERANCE = 5e-5  # rad, over the 4 steps below
+
+
+def reduced_model_rk4(model, x, w, torques, dt):
+    """RK4 of the exact reduced model on (q, dq, w), each torque pair held over one macro step."""
+    def rhs(y, u):
+        q, dq, w = y[:2], y[2:4], y[4:]
+        return np.concatenate([dq, model.accelerations(q, dq, w, (0.0, 0.0), u), model.exo_rates(q, w, dq)])
+
+    y, states = np.concatenate([x, w]), []
+    for u in torques:
+        for _ in range(round(H / dt)):
+            k1 = rhs(y, u)
+            k2 = rhs(y + dt / 2 * k1, u)
+            k3 = rhs(y + dt / 2 * k2, u)
+            k4 = rhs(y + dt * k3, u)
+            y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        states.append(y[:4])
+    return np.array(states)
+
+
+def test_held_torque_jumps_are_integrated_to_second_order():
+    """Every macro step brings new held torques; the plant restarts generalized-alpha with
+    consistent accelerations, so a jump costs no first-order error. Against RK4 of the exact
+    reduced model over 4 steps of jumps by up to 3 N*m: 2.8e-5 rad at the default 2.5 ms
+    (1.1e-4 at 5 ms, 4.4e-6 at 1 ms: second order); without the restart 1.7e-3 rad at
+    2.5 ms and 8.0e-4 at 1 ms (first order)."""
+    from wrist_model.tawe_dynamics import TaweReducedModel
+
+    plant = _plant(end_stops=False)
+    torques = [(3.0, -2.0), (-1.0, 2.5), (0.5, 0.0), (2.0, 1.0)]
+    expected = reduced_model_rk4(TaweReducedModel(plant.hand), plant.state, plant.exo_angles, torques, 2.5e-4)
+    measured = np.array([plant.make_step(H, u) for u in torques])
+    assert np.abs(measured[:, :2] - expected[:, :2]).max() < JUMP_TOLERANCE
 
 
 def test_actuators_drive_the_wrist_through_the_linkage():
@@ -98,3 +145,11 @@ def test_actuators_drive_the_wrist_through_the_linkage():
         b = driven.make_step(H, (0.0, 0.2))  # w2 only
     assert np.max(np.abs(b[:2] - a[:2])) > 1e-3
     assert_allclose(free.state[:2], [0.1, 0.3], atol=1e-9)  # nothing moves without load
+
+
+def test_exo_internal_step_is_checked():
+    assert PlantSettings(exo_internal_step=0.01).validate() == ["exo_internal_step must be in (0, 0.005] s, got 0.01"]
+    plant = _plant(exo_internal_step=5e-3)
+    with pytest.raises(ValueError, match=r"exo_internal_step must be in \(0, 0.0025\] s"):
+        plant.make_step(0.0025, (0.0, 0.0))
+    assert plant.internal_steps(H) == 1 and _plant().internal_steps(H) == 2

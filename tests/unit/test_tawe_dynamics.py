@@ -51,3 +51,21 @@ def test_actuator_jacobian_maps_w1_w2_torques():
     dw = model.exo_rates(q, w, dq)
     u = np.array([0.8, -0.4])
     assert_allclose(u @ dw[:2], (J_uT @ u) @ dq, rtol=1e-12)
+
+
+def test_close_loop_converges_from_a_nearby_pose_and_refuses_an_open_one():
+    import dataclasses
+
+    from wrist_model import hand_preset
+    from wrist_model.tawe import ClosureError, assemble, closure_residual
+
+    hand = hand_preset("cad")
+    model = TaweReducedModel(hand)
+    q0, q = np.array([0.1, 0.4]), np.array([0.15, 0.55])
+    w0 = assemble(hand, q0)
+    w = model.close_loop(q, w0 + model.constraint_map(q0, w0)[2:] @ (q - q0))
+    assert np.max(np.abs(closure_residual(hand, q, w))) <= 1e-13
+    assert_allclose(w, assemble(hand, q), rtol=0, atol=1e-10)
+    far = TaweReducedModel(dataclasses.replace(hand, dorsum_p_E=np.array([0.0, 1.0, 0.0])))  # 1 m away
+    with pytest.raises(ClosureError, match="does not close at q_rud = 0.1 rad, q_fe = 0.4 rad"):
+        far.close_loop(q0, w0)
