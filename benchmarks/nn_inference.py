@@ -1,21 +1,25 @@
 """Tremor-network speed: batch-1 inference latency on one core and training throughput.
 
-1. Seq CNN-LSTM 1 at 1 kHz (1000 samples x 3 channels in, 100 out), batch 1: the baseline
-   is plain eager torch as a user would call it (``torch.no_grad``, torch's default thread
-   count); the optimised path is ``tremor_networks.inference`` (one thread,
-   ``torch.inference_mode``, the traced and frozen graph).
+1. Seq CNN-LSTM 1 at 1 kHz (1000 samples x 3 channels in, 100 out), batch 1, one core: the
+   baseline is plain eager torch as a user would call it (``torch.no_grad``) on one thread
+   (on shared cores torch's default thread count only measures the contention); then the
+   two engines of ``tremor_networks.inference``: frozen TorchScript, and ONNX Runtime
+   (exported in memory, one intra- and inter-op thread, sequential, IOBinding) at graph
+   optimisation levels ``disable`` and ``all`` (which fuses Conv + tanh and Gemm + tanh; the
+   BatchNorm follows the tanh, Keras's order, so it cannot be folded into the Conv).
 2. The in-loop model (Seq CNN-LSTM 1 at 200 Hz, 200 samples of FE tremor torque in, 20
-   out): the full ``NetworkForecast.forecast(history)`` step (scaling, network, unscaling),
-   against the same eager baseline on the network alone.
+   out): the same paths on the network, then the full ``NetworkForecast.forecast(history)``
+   step (scaling, network, unscaling) with each engine, and each engine's start-up time
+   (trace + freeze, or ONNX export + session).
 3. Training throughput of Seq CNN-LSTM 1 at 1 kHz, batches of 64, one thread (windows per
    second per core): the training loop's batch gathering from the window views
    (``training.gather_batch``) against the baseline ``DataLoader`` over
    ``TremorDataset.torch_dataset`` (one window copied per item, then collated).
 
 Every timing is a median and p99 over many calls after a warm-up; each ratio is the speed-up
-over the baseline (> 1: faster) measured in this run on this machine. Goals (issue 7): <= 250 us at 1 kHz,
-<= 100 us in the loop. ONNX Runtime is not installed here, so only torch paths are timed.
-Weights are random (Keras initialisation): the cost does not depend on their values.
+over the eager baseline (> 1: faster) measured in this run on this machine. Goals (issue 7):
+<= 250 us at 1 kHz, <= 100 us in the loop. Weights are random (Keras initialisation): the
+cost does not depend on their values.
 
     python benchmarks/nn_inference.py [--calls 2000] [--batches 12] [--repeats 3] [--json out.json]
 """
@@ -63,48 +67,55 @@ def network(input_samples: int, n_inputs: int, horizon: int):
     return model.eval()
 
 
-def bench_1khz(calls: int, default_threads: int) -> dict:
+def engine_paths(model, input_samples: int, n_inputs: int, calls: int) -> dict:
+    """Every latency path on ``model`` for one random batch-1 input, one thread, and each
+    engine's largest difference from the eager forecast."""
     import torch
 
-    from tremor_networks.inference import frozen_model
+    from tremor_networks.inference import OnnxRuntimeRunner, TorchScriptRunner
 
-    model = network(1000, 3, 100)
-    x = torch.rand(1, 1000, 3)
-    torch.set_num_threads(default_threads)
-    with torch.no_grad():
-        baseline = timings(lambda: model(x), calls)
+    x = torch.rand(1, input_samples, n_inputs)
     torch.set_num_threads(1)
-    with torch.inference_mode():
-        eager_one = timings(lambda: model(x), calls)
-        fast = frozen_model(model, 1000, 3)
-        optimised = timings(lambda: fast(x), calls)
-        error = float((fast(x) - model(x)).abs().max())
-    return {"baseline": stats(baseline), "eager_one_thread": stats(eager_one), "optimised": stats(optimised),
-            "max_abs_difference": error}
+    with torch.no_grad():
+        paths = {"eager": stats(timings(lambda: model(x), calls))}
+        reference = model(x).numpy()
+    runners = {"torchscript": TorchScriptRunner(model, input_samples, n_inputs),
+               "onnxruntime_disable": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="disable"),
+               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all")}
+    errors = {}
+    for name, runner in runners.items():
+        runner.input[:] = x.numpy()
+        paths[name] = stats(timings(runner.run, calls))
+        errors[name] = float(np.abs(runner.run() - reference).max())
+    return {"paths": paths, "max_abs_difference": errors}
 
 
-def bench_loop(calls: int, default_threads: int) -> dict:
-    import torch
+def bench_1khz(calls: int) -> dict:
+    return engine_paths(network(1000, 3, 100), 1000, 3, calls)
 
+
+def bench_loop(calls: int) -> dict:
     from predictor_fmu.predictor import TremorHistory
     from tremor_networks import NetworkSettings
     from tremor_networks.checkpoint import Checkpoint
     from tremor_networks.forecaster import NetworkForecast
+    from tremor_networks.inference import ENGINES
 
     model = network(200, 1, 20)
+    result = engine_paths(model, 200, 1, calls)
     scaler = {"low": {"tau_fe": -0.3}, "high": {"tau_fe": 0.3}}
     checkpoint = Checkpoint(NetworkSettings("seq_cnn_lstm1"), 200, 20, 200.0, ("tau_fe",), ("tau_fe",), scaler,
                             model.state_dict())
     history = TremorHistory(400, 2)
     for k in range(400):
         history.push([0.0, 0.2 * np.sin(2 * np.pi * 5.0 * 0.005 * k)])
-    x = torch.rand(1, 200, 1)
-    torch.set_num_threads(default_threads)
-    with torch.no_grad():
-        baseline = timings(lambda: model(x), calls)
-    backend = NetworkForecast(checkpoint, sample_time=0.005, horizon=20)   # sets one thread
-    optimised = timings(lambda: backend.forecast(history), calls)
-    return {"baseline": stats(baseline), "optimised": stats(optimised)}
+    result["startup_s"] = {}
+    for engine in ENGINES:
+        started = time.perf_counter()
+        backend = NetworkForecast(checkpoint, sample_time=0.005, horizon=20, engine=engine)
+        result["startup_s"][engine] = time.perf_counter() - started
+        result["paths"][f"forecast_{engine}"] = stats(timings(lambda: backend.forecast(history), calls))
+    return result
 
 
 def tiny_dataset(seconds: float):
@@ -169,29 +180,36 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="interleaved training passes per path (default 3)")
     parser.add_argument("--json", help="also write the numbers to this JSON file")
     args = parser.parse_args(argv)
+    import onnxruntime
     import torch
 
-    default_threads = torch.get_num_threads()
-    print(f"torch {torch.__version__}, default {default_threads} thread(s); "
-          f"baseline = eager torch, no_grad, default threads")
-    one_khz = bench_1khz(args.calls, default_threads)
-    loop = bench_loop(args.calls, default_threads)
+    print(f"torch {torch.__version__}, onnxruntime {onnxruntime.__version__}; every path on one thread; "
+          f"baseline = eager torch, no_grad")
+    one_khz = bench_1khz(args.calls)
+    loop = bench_loop(args.calls)
     training = bench_training(args.batches, args.repeats)
 
-    def line(label, s, base):
-        return (f"  {label:<44} median {s['median_us']:8.1f} us   p99 {s['p99_us']:8.1f} us   "
-                f"x{base['median_us'] / s['median_us']:.2f}")
+    def table(title: str, result: dict, goal_us: float, labels: dict) -> None:
+        paths, base = result["paths"], result["paths"]["eager"]["median_us"]
+        print(title)
+        for key, label in labels.items():
+            s = paths[key]
+            error = result["max_abs_difference"].get(key)
+            print(f"  {label:<46} median {s['median_us']:8.1f} us   p99 {s['p99_us']:8.1f} us   "
+                  f"x{base / s['median_us']:5.2f}" + (f"   max |diff| {error:.1e}" if error is not None else ""))
+        best = min(labels, key=lambda k: paths[k]["median_us"])
+        verdict = "met" if paths[best]["median_us"] <= goal_us else "NOT met"
+        print(f"  goal <= {goal_us:g} us: {verdict} (fastest: {labels[best]})")
 
-    print("Seq CNN-LSTM 1, 1 kHz (1000 x 3 -> 100), batch 1")
-    print(line("baseline: eager, default threads", one_khz["baseline"], one_khz["baseline"]))
-    print(line("eager, one thread, inference_mode", one_khz["eager_one_thread"], one_khz["baseline"]))
-    print(line("optimised: one thread, frozen TorchScript", one_khz["optimised"], one_khz["baseline"]))
-    print(f"  goal <= {GOAL_1KHZ_US:g} us: {'met' if one_khz['optimised']['median_us'] <= GOAL_1KHZ_US else 'NOT met'}"
-          f"; optimised - eager max |difference| {one_khz['max_abs_difference']:.1e}")
-    print("In-loop Seq CNN-LSTM 1, 200 Hz (200 x 1 -> 20), batch 1")
-    print(line("baseline: eager network, default threads", loop["baseline"], loop["baseline"]))
-    print(line("optimised: NetworkForecast.forecast(history)", loop["optimised"], loop["baseline"]))
-    print(f"  goal <= {GOAL_LOOP_US:g} us: {'met' if loop['optimised']['median_us'] <= GOAL_LOOP_US else 'NOT met'}")
+    network_paths = {"eager": "baseline: eager torch, no_grad",
+                     "torchscript": "TorchScript, frozen, one thread",
+                     "onnxruntime_disable": "ONNX Runtime, no graph optimisation",
+                     "onnxruntime_all": "ONNX Runtime, ORT_ENABLE_ALL (fused)"}
+    table("Seq CNN-LSTM 1, 1 kHz (1000 x 3 -> 100), batch 1", one_khz, GOAL_1KHZ_US, network_paths)
+    table("In-loop Seq CNN-LSTM 1, 200 Hz (200 x 1 -> 20), batch 1", loop, GOAL_LOOP_US,
+          {**network_paths, "forecast_torchscript": "NetworkForecast.forecast, torchscript",
+           "forecast_onnxruntime": "NetworkForecast.forecast, onnxruntime"})
+    print("  start-up of NetworkForecast: " + ", ".join(f"{k} {v:.2f} s" for k, v in loop["startup_s"].items()))
     print(f"Training Seq CNN-LSTM 1, 1 kHz, batch 64, one thread ({training['batches']} batches, median of "
           f"{training['repeats']} passes)")
     print(f"  baseline: DataLoader over torch_dataset     {training['baseline_windows_per_s_per_core']:8.1f} "
@@ -200,7 +218,7 @@ def main(argv=None) -> int:
     print(f"  optimised: gather_batch from window views   {training['optimised_windows_per_s_per_core']:8.1f} "
           f"windows/s/core   x{ratio:.2f}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"torch": torch.__version__, "default_threads": default_threads,
+        Path(args.json).write_text(json.dumps({"torch": torch.__version__, "onnxruntime": onnxruntime.__version__,
                                                "seq_cnn_lstm1_1khz": one_khz, "in_loop_200hz": loop,
                                                "training": training}, indent=2) + "\n")
     return 0

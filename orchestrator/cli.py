@@ -124,52 +124,50 @@ def cmd_export_ssp(args) -> int:
     return 0
 
 
+def _study_log(args):
+    """The progress lines of a multi-run command: printed unless ``--quiet``."""
+    return (lambda *_: None) if args.quiet else print
+
+
+def _print_study(result) -> int:
+    print(result.table)
+    print(f"wrote {result.figure}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from orchestrator.demo import run_demo
 
-    log = (lambda *_: None) if args.quiet else print
-    result = run_demo(Path(args.out), args.subject, args.stop_time, progress=not args.quiet, log=log)
+    result = run_demo(Path(args.out), args.subject, args.stop_time, progress=not args.quiet, log=_study_log(args))
     print(result.table)
     print(f"\nreport: {result.report}")
     return 0
 
 
 def cmd_delay_sweep(args) -> int:
+    from orchestrator.demo import replay_overrides
     from orchestrator.studies import delay_sweep
 
-    overrides = {}
-    if args.record:
-        overrides = {"tremor.mode": "replay", "tremor.record_file": str(Path(args.record).resolve())}
+    overrides = replay_overrides(args.record) if args.record else {}
     if args.stop_time:
         overrides["stop_time"] = args.stop_time
-    log = (lambda *_: None) if args.quiet else print
-    result = delay_sweep(Path(args.out), tuple(d / 1e3 for d in args.delays_ms), overrides,
-                         progress=not args.quiet, log=log)
-    print(result.table)
-    print(f"wrote {result.figure}")
-    return 0
+    return _print_study(delay_sweep(Path(args.out), tuple(d / 1e3 for d in args.delays_ms), overrides,
+                                    progress=not args.quiet, log=_study_log(args)))
 
 
 def cmd_real_tremor(args) -> int:
     from orchestrator.studies import real_tremor_study
 
-    log = (lambda *_: None) if args.quiet else print
-    result = real_tremor_study(Path(args.out), tuple(args.subjects), tuple(args.record), args.stop_time,
-                               progress=not args.quiet, log=log)
-    print(result.table)
-    print(f"wrote {result.figure}")
-    return 0
+    return _print_study(real_tremor_study(Path(args.out), tuple(args.subjects), tuple(args.record), args.stop_time,
+                                          progress=not args.quiet, log=_study_log(args)))
 
 
 def cmd_robustness(args) -> int:
     from orchestrator.studies import robustness_study
 
-    log = (lambda *_: None) if args.quiet else print
-    result = robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject, args.record,
-                              args.stop_time, progress=not args.quiet, log=log)
-    print(result.table)
-    print(f"wrote {result.figure}")
-    return 0
+    return _print_study(robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject,
+                                         args.record, args.stop_time, progress=not args.quiet,
+                                         log=_study_log(args)))
 
 
 def cmd_report(args) -> int:

@@ -120,10 +120,12 @@ def real_tremor_study(out_dir: Path, subjects=("S1", "S4", "S5"), records=(), st
     patient's), each with its own report in ``out_dir/<subject>``; then the tremor-band RMS
     of MPC alone and with hold, BMFLC, the network and the oracle, over gravity feed-forward
     only, side by side (table ``real_tremor.md`` and figure ``real_tremor.png``)."""
-    from orchestrator.demo import run_demo
+    from orchestrator.demo import check_record, run_demo
     from orchestrator.metrics import compute_metrics
     from orchestrator.recorder import load_run
 
+    for record in records:
+        check_record(record)
     out_dir = Path(out_dir)
     cases = [(name, {"subject": name}) for name in subjects]
     cases += [(Path(r).stem, {"record": Path(r)}) for r in records]

@@ -21,7 +21,9 @@ Backends:
   that show how much room a predictor has;
 * ``nn``: a trained network (``tremor_networks.forecaster.NetworkForecast``, thesis 3.3)
   from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
-  checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N.
+  checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N; run by
+  ONNX Runtime (``nn_engine``, the default: the faster in ``benchmarks/nn_inference.py``)
+  or frozen TorchScript, one thread either way.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
 and the same outputs; the oracle is handed the true future before each forecast
@@ -37,6 +39,7 @@ import numpy as np
 from cosim_common.contract import AXES, PREVIEW_STEPS
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
+from tremor_networks.inference import ENGINES as NN_ENGINES   # torch-free at import
 
 AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle", "nn")
 UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
@@ -60,6 +63,8 @@ class PredictorSettings:
                               "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for at least "
                               "20 + tremor_delay / sample_time samples ahead")
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
+    nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (the faster, default; the "
+                             "network is exported to ONNX at initialisation) or torchscript")
 
     @property
     def unmeasured_samples(self) -> int:
@@ -71,6 +76,7 @@ class PredictorSettings:
         p = ProblemList()
         p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
         p.check_choice("nn_axes", self.nn_axes, NN_AXES)
+        p.check_choice("nn_engine", self.nn_engine, NN_ENGINES)
         if self.backend == "nn" and not self.model_file:
             p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
         sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
@@ -208,7 +214,8 @@ class DelayedNetworkForecast:
             raise ValueError(f"model_file {path.name} forecasts {checkpoint.horizon} samples, but "
                              f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples need at "
                              f"least {needed}")
-        self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes)
+        self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
+                                       settings.nn_engine)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")

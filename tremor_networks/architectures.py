@@ -15,6 +15,8 @@ Tensors are laid out as in Keras: inputs ``(batch, input_samples, n_inputs)``, o
 * Y networks (Listings A.7, A.8): the same window feeds a CNN branch (with Dropout(0.2)
   after its first block, ending in a linear ``Dense(horizon)``) and an LSTM branch (ending
   in ``Dense(horizon, tanh)``); both are concatenated into ``Dense(horizon, tanh)``.
+* ``NetworkSettings.activation`` (Table 2.3) replaces tanh in every Conv1D and Dense layer
+  (the LSTM cells keep tanh); ``leaky_relu`` has Keras's slope 0.2 (``activation='leaky_relu'``).
 
 ``parameter_counts`` reports parameters as Keras's ``model.summary()`` does: trainable
 ones, and non-trainable ones (the BatchNorm moving mean and variance).
@@ -29,18 +31,25 @@ from tremor_networks.settings import NetworkSettings
 
 KERAS_BN_EPSILON = 1e-3
 KERAS_BN_MOMENTUM = 0.01  # torch's convention: 1 - Keras's 0.99
+KERAS_LEAKY_SLOPE = 0.2   # tf.nn.leaky_relu's alpha (torch's default is 0.01)
+
+
+def activation_module(name: str) -> nn.Module:
+    """The activation ``name`` (``settings.ACTIVATIONS``) as a parameter-free module."""
+    return {"tanh": nn.Tanh, "relu": nn.ReLU, "sigmoid": nn.Sigmoid,
+            "leaky_relu": lambda: nn.LeakyReLU(KERAS_LEAKY_SLOPE)}[name]()
 
 
 class ConvStack(nn.Module):
-    """Conv1D(tanh) -> BatchNorm -> MaxPool blocks; (batch, time, channels) in and out."""
+    """Conv1D(activation) -> BatchNorm -> MaxPool blocks; (batch, time, channels) in and out."""
 
     def __init__(self, n_inputs: int, filters: tuple[int, ...], kernel_size: int, pool_size: int,
-                 dropout_after_first: float = 0.0):
+                 dropout_after_first: float = 0.0, activation: str = "tanh"):
         super().__init__()
         layers: list[nn.Module] = []
         channels = n_inputs
         for i, width in enumerate(filters):
-            layers += [nn.Conv1d(channels, width, kernel_size), nn.Tanh(),
+            layers += [nn.Conv1d(channels, width, kernel_size), activation_module(activation),
                        nn.BatchNorm1d(width, eps=KERAS_BN_EPSILON, momentum=KERAS_BN_MOMENTUM),
                        nn.MaxPool1d(pool_size)]
             if i == 0 and dropout_after_first > 0:
@@ -78,12 +87,13 @@ class KerasLSTM(nn.Module):
 
 class ForecastNet(nn.Module):
     """Listings A.1-A.6: optional CNN blocks, optional LSTM layers, Flatten, optional hidden
-    tanh Dense layers (the MLP), ``Dense(horizon, tanh)``."""
+    Dense layers (the MLP), ``Dense(horizon)``, all with ``activation``."""
 
     def __init__(self, conv: ConvStack | None, lstm: KerasLSTM | None, flat_features: int,
-                 hidden: tuple[int, ...], horizon: int):
+                 hidden: tuple[int, ...], horizon: int, activation: str = "tanh"):
         super().__init__()
         self.conv, self.lstm = conv, lstm
+        self.act = activation_module(activation)
         widths = (flat_features, *hidden)
         self.hidden = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
         self.out = nn.Linear(widths[-1], horizon)
@@ -95,24 +105,26 @@ class ForecastNet(nn.Module):
             x = self.lstm(x)
         x = x.flatten(1)
         for layer in self.hidden:
-            x = torch.tanh(layer(x))
-        return torch.tanh(self.out(x))
+            x = self.act(layer(x))
+        return self.act(self.out(x))
 
 
 class YNet(nn.Module):
     """Listings A.7, A.8: a CNN branch and an LSTM branch on the same window, concatenated."""
 
-    def __init__(self, conv: ConvStack, lstm: KerasLSTM, conv_features: int, lstm_features: int, horizon: int):
+    def __init__(self, conv: ConvStack, lstm: KerasLSTM, conv_features: int, lstm_features: int, horizon: int,
+                 activation: str = "tanh"):
         super().__init__()
         self.conv, self.lstm = conv, lstm
+        self.act = activation_module(activation)
         self.conv_out = nn.Linear(conv_features, horizon)   # linear, as Listing A.7 line 8
         self.lstm_out = nn.Linear(lstm_features, horizon)
         self.top = nn.Linear(2 * horizon, horizon)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         left = self.conv_out(self.conv(x).flatten(1))
-        right = torch.tanh(self.lstm_out(self.lstm(x).flatten(1)))
-        return torch.tanh(self.top(torch.cat([left, right], dim=1)))
+        right = self.act(self.lstm_out(self.lstm(x).flatten(1)))
+        return self.act(self.top(torch.cat([left, right], dim=1)))
 
 
 def build_network(settings: NetworkSettings, input_samples: int, n_inputs: int, horizon: int) -> nn.Module:
@@ -128,7 +140,7 @@ def build_network(settings: NetworkSettings, input_samples: int, n_inputs: int, 
     conv = lstm = None
     if arch in ("cnn1", "cnn2", "seq_cnn_lstm1", "seq_cnn_lstm2", "y_cnn_lstm1", "y_cnn_lstm2"):
         conv = ConvStack(n_inputs, s.conv_filters[:blocks], s.kernel_size, s.pool_size,
-                         s.dropout if arch.startswith("y_") else 0.0)
+                         s.dropout if arch.startswith("y_") else 0.0, s.activation)
         conv_samples = conv.out_samples(input_samples)
         if conv_samples < 1:
             raise SettingsError([f"{arch} needs more than {input_samples} input samples: its {blocks} Conv1D "
@@ -138,13 +150,14 @@ def build_network(settings: NetworkSettings, input_samples: int, n_inputs: int, 
         lstm_in = conv.out_channels if arch.startswith("seq_") else n_inputs
         lstm = KerasLSTM(lstm_in, s.lstm_units, blocks)
     if arch.startswith("y_"):
-        model = YNet(conv, lstm, conv_samples * conv.out_channels, input_samples * s.lstm_units, horizon)
+        model = YNet(conv, lstm, conv_samples * conv.out_channels, input_samples * s.lstm_units, horizon,
+                     s.activation)
     elif arch == "mlp":
-        model = ForecastNet(None, None, input_samples * n_inputs, s.mlp_units, horizon)
+        model = ForecastNet(None, None, input_samples * n_inputs, s.mlp_units, horizon, s.activation)
     else:
         samples = conv_samples if conv is not None else input_samples
         width = s.lstm_units if lstm is not None else conv.out_channels
-        model = ForecastNet(conv, lstm, samples * width, (), horizon)
+        model = ForecastNet(conv, lstm, samples * width, (), horizon, s.activation)
     keras_initialise(model)
     return model
 

@@ -21,27 +21,29 @@ RATE_TOLERANCE = 1e-6  # relative: 1 / 0.005 s is 200 Hz up to rounding
 
 
 class NetworkForecast:
-    """Forecasts with a trained network (torch on the CPU, one thread, frozen graph).
+    """Forecasts with a trained network on the CPU, one thread (``tremor_networks.inference``).
 
     Args:
         checkpoint: path of a ``tremor_networks`` checkpoint (or a loaded ``Checkpoint``).
         sample_time: spacing of the observed samples in s (0.005 s = 200 Hz in the loop).
         horizon: samples to forecast, N (20 in the loop).
         axes: ``fe`` or ``both``.
+        engine: ``onnxruntime`` (default, the faster) or ``torchscript`` (``inference.ENGINES``).
 
     ``input_samples`` is the history it needs (samples); ``ready(history)`` is False, and
     the forecast zero, until that many samples have been observed.
     """
 
-    def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe"):
-        import torch
-
-        from tremor_networks.inference import frozen_model, set_one_thread
+    def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe",
+                 engine: str = "onnxruntime"):
+        from tremor_networks.inference import ENGINES, batch_runner
 
         ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
         problems = []
         if axes not in AXES_CHOICES:
             problems.append(f"axes must be one of {', '.join(map(repr, AXES_CHOICES))}, got {axes!r}")
+        if engine not in ENGINES:
+            problems.append(f"engine must be one of {', '.join(map(repr, ENGINES))}, got {engine!r}")
         if not (isinstance(sample_time, (int, float)) and sample_time > 0):
             problems.append(f"sample_time must be > 0 s, got {sample_time!r}")
         elif abs(ckpt.rate_hz * sample_time - 1.0) > RATE_TOLERANCE:
@@ -55,19 +57,17 @@ class NetworkForecast:
                             f"checkpoint maps {list(ckpt.inputs)} to {list(ckpt.targets)}")
         if problems:
             raise SettingsError(problems, "network checkpoint for the predictor")
-        set_one_thread()
         self.checkpoint = ckpt
+        self.engine = engine
         self.channel = ckpt.inputs[0]
         self.input_samples = ckpt.input_samples
         self.horizon = horizon
         self._columns = AXES_CHOICES[axes]
         low, high = ckpt.scaler["low"][self.channel], ckpt.scaler["high"][self.channel]
         self._low, self._span = low, high - low
-        self._model = frozen_model(ckpt.build_model(), self.input_samples, 1, batch=len(self._columns))
+        self._runner = batch_runner(ckpt.build_model(), self.input_samples, 1, len(self._columns), engine)
+        self._x_values = self._runner.input   # (batch, input_samples, 1), filled every step
         self._forecast = np.zeros((horizon, 2))
-        self._x = torch.empty(len(self._columns), self.input_samples, 1)   # reused every step
-        self._x_values = self._x.numpy()                                      # the same memory
-        self._inference_mode = torch.inference_mode
 
     def ready(self, history) -> bool:
         return history.samples_seen >= self.input_samples
@@ -83,8 +83,7 @@ class NetworkForecast:
         window = history.last(self.input_samples)
         for row, column in enumerate(self._columns):
             self._x_values[row, :, 0] = (window[:, column] - self._low) / self._span
-        with self._inference_mode():
-            y = self._model(self._x).numpy()
+        y = self._runner.run()
         for row, column in enumerate(self._columns):
             self._forecast[:, column] = y[row] * self._span + self._low
         return self._forecast

@@ -1,33 +1,137 @@
-"""Fast batch-1 inference of a trained network on the CPU with torch (ONNX Runtime is not
-installed here): evaluation mode, ``torch.inference_mode``, one intra-op thread, and the
-network traced and frozen by TorchScript, which removes Python dispatch between layers
-(measured by ``benchmarks/nn_inference.py`` against plain eager torch). The frozen graph
-computes the same operations, so its forecasts equal the eager model's.
+"""Fast batch-1 inference of a trained network on the CPU, one thread, by two engines
+(``ENGINES``), both measured by ``benchmarks/nn_inference.py`` against plain eager torch:
+
+* ``onnxruntime`` (the default, the faster one in that benchmark): the network is exported
+  to ONNX in memory at start-up (torch's TorchScript-based exporter, ``dynamo=False``: it
+  needs no onnxscript; export + session take 0.03 s for the in-loop model, plus about 1 s
+  for the first import of ``torch.onnx`` in a process, so nothing is cached) and run by an ONNX
+  Runtime ``InferenceSession`` with one intra-op and one inter-op thread, sequential
+  execution and every graph optimisation (``ORT_ENABLE_ALL``: Conv + tanh and Gemm + tanh
+  fused; the BatchNorm follows the tanh, Keras's order, so it cannot be folded into the
+  Conv). Inputs and outputs are bound once to fixed buffers (IOBinding), so a call copies
+  nothing.
+* ``torchscript``: the network traced and frozen by TorchScript, run under
+  ``torch.inference_mode``.
+
+Where the time goes (ONNX Runtime's profile of Seq CNN-LSTM 1 at 1 kHz, one thread): the
+final Dense (15936 x 100 weights, 6.4 MB read per call) about 260 us, the LSTM over 498
+steps about 210 us, the Conv block about 80 us; the Dense is memory-bound, so float32
+batch-1 inference stays near 550 us whatever the engine.
+
+Both serve exactly the ``(batch, input_samples, n_inputs)`` they were made for and compute
+the eager model's function (the tests check 1e-5). A runner's ``input`` is the float32
+buffer to fill; ``run()`` returns the ``(batch, horizon)`` float32 forecast (a buffer
+reused by the next call).
 """
 from __future__ import annotations
 
+import io
 import warnings
+from contextlib import contextmanager
 
-import torch
+import numpy as np
+
+ENGINES = ("onnxruntime", "torchscript")
+ONNX_OPSET = 17
+GRAPH_OPTIMISATIONS = ("disable", "basic", "extended", "all")
 
 
 def set_one_thread() -> None:
-    """One intra-op thread: batch-1 forecasts are too small to share, and threads fight the
-    co-simulation's other FMUs for the cores (process-wide torch setting)."""
+    """One intra-op torch thread: batch-1 forecasts are too small to share, and threads
+    fight the co-simulation's other FMUs for the cores (process-wide torch setting)."""
+    import torch
+
     torch.set_num_threads(1)
 
 
-def frozen_model(model: torch.nn.Module, input_samples: int, n_inputs: int, batch: int = 1):
-    """``model`` traced for ``(batch, input_samples, n_inputs)`` inputs and frozen; the
-    result is callable like the model (float32 tensors in, ``(batch, horizon)`` out)."""
-    model = model.eval()
-    example = torch.zeros(batch, input_samples, n_inputs)
-    with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
-        # TorchScript is deprecated in favour of torch.compile, which needs a C++ compiler
-        # and seconds to minutes of compiling at every start of an FMU; TorchScript still
-        # works in this torch and is what the benchmark measures
-        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"torch\.jit")
+@contextmanager
+def _tracing():
+    """No autograd, and quiet about what tracing a fixed-shape network always reports."""
+    import torch
+
+    with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
+        # TorchScript is deprecated in favour of torch.compile / torch.export, which need a
+        # C++ compiler or onnxscript and take far longer at every start of an FMU; TorchScript
+        # still works in this (pinned) torch and is what the benchmark measures
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"torch\.(jit|onnx)")
+        warnings.filterwarnings("ignore", message=r".*legacy TorchScript-based ONNX export")
         # nn.LSTM's input-shape checks become constants of the trace: right, as the trace
         # serves exactly the (batch, input_samples, n_inputs) it was made for
         warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
-        return torch.jit.freeze(torch.jit.trace(model, example))
+        warnings.filterwarnings("ignore", message=r".*batch_size other than 1.*LSTM")
+        yield
+
+
+def frozen_model(model, input_samples: int, n_inputs: int, batch: int = 1):
+    """``model`` traced for ``(batch, input_samples, n_inputs)`` inputs and frozen; the
+    result is callable like the model (float32 tensors in, ``(batch, horizon)`` out)."""
+    import torch
+
+    with _tracing():
+        return torch.jit.freeze(torch.jit.trace(model.eval(), torch.zeros(batch, input_samples, n_inputs)))
+
+
+def onnx_bytes(model, input_samples: int, n_inputs: int, batch: int = 1) -> bytes:
+    """``model`` exported to an ONNX graph for ``(batch, input_samples, n_inputs)`` inputs
+    (input ``x``, output ``y``)."""
+    import torch
+
+    buffer = io.BytesIO()
+    with _tracing():
+        torch.onnx.export(model.eval(), (torch.zeros(batch, input_samples, n_inputs),), buffer, dynamo=False,
+                          opset_version=ONNX_OPSET, input_names=["x"], output_names=["y"])
+    return buffer.getvalue()
+
+
+class TorchScriptRunner:
+    """The frozen TorchScript graph; ``input`` shares memory with the traced input tensor."""
+
+    def __init__(self, model, input_samples: int, n_inputs: int, batch: int = 1):
+        import torch
+
+        set_one_thread()
+        self._model = frozen_model(model, input_samples, n_inputs, batch)
+        self._x = torch.zeros(batch, input_samples, n_inputs)
+        self.input = self._x.numpy()
+        self._inference_mode = torch.inference_mode
+
+    def run(self) -> np.ndarray:
+        with self._inference_mode():
+            return self._model(self._x).numpy()
+
+
+class OnnxRuntimeRunner:
+    """An ONNX Runtime session on one thread with the input and output bound to buffers."""
+
+    def __init__(self, model, input_samples: int, n_inputs: int, batch: int = 1, optimisation: str = "all"):
+        import onnxruntime as ort
+
+        if optimisation not in GRAPH_OPTIMISATIONS:
+            raise ValueError(f"optimisation must be one of {', '.join(GRAPH_OPTIMISATIONS)}, got {optimisation!r}")
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = 1
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        level = "ORT_DISABLE_ALL" if optimisation == "disable" else f"ORT_ENABLE_{optimisation.upper()}"
+        options.graph_optimization_level = getattr(ort.GraphOptimizationLevel, level)
+        self.session = ort.InferenceSession(onnx_bytes(model, input_samples, n_inputs, batch), options,
+                                            providers=["CPUExecutionProvider"])
+        horizon = self.session.get_outputs()[0].shape[1]
+        self.input = np.zeros((batch, input_samples, n_inputs), np.float32)
+        self._output = np.zeros((batch, horizon), np.float32)
+        self._binding = self.session.io_binding()
+        self._binding.bind_ortvalue_input("x", ort.OrtValue.ortvalue_from_numpy(self.input))
+        self._binding.bind_ortvalue_output("y", ort.OrtValue.ortvalue_from_numpy(self._output))
+        self._run = self.session.run_with_iobinding
+
+    def run(self) -> np.ndarray:
+        self._run(self._binding)
+        return self._output
+
+
+def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engine: str = "onnxruntime"):
+    """A runner of ``model`` by ``engine`` (``ENGINES``)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    runner = OnnxRuntimeRunner if engine == "onnxruntime" else TorchScriptRunner
+    return runner(model, input_samples, n_inputs, batch)

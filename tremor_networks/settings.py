@@ -12,6 +12,8 @@ DISPLAY_NAMES = {"mlp": "MLP", "cnn1": "CNN 1", "lstm1": "LSTM 1", "seq_cnn_lstm
                  "y_cnn_lstm1": "Y CNN-LSTM 1", "cnn2": "CNN 2", "seq_cnn_lstm2": "Seq CNN-LSTM 2",
                  "y_cnn_lstm2": "Y CNN-LSTM 2"}
 DEVICES = ("auto", "cpu", "cuda")
+# activations of the Conv1D and Dense layers (Table 2.3); the LSTM cells keep tanh
+ACTIVATIONS = ("tanh", "relu", "leaky_relu", "sigmoid")
 
 
 def _from_mapping(cls, options: dict, context: str):
@@ -42,6 +44,8 @@ class NetworkSettings:
     lstm_units: int = setting(32, "", "units of every LSTM layer, [1, 1024]")
     mlp_units: tuple = setting((1000, 500), "", "hidden Dense layers of the MLP")
     dropout: float = setting(0.2, "1", "dropout after the first CNN block of the Y networks, [0, 1)")
+    activation: str = setting("tanh", "", f"activation of the Conv1D and Dense layers (Table 2.3): "
+                              f"{', '.join(ACTIVATIONS)}; the LSTM cells keep tanh")
 
     @classmethod
     def from_mapping(cls, options: dict) -> "NetworkSettings":
@@ -53,6 +57,7 @@ class NetworkSettings:
     def validate(self) -> list[str]:
         p = ProblemList()
         p.check_choice("architecture", self.architecture, ARCHITECTURES)
+        p.check_choice("activation", self.activation, ACTIVATIONS)
         for name, count in (("conv_filters", 2), ("mlp_units", 2)):
             value = getattr(self, name)
             if (not isinstance(value, tuple) or len(value) != count

@@ -131,3 +131,21 @@ def test_settings_list_every_problem_and_reject_unknown_options():
     with pytest.raises(SettingsError, match="unknown option 'lr'"):
         TrainSettings.from_mapping({"lr": 0.1})
     assert NetworkSettings.from_mapping({"architecture": "cnn1", "conv_filters": [8, 16]}).conv_filters == (8, 16)
+
+
+@pytest.mark.parametrize("architecture", ["cnn1", "mlp", "y_cnn_lstm1"])
+def test_activation_replaces_tanh_in_conv_and_dense_layers(architecture):
+    x = torch.rand(2, 40, 3)
+    outputs, counts = {}, set()
+    for activation in ("tanh", "relu", "leaky_relu", "sigmoid"):
+        torch.manual_seed(0)
+        model = build_network(NetworkSettings(architecture, mlp_units=(16, 8), activation=activation), 40, 3, 5)
+        counts.add(parameter_counts(model)["total"])
+        with torch.no_grad():
+            outputs[activation] = model.eval()(x).numpy()
+    assert len(counts) == 1                                 # activations add no parameters
+    assert np.all((outputs["sigmoid"] > 0) & (outputs["sigmoid"] < 1))
+    assert np.all(outputs["relu"] >= 0)
+    assert not np.allclose(outputs["tanh"], outputs["leaky_relu"])
+    assert NetworkSettings(activation="gelu").validate() == [
+        "activation must be one of 'tanh', 'relu', 'leaky_relu', 'sigmoid', got 'gelu'"]

@@ -1,5 +1,6 @@
 """The in-loop forecaster: the predictor's forecast(history) contract, the torch model's
-forecast to 1e-5, and refusal of a checkpoint for another rate or horizon."""
+forecast to 1e-5 by either engine (ONNX Runtime, TorchScript), and refusal of a checkpoint
+for another rate or horizon or of an unknown engine."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,11 +23,13 @@ def _eager(checkpoint, window):
         return model(x).numpy()[0] * (HIGH - LOW) + LOW
 
 
-@pytest.mark.parametrize("via_file", [False, True])
-def test_forecast_reproduces_the_torch_model(tmp_path, via_file):
+@pytest.mark.parametrize("via_file, engine", [(False, "onnxruntime"), (True, "onnxruntime"),
+                                              (False, "torchscript")])
+def test_forecast_reproduces_the_torch_model(tmp_path, via_file, engine):
     checkpoint = _checkpoint()
     source = save_checkpoint(tmp_path / "inloop.pt", checkpoint) if via_file else checkpoint
-    backend = NetworkForecast(source, sample_time=0.005, horizon=20)
+    backend = NetworkForecast(source, sample_time=0.005, horizon=20, engine=engine)
+    assert backend.engine == engine
     history = _history(300)
     forecast = backend.forecast(history)
     assert forecast.shape == (20, 2)
@@ -37,9 +40,10 @@ def test_forecast_reproduces_the_torch_model(tmp_path, via_file):
     assert_allclose(backend.forecast(history)[:, 1], _eager(checkpoint, history.last(200)[:, 1]), atol=1e-5)
 
 
-def test_both_axes_use_the_same_network():
+@pytest.mark.parametrize("engine", ["onnxruntime", "torchscript"])
+def test_both_axes_use_the_same_network(engine):
     checkpoint = _checkpoint()
-    backend = NetworkForecast(checkpoint, 0.005, 20, axes="both")
+    backend = NetworkForecast(checkpoint, 0.005, 20, axes="both", engine=engine)
     history = _history(250, seed=2)
     forecast = backend.forecast(history)
     for column in (0, 1):
@@ -72,3 +76,8 @@ def test_other_rate_and_horizon_are_refused_naming_both_values():
 def test_multichannel_checkpoint_is_refused():
     with pytest.raises(SettingsError, match="one-channel network"):
         NetworkForecast(_checkpoint(inputs=("emg_flexor", "tau_fe")), 0.005, 20)
+
+
+def test_unknown_engine_is_refused_naming_the_engines():
+    with pytest.raises(SettingsError, match=r"engine must be one of 'onnxruntime', 'torchscript', got 'tvm'"):
+        NetworkForecast(_checkpoint(), 0.005, 20, engine="tvm")

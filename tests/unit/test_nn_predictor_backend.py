@@ -59,3 +59,23 @@ def test_history_shorter_than_the_network_window_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"history_length must be >= 200 samples .* got 100"):
         TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), history_length=100),
                             BmflcSettings(window=100))
+
+
+@pytest.mark.parametrize("engine", ["onnxruntime", "torchscript"])
+def test_nn_engine_setting_selects_the_engine(tmp_path, engine):
+    path = tmp_path / "net.pt"
+    save_checkpoint(path, make_checkpoint())
+    core = TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), nn_engine=engine))
+    assert core.backend.network.engine == engine
+    forecast = feed(core, 210)
+    expected = NetworkForecast(str(path), 0.005, 20, engine="torchscript").forecast(core.history)
+    assert_allclose(forecast, expected, rtol=0, atol=1e-5)
+
+
+def test_unknown_nn_engine_is_rejected_with_the_allowed_set():
+    problems = PredictorSettings(backend="nn", model_file="x.pt", nn_engine="onnx").validate()
+    assert problems == ["nn_engine must be one of 'onnxruntime', 'torchscript', got 'onnx'"]
+
+
+def test_default_nn_engine_is_onnxruntime():
+    assert PredictorSettings().nn_engine == "onnxruntime"

@@ -16,7 +16,8 @@ from pathlib import Path
 REFERENCE_FILE = Path(__file__).with_name("reference_metrics.json")
 STOP_TIME = 3.0  # s: 1 s settling, then 2 s of metrics (10 periods of the slowest tremor)
 HEADLINE_SCENARIOS = ("mpc_tracking", "posture_tremor_pd", "posture_tremor_mpc", "posture_tremor_mpc_bmflc",
-                      "posture_tremor_mpc_network", "robustness_p95_male", "tracking_user_intent")
+                      "posture_tremor_mpc_network", "robustness_p95_male", "tracking_user_intent", "tawe_tracking",
+                      "tawe_posture_tremor_mpc")
 # the metrics compared, with their kind: angles (rad), torques (N*m) or counts
 ANGLE_METRICS = ("tracking_rms", "tracking_max", "tremor_band_rms")
 TORQUE_METRICS = ("torque_rms", "torque_peak")

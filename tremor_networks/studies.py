@@ -1,0 +1,440 @@
+"""The chapter-2 studies (thesis section 2.4, Tables 2.1-2.5) and two the thesis lacks (the
+EMG ablation and the BMFLC baseline), as grids of cells fanned out on Dask.
+
+A *cell* is one training (or one BMFLC scoring) of one subject with one set of settings: a
+plain dict (``study_cells``), so that it travels to a Dask worker as is and is written
+verbatim into its result. ``run_cell`` computes one cell anywhere (torch is imported
+there); ``run_study`` submits the cells not done yet, saves each finished one as its own
+JSON (``<out>/<study>/cells/<cell id>.json``), and writes the table (``table.md``,
+``table.csv``) and a summary (``study.json``: wall times, counts).
+
+Resumable: a cell whose JSON exists with identical settings, under this study's folder or
+under any sibling study's (``<out>/*/cells``: the EMG ablation's with-EMG cells are Table
+2.1's), is not recomputed. The cell id is readable and ends in a hash of the settings, so
+a changed setting (an epoch cap, a stride) is a different cell.
+
+Tables are laid out as the thesis's: Table 2.1 one row per subject and architecture, then
+the mean over the subjects; Tables 2.2-2.5 the mean over the subjects (the thesis: S1, S4,
+S5) per setting; the EMG ablation per subject, architecture and inputs; the BMFLC baseline
+per subject. Scores (eq. 2.5-2.7) are RMSE, R^2 and Pearson r of the min-max scaled FE
+angle over every test window and horizon step, as ``tremor_networks.metrics``.
+
+BMFLC baseline: ``predictor_fmu.bmflc`` with the thesis's tuned settings (section 3.2.4:
+M = 150, Delta = 5 samples at 200 Hz, 16 components in 2-7 Hz, S = 50 I) held fixed in
+time (M = 0.75 s, Delta = 25 ms at any rate), fitted to the FE angle of each test window
+(the same windows the networks are scored on) and extrapolated over the horizon. The FE
+angle is band-passed (zero mean), so BMFLC runs on it in radians: on the scaled values
+``x`` it forecasts ``c + F (x - c)`` with ``c`` the scaled 0 rad (the affine scaling commutes).
+The thesis's ridge S = 50 I was tuned for suppression in the loop and shrinks the forecast
+amplitude; a second row picks S from ``BMFLC_REG_GRID`` by the RMSE on the validation part
+(as the networks' early stopping uses it), then scores the test part.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from cosim_common.settings import ProblemList, SettingsError, setting
+from tremor_networks.settings import ACTIVATIONS, ARCHITECTURES, DISPLAY_NAMES
+
+EMG_AND_FE = ("emg_flexor", "emg_extensor", "angle_fe")
+FE_ONLY = ("angle_fe",)
+SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
+HYPERPARAMETER_SUBJECTS = ("S1", "S4", "S5")   # the thesis's average for Tables 2.2-2.5
+# Table 2.2's (input, prediction) windows in samples at 1 kHz
+TABLE_2_2_WINDOWS = ((1000, 40), (1000, 80), (1000, 100), (1000, 150), (1500, 150), (1000, 200), (1000, 400),
+                     (2000, 400))
+TABLE_2_4_RATES = (0.01, 0.001, 0.0001)
+TABLE_2_5_GAMMAS = ((0.0, 0.0), (0.01, 0.0), (0.1, 0.0), (1.0, 0.0), (0.1, 0.01), (0.1, 0.1))
+ABLATION_ARCHITECTURES = ("seq_cnn_lstm1", "mlp")
+# BMFLC's thesis settings (200 Hz samples) as times, so they hold at any rate
+BMFLC_WINDOW_S, BMFLC_STRIDE_S = 0.75, 0.025
+BMFLC_THESIS_REG = (50.0,)
+BMFLC_REG_GRID = (10.0, 1.0, 0.1, 0.01, 0.001)
+# training windows per second on one core (Seq CNN-LSTM 1 at 1 kHz, batch 64, measured here):
+# the longest cells are submitted first, so that no long one is left running alone at the end
+WINDOWS_PER_SECOND = {"mlp": 2300, "cnn1": 1150, "lstm1": 640, "seq_cnn_lstm1": 740, "y_cnn_lstm1": 380,
+                      "cnn2": 670, "seq_cnn_lstm2": 540, "y_cnn_lstm2": 210}
+METRICS = ("rmse", "r2", "pearson")
+METRIC_HEADERS = ("RMSE", "R-Squared", "PC")
+
+
+@dataclass
+class StudySettings:
+    """What every cell of a study shares (the thesis's setup by default)."""
+
+    data_dir: str = setting("data/synthetic", "", "folder of the subjects' records, <subject>.csv (+ .json)")
+    subjects: tuple = setting((), "", "subjects to run; () = the study's own (all five; S1, S4, S5 for 2.2-2.5)")
+    architectures: tuple = setting((), "", "table2.1 and emg-ablation: architectures to run; () = the study's own")
+    rate_hz: float = setting(1000.0, "Hz", "processing rate, [50, 5000]")
+    stride: int = setting(1, "", "samples between window starts, [1, 1000]")
+    max_epochs: int = setting(100, "", "epoch cap of every training, [1, 100000] (early stopping may stop sooner)")
+    patience: int = setting(7, "", "early-stopping patience, [1, 1000] epochs")
+    batch_size: int = setting(64, "", "windows per batch, [1, 65536]")
+    learning_rate: float = setting(1e-3, "1", "Adam learning rate of every cell but Table 2.4's own, (0, 1]")
+    seed: int = setting(0, "", "training seed, [0, 2**32)")
+
+    def validate(self) -> list[str]:
+        p = ProblemList()
+        if not isinstance(self.data_dir, str) or not self.data_dir:
+            p.append(f"data_dir must name a folder, got {self.data_dir!r}")
+        if not isinstance(self.subjects, tuple) or not all(isinstance(s, str) and s for s in self.subjects):
+            p.append(f"subjects must be a tuple of subject names, got {self.subjects!r}")
+        elif len(set(self.subjects)) != len(self.subjects):
+            p.append(f"subjects must not repeat, got {self.subjects!r}")
+        if not isinstance(self.architectures, tuple) or len(set(self.architectures)) != len(self.architectures):
+            p.append(f"architectures must be a tuple of distinct names, got {self.architectures!r}")
+        else:
+            for name in self.architectures:
+                p.check_choice("architectures", name, ARCHITECTURES)
+        p.check_range("rate_hz", self.rate_hz, 50.0, 5000.0, "Hz")
+        p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
+        for name, low, high in (("stride", 1, 1000), ("max_epochs", 1, 100_000), ("patience", 1, 1000),
+                                ("batch_size", 1, 65_536), ("seed", 0, 2**32 - 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                p.append(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
+        return p
+
+
+def _network_cell(s: StudySettings, subject: str, architecture: str = "seq_cnn_lstm1",
+                  inputs: tuple = EMG_AND_FE, input_samples: int | None = None, horizon_samples: int | None = None,
+                  learning_rate: float | None = None, activation: str = "tanh", gamma1: float = 0.0,
+                  gamma2: float = 0.0) -> dict:
+    input_samples = input_samples or int(round(s.rate_hz))                # 1 s
+    horizon_samples = horizon_samples or int(round(0.1 * s.rate_hz))      # 100 ms
+    return {"kind": "network", "record": str(Path(s.data_dir) / f"{subject}.csv"), "subject": subject,
+            "rate_hz": s.rate_hz, "input_samples": input_samples, "horizon_samples": horizon_samples,
+            "stride": s.stride, "inputs": list(inputs), "architecture": architecture, "activation": activation,
+            "learning_rate": learning_rate or s.learning_rate, "gamma1": gamma1, "gamma2": gamma2,
+            "max_epochs": s.max_epochs, "patience": s.patience, "batch_size": s.batch_size, "seed": s.seed}
+
+
+def _bmflc_cell(s: StudySettings, subject: str, regs: tuple) -> dict:
+    return {"kind": "bmflc", "record": str(Path(s.data_dir) / f"{subject}.csv"), "subject": subject,
+            "rate_hz": s.rate_hz, "input_samples": int(round(s.rate_hz)),
+            "horizon_samples": int(round(0.1 * s.rate_hz)), "stride": s.stride, "inputs": list(FE_ONLY),
+            "bmflc_window_s": BMFLC_WINDOW_S, "bmflc_stride_s": BMFLC_STRIDE_S, "bmflc_regs": list(regs)}
+
+
+def _bmflc_label(cell: dict) -> str:
+    regs = cell["bmflc_regs"]
+    return f"BMFLC (S = {regs[0]:g} I)" if len(regs) == 1 else "BMFLC (S tuned on validation)"
+
+
+def _inputs_label(cell: dict) -> str:
+    return "EMG + FE angle" if "emg_flexor" in cell["inputs"] else "FE angle only"
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """One study: its cells, the columns naming a row, and whether rows are per subject
+    (with the mean over the subjects after them) or only the mean."""
+
+    title: str
+    cells: object            # (StudySettings, subjects) -> list of cells
+    row_headers: tuple
+    row_of: object           # cell -> tuple of row labels (as row_headers)
+    per_subject: bool
+    default_subjects: tuple = SUBJECTS
+
+
+def _table_2_2_cells(s, subjects):
+    scale = s.rate_hz / 1000.0
+    return [_network_cell(s, subj, input_samples=int(round(i * scale)), horizon_samples=int(round(o * scale)))
+            for i, o in TABLE_2_2_WINDOWS for subj in subjects]
+
+
+STUDIES = {
+    "table2.1": StudySpec(
+        "Table 2.1: architectures across subjects (EMG + FE angle, 1 s in, 100 ms ahead)",
+        lambda s, subjects: [_network_cell(s, subj, arch) for subj in subjects
+                             for arch in s.architectures or ARCHITECTURES],
+        ("Model",), lambda c: (DISPLAY_NAMES[c["architecture"]],), per_subject=True),
+    "table2.2": StudySpec(
+        "Table 2.2: input and prediction horizon (Seq CNN-LSTM 1, samples)", _table_2_2_cells,
+        ("Input", "Prediction"), lambda c: (str(c["input_samples"]), str(c["horizon_samples"])),
+        per_subject=False, default_subjects=HYPERPARAMETER_SUBJECTS),
+    "table2.3": StudySpec(
+        "Table 2.3: activation functions (Seq CNN-LSTM 1)",
+        lambda s, subjects: [_network_cell(s, subj, activation=a) for a in ACTIVATIONS for subj in subjects],
+        ("Activation Function",), lambda c: (c["activation"],), per_subject=False,
+        default_subjects=HYPERPARAMETER_SUBJECTS),
+    "table2.4": StudySpec(
+        "Table 2.4: learning rates (Seq CNN-LSTM 1)",
+        lambda s, subjects: [_network_cell(s, subj, learning_rate=lr) for lr in TABLE_2_4_RATES for subj in subjects],
+        ("Learning Rate",), lambda c: (f"{c['learning_rate']:g}",), per_subject=False,
+        default_subjects=HYPERPARAMETER_SUBJECTS),
+    "table2.5": StudySpec(
+        "Table 2.5: constraint-loss weights (Seq CNN-LSTM 1, eq. 2.11)",
+        lambda s, subjects: [_network_cell(s, subj, gamma1=g1, gamma2=g2) for g1, g2 in TABLE_2_5_GAMMAS
+                             for subj in subjects],
+        ("gamma_1", "gamma_2"), lambda c: (f"{c['gamma1']:g}", f"{c['gamma2']:g}"), per_subject=False,
+        default_subjects=HYPERPARAMETER_SUBJECTS),
+    "emg-ablation": StudySpec(
+        "EMG ablation: with and without the EMG envelopes as inputs (1 s in, 100 ms ahead)",
+        lambda s, subjects: [_network_cell(s, subj, arch, inputs) for subj in subjects
+                             for arch in s.architectures or ABLATION_ARCHITECTURES
+                             for inputs in (EMG_AND_FE, FE_ONLY)],
+        ("Model", "Inputs"), lambda c: (DISPLAY_NAMES[c["architecture"]], _inputs_label(c)), per_subject=True),
+    "bmflc-baseline": StudySpec(
+        "BMFLC baseline on the FE angle (100 ms ahead, the networks' test windows)",
+        lambda s, subjects: [_bmflc_cell(s, subj, regs) for subj in subjects
+                             for regs in (BMFLC_THESIS_REG, BMFLC_REG_GRID)],
+        ("Model",), lambda c: (_bmflc_label(c),), per_subject=True),
+}
+
+
+def study_cells(name: str, settings: StudySettings) -> list[dict]:
+    """The cells of study ``name`` (``STUDIES``) with ``settings`` (validated)."""
+    if name not in STUDIES:
+        raise SettingsError([f"study must be one of {', '.join(STUDIES)}, got {name!r}"], "study")
+    ProblemList(settings.validate()).raise_if_any("study settings")
+    spec = STUDIES[name]
+    return spec.cells(settings, settings.subjects or spec.default_subjects)
+
+
+def check_records(cells: list) -> list:
+    """``cells``, after checking that every record they read exists (all missing named)."""
+    missing = sorted({c["record"] for c in cells if not Path(c["record"]).is_file()})
+    if missing:
+        raise FileNotFoundError(f"no such record(s): {', '.join(missing)} (write the synthetic subjects with: "
+                                "tremorsim data synth)")
+    return cells
+
+
+def cell_id(cell: dict) -> str:
+    """A readable file name for the cell, ending in a hash of all its settings."""
+    digest = hashlib.sha256(json.dumps(cell, sort_keys=True).encode()).hexdigest()[:10]
+    what = cell.get("architecture", cell["kind"])
+    return f"{cell['subject']}_{what}_{digest}"
+
+
+def _network_scores(cell: dict) -> dict:
+    from tremor_data.dataset import TremorDataset, WindowSettings
+    from tremor_data.preprocessing import PreprocessSettings
+    from tremor_networks.evaluation import processed_signals
+    from tremor_networks.settings import NetworkSettings, TrainSettings
+    from tremor_networks.training import train_network
+
+    rate = cell["rate_hz"]
+    window = WindowSettings(input_s=cell["input_samples"] / rate, output_s=cell["horizon_samples"] / rate,
+                            stride=cell["stride"], inputs=tuple(cell["inputs"]), targets=("angle_fe",))
+    processed = processed_signals(Path(cell["record"]), PreprocessSettings(rate_hz=rate), (*window.inputs, "angle_fe"))
+    dataset = TremorDataset(processed, window)
+    result = train_network(
+        dataset, NetworkSettings(architecture=cell["architecture"], activation=cell["activation"]),
+        TrainSettings(learning_rate=cell["learning_rate"], max_epochs=cell["max_epochs"],
+                      batch_size=cell["batch_size"], patience=cell["patience"], gamma1=cell["gamma1"],
+                      gamma2=cell["gamma2"], seed=cell["seed"], device="cpu"), progress=False)
+    test = result.checkpoint.metrics["test"]
+    return {**{k: test[k] for k in (*METRICS, "windows")}, "epochs_run": len(result.history),
+            "best_epoch": result.best_epoch, "stopped_early": result.stopped_early,
+            "parameters": result.checkpoint.training["parameters"]["total"],
+            "training_windows": len(dataset.split("train")), "windows_per_second": result.windows_per_second}
+
+
+def bmflc_window_forecasts(inputs: np.ndarray, rate_hz: float, horizon: int, zero_level: float,
+                           reg: float) -> np.ndarray:
+    """BMFLC forecasts ``(n, horizon)`` for windows ``inputs (n, samples)`` of a zero-mean
+    signal scaled so that 0 reads ``zero_level``, with ridge ``S = reg I`` (module docstring)."""
+    from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
+
+    window = int(round(BMFLC_WINDOW_S * rate_hz))
+    bmflc = BmflcPredictor(replace(BmflcSettings(), window=window, stride=int(round(BMFLC_STRIDE_S * rate_hz)),
+                                   reg=reg), 1.0 / rate_hz, horizon)
+    if inputs.shape[1] < window:
+        raise ValueError(f"BMFLC fits {window} samples; the windows hold {inputs.shape[1]}")
+    fitted = inputs[:, -window:][:, bmflc.window_slice] - zero_level
+    return fitted @ bmflc.forecast_map.T + zero_level
+
+
+def _bmflc_scores(cell: dict) -> dict:
+    from tremor_data.dataset import TremorDataset, WindowSettings
+    from tremor_data.preprocessing import PreprocessSettings
+    from tremor_networks.evaluation import processed_signals
+    from tremor_networks.metrics import forecast_metrics
+
+    rate = cell["rate_hz"]
+    window = WindowSettings(input_s=cell["input_samples"] / rate, output_s=cell["horizon_samples"] / rate,
+                            stride=cell["stride"], inputs=FE_ONLY, targets=FE_ONLY)
+    dataset = TremorDataset(processed_signals(Path(cell["record"]), PreprocessSettings(rate_hz=rate), FE_ONLY),
+                            window)
+    zero = float(dataset.scaler.transform("angle_fe", np.zeros(1))[0])
+
+    def scores(split: str, reg: float) -> dict:
+        windows = dataset.split(split)
+        guess = bmflc_window_forecasts(windows.inputs[..., 0], rate, dataset.output_samples, zero, reg)
+        return forecast_metrics(windows.targets[..., 0], guess)
+
+    regs = cell["bmflc_regs"]
+    reg = min(regs, key=lambda r: scores("validation", r)["rmse"]) if len(regs) > 1 else regs[0]
+    test = scores("test", reg)
+    return {**{k: test[k] for k in (*METRICS, "windows")}, "bmflc_reg": reg}
+
+
+def run_cell(cell: dict) -> dict:
+    """Compute one cell (on whichever process runs it: one torch thread); its scores,
+    wall time (s) and where it ran."""
+    import os
+    import socket
+
+    started = time.perf_counter()
+    if cell["kind"] == "network":
+        import torch
+
+        torch.set_num_threads(1)   # one core per cell: Dask's workers are the parallelism
+        scores = _network_scores(cell)
+    else:
+        scores = _bmflc_scores(cell)
+    return {"cell": cell, "scores": scores, "wall_s": time.perf_counter() - started,
+            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "worker": f"{socket.gethostname()}:{os.getpid()}"}
+
+
+def expected_cost(cell: dict) -> float:
+    """Relative cost of a cell (only its order among the others matters)."""
+    if cell["kind"] != "network":
+        return 0.0
+    return cell["input_samples"] / WINDOWS_PER_SECOND[cell["architecture"]]
+
+
+def _finished(path: Path, cell: dict) -> dict | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if data.get("cell") == cell else None
+
+
+def _find_finished(out: Path, study_dir: Path, cell: dict) -> dict | None:
+    """A finished result of ``cell`` in this study's folder or a sibling study's."""
+    name = f"{cell_id(cell)}.json"
+    for path in [study_dir / "cells" / name, *sorted(out.glob(f"*/cells/{name}"))]:
+        data = _finished(path, cell)
+        if data is not None:
+            return data
+    return None
+
+
+@dataclass
+class StudyResult:
+    """``results`` (one dict per cell, as ``run_cell`` returns), ``computed`` and
+    ``reused`` cell counts, ``wall_s`` (this run), ``markdown`` and the written paths."""
+
+    name: str
+    results: list
+    computed: int
+    reused: int
+    wall_s: float
+    markdown: str
+    table_md: Path
+    table_csv: Path
+
+
+def table_rows(name: str, results: list) -> tuple[list[str], list[list]]:
+    """Header and rows of study ``name``'s table (module docstring): labels, then RMSE,
+    R-Squared, PC, the cells' mean wall time (s) and the cell count."""
+    spec = STUDIES[name]
+    groups: dict[tuple, list] = {}
+    for r in results:
+        groups.setdefault(spec.row_of(r["cell"]), []).append(r)
+
+    def row(labels, members):
+        means = [float(np.mean([m["scores"][k] for m in members])) for k in METRICS]
+        return [*labels, *means, float(np.mean([m["wall_s"] for m in members])), len(members)]
+
+    header = [*spec.row_headers, *METRIC_HEADERS, "cell wall s", "cells"]
+    if not spec.per_subject:
+        return header, [row(labels, members) for labels, members in groups.items()]
+    rows = [row((r["cell"]["subject"], *spec.row_of(r["cell"])), [r]) for r in results]
+    subjects = len({r["cell"]["subject"] for r in results})
+    rows += [row((f"mean of {subjects}", *labels), members) for labels, members in groups.items()]
+    return ["Subject", *header], rows
+
+
+def format_markdown(name: str, header: list, rows: list) -> str:
+    def text(v):
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    lines = [f"**{STUDIES[name].title}**", "", "| " + " | ".join(header) + " |",
+             "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(text(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _write_tables(name: str, study_dir: Path, results: list) -> tuple[str, Path, Path]:
+    import csv
+
+    header, rows = table_rows(name, results)
+    markdown = format_markdown(name, header, rows)
+    table_md, table_csv = study_dir / "table.md", study_dir / "table.csv"
+    table_md.write_text(markdown)
+    with table_csv.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows(rows)
+    return markdown, table_md, table_csv
+
+
+def run_study(name: str, settings: StudySettings, out: Path, client=None, progress: bool = True,
+              log=print) -> StudyResult:
+    """Run study ``name``: finished cells are read back, the others run on ``client`` (a
+    ``dask.distributed.Client``; the caller owns it), each saved as it finishes; then the
+    table is written. A failed cell does not stop the others; the failures are raised
+    together at the end (the finished cells stay saved)."""
+    from tqdm import tqdm
+
+    started = time.perf_counter()
+    out = Path(out)
+    study_dir = out / name
+    (study_dir / "cells").mkdir(parents=True, exist_ok=True)
+    cells = check_records(study_cells(name, settings))
+    done, todo = {}, []
+    for cell in cells:
+        found = _find_finished(out, study_dir, cell)
+        if found is None:
+            todo.append(cell)
+        else:
+            done[cell_id(cell)] = found
+            path = study_dir / "cells" / f"{cell_id(cell)}.json"
+            if not path.is_file():
+                path.write_text(json.dumps(found, indent=2) + "\n")
+    log(f"{name}: {len(cells)} cells, {len(done)} already finished, {len(todo)} to run")
+    failures = []
+    if todo:
+        from dask.distributed import as_completed
+
+        futures = {client.submit(run_cell, cell, key=f"{name}-{cell_id(cell)}", pure=False): cell
+                   for cell in sorted(todo, key=expected_cost, reverse=True)}
+        bar = tqdm(as_completed(futures), total=len(futures), desc=name, unit="cell", disable=not progress,
+                   dynamic_ncols=True)
+        for future in bar:
+            cell = futures[future]
+            try:
+                result = future.result()
+            except Exception as exc:   # reported with the others below; the rest goes on
+                failures.append(f"{cell_id(cell)}: {type(exc).__name__}: {exc}")
+                continue
+            (study_dir / "cells" / f"{cell_id(cell)}.json").write_text(json.dumps(result, indent=2) + "\n")
+            done[cell_id(cell)] = result
+            bar.set_postfix_str(f"{cell_id(cell)} {result['wall_s']:.0f} s")
+            if not progress:
+                log(f"  {cell_id(cell)}: RMSE {result['scores']['rmse']:.3f}, {result['wall_s']:.1f} s")
+    results = [done[cell_id(c)] for c in cells if cell_id(c) in done]
+    wall = time.perf_counter() - started
+    markdown, table_md, table_csv = _write_tables(name, study_dir, results) if results else ("", None, None)
+    summary = {"study": name, "settings": {**asdict(settings), "subjects": list(settings.subjects),
+                                           "architectures": list(settings.architectures)},
+               "cells": len(cells), "computed": len(todo) - len(failures), "reused": len(cells) - len(todo),
+               "failed": failures, "wall_s": wall, "cell_wall_s_sum": sum(r["wall_s"] for r in results),
+               "cell_wall_s": {cell_id(r["cell"]): r["wall_s"] for r in results}}
+    (study_dir / "study.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if failures:
+        raise RuntimeError(f"{len(failures)} cell(s) of {name} failed:\n  " + "\n  ".join(failures))
+    return StudyResult(name, results, len(todo), len(cells) - len(todo), wall, markdown, table_md, table_csv)
