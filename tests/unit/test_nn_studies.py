@@ -29,10 +29,12 @@ def data_dir(tmp_path_factory):
 def client():
     from dask.distributed import Client, LocalCluster
 
-    cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=":0")
-    with Client(cluster) as c:
+    # both closed by their context managers, the client first, and no dashboard: with a
+    # bare cluster.close() a fresh-clone run once printed "Future exception was never
+    # retrieved" (a TimeoutError) at exit, rc 0
+    with LocalCluster(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster, \
+            Client(cluster) as c:
         yield c
-    cluster.close()
 
 
 def tiny(data_dir, **changes) -> StudySettings:
