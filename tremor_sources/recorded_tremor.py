@@ -92,8 +92,12 @@ class RecordedTremor:
             raise ReplayRangeError(f"tremor record {self.path} covers loop times {max(self.time[0], 0.0):g} to "
                                    f"{self.duration:.6g} s (after replay_start), asked for t = "
                                    f"{float(np.max(t)) if np.any(t > self.time[-1]) else float(np.min(t)):.6g} s")
+        # linear interpolation of every column at once from one search: np.interp per column
+        # copied each (strided) column of the whole record on every call, 0.4-0.7 ms per step
         flat = t.reshape(-1)
-        values = np.column_stack([np.interp(flat, self.time, table[:, j]) for j in range(table.shape[1])])
+        i = np.clip(np.searchsorted(self.time, flat, side="right") - 1, 0, self.time.size - 2)
+        weight = ((flat - self.time[i]) / (self.time[i + 1] - self.time[i]))[:, None]
+        values = table[i] * (1.0 - weight) + table[i + 1] * weight
         return values.reshape(t.shape + (table.shape[1],))
 
     def torque(self, t) -> np.ndarray:

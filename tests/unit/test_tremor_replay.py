@@ -111,3 +111,14 @@ def test_records_gain_the_replayed_tremor_torque_as_channels(tmp_path):
     windows = TremorDataset(signals, WindowSettings(output_s=0.105, inputs=("tau_tremor_fe",),
                                                     targets=("tau_tremor_fe",))).split("train")
     assert windows.targets.shape[1:] == (21, 1)
+
+
+def test_replayed_values_are_the_linear_interpolation_of_the_record(subject_record):
+    """Every channel, at random loop times and at both ends of the record, equals numpy's
+    linear interpolation of that channel alone."""
+    signal = replay(subject_record, replay_axes="both")
+    times = np.concatenate([[signal.time[0], signal.duration, signal.time[7]],
+                            np.random.default_rng(4).uniform(signal.time[0], signal.duration, 200)])
+    for values, table in ((signal.torque(times), signal.torques), (signal.envelopes(times), signal.emg)):
+        expected = np.column_stack([np.interp(times, signal.time, column) for column in table.T])
+        assert_allclose(values, expected, rtol=1e-12, atol=1e-15)
