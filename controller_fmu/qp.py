@@ -161,7 +161,8 @@ class PiqpSparseQP:
         self._x_idx = np.array([k * STAGE_SIZE + m + np.arange(n) for k in range(N)])
         self._s_idx = self._x_idx + n
 
-        # cost: 1/2 z^T P z + c^T z, P diagonal
+        # cost: 1/2 z^T P z + c^T z, P diagonal but for the input-rate couplings of u_k, u_{k-1};
+        # PIQP reads only its upper triangle (a full P gave the same solutions)
         p_diag = np.zeros(nz)
         p_diag[self._u_idx] = 2.0 * w.input_weights
         p_diag[self._x_idx] = 2.0 * w.stage_weights()
@@ -398,7 +399,6 @@ class DaqpCondensedQP:
         self._cost_inputs = 2.0 * np.concatenate([np.repeat(w.input_weights, N),
                                                   np.full(n_phi, w.tremor_regularisation)])
         self._rate_hessian = w.rate_hessian()   # on the inputs, by axis as z
-        self._rate_linear = np.zeros(n_z)
         self._x_lower, self._x_upper = np.tile(w.state_lower, N), np.tile(w.state_upper, N)
         self._lower = np.concatenate([np.repeat(w.torque_lower, N), self._x_lower])
         self._upper = np.concatenate([np.repeat(w.torque_upper, N), self._x_upper])

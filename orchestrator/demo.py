@@ -70,11 +70,10 @@ def run_demo(out_dir: Path = Path("runs/demo"), subject: str = "S1", stop_time: 
     from orchestrator.run import run_scenario
 
     out_dir = Path(out_dir)
-    check_record(record)
+    record, title = tremor_record(out_dir, subject, record, log)  # a missing record fails before the builds
     for spec in project_fmus():
         if build_fmu(spec, default_fmu_dir()).rebuilt:
             log(f"built {spec.name}.fmu")
-    record, title = tremor_record(out_dir, subject, record, log)
     overrides = replay_overrides(record)
     if stop_time is not None:
         overrides["stop_time"] = stop_time

@@ -199,14 +199,13 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     tremor of synthetic subject ``subject`` (the thesis: subject 5), or of ``record``,
     replayed, and the MPC fed by ``predictor`` (``network``: the shipped in-loop model, or
     ``bmflc``)."""
-    from orchestrator.demo import check_record, replay_overrides, tremor_record
+    from orchestrator.demo import replay_overrides, tremor_record
     from orchestrator.metrics import compute_metrics
     from orchestrator.recorder import load_run
     from orchestrator.run import run_scenario
 
     if predictor not in ("network", "bmflc"):
         raise ValueError(f"predictor must be 'network' or 'bmflc', got {predictor!r}")
-    check_record(record)
     out_dir = Path(out_dir)
     common = {} if stop_time is None else {"stop_time": stop_time}
     tremor = {"predictor.backend": "nn", "predictor.model_file": "inloop_S4"} if predictor == "network" else {}
