@@ -215,18 +215,25 @@ def cell_id(cell: dict) -> str:
     return f"{cell['subject']}_{what}_{digest}"
 
 
-def _network_scores(cell: dict) -> dict:
+def _cell_dataset(cell: dict, inputs: tuple):
+    """The windowed dataset of ``cell``'s record: ``inputs`` channels in, the FE angle out."""
     from tremor_data.dataset import TremorDataset, WindowSettings
     from tremor_data.preprocessing import PreprocessSettings
     from tremor_networks.evaluation import processed_signals
-    from tremor_networks.settings import NetworkSettings, TrainSettings
-    from tremor_networks.training import train_network
 
     rate = cell["rate_hz"]
     window = WindowSettings(input_s=cell["input_samples"] / rate, output_s=cell["horizon_samples"] / rate,
-                            stride=cell["stride"], inputs=tuple(cell["inputs"]), targets=("angle_fe",))
-    processed = processed_signals(Path(cell["record"]), PreprocessSettings(rate_hz=rate), (*window.inputs, "angle_fe"))
-    dataset = TremorDataset(processed, window)
+                            stride=cell["stride"], inputs=tuple(inputs), targets=FE_ONLY)
+    processed = processed_signals(Path(cell["record"]), PreprocessSettings(rate_hz=rate),
+                                  (*window.inputs, *window.targets))
+    return TremorDataset(processed, window)
+
+
+def _network_scores(cell: dict) -> dict:
+    from tremor_networks.settings import NetworkSettings, TrainSettings
+    from tremor_networks.training import train_network
+
+    dataset = _cell_dataset(cell, cell["inputs"])
     result = train_network(
         dataset, NetworkSettings(architecture=cell["architecture"], activation=cell["activation"]),
         TrainSettings(learning_rate=cell["learning_rate"], max_epochs=cell["max_epochs"],
@@ -255,16 +262,10 @@ def bmflc_window_forecasts(inputs: np.ndarray, rate_hz: float, horizon: int, zer
 
 
 def _bmflc_scores(cell: dict) -> dict:
-    from tremor_data.dataset import TremorDataset, WindowSettings
-    from tremor_data.preprocessing import PreprocessSettings
-    from tremor_networks.evaluation import processed_signals
     from tremor_networks.metrics import forecast_metrics
 
     rate = cell["rate_hz"]
-    window = WindowSettings(input_s=cell["input_samples"] / rate, output_s=cell["horizon_samples"] / rate,
-                            stride=cell["stride"], inputs=FE_ONLY, targets=FE_ONLY)
-    dataset = TremorDataset(processed_signals(Path(cell["record"]), PreprocessSettings(rate_hz=rate), FE_ONLY),
-                            window)
+    dataset = _cell_dataset(cell, FE_ONLY)
     zero = float(dataset.scaler.transform("angle_fe", np.zeros(1))[0])
 
     def scores(split: str, reg: float) -> dict:
