@@ -24,21 +24,26 @@ class DelaySweep:
     table: str
 
 
-def delay_sweep(out_dir: Path, delays=(0.005, 0.01, 0.02, 0.04), overrides: dict | None = None,
-                progress: bool = True, log=print) -> DelaySweep:
-    """Run MPC + hold / BMFLC / network at each sensor delay (s) on the shipped posture
-    scenarios (``overrides`` e.g. replay a subject), and the delay-free references."""
+def _run_for_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool, log):
+    """Run shipped ``scenario`` into ``run_dir`` with ``overrides``; the run's metrics."""
     from orchestrator.metrics import compute_metrics
     from orchestrator.recorder import load_run
     from orchestrator.run import run_scenario
 
+    log(f"running {scenario} -> {run_dir.name}")
+    result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
+    return compute_metrics(load_run(result.out_dir))
+
+
+def delay_sweep(out_dir: Path, delays=(0.005, 0.01, 0.02, 0.04), overrides: dict | None = None,
+                progress: bool = True, log=print) -> DelaySweep:
+    """Run MPC + hold / BMFLC / network at each sensor delay (s) on the shipped posture
+    scenarios (``overrides`` e.g. replay a subject), and the delay-free references."""
     out_dir = Path(out_dir)
     overrides = dict(overrides or {})
 
-    def run(scenario: str, folder: str, extra: dict) -> object:
-        log(f"running {scenario} {extra or ''}".rstrip())
-        result = run_scenario(scenario, out_dir / folder, progress=progress, overrides={**overrides, **extra})
-        return compute_metrics(load_run(result.out_dir))
+    def run(scenario: str, folder: str, extra: dict):
+        return _run_for_metrics(scenario, out_dir / folder, {**overrides, **extra}, progress, log)
 
     base = run(REFERENCE_RUNS["gravity FF"], "gravity_ff", {})
 
@@ -200,9 +205,6 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     replayed, and the MPC fed by ``predictor`` (``network``: the shipped in-loop model, or
     ``bmflc``)."""
     from orchestrator.demo import replay_overrides, tremor_record
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.recorder import load_run
-    from orchestrator.run import run_scenario
 
     if predictor not in ("network", "bmflc"):
         raise ValueError(f"predictor must be 'network' or 'bmflc', got {predictor!r}")
@@ -212,9 +214,7 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     tremor |= replay_overrides(tremor_record(out_dir, subject, record, log)[0])
 
     def run(scenario: str, folder: str, overrides: dict):
-        log(f"running {scenario} -> {folder}")
-        result = run_scenario(scenario, out_dir / folder, progress=progress, overrides={**common, **overrides})
-        return compute_metrics(load_run(result.out_dir))
+        return _run_for_metrics(scenario, out_dir / folder, {**common, **overrides}, progress, log)
 
     nominal = {"controller.nominal_preset": "mannequin"}
     tracking, with_tremor = {}, {}
