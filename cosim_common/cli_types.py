@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import tomllib
+from typing import Any
 
 
 def positive(kind=float):
@@ -12,3 +14,16 @@ def positive(kind=float):
             raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
         return value
     return parse
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"plant.q0_fe=0.2"`` -> ``("plant.q0_fe", 0.2)``: the value is read as TOML
+    (numbers, true/false, quoted strings), else taken as a bare string."""
+    if "=" not in text:
+        raise ValueError(f"--set expects NAME=VALUE (e.g. plant.hand_preset=p95_male), got {text!r}")
+    key, raw = (part.strip() for part in text.split("=", 1))
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value

@@ -26,6 +26,7 @@ def project_fmus() -> tuple[FmuSpec, ...]:
         _fmu("TremorSource", "tremor_sources", "tremor_data"),
         _fmu("ReferenceTrajectory", "tremor_sources"),
         _fmu("UserIntent", "tremor_sources"),
+        _fmu("DeviceBridge", "device_bridge"),
     )
 
 

@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim_common.cli_types import parse_override  # noqa: F401  (re-exported: --set of tremorsim run)
+
 ALGORITHMS = ("gauss-seidel", "jacobi")
 TOP_LEVEL_KEYS = {"name", "description", "start_time", "stop_time", "step_size", "seed",
                   "algorithm", "record", "fmus", "connections"}
@@ -189,19 +191,6 @@ def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) ->
         entry.setdefault("parameters", {})[parameter] = value
     if problems:
         raise ScenarioError(problems, source)
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """``"plant.q0_fe=0.2"`` -> ``("plant.q0_fe", 0.2)``: the value is read as TOML
-    (numbers, true/false, quoted strings), else taken as a bare string."""
-    if "=" not in text:
-        raise ValueError(f"--set expects NAME=VALUE (e.g. plant.hand_preset=p95_male), got {text!r}")
-    key, raw = (part.strip() for part in text.split("=", 1))
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    return key, value
 
 
 def shipped_scenario_dir() -> Path:

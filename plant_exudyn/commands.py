@@ -1,4 +1,5 @@
-"""Plant commands: ``tremorsim tawe-map`` (where the TAWE linkage is singular)."""
+"""Plant commands: ``tremorsim tawe-map`` (where the TAWE linkage is singular) and
+``tremorsim device-emulator`` (the plant as a device on the loopback interface)."""
 from __future__ import annotations
 
 import argparse
@@ -14,6 +15,64 @@ def register_commands(subparsers) -> None:
     p.add_argument("--points", type=int, default=21, help="grid points per axis (default 21)")
     p.add_argument("--out", default="runs/tawe_map.png", help="PNG path (default runs/tawe_map.png)")
     p.set_defaults(func=cmd_tawe_map)
+
+    from plant_exudyn.device_emulator import EmulatorSettings
+
+    defaults = EmulatorSettings()
+    p = subparsers.add_parser(
+        "device-emulator", help="the plant as a real-time device on 127.0.0.1 (DeviceBridge protocol, "
+        "docs/device_protocol.md), with optional latency, jitter and loss",
+        epilog="examples:\n  tremorsim device-emulator --set tremor_hold=first &\n"
+        "  tremorsim run posture_tremor_mpc_device --realtime\n"
+        "  tremorsim device-emulator --port 0 --latency 0.0005 --jitter 0.0005 --loss 0.01 --sessions 1",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--host", default=defaults.host, help="loopback address (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=defaults.port, help=f"UDP port (default {defaults.port}; 0: any free)")
+    for name, unit in (("watchdog", "s"), ("latency", "s"), ("jitter", "s"), ("loss", "probability"),
+                       ("idle_exit", "s"), ("max_duration", "s")):
+        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=getattr(defaults, name),
+                       help=f"{_setting_text(EmulatorSettings, name)} ({unit}; default {getattr(defaults, name):g})")
+    for name in ("impair_after", "exit_after", "sessions", "seed"):
+        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=int, default=getattr(defaults, name),
+                       help=f"{_setting_text(EmulatorSettings, name)} (default {getattr(defaults, name)})")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a plant setting (those of the WristPlant FMU's parameters), e.g. tremor_hold=first; repeatable")
+    p.set_defaults(func=cmd_device_emulator)
+
+
+def _setting_text(settings_class, name: str) -> str:
+    import dataclasses
+
+    return next(f.metadata["description"] for f in dataclasses.fields(settings_class) if f.name == name)
+
+
+def cmd_device_emulator(args) -> int:
+    import dataclasses
+    import sys
+
+    from cosim_common.cli_types import parse_override
+    from plant_exudyn.device_emulator import DeviceEmulator, EmulatorSettings
+    from plant_exudyn.settings import PlantSettings
+
+    fields = {f.name for f in dataclasses.fields(PlantSettings)}
+    plant = {}
+    for text in args.set:
+        name, value = parse_override(text)
+        if name not in fields:
+            raise ValueError(f"--set {name}: not a plant setting; known: {', '.join(sorted(fields))}")
+        plant[name] = value
+    settings = EmulatorSettings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(EmulatorSettings)})
+    emulator = DeviceEmulator(settings, PlantSettings(**plant))
+    print(f"device emulator listening on {settings.host}:{emulator.port} (watchdog {settings.watchdog:g} s, "
+          f"latency {settings.latency:g} s + [0, {settings.jitter:g}] s, loss {settings.loss:g})", flush=True)
+    log = lambda line: print(line, flush=True)
+    summary = emulator.serve(log)
+    print(f"device emulator stopped: {summary.reason}; {summary.sessions} session(s), {summary.commands} "
+          f"command(s), {summary.resends_answered} resend(s) answered, {summary.late_commands} late command(s), "
+          f"{summary.watchdog_trips} watchdog trip(s), dropped {summary.dropped_in} in / {summary.dropped_out} "
+          f"out, {summary.invalid} ignored", flush=True)
+    sys.stdout.flush()
+    return 3 if summary.reason.startswith("exit_after") else 0
 
 
 def cmd_tawe_map(args) -> int:

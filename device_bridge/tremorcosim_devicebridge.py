@@ -1,0 +1,10 @@
+"""PythonFMU script of DeviceBridge.fmu: a one-method subclass of the real facade (see
+plant_exudyn/tremorcosim_wristplant.py for why it looks like this)."""
+from device_bridge.devicebridge_fmu import DeviceBridgeFacade
+
+
+class DeviceBridge(DeviceBridgeFacade):
+    """DeviceBridge.fmu (see device_bridge.devicebridge_fmu.DeviceBridgeFacade)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
