@@ -91,6 +91,13 @@ def _check_previews(reference: np.ndarray, tremor: np.ndarray, horizon: int) -> 
         raise ValueError("reference and tremor previews must be finite (rad, rad/s, N*m)")
 
 
+def _finite_bias(bias) -> np.ndarray:
+    bias = np.asarray(bias, dtype=float)
+    if bias.shape != (N_INPUTS,) or not np.isfinite(bias).all():
+        raise ValueError(f"the disturbance estimate must be 2 finite torques [RUD, FE] (N*m), got {bias.tolist()}")
+    return bias
+
+
 class MPCController:
     """Successive-linearisation MPC: linearise at the current state and the last command,
     discretise (Euler or ZOH), solve the soft-bounded QP, apply its first input."""
@@ -106,10 +113,12 @@ class MPCController:
         self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
         self._plan_age = 0                     # samples since it was computed
 
-    def make_step(self, x0, reference, tremor=None) -> ControlStep:
+    def make_step(self, x0, reference, tremor=None, bias=None) -> ControlStep:
         """One controller step at state ``x0`` = [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s),
-        ``reference`` (N, 4) = x_1^des..x_N^des and predicted tremor torque ``tremor``
-        (N, 2) N*m (None: no predictor, zero)."""
+        ``reference`` (N, 4) = x_1^des..x_N^des, predicted tremor torque ``tremor``
+        (N, 2) N*m (None: no predictor, zero) and the estimated slow disturbance torque
+        ``bias`` [RUD, FE] (N*m at the wrist joints; used with ``disturbance_compensation``,
+        held over the horizon: the offset-free model)."""
         s = self.settings
         N = s.horizon
         x0 = np.asarray(x0, dtype=float)
@@ -119,7 +128,10 @@ class MPCController:
         if x0.shape != (N_STATES,) or not np.isfinite(x0).all():
             return self.command.hold_for_invalid_state(x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
-        affine = lin.K + stage_tremor(tremor, s.tremor_hold) @ lin.E.T
+        disturbance = stage_tremor(tremor, s.tremor_hold)
+        if s.disturbance_compensation and bias is not None:
+            disturbance = disturbance + _finite_bias(bias)
+        affine = lin.K + disturbance @ lin.E.T
         solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
         late = solution.solve_time > s.time_budget
         if solution.status is QpStatus.SOLVED and not late:
@@ -153,8 +165,9 @@ class PDController:
         self.kp, self.kd = self.settings.pd_gains
         self.command = _SafeCommand(self.settings)
 
-    def make_step(self, x0, reference, tremor=None) -> ControlStep:
-        """Same arguments as ``MPCController.make_step``; the tremor preview is not used."""
+    def make_step(self, x0, reference, tremor=None, bias=None) -> ControlStep:
+        """Same arguments as ``MPCController.make_step``; the tremor preview is not used, the
+        ``bias`` (with ``disturbance_compensation``) is cancelled by the command."""
         x0 = np.asarray(x0, dtype=float)
         reference = np.asarray(reference, dtype=float)
         N = self.settings.horizon
@@ -166,6 +179,8 @@ class PDController:
         u = self.kp * (target[:2] - x0[:2]) + self.kd * (target[2:] - x0[2:])
         if self.settings.pd_gravity_feedforward:
             u = u - self.model.gravity_torque(x0[:2])
+        if self.settings.disturbance_compensation and bias is not None:
+            u = u - _finite_bias(bias)
         return ControlStep(self.command.apply(u), QpStatus.NO_QP)
 
 

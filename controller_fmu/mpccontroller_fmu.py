@@ -21,6 +21,7 @@ from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, 
 # one row per preview sample, ordered as the state [q_rud, q_fe, dq_rud, dq_fe]
 REFERENCE_INPUTS = tuple(tuple(f"{prefix}_{axis}[{k}]" for prefix in ("ref_q", "ref_dq") for axis in AXES)
                          for k in range(1, PREVIEW_LENGTH + 1))
+BIAS_INPUTS = tuple(f"tau_bias_est_{axis}" for axis in AXES)
 TREMOR_INPUTS = tuple(tuple(f"pred_tremor_{axis}[{k}]" for axis in AXES)
                       for k in range(1, PREVIEW_LENGTH + 1))
 
@@ -47,6 +48,8 @@ class MPCControllerFacade(CosimFacade):
         *(Var(f"q_{axis}", "input", 0.0, "rad", f"measured wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"dq_{axis}", "input", 0.0, "rad/s", f"measured wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
         *_preview_vars(),
+        *(Var(name, "input", 0.0, "N.m", f"estimated slow disturbance torque {AXIS_WORDS[axis]} (used with "
+              "disturbance_compensation; 0 when unconnected)") for name, axis in zip(BIAS_INPUTS, AXES)),
         *(Var(f"tau_exo_{axis}", "output", 0.0, "N.m",
               f"exoskeleton torque command {AXIS_WORDS[axis]}, inside the torque limits", feedthrough=None)
           for axis in AXES),
@@ -89,7 +92,7 @@ class MPCControllerFacade(CosimFacade):
         x0 = [v[name] for name in STATE_INPUTS]
         reference = np.array([v[name] for name in self.reference_names]).reshape(n, 4)
         tremor = np.array([v[name] for name in self.tremor_names]).reshape(n, 2)
-        result = core.make_step(x0, reference, tremor)
+        result = core.make_step(x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
         v["tau_exo_rud"], v["tau_exo_fe"] = float(result.u[0]), float(result.u[1])
         v["solve_time"] = result.solve_time
         v["qp_status"] = int(result.status)

@@ -99,6 +99,10 @@ class ControllerSettings:
     tremor_hold: str = setting("zero", "", "how the plant holds the tremor torque over a step: zero "
                                "(its start value) or first (ramped to the next sample); set it as the "
                                "plant's tremor_hold")
+    disturbance_compensation: bool = setting(False, "", "offset-free control: the estimated slow "
+                                             "disturbance torque (input tau_bias_est_*) enters the "
+                                             "prediction model as a constant over the horizon (MPC) or is "
+                                             "subtracted from the command (PD); off: that input is unused")
     time_budget: float = setting(0.005, "s", "QP wall-time budget; a later solution is replaced by "
                                              "the shifted plan, (0, 10]")
     max_iterations: int = setting(250, "", "QP iteration limit (PIQP's default; for daqp, active-set "
@@ -226,6 +230,7 @@ class ControllerSettings:
         p.check_range("pd_kd_rud", self.pd_kd_rud, 0.0, 1e3, "N*m*s/rad")
         p.check_range("pd_kd_fe", self.pd_kd_fe, 0.0, 1e3, "N*m*s/rad")
         p.check_bool("pd_gravity_feedforward", self.pd_gravity_feedforward)
+        p.check_bool("disturbance_compensation", self.disturbance_compensation)
         return p
 
     def validate_or_raise(self) -> None:

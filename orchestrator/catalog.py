@@ -27,6 +27,9 @@ def project_fmus() -> tuple[FmuSpec, ...]:
         _fmu("ReferenceTrajectory", "tremor_sources"),
         _fmu("UserIntent", "tremor_sources"),
         _fmu("DeviceBridge", "device_bridge"),
+        _fmu("Sensors", "exo_hardware", "tremor_sources"),
+        _fmu("Actuator", "exo_hardware", "tremor_sources"),
+        _fmu("StateEstimator", "state_estimator", "controller_fmu", "exo_hardware", "tremor_sources"),
     )
 
 

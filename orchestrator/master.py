@@ -95,11 +95,23 @@ class RunResult:
 
 def gauss_seidel_order(scenario: Scenario) -> list[str]:
     """Instance names ordered so that every direct-feedthrough output is computed before
-    its consumers step (Kahn's algorithm, ties in scenario order)."""
+    its consumers step (Kahn's algorithm, ties in scenario order).
+
+    A connection into an input on which no output of its FMU depends directly (a state
+    update's input, such as an estimator's record of the torque it applied) is not ordered
+    when its FMU feeds, through feedthrough, the FMU that sends it: that input then reads
+    the value sent in the previous step, and the loop is no algebraic loop."""
     names = [i.name for i in scenario.instances]
     edges = {n: set() for n in names}
+    later = []
     for c in scenario.connections:
         if c.source != c.target and scenario.instance(c.source).interface.variables[c.output].feedthrough:
+            if scenario.instance(c.target).interface.variables[c.input].feedthrough:
+                edges[c.source].add(c.target)
+            else:
+                later.append(c)
+    for c in later:
+        if not _reaches(edges, c.target, c.source):
             edges[c.source].add(c.target)
     indegree = {n: 0 for n in names}
     for targets in edges.values():
@@ -121,6 +133,18 @@ def gauss_seidel_order(scenario: Scenario) -> list[str]:
                                  + ", ".join(loop) + " (break it with a non-feedthrough FMU or "
                                  "algorithm = \"jacobi\")")
     return order
+
+
+def _reaches(edges: dict[str, set[str]], start: str, goal: str) -> bool:
+    seen, todo = set(), [start]
+    while todo:
+        n = todo.pop()
+        if n == goal:
+            return True
+        if n not in seen:
+            seen.add(n)
+            todo.extend(edges[n])
+    return False
 
 
 class CoSimulation:

@@ -70,7 +70,7 @@ class Variable:
     type: str
     unit: str
     start: Any
-    feedthrough: bool  # outputs: depends directly on an input within a step
+    feedthrough: bool  # outputs: depends directly on an input within a step; inputs: an output depends on it so
 
 
 @dataclass(frozen=True)
@@ -142,6 +142,10 @@ def read_interface(path: Path) -> FmuInterface:
 
     md = read_model_description(str(path))
     feedthrough = {u.variable.name for u in md.outputs if u.dependencies is None or u.dependencies}
+    if any(u.dependencies is None for u in md.outputs):   # no list: on every input
+        feedthrough |= {v.name for v in md.modelVariables if v.causality == "input"}
+    else:
+        feedthrough |= {d.name for u in md.outputs for d in u.dependencies}
     variables = {}
     for v in md.modelVariables:
         variables[v.name] = Variable(v.name, v.valueReference, v.causality, FMI3_KINDS.get(v.type, v.type),

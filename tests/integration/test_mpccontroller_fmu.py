@@ -67,7 +67,8 @@ def test_model_description_follows_the_contract(controller):
     assert variables["mode"].type == "String" and variables["horizon"].type == "Integer"
     assert variables["tau_fe_min"].start == "-12.0" and variables["tau_fe_max"].start == "7.0"
     inputs = [v for v in controller.md.modelVariables if v.causality == "input"]
-    assert len(inputs) == 4 + 6 * N
+    assert len(inputs) == 4 + 6 * N + 2    # state, previews, the disturbance estimate
+    assert variables["tau_bias_est_rud"].unit == "N.m" and variables["tau_bias_est_fe"].start == "0.0"
     # every output depends directly on the inputs of the same step (no dependency list = all)
     names = [u.variable.name for u in controller.md.outputs]
     assert names == ["tau_exo_rud", "tau_exo_fe", "solve_time", "qp_status", "qp_iterations",

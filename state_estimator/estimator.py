@@ -1,0 +1,255 @@
+"""The wrist state and disturbance estimator: an extended Kalman filter on the controller's
+nominal model (``controller_fmu.nominal_model``), its state augmented with what the model
+cannot explain.
+
+State ``z = [q_rud, q_fe, dq_rud, dq_fe | b_rud, b_fe | g_rud, g_fe | r_rud,1..n | r_fe,1..n]``:
+
+* ``x = [q, dq]``: the wrist state, ``M(q) q'' = ... + u + b + tau_tremor`` as the MPC models it;
+* ``b``: the slow disturbance torque at the wrist joints (N*m), a random walk of intensity
+  ``bias_walk``: model error (mass, centre of mass, attachment), friction, offsets;
+* ``g``: the gyroscope's bias (rad/s), a random walk of intensity ``gyro_bias_walk``;
+* ``r``: per axis a bank of ``resonators`` lightly damped oscillators at frequencies spread
+  evenly over [``tremor_f_low``, ``tremor_f_high``], each two states ``(c, s)`` with
+  ``c' = -zeta w c - w s + noise``, ``s' = w c - zeta w s + noise`` (damping ratio
+  ``resonator_damping``); the tremor torque is the sum of the ``c``. Each oscillator's
+  stationary standard deviation is ``tremor_std / sqrt(resonators)``, so the bank models
+  a band-limited torque of RMS ``tremor_std``.
+
+Measurements: the encoder angles (``y = q + noise``, ``encoder_std``) and the gyroscope rates
+``gyro_latency`` late (``y = dq(t - L) + g + noise ~ dq - L q'' + g + noise``, ``gyro_std``;
+the latency enters to first order through the model's acceleration). Per sample, ``make_step`` first predicts from the
+previous sample with the torque ``u`` applied over the last step (the model linearised at
+the estimate, discretised over one step: the wrist block to second order, the disturbance
+block exactly, their coupling by the trapezoid rule), then corrects with the readings.
+
+Outputs: the estimates and their standard deviations, ``tau_tremor_est`` (the bank's sum),
+``tau_bias_est`` (``b``), and the innovation statistics (``kalman.Innovation``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller_fmu.settings import ControllerSettings
+from cosim_common.settings import ProblemList, setting
+from exo_hardware.sensors import SensorSettings
+from state_estimator.kalman import Innovation, KalmanFilter
+from tremor_sources.options import check_integer
+from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+
+_SENSORS = SensorSettings()
+
+
+@dataclass
+class EstimatorSettings:
+    """Options of the wrist estimator (SI units). The nominal-model fields mean what the
+    controller's do (``ControllerSettings``); give both the same values."""
+
+    nominal_preset: str = setting("cad", "", "hand preset of the nominal model: " + ", ".join(HAND_PRESETS))
+    nominal_mass_scale: float = setting(1.0, "1", "factor on the nominal preset's mass and inertia, (0, 10]")
+    nominal_damping_rud: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about RUD, [0, 10]")
+    nominal_damping_fe: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about FE, [0, 10]")
+    with_exoskeleton: bool = setting(False, "", "nominal model with the TAWE closed chain; the torque "
+                                     "input is then the actuator torques at w1, w2")
+    nominal_exo_damping: float = setting(0.05, "N.m.s/rad", "with_exoskeleton: nominal viscous damping of "
+                                         "each TAWE joint, [0, 10]")
+    gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "nominal gravity along forearm x, [-100, 100]")
+    gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "nominal gravity along forearm y, [-100, 100]")
+    gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "nominal gravity along forearm z, [-100, 100]")
+    sample_time: float = setting(0.005, "s", "estimator sample time = communication step, (0, 0.1]")
+    encoder_std: float = setting(round(_SENSORS.encoder_std, 7), "rad", "encoder error standard deviation "
+                                 "(noise and quantisation; default: the Sensors FMU's), (0, 1]")
+    gyro_std: float = setting(round(_SENSORS.gyro_std, 6), "rad/s", "gyroscope reading's noise standard "
+                              "deviation (default: the Sensors FMU's at its rate), (0, 10]")
+    gyro_latency: float = setting(_SENSORS.gyro_latency, "s", "age of a gyroscope reading (its latency; "
+                                  "plus up to a sample period where the sample and read grids do "
+                                  "not align; default: the Sensors FMU's), [0, 0.05]")
+    gyro_bias_walk: float = setting(_SENSORS.gyro_bias_random_walk, "rad/s2", "gyroscope bias random walk "
+                                    "(rad/s^2/sqrt(Hz)), [0, 1]")
+    gyro_bias_initial: float = setting(_SENSORS.gyro_bias_initial, "rad/s", "prior standard deviation of "
+                                       "the gyroscope bias, [0, 1]")
+    acceleration_noise: float = setting(0.1, "rad/s2", "white acceleration noise of the wrist model "
+                                        "(rad/s^2/sqrt(Hz)): its fast errors, [0, 1e3]")
+    bias_walk: float = setting(0.1, "N.m", "random walk of the slow disturbance torque (N*m/sqrt(s)), [0, 100]")
+    bias_initial: float = setting(0.5, "N.m", "prior standard deviation of the slow disturbance, [0, 100]")
+    tremor_std: float = setting(0.1, "N.m", "RMS of the tremor-band torque the bank models, [0, 100]")
+    tremor_f_low: float = setting(2.0, "Hz", "lowest resonator frequency, (0, tremor_f_high]")
+    tremor_f_high: float = setting(8.0, "Hz", "highest resonator frequency, below 1 / (4 sample_time)")
+    resonators: int = setting(5, "", "resonators per axis (0: no tremor-band state), [0, 32]")
+    resonator_damping: float = setting(0.15, "1", "damping ratio of each resonator, (0, 1]")
+
+    def validate(self) -> list[str]:
+        p = ProblemList()
+        p.check_choice("nominal_preset", self.nominal_preset, HAND_PRESETS)
+        p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
+        for name in ("nominal_damping_rud", "nominal_damping_fe", "nominal_exo_damping"):
+            p.check_range(name, getattr(self, name), 0.0, 10.0, "N*m*s/rad")
+        p.check_bool("with_exoskeleton", self.with_exoskeleton)
+        for axis in "xyz":
+            p.check_range(f"gravity_{axis}", getattr(self, f"gravity_{axis}"), -100.0, 100.0, "m/s^2")
+        p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
+        p.check_range("encoder_std", self.encoder_std, 0.0, 1.0, "rad", low_open=True)
+        p.check_range("gyro_std", self.gyro_std, 0.0, 10.0, "rad/s", low_open=True)
+        p.check_range("gyro_latency", self.gyro_latency, 0.0, 0.05, "s")
+        p.check_range("gyro_bias_walk", self.gyro_bias_walk, 0.0, 1.0, "rad/s^2/sqrt(Hz)")
+        p.check_range("gyro_bias_initial", self.gyro_bias_initial, 0.0, 1.0, "rad/s")
+        p.check_range("acceleration_noise", self.acceleration_noise, 0.0, 1e3, "rad/s^2/sqrt(Hz)")
+        p.check_range("bias_walk", self.bias_walk, 0.0, 100.0, "N*m/sqrt(s)")
+        p.check_range("bias_initial", self.bias_initial, 0.0, 100.0, "N*m")
+        p.check_range("tremor_std", self.tremor_std, 0.0, 100.0, "N*m")
+        check_integer(p, "resonators", self.resonators, 0, 32)
+        p.check_range("resonator_damping", self.resonator_damping, 0.0, 1.0, "(-)", low_open=True)
+        if p.check_finite("tremor_f_high", self.tremor_f_high, "Hz") and \
+                p.check_finite("tremor_f_low", self.tremor_f_low, "Hz") and \
+                isinstance(self.sample_time, (int, float)) and self.sample_time > 0:
+            quarter = 0.25 / self.sample_time
+            if not 0.0 < self.tremor_f_low <= self.tremor_f_high < quarter:
+                p.append(f"tremor_f_low, tremor_f_high must satisfy 0 < tremor_f_low <= tremor_f_high < "
+                         f"{quarter:g} Hz (a quarter of the sample rate, where the discretisation holds), "
+                         f"got {self.tremor_f_low!r}, {self.tremor_f_high!r}")
+        return p
+
+    def nominal_model(self):
+        """The controller's nominal model for these fields."""
+        from controller_fmu.nominal_model import nominal_model_from_settings
+
+        return nominal_model_from_settings(ControllerSettings(
+            nominal_preset=self.nominal_preset, nominal_mass_scale=self.nominal_mass_scale,
+            nominal_damping_rud=self.nominal_damping_rud, nominal_damping_fe=self.nominal_damping_fe,
+            with_exoskeleton=self.with_exoskeleton, nominal_exo_damping=self.nominal_exo_damping,
+            gravity_x=self.gravity_x, gravity_y=self.gravity_y, gravity_z=self.gravity_z))
+
+    @property
+    def resonator_frequencies(self) -> np.ndarray:
+        """Resonator frequencies (Hz), evenly spread over the band."""
+        if self.resonators == 1:
+            return np.array([0.5 * (self.tremor_f_low + self.tremor_f_high)])
+        return np.linspace(self.tremor_f_low, self.tremor_f_high, self.resonators)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One estimator step at time t.
+
+    Attributes:
+        x: ``[q_rud, q_fe, dq_rud, dq_fe]`` (rad, rad/s); ``x_std`` their standard deviations.
+        tau_tremor: tremor-band torque [RUD, FE] (N*m); ``tau_tremor_std`` its standard deviation.
+        tau_bias: slow disturbance torque [RUD, FE] (N*m); ``tau_bias_std`` its standard deviation.
+        gyro_bias: estimated gyroscope bias [RUD, FE] (rad/s).
+        innovation: the measurement update's statistics, measurement order
+            ``[q_rud, q_fe, dq_rud, dq_fe]``.
+    """
+
+    x: np.ndarray
+    x_std: np.ndarray
+    tau_tremor: np.ndarray
+    tau_tremor_std: np.ndarray
+    tau_bias: np.ndarray
+    tau_bias_std: np.ndarray
+    gyro_bias: np.ndarray
+    innovation: Innovation
+
+
+class WristStateEstimator:
+    """Set up from ``EstimatorSettings``; ``make_step(q_meas, dq_meas, tau_applied)`` per sample.
+
+    ``tau_applied``: the exoskeleton torque [RUD, FE] (N*m; with the TAWE, at w1, w2) applied
+    over the last step, from the previous sample to this one (ignored at the first sample).
+    """
+
+    def __init__(self, settings: EstimatorSettings, model=None):
+        ProblemList(settings.validate()).raise_if_any("estimator settings")
+        self.settings = s = settings
+        self.model = settings.nominal_model() if model is None else model
+        n_res = s.resonators
+        self.n_disturbance = 4 + 4 * n_res
+        n = 4 + self.n_disturbance
+        self.n = n
+        h = s.sample_time
+        # disturbance block: b and g random walks (identity), the resonators exactly
+        Fdd = np.zeros((self.n_disturbance, self.n_disturbance))
+        Phidd = np.eye(self.n_disturbance)
+        qc = np.zeros(n)
+        qc[2:4] = s.acceleration_noise ** 2
+        qc[4:6] = s.bias_walk ** 2
+        qc[6:8] = s.gyro_bias_walk ** 2
+        self.tremor_rows = np.zeros((2, n))      # tau_tremor = tremor_rows @ z
+        res_var = s.tremor_std ** 2 / max(n_res, 1)
+        P0 = np.zeros(n)
+        P0[:2], P0[2:4] = 1.0, 1.0               # vague prior on the state: the first readings decide
+        P0[4:6], P0[6:8] = s.bias_initial ** 2, s.gyro_bias_initial ** 2
+        for axis in range(2):
+            for i, f in enumerate(s.resonator_frequencies):
+                w = 2.0 * math.pi * f
+                sigma = s.resonator_damping * w
+                j = 4 + 2 * (n_res * axis + i)   # index within the disturbance block
+                block = np.array([[-sigma, -w], [w, -sigma]])
+                Fdd[j:j + 2, j:j + 2] = block
+                Phidd[j:j + 2, j:j + 2] = math.exp(-sigma * h) * np.array(
+                    [[math.cos(w * h), -math.sin(w * h)], [math.sin(w * h), math.cos(w * h)]])
+                qc[4 + j:4 + j + 2] = 2.0 * sigma * res_var   # stationary variance res_var
+                P0[4 + j:4 + j + 2] = res_var
+                self.tremor_rows[axis, 4 + j] = 1.0
+        self.Fdd, self.Phidd = Fdd, Phidd
+        # discrete process noise: the continuous intensities over one step (first order in h)
+        self.Q = np.diag(qc) * h
+        # the torque columns of z: b and the resonators' c enter the wrist like a joint torque
+        self.torque_of_disturbance = np.zeros((2, self.n_disturbance))
+        self.torque_of_disturbance[:, 0:2] = np.eye(2)
+        self.torque_of_disturbance += self.tremor_rows[:, 4:]
+        self.H = np.zeros((4, n))
+        self.H[:, :4] = np.eye(4)
+        self.H[2:4, 6:8] = np.eye(2)
+        self.R = np.diag([s.encoder_std ** 2] * 2 + [s.gyro_std ** 2] * 2)
+        self.filter = KalmanFilter(np.zeros(n), np.diag(P0))
+        self._started = False
+
+    # --- the model over one step ------------------------------------------------------
+    def _linearize(self, u):
+        z = self.filter.z
+        return self.model.linearize(z[:4], u, self.torque_of_disturbance @ z[4:])
+
+    def transition(self, u, lin=None) -> tuple[np.ndarray, np.ndarray]:
+        """``Phi`` and the offset over one step of the model linearised at the current
+        estimate (``lin``: that linearisation, when the caller has it)."""
+        h = self.settings.sample_time
+        lin = self._linearize(u) if lin is None else lin
+        A, E = lin.A, lin.E
+        Ah = A * h
+        Phixx = np.eye(4) + Ah + 0.5 * Ah @ Ah
+        gamma = h * (np.eye(4) + 0.5 * Ah)
+        Exd = E @ self.torque_of_disturbance       # (4, n_d): d -> wrist acceleration
+        Phixd = 0.5 * h * (Phixx @ Exd + Exd @ self.Phidd)
+        Phi = np.zeros((self.n, self.n))
+        Phi[:4, :4], Phi[:4, 4:], Phi[4:, 4:] = Phixx, Phixd, self.Phidd
+        offset = np.zeros(self.n)
+        offset[:4] = gamma @ (lin.B @ np.asarray(u, dtype=float) + lin.K)
+        return Phi, offset
+
+    def make_step(self, q_meas, dq_meas, tau_applied) -> Estimate:
+        u = np.asarray(tau_applied, dtype=float)
+        lin = self._linearize(u)   # at the last estimate: for the prediction and the gyroscope's age
+        if self._started:
+            Phi, offset = self.transition(u, lin)
+            self.filter.predict(Phi, offset, self.Q)
+        self._started = True
+        y = np.concatenate([np.asarray(q_meas, dtype=float), np.asarray(dq_meas, dtype=float)])
+        H, latency = self.H, self.settings.gyro_latency
+        if latency > 0:
+            # dq(t - L) ~ dq - L q'': the model's acceleration, affine in the state
+            acc_rows = np.hstack([lin.A[2:4], lin.E[2:4] @ self.torque_of_disturbance])
+            H = self.H.copy()
+            H[2:4] -= latency * acc_rows
+            # the rows above predict y linearly; the affine remainder of the acceleration
+            y = y.copy()
+            y[2:4] += latency * (lin.B[2:4] @ u + lin.K[2:4])
+        innovation = self.filter.update(y, H, self.R)
+        z, P = self.filter.z, self.filter.P
+        T = self.tremor_rows
+        return Estimate(
+            x=z[:4].copy(), x_std=np.sqrt(np.diag(P)[:4]),
+            tau_tremor=T @ z, tau_tremor_std=np.sqrt(np.einsum("ij,jk,ik->i", T, P, T)),
+            tau_bias=z[4:6].copy(), tau_bias_std=np.sqrt(np.diag(P)[4:6]),
+            gyro_bias=z[6:8].copy(), innovation=innovation)

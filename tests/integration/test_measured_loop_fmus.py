@@ -1,0 +1,106 @@
+"""Integration tests: the built Sensors, Actuator and StateEstimator FMUs under FMPy, and
+the measured loop under the master."""
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+from numpy.testing import assert_allclose
+
+from exo_hardware.actuator import Actuator, ActuatorSettings
+from exo_hardware.sensors import Sensors, SensorSettings
+from state_estimator.estimator import EstimatorSettings, WristStateEstimator
+from tests.fmu_harness import FMI2_ERROR, FmuHarness
+
+H = 0.005
+NAMES = ("Sensors", "Actuator", "StateEstimator")
+
+
+@pytest.fixture(scope="module")
+def harness(project_fmu):
+    return {name: FmuHarness(project_fmu(name)) for name in NAMES}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fmpy_validate_reports_no_problem(harness, name):
+    assert validate_fmu(str(harness[name].path)) == []
+
+
+def test_declared_feedthrough(harness):
+    def deps(name):
+        return {u.variable.name: sorted(d.name for d in u.dependencies) for u in harness[name].md.outputs}
+    sensors = deps("Sensors")
+    assert sensors["q_meas_fe"] == ["q_fe"] and sensors["dq_meas_rud"] == ["dq_rud"]
+    assert deps("Actuator") == {"tau_exo_rud": ["dq_rud", "tau_cmd_rud"], "tau_exo_fe": ["dq_fe", "tau_cmd_fe"]}
+    # the estimates follow the readings of the same step, never the torque of the last one
+    estimator = deps("StateEstimator")
+    assert estimator["q_est_rud"] == ["dq_meas_fe", "dq_meas_rud", "q_meas_fe", "q_meas_rud"]
+    assert all("tau_cmd_rud" not in d for d in estimator.values())
+
+
+def test_sensors_fmu_reproduces_the_core(harness):
+    inst = harness["Sensors"].initialized("sensors", seed=9, gyro_rate=400.0)
+    core = Sensors(SensorSettings(seed=9, gyro_rate=400.0))
+    core.make_step(0.0, [0.0, 0.0], [0.0, 0.0])   # initialisation's reading (start values), kept by the first step
+    inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    rng = np.random.default_rng(1)
+    for k in range(1, 60):
+        state = rng.normal(0, 0.3, 4)
+        inst.set(q_rud=state[0], q_fe=state[1], dq_rud=state[2], dq_fe=state[3])
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        reading = core.make_step(k * H, state[:2], state[2:])
+        assert_allclose(inst.get("q_meas_rud", "q_meas_fe", "dq_meas_rud", "dq_meas_fe", "gyro_bias_fe"),
+                        np.r_[reading.q, reading.dq, reading.gyro_bias[1]], atol=1e-15)
+    inst.slave.freeInstance()
+
+
+def test_actuator_fmu_reproduces_the_core(harness):
+    inst = harness["Actuator"].initialized("actuator", preset="cable_drive")
+    core = Actuator(ActuatorSettings(preset="cable_drive"))
+    for k in range(40):
+        u, dq = [np.sin(0.3 * k), 2.0], [0.1 * np.cos(0.2 * k), -0.05]
+        inst.set(tau_cmd_rud=u[0], tau_cmd_fe=u[1], dq_rud=dq[0], dq_fe=dq[1])
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(k * H, u, dq), atol=1e-15)
+    inst.slave.freeInstance()
+
+
+def test_estimator_fmu_reproduces_the_core(harness):
+    inst = harness["StateEstimator"].initialized("estimator", resonators=3)
+    core = WristStateEstimator(EstimatorSettings(resonators=3))
+    rng = np.random.default_rng(2)
+    for k in range(30):
+        y, u = rng.normal(0, 0.1, 4), rng.normal(0, 0.5, 2)
+        inst.set(q_meas_rud=y[0], q_meas_fe=y[1], dq_meas_rud=y[2], dq_meas_fe=y[3], tau_cmd_rud=u[0],
+                 tau_cmd_fe=u[1])
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        est = core.make_step(y[:2], y[2:], u)
+        assert_allclose(inst.get("q_est_rud", "q_est_fe", "dq_est_rud", "dq_est_fe", "tau_bias_est_fe",
+                                 "tau_tremor_est_rud", "tau_tremor_est_std_fe", "nis"),
+                        [*est.x, est.tau_bias[1], est.tau_tremor[0], est.tau_tremor_std[1], est.innovation.nis],
+                        rtol=1e-12, atol=1e-15)
+    inst.slave.freeInstance()
+
+
+def test_bad_parameters_are_fmi2_errors_naming_the_field(harness):
+    logs = harness["Actuator"].initialization_error_logs(preset="cable_drive", bandwidth=3.0)
+    assert any(status == FMI2_ERROR and "bandwidth is set to 3.0 but preset 'cable_drive'" in message
+               for status, message in logs)
+    logs = harness["StateEstimator"].initialization_error_logs(resonators=99)
+    assert any("resonators must be in [0, 32]" in message for _, message in logs)
+
+
+def test_measured_loop_orders_the_estimator_first_and_feeds_it_the_last_command(tmp_path):
+    from orchestrator.master import gauss_seidel_order
+    from orchestrator.recorder import load_run
+    from orchestrator.run import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    scenario = load_scenario("measured_posture_tremor_mpc")
+    order = gauss_seidel_order(scenario)
+    assert order.index("sensors") < order.index("estimator") < order.index("controller") \
+        < order.index("actuator") < order.index("plant")
+    run_scenario("measured_posture_tremor_mpc", tmp_path, progress=False, stop_time=0.5)
+    run = load_run(tmp_path)
+    # the estimate follows the plant within about an encoder count
+    for axis in ("rud", "fe"):
+        error = run[f"estimator.q_est_{axis}"][20:] - run[f"plant.q_{axis}"][20:]
+        assert np.sqrt(np.mean(error ** 2)) < 5e-4

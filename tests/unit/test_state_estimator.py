@@ -1,0 +1,171 @@
+"""Tests of the Kalman filter and the wrist estimator against known answers.
+
+* On a linear plant the Kalman filter is exact: its covariance converges to the solution
+  of the discrete algebraic Riccati equation (scipy's, an independent solver), and over a
+  long run with the model's own noises the normalised estimation error squared (NEES) and
+  the normalised innovation squared (NIS) stay inside their chi-square bounds.
+* On the nonlinear nominal wrist with a constant and a tremor-band disturbance, the
+  estimator recovers both: the slow one as ``tau_bias``, the oscillation as ``tau_tremor``.
+"""
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.linalg import solve_discrete_are
+from scipy.stats import chi2
+
+from controller_fmu.nominal_model import LinearisedModel
+from cosim_common.settings import SettingsError
+from exo_hardware.sensors import Sensors, SensorSettings
+from state_estimator.estimator import EstimatorSettings, WristStateEstimator
+from state_estimator.kalman import KalmanFilter
+
+H = 0.005
+
+
+class LinearWrist(LinearisedModel):
+    """x' = A x + B (u + tau): two decoupled inertias (2e-3 kg m^2) on springs
+    (0.5 N m/rad) with damping (0.1 N m s/rad): a linear plant."""
+
+    def __init__(self):
+        inertia, k, c = 2e-3, 0.5, 0.1
+        self.A = np.zeros((4, 4))
+        self.A[:2, 2:] = np.eye(2)
+        self.A[2:, :2], self.A[2:, 2:] = -k / inertia * np.eye(2), -c / inertia * np.eye(2)
+        self.B = np.zeros((4, 2))
+        self.B[2:] = np.eye(2) / inertia
+
+    def _evaluate(self, x, u, tau, jacobians):
+        if not jacobians:
+            return self.A @ np.asarray(x) + self.B @ (np.asarray(u) + np.asarray(tau))
+        return np.concatenate([self.A.ravel(), self.B.ravel(), self.B.ravel(), np.zeros(4)])
+
+
+# every state moves enough within the run that time averages of NEES mix (a gyroscope bias
+# as stable as the default one would stay near its single draw)
+SETTINGS = dict(resonators=3, tremor_std=0.1, bias_walk=0.2, acceleration_noise=2.0,
+                gyro_bias_walk=0.02, gyro_bias_initial=0.01, bias_initial=0.2, gyro_latency=0.0)
+
+
+def linear_estimator(**overrides):
+    return WristStateEstimator(EstimatorSettings(**{**SETTINGS, **overrides}), model=LinearWrist())
+
+
+def test_covariance_converges_to_the_riccati_solution():
+    est = linear_estimator()
+    Phi, _ = est.transition(np.zeros(2))       # constant: the plant is linear
+    kf = est.filter
+    for _ in range(3000):                      # the covariance recursion does not depend on the data
+        kf.update(np.zeros(4), est.H, est.R)
+        kf.predict(Phi, np.zeros(est.n), est.Q)
+    predicted = kf.P                           # the a-priori covariance
+    riccati = solve_discrete_are(Phi.T, est.H.T, est.Q, est.R)
+    assert_allclose(predicted, riccati, rtol=1e-6, atol=1e-12 * np.abs(riccati).max())
+
+
+def run_linear_truth(est, steps, rng):
+    """The truth drawn from the filter's prior and moved by the model's own noises; yields
+    (true state, estimator step) per sample."""
+    Phi, _ = est.transition(np.zeros(2))
+    n = est.n
+    z = rng.multivariate_normal(est.filter.z, est.filter.P)
+    L_Q, L_R = np.linalg.cholesky(est.Q + 1e-30 * np.eye(n)), np.linalg.cholesky(est.R)
+    for k in range(steps):
+        if k:
+            z = Phi @ z + L_Q @ rng.standard_normal(n)
+        y = est.H @ z + L_R @ rng.standard_normal(4)
+        yield z, est.make_step(y[:2], y[2:], np.zeros(2))
+
+
+def test_nis_over_a_long_run_is_inside_its_chi_square_bounds():
+    # an optimal filter's innovations are white: the time average of NIS over a long run
+    # is a sum of independent chi-square(4) variables
+    steps = 2000
+    nis = [step.innovation.nis for _, step in run_linear_truth(linear_estimator(), steps, np.random.default_rng(42))]
+    low, high = chi2.ppf([0.005, 0.995], steps * 4) / steps
+    assert low < np.mean(nis) < high
+
+
+def test_nees_over_independent_runs_is_inside_its_chi_square_bounds():
+    # estimation errors are correlated in time, so NEES is averaged over independent runs
+    # (each 80 steps from its own prior draw), at their last and middle samples
+    runs, rng = 30, np.random.default_rng(1)
+    nees = {40: [], 79: []}
+    for _ in range(runs):
+        est = linear_estimator()
+        for k, (z, _) in enumerate(run_linear_truth(est, 80, rng)):
+            if k in nees:
+                e = z - est.filter.z
+                nees[k].append(e @ np.linalg.solve(est.filter.P, e))
+    n = linear_estimator().n
+    low, high = chi2.ppf([0.005, 0.995], runs * n) / runs
+    for k, values in nees.items():
+        assert low < np.mean(values) < high, (k, np.mean(values), low, high)
+
+
+def test_kalman_update_is_the_bayesian_posterior_of_a_scalar():
+    kf = KalmanFilter([1.0], [[4.0]])
+    innovation = kf.update([3.0], np.array([[1.0]]), np.array([[1.0]]))
+    # prior N(1, 4), measurement 3 with variance 1: posterior mean 1 + 4/5 * 2, variance 4/5
+    assert_allclose([kf.z[0], kf.P[0, 0], innovation.nis], [2.6, 0.8, 4.0 / 5.0], rtol=1e-12)
+
+
+def simulate_wrist(disturbance, seconds, settings=None, seed=0):
+    """The nominal wrist (its own model, integrated by RK4 on 1.25 ms) held near 0.2 rad FE
+    by a PD plus gravity command, pushed by ``disturbance(t)``, read by the Sensors."""
+    est = WristStateEstimator(settings or EstimatorSettings())
+    model = est.model
+    sensors = Sensors(SensorSettings(seed=seed))
+    x = np.array([0.0, 0.2, 0.0, 0.0])
+    target = np.array([0.0, 0.2])
+    u = np.zeros(2)
+    rows = []
+    for k in range(int(round(seconds / H))):
+        t = k * H
+        reading = sensors.make_step(t, x[:2], x[2:])
+        estimate = est.make_step(reading.q, reading.dq, u)
+        rows.append((t, x.copy(), disturbance(t), estimate))
+        u = 2.0 * (target - estimate.x[:2]) - 0.05 * estimate.x[2:] - model.gravity_torque(estimate.x[:2])
+        for i in range(4):
+            dt = H / 4
+            tau = lambda s: disturbance(s)
+            f = lambda s, xx: model.dynamics(xx, u, tau(s))
+            k1 = f(t + i * dt, x)
+            k2 = f(t + (i + 0.5) * dt, x + 0.5 * dt * k1)
+            k3 = f(t + (i + 0.5) * dt, x + 0.5 * dt * k2)
+            k4 = f(t + (i + 1) * dt, x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return rows
+
+
+def test_constant_model_error_becomes_the_bias_estimate():
+    offset = np.array([0.3, -0.2])
+    rows = simulate_wrist(lambda t: offset, 2.0)
+    bias = np.array([r[3].tau_bias for r in rows[-200:]])
+    assert_allclose(bias.mean(axis=0), offset, atol=0.01)
+    tremor = np.array([r[3].tau_tremor for r in rows[-200:]])
+    assert np.abs(tremor).mean() < 0.01                 # little of it in the tremor band
+
+
+def test_tremor_band_torque_is_tracked():
+    def disturbance(t):
+        return np.array([0.05 * math.sin(2 * math.pi * 4.0 * t), 0.1 * math.sin(2 * math.pi * 5.3 * t + 1.0)])
+    rows = simulate_wrist(disturbance, 4.0)[300:]
+    truth = np.array([r[2] for r in rows])
+    tremor = np.array([r[3].tau_tremor for r in rows])
+    r2 = 1 - ((tremor - truth) ** 2).sum(axis=0) / (truth ** 2).sum(axis=0)
+    assert np.all(r2 > 0.8), r2
+    bias = np.array([r[3].tau_bias for r in rows])
+    assert np.abs(bias).mean() < 0.01                     # nothing of it in the slow part
+    state_error = np.array([r[3].x - r[1] for r in rows])
+    # below the encoders' own error (2.3e-4 rad) in angle; in rate about the gyroscope's (7.6e-3 rad/s)
+    assert np.sqrt((state_error[:, :2] ** 2).mean()) < 1.5e-4
+    assert np.sqrt((state_error[:, 2:] ** 2).mean()) < 1.2e-2
+
+
+def test_bad_settings_are_listed():
+    problems = EstimatorSettings(resonators=-1, tremor_f_high=60.0, encoder_std=0.0).validate()
+    assert {p.split()[0].rstrip(",") for p in problems} == {"encoder_std", "resonators", "tremor_f_low"}
+    with pytest.raises(SettingsError):
+        WristStateEstimator(EstimatorSettings(nominal_preset="giant"))
