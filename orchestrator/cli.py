@@ -167,7 +167,35 @@ def cmd_robustness(args) -> int:
 
     return _print_study(robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject,
                                          args.record, args.stop_time, progress=not args.quiet,
-                                         log=_study_log(args)))
+                                         log=_study_log(args), loop=args.loop))
+
+
+def cmd_measured_loop(args) -> int:
+    from orchestrator.demo import replay_overrides, tremor_record
+    from orchestrator.measured_studies import ideal_vs_measured
+
+    common = {"stop_time": args.stop_time} if args.stop_time else {}
+    tremors = {"synthetic": {}} if args.synthetic else {}
+    for subject in args.subjects:
+        tremors[subject] = replay_overrides(tremor_record(Path(args.out), subject, None, _study_log(args))[0])
+    for label, overrides in tremors.items():
+        result = ideal_vs_measured(Path(args.out) / label, {**common, **overrides}, progress=not args.quiet,
+                                   log=_study_log(args))
+        print(f"## {label} tremor\n\n{result.table}\n")
+    return 0
+
+
+def cmd_bandwidth_sweep(args) -> int:
+    from orchestrator.demo import replay_overrides
+    from orchestrator.measured_studies import bandwidth_sweep
+
+    overrides = replay_overrides(args.record) if args.record else {}
+    if args.stop_time:
+        overrides["stop_time"] = args.stop_time
+    _, figure, table = bandwidth_sweep(Path(args.out), tuple(args.bandwidths), overrides, progress=not args.quiet,
+                                       log=_study_log(args))
+    print(f"{table}\n\nfigure: {figure}")
+    return 0
 
 
 def cmd_report(args) -> int:
@@ -285,8 +313,33 @@ def make_parser() -> argparse.ArgumentParser:
                    help="the tremor runs' predictor (default network, as the thesis)")
     p.add_argument("--subject", default="S5", help="synthetic subject whose tremor is replayed (default S5, as the thesis)")
     p.add_argument("--record", help="replay this tremor record (a patient's) instead")
+    p.add_argument("--loop", choices=("ideal", "measured"), default="ideal",
+                   help="ideal information (default) or the measured loop with offset-free MPC")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_robustness)
+
+    p = sub.add_parser("measured-loop", help="the posture comparison (PD, MPC, MPC + hold / BMFLC / network / "
+                       "oracle) in the ideal and the measured loop (sensors, estimator, actuator), per tremor",
+                       epilog="examples:\n  tremorsim measured-loop                      the synthetic tremor\n"
+                       "  tremorsim measured-loop --subjects S1 S2 S3 S4 S5 --stop-time 10",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/measured_loop", help="folder (default runs/measured_loop)")
+    p.add_argument("--subjects", nargs="*", default=[], help="synthetic subjects S1..S5 to replay as well")
+    p.add_argument("--no-synthetic", dest="synthetic", action="store_false",
+                   help="skip the scenarios' own synthetic tremor")
+    _add_run_length_and_quiet(p)
+    p.set_defaults(func=cmd_measured_loop)
+
+    p = sub.add_parser("bandwidth-sweep", help="measured loop: suppression ratio of MPC, MPC + hold / BMFLC / "
+                       "network / oracle against the actuator bandwidth (figure and table)",
+                       epilog="example:\n  tremorsim bandwidth-sweep --bandwidths 5 10 20 50 --stop-time 10",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/bandwidth_sweep", help="folder (default runs/bandwidth_sweep)")
+    p.add_argument("--bandwidths", nargs="+", type=float, default=[5.0, 10.0, 20.0, 50.0],
+                   help="actuator bandwidths in Hz (default 5 10 20 50; the ideal actuator is always added)")
+    p.add_argument("--record", help="replay this tremor record instead of the synthetic tremor")
+    _add_run_length_and_quiet(p)
+    p.set_defaults(func=cmd_bandwidth_sweep)
 
     for name, func, text in (("report", cmd_report, "write report.md and figures for runs"),
                              ("compare", cmd_compare, "print the metrics of runs side by side")):

@@ -2,7 +2,9 @@
 predictors on a synthetic Parkinsonian subject, with a report: gravity feed-forward only,
 PD, MPC, and MPC fed the tremor by the trivial hold, by BMFLC, by the shipped in-loop
 network and by the oracle (the true future: the bound that shows how much room a predictor
-has).
+has). Each comparison runs twice: with ideal information (the rows without a prefix: the
+controller reads the plant's state, the predictor the true tremor one step late, the torque
+acts at once) and in the measured loop (``measured_`` rows).
 
 Builds the FMUs that are stale, writes synthetic subject S1 (``tremor_data``) into the run
 folder, runs the shipped ``posture_tremor_*`` scenarios with the tremor replayed from it, and writes
@@ -22,6 +24,14 @@ DEMO_RUNS = (  # (label, shipped scenario)
     ("mpc_bmflc", "posture_tremor_mpc_bmflc"),
     ("mpc_network", "posture_tremor_mpc_network"),
     ("mpc_oracle", "posture_tremor_mpc_oracle"),  # the upper bound only simulations have
+    # the same comparisons in the measured loop (orchestrator.measured_loop): sensors, a state
+    # and tremor estimator, an actuator, offset-free MPC; the rows above have ideal information
+    ("measured_pd", "measured_posture_tremor_pd"),
+    ("measured_mpc", "measured_posture_tremor_mpc"),
+    ("measured_mpc_hold", "measured_posture_tremor_mpc_hold"),
+    ("measured_mpc_bmflc", "measured_posture_tremor_mpc_bmflc"),
+    ("measured_mpc_network", "measured_posture_tremor_mpc_network"),
+    ("measured_mpc_oracle", "measured_posture_tremor_mpc_oracle"),
 )
 
 

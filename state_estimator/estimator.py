@@ -8,6 +8,8 @@ State ``z = [q_rud, q_fe, dq_rud, dq_fe | b_rud, b_fe | g_rud, g_fe | r_rud,1..n
 * ``b``: the slow disturbance torque at the wrist joints (N*m), a random walk of intensity
   ``bias_walk``: model error (mass, centre of mass, attachment), friction, offsets;
 * ``g``: the gyroscope's bias (rad/s), a random walk of intensity ``gyro_bias_walk``;
+* ``a`` (with ``actuator_time_constant`` T > 0, after ``r``): the torque the actuator applies,
+  ``a' = (u - a) / T`` for the command ``u``; the wrist model then sees ``a``, not ``u``;
 * ``r``: per axis a bank of ``resonators`` lightly damped oscillators at frequencies spread
   evenly over [``tremor_f_low``, ``tremor_f_high``], each two states ``(c, s)`` with
   ``c' = -zeta w c - w s + noise``, ``s' = w c - zeta w s + noise`` (damping ratio
@@ -79,6 +81,10 @@ class EstimatorSettings:
     tremor_f_high: float = setting(8.0, "Hz", "highest resonator frequency, below 1 / (4 sample_time)")
     resonators: int = setting(5, "", "resonators per axis (0: no tremor-band state), [0, 32]")
     resonator_damping: float = setting(0.15, "1", "damping ratio of each resonator, (0, 1]")
+    actuator_time_constant: float = setting(0.0, "s", "the torque input is a command that reaches the "
+                                            "wrist through a first-order lag of this time constant "
+                                            "(an actuator: 1 / (2 pi bandwidth) plus its dead time); 0: "
+                                            "the input is the applied torque, [0, 1]")
 
     def validate(self) -> list[str]:
         p = ProblemList()
@@ -101,6 +107,7 @@ class EstimatorSettings:
         p.check_range("tremor_std", self.tremor_std, 0.0, 100.0, "N*m")
         check_integer(p, "resonators", self.resonators, 0, 32)
         p.check_range("resonator_damping", self.resonator_damping, 0.0, 1.0, "(-)", low_open=True)
+        p.check_range("actuator_time_constant", self.actuator_time_constant, 0.0, 1.0, "s")
         if p.check_finite("tremor_f_high", self.tremor_f_high, "Hz") and \
                 p.check_finite("tremor_f_low", self.tremor_f_low, "Hz") and \
                 isinstance(self.sample_time, (int, float)) and self.sample_time > 0:
@@ -164,7 +171,8 @@ class WristStateEstimator:
         self.settings = s = settings
         self.model = settings.nominal_model() if model is None else model
         n_res = s.resonators
-        self.n_disturbance = 4 + 4 * n_res
+        lag = s.actuator_time_constant
+        self.n_disturbance = 4 + 4 * n_res + (2 if lag > 0 else 0)
         n = 4 + self.n_disturbance
         self.n = n
         h = s.sample_time
@@ -192,6 +200,17 @@ class WristStateEstimator:
                 qc[4 + j:4 + j + 2] = 2.0 * sigma * res_var   # stationary variance res_var
                 P0[4 + j:4 + j + 2] = res_var
                 self.tremor_rows[axis, 4 + j] = 1.0
+        # the applied torque a: d -> commands (through B); a first-order lag of the command
+        self.command_of_disturbance = np.zeros((2, self.n_disturbance))
+        self.lag_gain = 0.0                       # share of the command reached within a step
+        if lag > 0:
+            ja = 4 + 4 * n_res
+            Fdd[ja:ja + 2, ja:ja + 2] = -np.eye(2) / lag
+            Phidd[ja:ja + 2, ja:ja + 2] = math.exp(-h / lag) * np.eye(2)
+            self.lag_gain = 1.0 - math.exp(-h / lag)
+            self.command_of_disturbance[:, ja:ja + 2] = np.eye(2)
+            P0[4 + ja:4 + ja + 2] = 1e-4            # nothing commanded before the start
+            qc[4 + ja:4 + ja + 2] = 1e-4            # (N*m)^2/s: what the first-order model misses
         self.Fdd, self.Phidd = Fdd, Phidd
         # discrete process noise: the continuous intensities over one step (first order in h)
         self.Q = np.diag(qc) * h
@@ -209,7 +228,12 @@ class WristStateEstimator:
     # --- the model over one step ------------------------------------------------------
     def _linearize(self, u):
         z = self.filter.z
-        return self.model.linearize(z[:4], u, self.torque_of_disturbance @ z[4:])
+        commands = self.command_of_disturbance @ z[4:] if self.lag_gain else u
+        return self.model.linearize(z[:4], commands, self.torque_of_disturbance @ z[4:])
+
+    def _acceleration_of_disturbance(self, lin) -> np.ndarray:
+        """(4, n_d): how the disturbance block (and the applied torque, with a lag) drives x'."""
+        return lin.E @ self.torque_of_disturbance + lin.B @ self.command_of_disturbance
 
     def transition(self, u, lin=None) -> tuple[np.ndarray, np.ndarray]:
         """``Phi`` and the offset over one step of the model linearised at the current
@@ -220,12 +244,18 @@ class WristStateEstimator:
         Ah = A * h
         Phixx = np.eye(4) + Ah + 0.5 * Ah @ Ah
         gamma = h * (np.eye(4) + 0.5 * Ah)
-        Exd = E @ self.torque_of_disturbance       # (4, n_d): d -> wrist acceleration
+        Exd = self._acceleration_of_disturbance(lin)
         Phixd = 0.5 * h * (Phixx @ Exd + Exd @ self.Phidd)
         Phi = np.zeros((self.n, self.n))
         Phi[:4, :4], Phi[:4, 4:], Phi[4:, 4:] = Phixx, Phixd, self.Phidd
         offset = np.zeros(self.n)
-        offset[:4] = gamma @ (lin.B @ np.asarray(u, dtype=float) + lin.K)
+        u = np.asarray(u, dtype=float)
+        if self.lag_gain:
+            # the lag moves towards the command within the step; the wrist sees half of that (trapezoid)
+            offset[:4] = gamma @ lin.K + 0.5 * h * self.lag_gain * (lin.B @ u)
+            offset[4:] = self.lag_gain * (self.command_of_disturbance.T @ u)
+        else:
+            offset[:4] = gamma @ (lin.B @ u + lin.K)
         return Phi, offset
 
     def make_step(self, q_meas, dq_meas, tau_applied) -> Estimate:
@@ -239,12 +269,12 @@ class WristStateEstimator:
         H, latency = self.H, self.settings.gyro_latency
         if latency > 0:
             # dq(t - L) ~ dq - L q'': the model's acceleration, affine in the state
-            acc_rows = np.hstack([lin.A[2:4], lin.E[2:4] @ self.torque_of_disturbance])
+            acc_rows = np.hstack([lin.A[2:4], self._acceleration_of_disturbance(lin)[2:4]])
             H = self.H.copy()
             H[2:4] -= latency * acc_rows
             # the rows above predict y linearly; the affine remainder of the acceleration
             y = y.copy()
-            y[2:4] += latency * (lin.B[2:4] @ u + lin.K[2:4])
+            y[2:4] += latency * (lin.K[2:4] if self.lag_gain else lin.B[2:4] @ u + lin.K[2:4])
         innovation = self.filter.update(y, H, self.R)
         z, P = self.filter.z, self.filter.P
         T = self.tremor_rows

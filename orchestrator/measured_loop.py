@@ -1,0 +1,169 @@
+"""The measured loop: every ideal-information scenario's counterpart on sensors, a state
+estimator and an actuator (``measured_<name>`` scenarios).
+
+In the ideal loop the controller reads the plant's exact state, the predictor reads the
+true tremor torque (one step late), and the command acts on the wrist at once. Here:
+
+* the plant's state reaches the controller through ``Sensors`` (encoders, gyroscope) and
+  the ``StateEstimator`` (EKF on the controller's nominal model), which also gives the
+  slow disturbance ``tau_bias_est_*`` to an offset-free MPC (``disturbance_compensation``)
+  and the tremor-band torque ``tau_tremor_est_*`` to the predictor (assumption A5 dropped:
+  nothing measures a tremor torque);
+* the command reaches the plant through an ``Actuator`` (preset ``direct_drive`` unless
+  told otherwise); the estimator is told the command, not the applied torque, and models
+  the actuator as a first-order lag (``actuator_time_constant``) of its nominal data;
+* the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
+  reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay.
+
+``measured_definition`` turns a scenario definition (the parsed TOML) into its measured
+counterpart; ``python -m orchestrator.measured_loop`` rewrites the shipped
+``measured_*.toml`` files from their ideal scenarios (edit this module, not those files).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+
+from orchestrator.scenario import shipped_scenario_dir
+
+# ideal scenario -> the thesis comparison it stands for; each gets a measured twin
+MEASURED_SCENARIOS = (
+    "posture_tremor_gravity_ff", "posture_tremor_pd", "posture_tremor_mpc", "posture_tremor_mpc_hold",
+    "posture_tremor_mpc_bmflc", "posture_tremor_mpc_network", "posture_tremor_mpc_oracle",
+    "mpc_tracking", "tracking_tremor_mpc_bmflc", "robustness_mannequin", "robustness_p5_female",
+    "robustness_p95_male", "tracking_user_intent", "tracking_tremor_user_intent_bmflc",
+    "tawe_posture_tremor_mpc", "tawe_posture_tremor_mpc_bmflc", "tawe_tracking",
+)
+# the age the predictor is told for the estimated tremor: the estimate is for t, but the
+# filter's phase lag at tremor frequencies is about one step (see the README's numbers)
+ESTIMATE_AGE = 0.005  # s
+NOMINAL_FIELDS = ("nominal_preset", "nominal_mass_scale", "nominal_damping_rud", "nominal_damping_fe",
+                  "with_exoskeleton", "nominal_exo_damping", "gravity_x", "gravity_y", "gravity_z")
+STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
+
+
+def actuator_time_constant(preset: str, bandwidth: float | None = None) -> float:
+    """The first-order lag (s) the estimator assumes for an Actuator preset: 1 / (2 pi
+    bandwidth) plus the dead time (``bandwidth``: a custom one, the preset's other fields)."""
+    from exo_hardware.actuator import ACTUATOR_PRESETS
+
+    if preset == "ideal":
+        return 0.0
+    preset_bandwidth, dead_time = ACTUATOR_PRESETS[preset][:2]
+    return round(1.0 / (2.0 * math.pi * (bandwidth or preset_bandwidth)) + dead_time, 6)
+
+
+def _instance(definition: dict, fmu: str) -> str | None:
+    return next((name for name, entry in definition["fmus"].items() if entry.get("fmu") == fmu), None)
+
+
+def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free: bool = True) -> dict:
+    """The measured-loop counterpart of the scenario ``ideal`` (a parsed definition).
+
+    ``actuator``: the Actuator preset (or ``"custom"`` with its fields set later by
+    overrides); ``offset_free``: MPC controllers get ``disturbance_compensation``.
+    """
+    d = copy.deepcopy(ideal)
+    fmus = d["fmus"]
+    plant, controller = _instance(d, "WristPlant"), _instance(d, "MPCController")
+    predictor = _instance(d, "TremorPredictor")
+    if plant is None or controller is None:
+        raise ValueError("a measured loop needs a WristPlant and an MPCController instance")
+    for name in ("sensors", "estimator", "actuator"):
+        if name in fmus:
+            raise ValueError(f"the scenario already has an instance named {name!r}")
+    params = fmus[controller].setdefault("parameters", {})
+    nominal = {key: params[key] for key in NOMINAL_FIELDS if key in params}
+    fmus["sensors"] = {"fmu": "Sensors"}
+    fmus["estimator"] = {"fmu": "StateEstimator",
+                         "parameters": {**nominal, "actuator_time_constant": actuator_time_constant(actuator)}}
+    fmus["actuator"] = {"fmu": "Actuator", "parameters": {"preset": actuator}}
+    if offset_free and params.get("mode", "mpc") == "mpc":
+        params["disturbance_compensation"] = True
+    connections = []
+    for c in d["connections"]:
+        source, target = c["from"].split(".", 1)[0], c["to"].split(".", 1)[0]
+        if (source, target) == (plant, controller):
+            connections += [{"from": f"estimator.{s.replace('_', '_est_', 1)}", "to": f"{controller}.{s}"}
+                            for s in STATE]
+            connections += [{"from": f"estimator.tau_bias_est_{a}", "to": f"{controller}.tau_bias_est_{a}"}
+                            for a in ("rud", "fe")]
+        elif (source, target) == (controller, plant):
+            connections += [{"from": c["from"], "to": "actuator.tau_cmd_*"},
+                            {"from": "actuator.tau_exo_*", "to": c["to"]},
+                            {"from": f"{plant}.dq_*", "to": "actuator.dq_*"},
+                            {"from": c["from"], "to": "estimator.tau_cmd_*"}]
+        elif target == predictor and c["to"].startswith(f"{predictor}.tremor_"):
+            connections.append({"from": "estimator.tau_tremor_est_*", "to": c["to"]})
+            fmus[predictor].setdefault("parameters", {})["tremor_delay"] = ESTIMATE_AGE
+        else:
+            connections.append(c)
+    connections += [{"from": f"{plant}.*", "to": "sensors.*"},
+                    {"from": "sensors.q_meas_*", "to": "estimator.q_meas_*"},
+                    {"from": "sensors.dq_meas_*", "to": "estimator.dq_meas_*"}]
+    d["connections"] = connections
+    if "record" in d:
+        d["record"] = list(d["record"]) + ["actuator.tau_exo_*", "estimator.q_est_*", "estimator.dq_est_*",
+                                           "estimator.tau_tremor_est_*", "estimator.tau_bias_est_*",
+                                           "estimator.nis", "sensors.gyro_bias_*"]
+    d["name"] = f"measured_{ideal['name']}"
+    d["description"] = (f"Measured loop (sensors, state estimator, {actuator} actuator"
+                        f"{', offset-free MPC' if params.get('disturbance_compensation') else ''}): "
+                        f"{ideal.get('description', ideal['name'])}")
+    return d
+
+
+def load_definition(name: str) -> dict:
+    path = shipped_scenario_dir() / f"{name}.toml"
+    definition = tomllib.loads(path.read_text())
+    definition.setdefault("name", name)
+    return definition
+
+
+# --- writing the shipped files ------------------------------------------------------------
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def to_toml(definition: dict, header: str = "") -> str:
+    """``definition`` as a scenario file (scalars, lists, FMU tables, connection arrays)."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    for key, value in definition.items():
+        if key not in ("fmus", "connections"):
+            lines.append(f"{key} = {_toml_value(value)}")
+    for name, entry in definition["fmus"].items():
+        lines += ["", f"[fmus.{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in entry.items() if v != {}]
+    for c in definition["connections"]:
+        lines += ["", "[[connections]]", f"from = {_toml_value(c['from'])}", f"to = {_toml_value(c['to'])}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_shipped(directory: Path | None = None) -> list[Path]:
+    """Rewrite ``measured_<name>.toml`` for every name of ``MEASURED_SCENARIOS``."""
+    directory = shipped_scenario_dir() if directory is None else Path(directory)
+    written = []
+    for name in MEASURED_SCENARIOS:
+        definition = measured_definition(load_definition(name))
+        header = (f"Generated by `python -m orchestrator.measured_loop` from {name}.toml (edit the\n"
+                  "generator or the ideal scenario, not this file): the measured loop, see that module.")
+        path = directory / f"{definition['name']}.toml"
+        path.write_text(to_toml(definition, header))
+        written.append(path)
+    return written
+
+
+if __name__ == "__main__":
+    for path in write_shipped():
+        print(path)

@@ -1,0 +1,193 @@
+"""Studies of the measured loop (``orchestrator.measured_loop``) beside the ideal one:
+
+* ``estimation_quality``: how well the estimator knows the state and the tremor torque in a run;
+* ``ideal_vs_measured``: the thesis's posture comparison (PD, MPC, MPC + hold / BMFLC /
+  network / oracle) in both loops, as tremor-band RMS over the ideal loop's gravity
+  feed-forward-only run, and how much of the ideal loop's suppression survives;
+* ``bandwidth_sweep``: the same suppression ratio against the actuator bandwidth.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim_common.contract import AXES
+
+POSTURE_ROWS = {"PD": "posture_tremor_pd", "MPC": "posture_tremor_mpc", "MPC + hold": "posture_tremor_mpc_hold",
+                "MPC + BMFLC": "posture_tremor_mpc_bmflc", "MPC + network": "posture_tremor_mpc_network",
+                "MPC + oracle": "posture_tremor_mpc_oracle"}
+BASELINE = "posture_tremor_gravity_ff"
+MAX_LAG = 40  # samples searched for the tremor estimate's lag
+
+
+@dataclass(frozen=True)
+class EstimationQuality:
+    """Per axis [RUD, FE]: RMS errors of the estimated angle (rad) and rate (rad/s); the
+    tremor estimate's R^2 against the true torque at its best lag and that lag (s); the
+    mean NIS (4 for a consistent filter)."""
+
+    angle_rms: tuple[float, float]
+    rate_rms: tuple[float, float]
+    tremor_r2: tuple[float, float]
+    tremor_r2_at_zero_lag: tuple[float, float]
+    tremor_lag: tuple[float, float]
+    nis_mean: float
+
+
+def estimation_quality(run, settle: float = 1.0) -> EstimationQuality:
+    """From a recorded measured run with ``plant.q_*``, ``plant.dq_*``, ``tremor.tau_tremor_*``
+    and the estimator's ``q_est_*``, ``dq_est_*``, ``tau_tremor_est_*``, ``nis``."""
+    t = run.time
+    keep = t >= t[0] + settle
+    h = float(np.median(np.diff(t)))
+    angle, rate, r2, r2_zero, lag = [], [], [], [], []
+    for axis in AXES:
+        angle.append(_rms(run[f"estimator.q_est_{axis}"][keep] - run[f"plant.q_{axis}"][keep]))
+        rate.append(_rms(run[f"estimator.dq_est_{axis}"][keep] - run[f"plant.dq_{axis}"][keep]))
+        truth, estimate = run[f"tremor.tau_tremor_{axis}"][keep], run[f"estimator.tau_tremor_est_{axis}"][keep]
+        scores = [_r2(truth[:len(truth) - k], estimate[k:]) for k in range(MAX_LAG)]
+        best = int(np.argmax(scores))
+        r2.append(scores[best])
+        r2_zero.append(scores[0])
+        lag.append(best * h)
+    return EstimationQuality(tuple(angle), tuple(rate), tuple(r2), tuple(r2_zero), tuple(lag),
+                             float(np.mean(run["estimator.nis"][keep])))
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _r2(truth, estimate) -> float:
+    return float(1.0 - np.sum((estimate - truth) ** 2) / np.sum((truth - truth.mean()) ** 2))
+
+
+def _run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool, log):
+    from orchestrator.metrics import compute_metrics
+    from orchestrator.recorder import load_run
+    from orchestrator.run import run_scenario
+
+    log(f"running {scenario} -> {run_dir}")
+    result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
+    run = load_run(result.out_dir)
+    return compute_metrics(run), run
+
+
+@dataclass(frozen=True)
+class LoopComparison:
+    ideal: dict[str, tuple[float, float]]       # row -> tremor-band RMS / ideal gravity FF, [RUD, FE]
+    measured: dict[str, tuple[float, float]]
+    tracking: dict[str, tuple[tuple[float, float], tuple[float, float]]]   # row -> (ideal, measured) RMS, rad
+    estimation: EstimationQuality                # of the measured MPC run
+    table: str
+
+
+def survival(ideal: float, measured: float) -> float:
+    """The share of the ideal loop's suppression (1 - ratio) the measured loop keeps."""
+    return (1.0 - measured) / (1.0 - ideal) if ideal < 1.0 else math.nan
+
+
+def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict | None = None,
+                      progress: bool = False, log=print) -> LoopComparison:
+    """Every row of ``rows`` (label -> ideal scenario; default ``POSTURE_ROWS``) in the ideal
+    and in the measured loop, with ``overrides`` (a replayed subject, a stop time)."""
+    out_dir = Path(out_dir)
+    overrides = dict(overrides or {})
+    rows = POSTURE_ROWS if rows is None else rows
+    base, _ = _run_metrics(BASELINE, out_dir / "ideal_gravity_ff", overrides, progress, log)
+
+    def ratio(m):
+        return tuple(a / b for a, b in zip(m.tremor_band_rms, base.tremor_band_rms))
+
+    ideal, measured, tracking, estimation = {}, {}, {}, None
+    for label, scenario in rows.items():
+        folder = scenario.removeprefix("posture_tremor_")
+        mi, _ = _run_metrics(scenario, out_dir / f"ideal_{folder}", overrides, progress, log)
+        mm, run = _run_metrics(f"measured_{scenario}", out_dir / f"measured_{folder}", overrides, progress, log)
+        ideal[label], measured[label] = ratio(mi), ratio(mm)
+        tracking[label] = (mi.tracking_rms, mm.tracking_rms)
+        if scenario == "posture_tremor_mpc":
+            estimation = estimation_quality(run)
+    lines = ["tremor-band RMS over the ideal loop's gravity feed-forward-only run, RUD / FE "
+             "(below 1: suppressed); survives: (1 - measured) / (1 - ideal)", "",
+             "| row | ideal loop | measured loop | suppression that survives |", "|---|---|---|---|"]
+    for label in rows:
+        i, m = ideal[label], measured[label]
+        lines.append(f"| {label} | {i[0]:.3f} / {i[1]:.3f} | {m[0]:.3f} / {m[1]:.3f} "
+                     f"| {survival(i[0], m[0]):.0%} / {survival(i[1], m[1]):.0%} |")
+    if estimation is not None:
+        e = estimation
+        lines += ["", "estimator in the measured MPC run (RUD / FE): angle error RMS "
+                  f"{e.angle_rms[0]:.2e} / {e.angle_rms[1]:.2e} rad, rate error RMS {e.rate_rms[0]:.2e} / "
+                  f"{e.rate_rms[1]:.2e} rad/s, tremor torque R2 {e.tremor_r2_at_zero_lag[0]:.3f} / "
+                  f"{e.tremor_r2_at_zero_lag[1]:.3f} at zero lag, {e.tremor_r2[0]:.3f} / {e.tremor_r2[1]:.3f} "
+                  f"at its best lag of {e.tremor_lag[0] * 1e3:.0f} / {e.tremor_lag[1] * 1e3:.0f} ms; "
+                  f"mean NIS {e.nis_mean:.2f} (4 if consistent)"]
+    table = "\n".join(lines)
+    (out_dir / "ideal_vs_measured.md").write_text(table + "\n")
+    return LoopComparison(ideal, measured, tracking, estimation, table)
+
+
+def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides: dict | None = None,
+                    rows: dict | None = None, progress: bool = False, log=print):
+    """Suppression ratio (tremor-band RMS over the ideal gravity-FF run) of each MPC row in
+    the measured loop with a custom actuator of each bandwidth (Hz; the other actuator
+    parameters the direct drive's), and with the ideal actuator. Returns (ratios, figure, table)."""
+    from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
+    from orchestrator.measured_loop import actuator_time_constant
+
+    out_dir = Path(out_dir)
+    overrides = dict(overrides or {})
+    rows = {k: v for k, v in POSTURE_ROWS.items() if k != "PD"} if rows is None else rows
+    base, _ = _run_metrics(BASELINE, out_dir / "ideal_gravity_ff", overrides, progress, log)
+    drive = dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["direct_drive"]))
+    ratios = {}
+    for label, scenario in rows.items():
+        folder = scenario.removeprefix("posture_tremor_")
+        ratios[label] = []
+        for bandwidth in (*bandwidths, math.inf):
+            actuator = ({"actuator.preset": "ideal", "estimator.actuator_time_constant": 0.0}
+                        if bandwidth == math.inf else
+                        {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
+                         "actuator.bandwidth": bandwidth,
+                         "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)})
+            m, _ = _run_metrics(f"measured_{scenario}", out_dir / f"{folder}_{bandwidth:g}Hz",
+                                {**overrides, **actuator}, progress, log)
+            ratios[label].append(tuple(a / b for a, b in zip(m.tremor_band_rms, base.tremor_band_rms)))
+    figure = _plot_bandwidth(bandwidths, ratios, out_dir / "bandwidth_sweep.png")
+    head = "".join(f"{b:>14g}" for b in bandwidths) + f"{'ideal':>14}"
+    lines = ["measured loop: tremor-band RMS over the ideal gravity-FF run, RUD / FE, against the actuator "
+             "bandwidth (Hz)", f"{'':<16}{head}"]
+    lines += [f"{label:<16}" + "".join(f"{r[0]:>7.3f}/{r[1]:<6.3f}" for r in rs) for label, rs in ratios.items()]
+    table = "\n".join(lines)
+    (out_dir / "bandwidth_sweep.md").write_text(table + "\n")
+    return ratios, figure, table
+
+
+def _plot_bandwidth(bandwidths, ratios: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    x = list(range(len(bandwidths) + 1))
+    for col, (ax, axis) in enumerate(zip(axes, ("RUD", "FE"))):
+        for label, rows in ratios.items():
+            ax.plot(x, [r[col] for r in rows], "o-", label=label)
+        ax.set_xticks(x, [f"{b:g}" for b in bandwidths] + ["ideal"])
+        ax.set_xlabel("actuator bandwidth (Hz)")
+        ax.set_ylabel("tremor-band RMS / gravity FF only")
+        ax.set_yscale("log")
+        ax.set_title(axis)
+        ax.grid(alpha=0.3, which="both")
+    axes[1].legend(fontsize=8)
+    fig.suptitle("Measured loop: suppression against the actuator bandwidth (lower is better)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

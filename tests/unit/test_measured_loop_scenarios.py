@@ -1,0 +1,56 @@
+"""The measured-loop scenarios: how an ideal scenario is rewired, and that the shipped
+``measured_*`` files are what the generator writes."""
+import tomllib
+
+import pytest
+
+from orchestrator.measured_loop import MEASURED_SCENARIOS, load_definition, measured_definition, to_toml
+from orchestrator.scenario import shipped_scenario_dir
+
+
+def pairs(definition):
+    return {(c["from"], c["to"]) for c in definition["connections"]}
+
+
+def test_the_controller_reads_the_estimator_and_the_plant_the_actuator():
+    measured = measured_definition(load_definition("posture_tremor_mpc_bmflc"))
+    links = pairs(measured)
+    assert ("plant.*", "controller.*") not in links and ("controller.tau_exo_*", "plant.tau_exo_*") not in links
+    assert {("estimator.q_est_fe", "controller.q_fe"), ("estimator.dq_est_rud", "controller.dq_rud"),
+            ("estimator.tau_bias_est_fe", "controller.tau_bias_est_fe"),
+            ("controller.tau_exo_*", "actuator.tau_cmd_*"), ("actuator.tau_exo_*", "plant.tau_exo_*"),
+            ("controller.tau_exo_*", "estimator.tau_cmd_*"), ("plant.*", "sensors.*"),
+            ("estimator.tau_tremor_est_*", "predictor.tremor_*")} <= links
+    # nothing of the true tremor reaches the predictor any more
+    assert not any(to.startswith("predictor.") and src.startswith("tremor.") for src, to in links)
+    assert measured["fmus"]["controller"]["parameters"]["disturbance_compensation"] is True
+    assert measured["name"] == "measured_posture_tremor_mpc_bmflc"
+
+
+def test_the_estimator_keeps_the_controllers_nominal_model_and_pd_stays_the_thesis_pd():
+    robust = measured_definition(load_definition("robustness_p5_female"))
+    # and the direct drive as a first-order lag: 1 / (2 pi 50 Hz) + 1 ms
+    assert robust["fmus"]["estimator"]["parameters"] == {"nominal_preset": "mannequin",
+                                                         "actuator_time_constant": 0.004183}
+    pd = measured_definition(load_definition("posture_tremor_pd"))
+    assert "disturbance_compensation" not in pd["fmus"]["controller"]["parameters"]
+    tawe = measured_definition(load_definition("tawe_tracking"))
+    assert tawe["fmus"]["estimator"]["parameters"].get("with_exoskeleton") is True
+
+
+def test_the_oracle_still_reads_the_true_future():
+    oracle = measured_definition(load_definition("posture_tremor_mpc_oracle"))
+    assert ("tremor.tau_tremor_future_*", "predictor.tau_tremor_future_*") in pairs(oracle)
+
+
+def test_a_scenario_without_plant_and_controller_is_refused():
+    with pytest.raises(ValueError, match="WristPlant and an MPCController"):
+        measured_definition({"name": "x", "fmus": {"a": {"fmu": "TremorSource"}}, "connections": []})
+
+
+@pytest.mark.parametrize("name", MEASURED_SCENARIOS)
+def test_shipped_measured_scenarios_are_the_generators_output(name):
+    """Regression: regenerate them with ``python -m orchestrator.measured_loop``."""
+    shipped = (shipped_scenario_dir() / f"measured_{name}.toml").read_text()
+    expected = measured_definition(load_definition(name))
+    assert tomllib.loads(shipped) == tomllib.loads(to_toml(expected))
