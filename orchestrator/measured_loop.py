@@ -13,7 +13,9 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   told otherwise); the estimator is told the command, not the applied torque, and models
   the actuator as a first-order lag (``actuator_time_constant``) of its nominal data;
 * the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
-  reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay.
+  reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay;
+* not yet: with a UserIntent, the MPC's reference still comes from the generator, not from
+  the voluntary motion estimated from the measurements (the description says so).
 
 ``measured_definition`` turns a scenario definition (the parsed TOML) into its measured
 counterpart; ``python -m orchestrator.measured_loop`` rewrites the shipped
@@ -109,9 +111,11 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
                                            "estimator.tau_tremor_est_*", "estimator.tau_bias_est_*",
                                            "estimator.nis", "sensors.gyro_bias_*"]
     d["name"] = f"measured_{ideal['name']}"
+    intent = ("; the MPC's reference still comes from the generator (the user's intent is not yet "
+              "estimated from the measured motion)" if _instance(d, "UserIntent") else "")
     d["description"] = (f"Measured loop (sensors, state estimator, {actuator} actuator"
                         f"{', offset-free MPC' if params.get('disturbance_compensation') else ''}): "
-                        f"{ideal.get('description', ideal['name'])}")
+                        f"{ideal.get('description', ideal['name'])}{intent}")
     return d
 
 

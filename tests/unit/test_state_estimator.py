@@ -111,26 +111,30 @@ def test_kalman_update_is_the_bayesian_posterior_of_a_scalar():
     assert_allclose([kf.z[0], kf.P[0, 0], innovation.nis], [2.6, 0.8, 4.0 / 5.0], rtol=1e-12)
 
 
-def simulate_wrist(disturbance, seconds, settings=None, seed=0):
-    """The nominal wrist (its own model, integrated by RK4 on 1.25 ms) held near 0.2 rad FE
-    by a PD plus gravity command, pushed by ``disturbance(t)``, read by the Sensors."""
+def simulate_wrist(disturbance, seconds, settings=None, seed=0, lag=0.0, target=lambda t: (0.0, 0.2)):
+    """The nominal wrist (its own model, integrated by RK4 on 1.25 ms) held at ``target(t)``
+    by a PD plus gravity command, pushed by ``disturbance(t)``, read by the Sensors; the
+    command reaches the wrist through a first-order lag of time constant ``lag`` (s)."""
     est = WristStateEstimator(settings or EstimatorSettings())
     model = est.model
     sensors = Sensors(SensorSettings(seed=seed))
     x = np.array([0.0, 0.2, 0.0, 0.0])
-    target = np.array([0.0, 0.2])
-    u = np.zeros(2)
+    u, applied = np.zeros(2), np.zeros(2)
     rows = []
     for k in range(int(round(seconds / H))):
         t = k * H
         reading = sensors.make_step(t, x[:2], x[2:])
         estimate = est.make_step(reading.q, reading.dq, u)
         rows.append((t, x.copy(), disturbance(t), estimate))
-        u = 2.0 * (target - estimate.x[:2]) - 0.05 * estimate.x[2:] - model.gravity_torque(estimate.x[:2])
+        u = 2.0 * (np.array(target(t)) - estimate.x[:2]) - 0.05 * estimate.x[2:] - model.gravity_torque(estimate.x[:2])
         for i in range(4):
             dt = H / 4
+            if lag > 0:
+                applied = u + (applied - u) * math.exp(-dt / lag)
+            else:
+                applied = u
             tau = lambda s: disturbance(s)
-            f = lambda s, xx: model.dynamics(xx, u, tau(s))
+            f = lambda s, xx: model.dynamics(xx, applied, tau(s))
             k1 = f(t + i * dt, x)
             k2 = f(t + (i + 0.5) * dt, x + 0.5 * dt * k1)
             k3 = f(t + (i + 0.5) * dt, x + 0.5 * dt * k2)
@@ -162,6 +166,20 @@ def test_tremor_band_torque_is_tracked():
     # below the encoders' own error (2.3e-4 rad) in angle; in rate about the gyroscope's (7.6e-3 rad/s)
     assert np.sqrt((state_error[:, :2] ** 2).mean()) < 1.5e-4
     assert np.sqrt((state_error[:, 2:] ** 2).mean()) < 1.2e-2
+
+
+def test_a_known_actuator_lag_is_not_mistaken_for_a_disturbance():
+    # the target steps every 0.25 s: the command jumps, the lagged torque follows 10 ms later
+    def target(t):
+        return (0.0, 0.2 + 0.1 * (int(t / 0.25) % 2))
+    nothing = lambda t: np.zeros(2)
+    def disturbance_peak(time_constant):
+        """FE: the largest disturbance torque the estimator invents where there is none."""
+        rows = simulate_wrist(nothing, 1.5, EstimatorSettings(actuator_time_constant=time_constant),
+                              lag=0.01, target=target)[40:]
+        return np.abs([r[3].tau_bias[1] + r[3].tau_tremor[1] for r in rows]).max()
+    modelled, ignored = disturbance_peak(0.01), disturbance_peak(0.0)
+    assert modelled < 0.6 * ignored, (modelled, ignored)   # measured: 0.05 against 0.11 N*m
 
 
 def test_bad_settings_are_listed():

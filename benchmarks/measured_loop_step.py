@@ -1,0 +1,52 @@
+"""Whole-loop step time of the measured loop (Sensors, StateEstimator, Actuator added)
+beside today's ideal-information loop, for the same comparison.
+
+Both scenarios run under the master in memory (no recording to disk), alternated
+``--repeats`` times so that a change of machine load hits both alike; reported: the median
+master step and each FMU's median doStep, and the ratio measured / ideal in the same run.
+
+    python benchmarks/measured_loop_step.py [--scenario posture_tremor_mpc_bmflc] [--seconds 2] [--repeats 2]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+
+def run_once(name: str, seconds: float) -> dict[str, np.ndarray]:
+    from orchestrator.master import CoSimulation
+    from orchestrator.scenario import load_scenario
+
+    scenario = load_scenario(name, {"stop_time": seconds})
+    with CoSimulation(scenario) as cosim:
+        result = cosim.run(progress=False)
+    rows = result.rows[20:]   # skip warm-up steps
+    return {c: rows[:, i] for i, c in enumerate(result.columns) if c.endswith("dostep_time") or c == "master.step_time"}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default="posture_tremor_mpc_bmflc", help="the ideal scenario (its measured_ twin is run too)")
+    parser.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per run (default 2)")
+    parser.add_argument("--repeats", type=int, default=2, help="alternated runs of each (default 2)")
+    args = parser.parse_args(argv)
+    names = (args.scenario, f"measured_{args.scenario}")
+    times: dict[str, dict[str, list]] = {n: {} for n in names}
+    for _ in range(args.repeats):
+        for name in names:
+            for column, values in run_once(name, args.seconds).items():
+                times[name].setdefault(column, []).append(values)
+    medians = {n: {c: float(np.median(np.concatenate(v))) * 1e3 for c, v in cols.items()} for n, cols in times.items()}
+    for name in names:
+        print(f"{name}: per-step medians (ms)")
+        for column, value in sorted(medians[name].items(), key=lambda kv: -kv[1]):
+            print(f"  {column:<28} {value:8.3f}")
+    ratio = medians[names[1]]["master.step_time"] / medians[names[0]]["master.step_time"]
+    print(f"\nwhole loop, measured / ideal: {ratio:.2f}x (same run, same machine load)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
