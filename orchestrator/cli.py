@@ -179,8 +179,8 @@ def cmd_measured_loop(args) -> int:
     for subject in args.subjects:
         tremors[subject] = replay_overrides(tremor_record(Path(args.out), subject, None, _study_log(args))[0])
     for label, overrides in tremors.items():
-        result = ideal_vs_measured(Path(args.out) / label, {**common, **overrides}, progress=not args.quiet,
-                                   log=_study_log(args))
+        result = ideal_vs_measured(Path(args.out) / label, {**common, **overrides}, progress=False,
+                                   log=_study_log(args), jobs=args.jobs)
         print(f"## {label} tremor\n\n{result.table}\n")
     return 0
 
@@ -192,8 +192,8 @@ def cmd_bandwidth_sweep(args) -> int:
     overrides = replay_overrides(args.record) if args.record else {}
     if args.stop_time:
         overrides["stop_time"] = args.stop_time
-    _, figure, table = bandwidth_sweep(Path(args.out), tuple(args.bandwidths), overrides, progress=not args.quiet,
-                                       log=_study_log(args))
+    _, figure, table = bandwidth_sweep(Path(args.out), tuple(args.bandwidths), overrides, progress=False,
+                                       log=_study_log(args), jobs=args.jobs)
     print(f"{table}\n\nfigure: {figure}")
     return 0
 
@@ -327,6 +327,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--subjects", nargs="*", default=[], help="synthetic subjects S1..S5 to replay as well")
     p.add_argument("--no-synthetic", dest="synthetic", action="store_false",
                    help="skip the scenarios' own synthetic tremor")
+    p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_measured_loop)
 
@@ -338,6 +339,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--bandwidths", nargs="+", type=float, default=[5.0, 10.0, 20.0, 50.0],
                    help="actuator bandwidths in Hz (default 5 10 20 50; the ideal actuator is always added)")
     p.add_argument("--record", help="replay this tremor record instead of the synthetic tremor")
+    p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_bandwidth_sweep)
 

@@ -65,15 +65,33 @@ def _r2(truth, estimate) -> float:
     return float(1.0 - np.sum((estimate - truth) ** 2) / np.sum((truth - truth.mean()) ** 2))
 
 
-def _run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool, log):
+def _run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool = False):
     from orchestrator.metrics import compute_metrics
     from orchestrator.recorder import load_run
     from orchestrator.run import run_scenario
 
-    log(f"running {scenario} -> {run_dir}")
     result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
     run = load_run(result.out_dir)
     return compute_metrics(run), run
+
+
+def _run_all(runs: dict, jobs: int, progress: bool, log) -> dict:
+    """``runs``: key -> (scenario, folder, overrides); each run's (metrics, run data),
+    ``jobs`` at a time in worker processes (each FMU instance is its own, so runs are
+    independent; 1: in this process, in order)."""
+    if jobs <= 1:
+        results = {}
+        for key, (scenario, folder, overrides) in runs.items():
+            log(f"running {scenario} -> {folder}")
+            results[key] = _run_metrics(scenario, folder, overrides, progress)
+        return results
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {key: pool.submit(_run_metrics, *spec) for key, spec in runs.items()}
+        for key, (scenario, folder, _) in runs.items():
+            log(f"running {scenario} -> {folder}")
+        return {key: future.result() for key, future in futures.items()}
 
 
 @dataclass(frozen=True)
@@ -91,22 +109,27 @@ def survival(ideal: float, measured: float) -> float:
 
 
 def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict | None = None,
-                      progress: bool = False, log=print) -> LoopComparison:
+                      progress: bool = False, log=print, jobs: int = 1) -> LoopComparison:
     """Every row of ``rows`` (label -> ideal scenario; default ``POSTURE_ROWS``) in the ideal
-    and in the measured loop, with ``overrides`` (a replayed subject, a stop time)."""
+    and in the measured loop, with ``overrides`` (a replayed subject, a stop time); ``jobs``
+    runs at a time."""
     out_dir = Path(out_dir)
     overrides = dict(overrides or {})
     rows = POSTURE_ROWS if rows is None else rows
-    base, _ = _run_metrics(BASELINE, out_dir / "ideal_gravity_ff", overrides, progress, log)
+    runs = {"base": (BASELINE, out_dir / "ideal_gravity_ff", overrides)}
+    for label, scenario in rows.items():
+        folder = scenario.removeprefix("posture_tremor_")
+        runs[("ideal", label)] = (scenario, out_dir / f"ideal_{folder}", overrides)
+        runs[("measured", label)] = (f"measured_{scenario}", out_dir / f"measured_{folder}", overrides)
+    results = _run_all(runs, jobs, progress, log)
+    base = results["base"][0]
 
     def ratio(m):
         return tuple(a / b for a, b in zip(m.tremor_band_rms, base.tremor_band_rms))
 
     ideal, measured, tracking, estimation = {}, {}, {}, None
     for label, scenario in rows.items():
-        folder = scenario.removeprefix("posture_tremor_")
-        mi, _ = _run_metrics(scenario, out_dir / f"ideal_{folder}", overrides, progress, log)
-        mm, run = _run_metrics(f"measured_{scenario}", out_dir / f"measured_{folder}", overrides, progress, log)
+        (mi, _), (mm, run) = results[("ideal", label)], results[("measured", label)]
         ideal[label], measured[label] = ratio(mi), ratio(mm)
         tracking[label] = (mi.tracking_rms, mm.tracking_rms)
         if scenario == "posture_tremor_mpc":
@@ -132,7 +155,7 @@ def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict |
 
 
 def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides: dict | None = None,
-                    rows: dict | None = None, progress: bool = False, log=print):
+                    rows: dict | None = None, progress: bool = False, log=print, jobs: int = 1):
     """Suppression ratio (tremor-band RMS over the ideal gravity-FF run) of each MPC row in
     the measured loop with a custom actuator of each bandwidth (Hz; the other actuator
     parameters the direct drive's), and with the ideal actuator. Returns (ratios, figure, table)."""
@@ -142,21 +165,22 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
     out_dir = Path(out_dir)
     overrides = dict(overrides or {})
     rows = {k: v for k, v in POSTURE_ROWS.items() if k != "PD"} if rows is None else rows
-    base, _ = _run_metrics(BASELINE, out_dir / "ideal_gravity_ff", overrides, progress, log)
     drive = dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["direct_drive"]))
-    ratios = {}
+    runs = {"base": (BASELINE, out_dir / "ideal_gravity_ff", overrides)}
     for label, scenario in rows.items():
         folder = scenario.removeprefix("posture_tremor_")
-        ratios[label] = []
         for bandwidth in (*bandwidths, math.inf):
             actuator = ({"actuator.preset": "ideal", "estimator.actuator_time_constant": 0.0}
                         if bandwidth == math.inf else
                         {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
                          "actuator.bandwidth": bandwidth,
                          "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)})
-            m, _ = _run_metrics(f"measured_{scenario}", out_dir / f"{folder}_{bandwidth:g}Hz",
-                                {**overrides, **actuator}, progress, log)
-            ratios[label].append(tuple(a / b for a, b in zip(m.tremor_band_rms, base.tremor_band_rms)))
+            runs[(label, bandwidth)] = (f"measured_{scenario}", out_dir / f"{folder}_{bandwidth:g}Hz",
+                                        {**overrides, **actuator})
+    results = _run_all(runs, jobs, progress, log)
+    base = results["base"][0]
+    ratios = {label: [tuple(a / b for a, b in zip(results[(label, bw)][0].tremor_band_rms, base.tremor_band_rms))
+                      for bw in (*bandwidths, math.inf)] for label in rows}
     figure = _plot_bandwidth(bandwidths, ratios, out_dir / "bandwidth_sweep.png")
     head = "".join(f"{b:>14g}" for b in bandwidths) + f"{'ideal':>14}"
     lines = ["measured loop: tremor-band RMS over the ideal gravity-FF run, RUD / FE, against the actuator "
