@@ -6,7 +6,23 @@ units and a correct ``ModelStructure`` into ``modelDescription.xml``. The facade
 raises into PythonFMU (whose binary would turn any exception into fmi2Fatal and drop the
 instance): problems are logged with status fmi2Error and the call returns False, which the
 status shim turns into fmi2Error. Subclasses implement ``make_core`` (parameters to core,
-at exitInitializationMode) and ``step`` (inputs -> core -> outputs).
+at exitInitializationMode), ``evaluate`` and ``step``.
+
+Step semantics (FMI 2.0, 4.2.4): the outputs read at a communication point t are values at
+t. An output with direct feedthrough follows the inputs set at t: ``evaluate`` computes
+those outputs from the inputs and the state at t, on the first get after an input changed
+(and before ``doStep`` if nobody read them); ``step(t, h)`` then advances the state to
+t + h. A master that orders feedthrough (Gauss-Seidel: set inputs, get, doStep) thus closes
+a loop without delay through standard calls only; a Jacobi master (libcosim, FMPy's SSP
+runner: doStep all, then get and set) reads those outputs after doStep with the inputs
+of t still set, one step late. For such masters an FMU with feedthrough may offer
+``output_timing = "next_step"`` (``OUTPUT_TIMING``): doStep(t, h) publishes, from the
+inputs at t, the values for the step being entered at t + h, and no output follows the
+inputs within a step, so every master gives the same answer.
+
+In Initialization Mode a get computes the outputs at the start time from the values set so
+far, on a provisional core (masters such as libcosim pass initial values along in that
+mode); exitInitializationMode builds the core afresh from the final values.
 """
 from __future__ import annotations
 
@@ -60,6 +76,19 @@ class Var:
         return "continuous" if isinstance(self.start, float) else "discrete"
 
 
+OUTPUT_TIMINGS = ("feedthrough", "next_step")
+
+
+def output_timing_parameter(next_step: str) -> Var:
+    """The ``output_timing`` parameter of an FMU with direct feedthrough; ``next_step`` says
+    what that FMU does in that timing."""
+    return Var("output_timing", "parameter", "feedthrough", "",
+               "feedthrough: outputs at t follow the inputs set at t (zero delay under a master "
+               "that orders feedthrough, e.g. tremorsim's Gauss-Seidel; one step late under a "
+               f"Jacobi master such as libcosim); next_step: {next_step} (the same answer under "
+               "every master)")
+
+
 class CosimFacade(Fmi2Slave):
     """Base class of every tremor-cosim FMU script (one thin subclass per FMU)."""
 
@@ -77,22 +106,40 @@ class CosimFacade(Fmi2Slave):
         self.failed = False
         self.core = None
         self.start_time = 0.0
+        self.time = 0.0             # the current communication point (s)
+        self.stale = False          # an input changed since the feedthrough outputs were computed
+        self.initializing = False   # in Initialization Mode
         for var in self.VARIABLES:
             self._register(var)
         # value reference -> name, for the per-step getReal/setReal paths (no lambdas there)
         self.real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
         self.settable_reals = {vr: name for vr, name in self.real_names.items()
                                if self.spec[name].causality != "output"}
+        self.input_names = frozenset(v.name for v in self.VARIABLES if v.causality == "input")
+        self.feedthrough_vrs = frozenset(
+            vr for vr, var in self.vars.items()
+            if self.spec[var.name].causality == "output" and self.spec[var.name].feedthrough != ())
+
+    @property
+    def next_step_timing(self) -> bool:
+        """True with ``output_timing = "next_step"`` (no output follows the inputs within a step)."""
+        return self.values.get("output_timing") == "next_step"
 
     def _register(self, var: Var) -> None:
         fmi_class = _TYPES[type(var.start)]
         values, name = self.values, var.name
+
+        def setter(value):
+            if self.initializing or (var.causality == "input" and values[name] != value):
+                self.stale = True
+            values[name] = value
+
         self.register_variable(fmi_class(
             name, causality=getattr(Fmi2Causality, var.causality),
             variability=getattr(Fmi2Variability, var.fmi_variability),
             description=var.description or None,
             getter=lambda: values[name],
-            setter=None if var.causality == "output" else lambda value: values.__setitem__(name, value)))
+            setter=None if var.causality == "output" else setter))
 
     # --- error reporting --------------------------------------------------------------
     def fail(self, message: str) -> None:
@@ -116,12 +163,33 @@ class CosimFacade(Fmi2Slave):
         return False
 
     # --- FMI entry points -------------------------------------------------------------
+    def _refresh(self, vrs) -> None:
+        """Compute the feedthrough outputs from the inputs set at the current time, once
+        per input change, when one of ``vrs`` is such an output."""
+        if self.initializing:
+            if self.stale:
+                self.stale = False
+                self._provisional_outputs()
+            return
+        if self.stale and self.core is not None and not self.failed and not self.feedthrough_vrs.isdisjoint(vrs):
+            self.stale = False
+            self._guard(lambda: self.evaluate(self.time), f"get at t={self.time:g} s")
+
     def get_real(self, vrs):
+        self._refresh(vrs)
         values, names = self.values, self.real_names
         return [float(values[names[vr]]) for vr in vrs]
 
+    def get_integer(self, vrs):
+        self._refresh(vrs)
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        self._refresh(vrs)
+        return super().get_boolean(vrs)
+
     def set_real(self, vrs, values):
-        store, names = self.values, self.settable_reals
+        store, names, inputs = self.values, self.settable_reals, self.input_names
         for vr, value in zip(vrs, values):
             name = names.get(vr)
             if name is None:
@@ -130,25 +198,54 @@ class CosimFacade(Fmi2Slave):
                 self.fail(f"{name} must be a finite number ({self.spec[name].unit or '1'}), "
                           f"got {value!r}")
             else:
+                if self.initializing or (name in inputs and store[name] != value):
+                    self.stale = True  # (an unchanged input leaves the outputs valid)
                 store[name] = value
 
     def setup_experiment(self, start_time, stop_time, tolerance):
-        self.start_time = float(start_time)
+        self.start_time = self.time = float(start_time)
+
+    def enter_initialization_mode(self):
+        self.initializing = self.stale = True
+
+    def _provisional_outputs(self) -> None:
+        """The outputs at the start time from the values set so far (Initialization Mode)."""
+        try:
+            self.core = self.make_core()
+            self.time = self.start_time
+            self.publish_initial_outputs()
+            self.evaluate(self.start_time)
+        except Exception:  # values still incomplete: exitInitializationMode reports the problem
+            self.core = None
 
     def exit_initialization_mode(self):
+        self.initializing = False
         if not self.failed:
             self._guard(self._initialize, "exitInitializationMode")
 
     def _initialize(self) -> None:
+        if "output_timing" in self.values and self.values["output_timing"] not in OUTPUT_TIMINGS:
+            raise ValueError(f"output_timing must be one of {', '.join(OUTPUT_TIMINGS)}, "
+                             f"got {self.values['output_timing']!r}")
         self.core = self.make_core()
+        self.time = self.start_time
         self.publish_initial_outputs()
+        self.stale = bool(self.feedthrough_vrs)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.failed or self.core is None:
             self.log("the instance is in an error state (see the errors above); "
                      "free or reset it", Fmi2Status.error, "logStatusError")
             return False
-        return self._guard(lambda: self.step(current_time, step_size), f"doStep at t={current_time:g} s")
+        if self.stale:  # nobody read the feedthrough outputs since the inputs changed
+            self._refresh(self.feedthrough_vrs)
+            if self.failed:
+                return False
+        ok = self._guard(lambda: self.step(current_time, step_size), f"doStep at t={current_time:g} s")
+        self.time = current_time + step_size
+        # the state moved: outputs with feedthrough are recomputed on the next get
+        self.stale = bool(self.feedthrough_vrs)
+        return ok
 
     # --- for subclasses ---------------------------------------------------------------
     def make_core(self):
@@ -156,10 +253,17 @@ class CosimFacade(Fmi2Slave):
         raise NotImplementedError
 
     def publish_initial_outputs(self) -> None:
-        """Write the outputs that hold after initialisation (default: keep start values)."""
+        """Write the outputs without feedthrough that hold after initialisation (default:
+        keep start values)."""
+
+    def evaluate(self, current_time: float) -> None:
+        """Write the outputs with direct feedthrough from the inputs and the state at
+        ``current_time``, without advancing; may run several times at one time (restore
+        what an earlier call at the same time changed). Default: none to compute."""
 
     def step(self, current_time: float, step_size: float) -> None:
-        """Read inputs, advance the core from ``current_time`` by ``step_size``, write outputs."""
+        """Advance the core from ``current_time`` by ``step_size`` (after ``evaluate`` at
+        ``current_time``); write the outputs without feedthrough, values at the new time."""
         raise NotImplementedError
 
 
