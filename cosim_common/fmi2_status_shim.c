@@ -51,6 +51,7 @@ typedef struct {
     fmi2CallbackFunctions host;   /* the importer's callbacks */
     fmi2CallbackFunctions mine;   /* handed to the inner binary; must outlive the instance */
     char *instance_name;
+    char *resource_location;      /* the location handed to the inner binary (kept while it lives) */
     int host_debug_logging;
     int worst_logged;             /* worst status logged during the current call */
 } Shim;
@@ -113,6 +114,62 @@ static fmi2Status merged(Shim *s, fmi2Status status) {
     return logged > status ? logged : status;
 }
 
+/* The resource URI as the stock binary reads it. The FMI standard hands a file URI whose path
+   is percent-encoded (RFC 3986: '#' as %23, UTF-8 bytes such as "\xc3\xbc" as %C3%BC); the stock
+   binary decodes only %20 and crashes on anything else. Decode the whole path, then write it
+   back with only the space encoded, which is all the stock binary undoes. Returns a malloc'd
+   string (the caller frees it), or NULL to pass the location on unchanged (not a file URI). */
+static int hex_value(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+static char *stock_resource_uri(const char *uri) {
+    if (uri == NULL || strncmp(uri, "file:", 5) != 0) return NULL;
+    const char *path = uri + 5;
+    if (strncmp(path, "//", 2) == 0) {            /* file://authority/path */
+        path += 2;
+        if (strncmp(path, "localhost/", 10) == 0) path += 9;
+        else if (*path != '/') return NULL;       /* another host: not ours to rewrite */
+    }
+    size_t n = strlen(path);
+    char *decoded = (char *)malloc(n + 1);
+    if (decoded == NULL) return NULL;
+    size_t j = 0;
+    for (size_t i = 0; i < n; i++) {
+        int hi, lo;
+        if (path[i] == '%' && i + 2 < n && (hi = hex_value(path[i + 1])) >= 0 &&
+            (lo = hex_value(path[i + 2])) >= 0) {
+            decoded[j++] = (char)(hi * 16 + lo);
+            i += 2;
+        } else {
+            decoded[j++] = path[i];
+        }
+    }
+    decoded[j] = '\0';
+    size_t spaces = 0;
+    for (size_t i = 0; i < j; i++) spaces += decoded[i] == ' ';
+    char *out = (char *)malloc(strlen("file://") + j + 2 * spaces + 1);
+    if (out == NULL) {
+        free(decoded);
+        return NULL;
+    }
+    char *w = out + sprintf(out, "file://");
+    for (size_t i = 0; i < j; i++) {
+        if (decoded[i] == ' ') {
+            memcpy(w, "%20", 3);
+            w += 3;
+        } else {
+            *w++ = decoded[i];
+        }
+    }
+    *w = '\0';
+    free(decoded);
+    return out;
+}
+
 #define INNER(name) ((name##_t)inner_symbol(#name))
 #define BEGIN(c) Shim *s = (Shim *)(c); s->worst_logged = fmi2OK
 
@@ -145,9 +202,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->host_debug_logging = loggingOn;
     s->instance_name = strdup(instanceName ? instanceName : "");
     /* the inner logger stays on: it is how errors are detected and reported */
-    s->inner = instantiate(instanceName, fmuType, guid, resourceLocation, &s->mine, visible, 1);
+    s->resource_location = stock_resource_uri(resourceLocation);
+    s->inner = instantiate(instanceName, fmuType, guid,
+                           s->resource_location ? s->resource_location : resourceLocation, &s->mine, visible, 1);
     if (s->inner == NULL) {
         free(s->instance_name);
+        free(s->resource_location);
         free(s);
         return NULL;
     }
@@ -161,6 +221,7 @@ void fmi2FreeInstance(fmi2Component c) {
     fmi2FreeInstance_t free_instance = INNER(fmi2FreeInstance);
     if (free_instance != NULL) free_instance(s->inner);
     free(s->instance_name);
+    free(s->resource_location);
     free(s);
 }
 
