@@ -10,14 +10,24 @@ PythonFMU does the packaging; this module then
   PythonFMU binary so errors are reported as fmi2Error (see the C file for why);
 * stores a hash of the sources in ``resources/tremorcosim_build.json`` so a build is
   redone only when a source changed.
+
+Isolation: PythonFMU runs every FMU of a process in one interpreter with one module cache,
+so FMUs carrying the same package names would share (or lose) each other's code. An FMU
+therefore carries its project code under a package of its own,
+``tremorcosim_<fmu>_<build hash>`` (its imports rewritten to it), and only the modules its
+script can reach by import (no CLIs, studies or plotting). Its script loads that package
+from its own resources folder (a second unpacked copy of the same build replaces the first
+in the module cache: same code, and the files of the newest copy).
 """
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.util
 import json
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -119,12 +129,17 @@ def build_fmu(spec: FmuSpec, dest_dir: Path, force: bool = False) -> BuildResult
     saved_path = list(sys.path)
     with tempfile.TemporaryDirectory(prefix="tremorcosim_build_") as tmp:
         tmp = Path(tmp)
+        script, package = stage_isolated_sources(spec, namespace(spec, digest), tmp / "stage")
         try:
-            stock = FmuBuilder.build_FMU(spec.script, dest=tmp / "stock", project_files=spec.packages)
+            stock = FmuBuilder.build_FMU(script, dest=tmp / "stock", project_files=[package])
         except Exception as exc:
             raise FmuBuildError(f"PythonFMU could not package {spec.script}: {exc}") from exc
         finally:
             sys.path[:] = saved_path
+            # PythonFMU imported the staged copy, which is deleted with this folder: forget
+            # it, or a later instantiation in this process would find the stale module
+            for module in [m for m in sys.modules if m.startswith(namespace(spec, digest))]:
+                del sys.modules[module]
         shim = _compile_status_shim(tmp)
         # a partial file of its own, so concurrent builds never write into each other's
         handle, partial = tempfile.mkstemp(prefix=f".{spec.name}.", suffix=".fmu.partial", dir=dest_dir)
@@ -136,6 +151,113 @@ def build_fmu(spec: FmuSpec, dest_dir: Path, force: bool = False) -> BuildResult
         finally:
             partial.unlink(missing_ok=True)
     return BuildResult(target, rebuilt=True, status_shim=shim is not None)
+
+
+def namespace(spec: FmuSpec, digest: str) -> str:
+    """The package name of ``spec``'s code in the FMU: unique to the FMU and the build."""
+    return f"tremorcosim_{spec.name.lower()}_{digest[:12]}"
+
+
+def carried_files(spec: FmuSpec) -> dict[Path, Path]:
+    """Source file -> path inside the namespace package: the modules the script reaches by
+    import (at module level or inside functions), their packages' ``__init__.py``, and the
+    data files beside them (e.g. shipped network checkpoints)."""
+    roots = {Path(p).name: Path(p) for p in spec.packages}
+    found: dict[Path, Path] = {}
+    todo = [Path(spec.script)]
+    while todo:
+        path = todo.pop()
+        for module in _imported_modules(path, roots):
+            parts = module.split(".")
+            base = roots[parts[0]].parent
+            for depth in range(1, len(parts) + 1):
+                rel = Path(*parts[:depth])
+                for candidate in (base / rel / "__init__.py", (base / rel).with_suffix(".py")):
+                    if candidate.is_file() and candidate not in found and candidate != Path(spec.script):
+                        found[candidate] = candidate.relative_to(base)
+                        todo.append(candidate)
+    for package_init in [p for p in found if p.name == "__init__.py"]:
+        for data in package_init.parent.iterdir():
+            if data.is_file() and data.suffix not in (".py", ".pyc", ".c"):
+                found[data] = data.relative_to(roots[found[package_init].parts[0]].parent)
+    return found
+
+
+def _imported_modules(path: Path, roots: dict[str, Path]) -> set[str]:
+    """Project modules (and names that may be submodules) imported anywhere in ``path``."""
+    tree = ast.parse(path.read_text(), str(path))
+    package = None
+    for root in roots.values():
+        if Path(path).is_relative_to(root.parent) and Path(path).relative_to(root.parent).parts[0] in roots:
+            rel = Path(path).relative_to(root.parent)
+            package = ".".join(rel.parts[:-1] if rel.name != "__init__.py" else rel.parts[:-1])
+    modules = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                if not package:
+                    continue
+                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([base] if base else []))
+            names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+        else:
+            continue
+        modules.update(n for n in names if n and n.split(".")[0] in roots)
+    return modules
+
+
+_IMPORT = r"^(\s*)(from|import)(\s+)({names})(?=[\s.])"
+
+
+def rewrite_imports(source: str, tops, ns: str) -> str:
+    """``source`` with every absolute import of a package in ``tops`` moved under ``ns``."""
+    pattern = re.compile(_IMPORT.format(names="|".join(map(re.escape, tops))), re.MULTILINE)
+    bare = [m.group(0) for m in pattern.finditer(source) if m.group(2) == "import"]
+    if bare:
+        raise FmuBuildError(f"write 'from package.module import name', not {bare[0].strip()!r}: "
+                            "the FMU moves its packages under a namespace of its own")
+    return pattern.sub(lambda m: f"{m.group(1)}from{m.group(3)}{ns}.{m.group(4)}", source)
+
+
+_SCRIPT_PREAMBLE = '''
+# Generated by cosim_common.fmu_build: load this FMU's own copy of the project code (the
+# package {ns} beside this file), whatever another FMU in this process has loaded.
+import importlib.util as _util, os as _os, sys as _sys
+_NS = "{ns}"
+_HERE = _os.path.join(_os.path.dirname(_os.path.abspath(__file__)), _NS)
+if list(getattr(_sys.modules.get(_NS), "__path__", ())) != [_HERE]:
+    for _name in [n for n in _sys.modules if n == _NS or n.startswith(_NS + ".")]:
+        del _sys.modules[_name]
+    _spec = _util.spec_from_file_location(_NS, _os.path.join(_HERE, "__init__.py"),
+                                          submodule_search_locations=[_HERE])
+    _sys.modules[_NS] = _util.module_from_spec(_spec)
+    _spec.loader.exec_module(_sys.modules[_NS])
+'''
+
+
+def stage_isolated_sources(spec: FmuSpec, ns: str, stage: Path) -> tuple[Path, Path]:
+    """Write the FMU's script and its namespace package into ``stage``; return both paths."""
+    tops = [Path(p).name for p in spec.packages]
+    package = stage / ns
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text(f'"""tremor-cosim code carried by {spec.name}.fmu (this build only)."""\n')
+    for source, rel in carried_files(spec).items():
+        target = package / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if source.suffix == ".py":
+            target.write_text(rewrite_imports(source.read_text(), tops, ns))
+        else:
+            shutil.copy2(source, target)
+    text = rewrite_imports(Path(spec.script).read_text(), tops, ns)
+    docstring_end = ast.parse(text).body[0].end_lineno if ast.get_docstring(ast.parse(text)) else 0
+    lines = text.splitlines(keepends=True)
+    script = stage / f"{ns}_fmu.py"
+    script.write_text("".join(lines[:docstring_end]) + _SCRIPT_PREAMBLE.format(ns=ns)
+                      + "".join(lines[docstring_end:]))
+    return script, package
 
 
 def _load_facade(spec: FmuSpec):
@@ -185,7 +307,7 @@ def _rewrite(stock: Path, target: Path, facade, spec: FmuSpec, shim: Path | None
                 data = shim.read_bytes()
             dst.writestr(item.filename, data)
         dst.writestr(BUILD_INFO, json.dumps({
-            "source_hash": digest, "status_shim": shim is not None,
+            "source_hash": digest, "namespace": namespace(spec, digest), "status_shim": shim is not None,
             "pythonfmu": pythonfmu.__version__, "python": platform.python_version()}, indent=1))
 
 

@@ -1,0 +1,88 @@
+"""Isolated, portable FMUs: every project FMU after every other in one Python process (FMPy's
+``simulate_fmu``, the way a user scripts a batch), each unpacked into a folder whose path
+holds a space, '#' and non-ASCII characters and deleted after its run, as FMPy deletes its
+own unpack folders. PythonFMU shares one interpreter and module cache between FMUs; each of
+ours imports its own copy of the project code under a package unique to the FMU and build.
+"""
+import json
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from orchestrator.catalog import project_fmus
+
+NAMES = [spec.name for spec in project_fmus()]
+
+# runs in a fresh interpreter: a crash (the stock PythonFMU binary on '#' or 'ü') fails one
+# test, not the session
+HOST = r"""
+import json, shutil, sys
+from pathlib import Path
+from fmpy import extract, simulate_fmu
+
+paths, root = json.loads(sys.argv[1]), Path(sys.argv[2])
+done = []
+for i, path in enumerate(paths):
+    folder = root / f"run {i} #ü Jürgen"
+    unzipped = extract(path, unzipdir=str(folder))
+    result = simulate_fmu(unzipped, stop_time=0.02, output_interval=0.005)
+    assert len(result) == 5, (path, len(result))
+    shutil.rmtree(folder)  # the next FMUs must not need anything from here
+    done.append(Path(path).stem)
+print(json.dumps(done))
+"""
+
+
+def every_ordered_pair(names):
+    """A sequence in which every name follows every other at least once (an Eulerian
+    circuit of the complete directed graph: len(names) * (len(names) - 1) + 1 items)."""
+    edges = {a: [b for b in names if b != a] for a in names}
+    stack, circuit = [names[0]], []
+    while stack:
+        if edges[stack[-1]]:
+            stack.append(edges[stack[-1]].pop())
+        else:
+            circuit.append(stack.pop())
+    return circuit[::-1]
+
+
+def run_in_one_process(paths, tmp_path):
+    root = tmp_path / "host folder #1 ü"
+    root.mkdir()
+    proc = subprocess.run([sys.executable, "-c", HOST, json.dumps([str(p) for p in paths]), str(root)],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, f"host exited with {proc.returncode}:\n{proc.stderr[-3000:]}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_every_fmu_runs_before_and_after_every_other_from_awkward_folders(tmp_path, project_fmu):
+    paths = {name: project_fmu(name) for name in NAMES}
+    sequence = NAMES + NAMES[::-1]  # each FMU first in a fresh process, then after the others
+    assert run_in_one_process([paths[n] for n in sequence], tmp_path) == sequence
+
+
+@pytest.mark.slow
+def test_every_ordered_pair_of_fmus_in_one_process(tmp_path, project_fmu):
+    sequence = every_ordered_pair(NAMES)
+    assert len(sequence) == len(NAMES) * (len(NAMES) - 1) + 1
+    pairs = set(zip(sequence, sequence[1:]))
+    assert pairs == {(a, b) for a in NAMES for b in NAMES if a != b}
+    assert run_in_one_process([project_fmu(n) for n in sequence], tmp_path) == sequence
+
+
+def test_each_fmu_carries_its_code_under_its_own_namespace_and_no_tools(project_fmu):
+    seen = set()
+    for name in NAMES:
+        with zipfile.ZipFile(project_fmu(name)) as archive:
+            info = json.loads(archive.read("resources/tremorcosim_build.json"))
+            namespace = info["namespace"]
+            assert namespace.startswith(f"tremorcosim_{name.lower()}_") and namespace not in seen
+            seen.add(namespace)
+            assert archive.read("resources/slavemodule.txt").decode() == f"{namespace}_fmu"
+            files = [n for n in archive.namelist() if n.startswith("resources/") and n.endswith(".py")]
+            project = [n for n in files if not n.startswith(("resources/pythonfmu/", f"resources/{namespace}"))]
+            assert project == [], f"{name}: project code outside its namespace: {project}"
+            for tool in ("commands.py", "studies.py", "study.py", "plotting.py", "fmu_build.py", "training.py"):
+                assert not [n for n in files if n.endswith("/" + tool)], f"{name} carries {tool}"
