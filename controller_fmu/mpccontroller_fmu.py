@@ -50,6 +50,7 @@ class MPCControllerFacade(CosimFacade):
 
     description = ("Successive-linearisation MPC of the 2-DOF wrist (thesis 3.1.2-3.2) with soft "
                    "state bounds and hard torque limits, or PD + gravity feed-forward. tremor-cosim.")
+    VARIABLE_STEP = False  # the previews and delays are sampled at sample_time
     VARIABLES = (
         *(Var(f"q_{axis}", "input", 0.0, "rad", f"measured wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"dq_{axis}", "input", 0.0, "rad/s", f"measured wrist rate {AXIS_WORDS[axis]}") for axis in AXES),

@@ -267,22 +267,40 @@ FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t 
         (s->inner, vr, nvr, value))
 FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]),
         (s->inner, vr, nvr, value))
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *state), (s->inner, state))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate state), (s->inner, state))
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), (s->inner, state))
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size),
-        (s->inner, state, size))
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte serialized[], size_t size),
-        (s->inner, state, serialized, size))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte serialized[], size_t size, fmi2FMUstate *state),
-        (s->inner, serialized, size, state))
-FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
-        const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]),
-        (s->inner, vUnknown, nUnknown, vKnown, nKnown, dvKnown, dvUnknown))
-FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-        const fmi2Integer order[], const fmi2Real value[]), (s->inner, vr, nvr, order, value))
-FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-        const fmi2Integer order[], fmi2Real value[]), (s->inner, vr, nvr, order, value))
+/* What the model description declares unsupported (canGetAndSetFMUstate, canSerializeFMUstate,
+   providesDirectionalDerivative, canInterpolateInputs and maxOutputDerivativeOrder: false or
+   0) returns fmi2Error with a message; the stock binary would return fmi2OK for a state that
+   holds only the variables, not the Python core behind them. */
+static fmi2Status unsupported(fmi2Component c, const char *function, const char *capability) {
+    Shim *s = (Shim *)c;
+    char text[256]; /* formatted here: hosts such as FMPy read no variadic arguments */
+    snprintf(text, sizeof text, "%s is not supported by this FMU (%s)", function, capability);
+    if (s != NULL && s->host.logger != NULL)
+        s->host.logger(s->host.componentEnvironment, s->instance_name, fmi2Error, "logStatusError", text);
+    return fmi2Error;
+}
+
+#define UNSUPPORTED(name, capability, params)                          \
+    fmi2Status name params { return unsupported(c, #name, capability); }
+
+UNSUPPORTED(fmi2GetFMUstate, "canGetAndSetFMUstate=false", (fmi2Component c, fmi2FMUstate *state))
+UNSUPPORTED(fmi2SetFMUstate, "canGetAndSetFMUstate=false", (fmi2Component c, fmi2FMUstate state))
+UNSUPPORTED(fmi2FreeFMUstate, "canGetAndSetFMUstate=false", (fmi2Component c, fmi2FMUstate *state))
+UNSUPPORTED(fmi2SerializedFMUstateSize, "canSerializeFMUstate=false",
+            (fmi2Component c, fmi2FMUstate state, size_t *size))
+UNSUPPORTED(fmi2SerializeFMUstate, "canSerializeFMUstate=false",
+            (fmi2Component c, fmi2FMUstate state, fmi2Byte serialized[], size_t size))
+UNSUPPORTED(fmi2DeSerializeFMUstate, "canSerializeFMUstate=false",
+            (fmi2Component c, const fmi2Byte serialized[], size_t size, fmi2FMUstate *state))
+UNSUPPORTED(fmi2GetDirectionalDerivative, "providesDirectionalDerivative=false",
+            (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
+             const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]))
+UNSUPPORTED(fmi2SetRealInputDerivatives, "canInterpolateInputs=false",
+            (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+             const fmi2Real value[]))
+UNSUPPORTED(fmi2GetRealOutputDerivatives, "maxOutputDerivativeOrder=0",
+            (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+             fmi2Real value[]))
 FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
         fmi2Boolean noSetFMUStatePriorToCurrentPoint),
         (s->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))

@@ -96,6 +96,8 @@ class CosimFacade(Fmi2Slave):
     # inputs whose non-finite values the core handles itself (e.g. a controller riding
     # through a sensor dropout); every other non-finite Real input is an fmi2Error
     NON_FINITE_INPUTS: frozenset[str] = frozenset()
+    # canHandleVariableCommunicationStepSize: True only if every step size > 0 works
+    VARIABLE_STEP: bool = True
     author = "tremor-cosim"
     license = "MIT"
 

@@ -301,7 +301,8 @@ def _rewrite(stock: Path, target: Path, facade, spec: FmuSpec, shim: Path | None
             data = src.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = finalize_model_description(data, facade.VARIABLES, facade.description,
-                                                  f"tremor-cosim (PythonFMU {pythonfmu.__version__})")
+                                                  f"tremor-cosim (PythonFMU {pythonfmu.__version__})",
+                                                  facade.VARIABLE_STEP)
             elif item.filename == binary and shim is not None:
                 dst.writestr("binaries/linux64/pythonfmu-export.so", data)
                 data = shim.read_bytes()
@@ -312,11 +313,13 @@ def _rewrite(stock: Path, target: Path, facade, spec: FmuSpec, shim: Path | None
 
 
 def finalize_model_description(xml: bytes, variables: Sequence[Var], description: str,
-                               generation_tool: str) -> bytes:
-    """Return ``xml`` with units, a complete ModelStructure and a DefaultExperiment."""
+                               generation_tool: str, variable_step: bool = True) -> bytes:
+    """Return ``xml`` with units, a complete ModelStructure, a DefaultExperiment and the
+    capability flags that hold (``variable_step``: any communication step size works)."""
     root = ET.fromstring(xml)
     root.set("description", description)
     root.set("generationTool", generation_tool)
+    root.find("CoSimulation").set("canHandleVariableCommunicationStepSize", str(variable_step).lower())
     spec = {v.name: v for v in variables}
     model_variables = root.find("ModelVariables")
     names = [sv.get("name") for sv in model_variables]

@@ -218,7 +218,8 @@ class WristPlantSimulator:
         return "exo_internal_step" if self.with_exoskeleton else "internal_step"
 
     def internal_steps(self, h: float) -> int:
-        """Number of integrator steps used for a macro step ``h`` (s)."""
+        """Number of integrator steps used for a macro step ``h`` (s): the fewest whose
+        length is at most the internal step (one step of h when h is shorter)."""
         return max(1, math.ceil(h / getattr(self.settings, self.step_setting) - 1e-9))
 
     def make_step(self, h: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0),
@@ -233,10 +234,6 @@ class WristPlantSimulator:
         """
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"macro step h must be a finite number > 0 s, got {h!r}")
-        name = self.step_setting
-        if h < getattr(self.settings, name) * (1.0 - 1e-12):
-            raise ValueError(f"{name} must be in (0, {h:g}] s (not longer than the macro "
-                             f"step), got {getattr(self.settings, name)!r}")
         if self._h is None or h != self._h:
             self._t_base, self._k, self._h = self.time, 0, h
         wrist = [float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]

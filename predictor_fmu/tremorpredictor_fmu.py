@@ -44,6 +44,7 @@ class TremorPredictorFacade(CosimFacade):
     description = ("Tremor predictor: observed wrist tremor torque in, forecast over the next "
                    f"{PREVIEW_STEPS} samples out (backend none, hold, BMFLC, or oracle: the true future, "
                    "an upper bound only simulations have). tremor-cosim.")
+    VARIABLE_STEP = False  # the previews and delays are sampled at sample_time
     VARIABLES = (
         *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} available at t "
               "(TremorSource tremor_obs_*, measured tremor_delay s earlier)")
