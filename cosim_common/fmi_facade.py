@@ -158,6 +158,10 @@ class CosimFacade(Fmi2Slave):
                 self.fail(problem)
         except ValueError as exc:
             self.fail(str(exc))
+        except ImportError as exc:  # a third-party package this feature needs is missing
+            from cosim_common.requirements import missing_module_message
+
+            self.fail(f"{where}: {missing_module_message(exc.name)}")
         except Exception as exc:  # a bug, not bad input: report it with its origin
             origin = traceback.extract_tb(exc.__traceback__)[-1]
             self.fail(f"{where}: {type(exc).__name__}: {exc} "

@@ -183,8 +183,25 @@ def carried_files(spec: FmuSpec) -> dict[Path, Path]:
     return found
 
 
-def _imported_modules(path: Path, roots: dict[str, Path]) -> set[str]:
-    """Project modules (and names that may be submodules) imported anywhere in ``path``."""
+def _import_nodes(statements, module_level: bool):
+    """Import statements among ``statements``: all of them, or (``module_level``) those
+    that run when the module is imported (not inside functions)."""
+    for node in statements:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            if not module_level:
+                yield from _import_nodes(node.body, module_level)
+        else:
+            for field in ("body", "orelse", "finalbody", "handlers"):
+                yield from _import_nodes(getattr(node, field, []), module_level)
+
+
+def _imported_modules(path: Path, roots: dict[str, Path], module_level: bool = False,
+                      third_party: set[str] | None = None) -> set[str]:
+    """Project modules (and names that may be submodules) imported in ``path`` (anywhere,
+    or only at module level); the top-level names of other non-stdlib imports are added to
+    ``third_party``."""
     tree = ast.parse(path.read_text(), str(path))
     package = None
     for root in roots.values():
@@ -192,10 +209,10 @@ def _imported_modules(path: Path, roots: dict[str, Path]) -> set[str]:
             rel = Path(path).relative_to(root.parent)
             package = ".".join(rel.parts[:-1] if rel.name != "__init__.py" else rel.parts[:-1])
     modules = set()
-    for node in ast.walk(tree):
+    for node in _import_nodes(tree.body, module_level):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
+        else:
             base = node.module or ""
             if node.level:
                 if not package:
@@ -203,10 +220,46 @@ def _imported_modules(path: Path, roots: dict[str, Path]) -> set[str]:
                 anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
                 base = ".".join(anchor + ([base] if base else []))
             names = [base] + [f"{base}.{alias.name}" for alias in node.names]
-        else:
-            continue
         modules.update(n for n in names if n and n.split(".")[0] in roots)
+        if third_party is not None and not getattr(node, "level", 0):
+            third_party.update(t for t in (n.split(".")[0] for n in names if n)
+                               if t not in roots and t not in sys.stdlib_module_names and t != "pythonfmu")
     return modules
+
+
+def requirements(spec: FmuSpec) -> tuple[dict[str, str], list[str]]:
+    """The installed distributions the FMU's code imports (name -> version, the build's),
+    and the names among them imported when the FMU is instantiated (module level, from the
+    script on)."""
+    from importlib import metadata
+
+    roots = {Path(p).name: Path(p) for p in spec.packages}
+    everywhere: set[str] = set()
+    for path in [Path(spec.script), *carried_files(spec)]:
+        if path.suffix == ".py":
+            _imported_modules(path, roots, third_party=everywhere)
+    at_import: set[str] = set()
+    seen, todo = set(), [Path(spec.script)]
+    while todo:
+        path = todo.pop()
+        for module in _imported_modules(path, roots, module_level=True, third_party=at_import):
+            parts = module.split(".")
+            base = roots[parts[0]].parent
+            for depth in range(1, len(parts) + 1):
+                for candidate in (base / Path(*parts[:depth]) / "__init__.py",
+                                  (base / Path(*parts[:depth])).with_suffix(".py")):
+                    if candidate.is_file() and candidate not in seen:
+                        seen.add(candidate)
+                        todo.append(candidate)
+    distributions = metadata.packages_distributions()
+    project = set(distributions.get("cosim_common", []))  # this project, when installed
+    pins, checked = {}, []
+    for top in sorted(everywhere):
+        for dist in (d for d in distributions.get(top, []) if d not in project):
+            pins[dist] = metadata.version(dist)
+            if top in at_import and dist not in checked:
+                checked.append(dist)
+    return pins, checked
 
 
 _IMPORT = r"^(\s*)(from|import)(\s+)({names})(?=[\s.])"
@@ -307,8 +360,15 @@ def _rewrite(stock: Path, target: Path, facade, spec: FmuSpec, shim: Path | None
                 dst.writestr("binaries/linux64/pythonfmu-export.so", data)
                 data = shim.read_bytes()
             dst.writestr(item.filename, data)
+        pins, checked = requirements(spec)
+        dst.writestr("resources/requirements.txt",
+                     f"# Python packages {spec.name}.fmu was built and tested with (Python "
+                     f"{platform.python_version()}); checked when it is instantiated: "
+                     f"{', '.join(checked) or 'none'}; the others only where a feature imports them\n"
+                     + "".join(f"{name}=={version}\n" for name, version in pins.items()))
         dst.writestr(BUILD_INFO, json.dumps({
             "source_hash": digest, "namespace": namespace(spec, digest), "status_shim": shim is not None,
+            "checked_requirements": checked,
             "pythonfmu": pythonfmu.__version__, "python": platform.python_version()}, indent=1))
 
 

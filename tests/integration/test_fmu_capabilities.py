@@ -1,4 +1,11 @@
 """The capability flags of every project FMU say what holds, and what they deny fails loudly."""
+import json
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
 import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
@@ -34,3 +41,42 @@ def test_fmu_state_functions_return_fmi2_error(project_fmu, name):
     assert any("fmi2GetFMUstate is not supported by this FMU (canGetAndSetFMUstate=false)" in m
                for _, m in inst.logs)
     inst.slave.freeInstance()
+
+
+def test_a_wrong_package_version_is_one_fmi2_error_naming_it_and_the_python(tmp_path, project_fmu):
+    """Each FMU carries resources/requirements.txt (the versions it was built and tested
+    with) and checks it at instantiation: here numpy is pinned to a version this Python
+    does not have."""
+    source, patched = project_fmu("UserIntent"), tmp_path / "UserIntent.fmu"
+    with zipfile.ZipFile(source) as original, zipfile.ZipFile(patched, "w") as copy:
+        for item in original.infolist():
+            data = original.read(item.filename)
+            if item.filename == "resources/requirements.txt":
+                assert re.search(rb"^numpy==\d", data, re.M)
+                data = re.sub(rb"^numpy==\S+", b"numpy==1.0.0", data, flags=re.M)
+            copy.writestr(item, data)
+    # a fresh process: PythonFMU imports an FMU's script once per process and name, so an
+    # earlier UserIntent of this build in this process would answer for this copy
+    proc = subprocess.run([sys.executable, "-c", FRESH_HOST, str(patched)], capture_output=True, text=True,
+                          timeout=300, cwd=Path(__file__).resolve().parents[2])
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    status, logs = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert status == FMI2_ERROR
+    message = next(m for s, m in logs if s == FMI2_ERROR)
+    assert "built and tested with numpy==1.0.0" in message and sys.executable in message
+    assert "pip install -r" in message
+
+
+FRESH_HOST = r"""
+import json, sys
+from fmpy.fmi1 import FMICallException
+from tests.fmu_harness import FmuHarness
+
+inst = FmuHarness(sys.argv[1]).instantiate("old-numpy")
+try:
+    inst.slave.setupExperiment(startTime=0.0)
+    status = 0
+except FMICallException as exc:
+    status = exc.status
+print(json.dumps([status, inst.logs]))
+"""
