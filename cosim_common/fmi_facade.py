@@ -89,6 +89,16 @@ def output_timing_parameter(next_step: str) -> Var:
                "every master)")
 
 
+class _CallState:
+    """Call-state flags, in an object of their own that the variable setters share."""
+
+    __slots__ = ("stale", "initializing")
+
+    def __init__(self):
+        self.stale = False          # an input changed since the feedthrough outputs were computed
+        self.initializing = False   # in Initialization Mode
+
+
 class CosimFacade(Fmi2Slave):
     """Base class of every tremor-cosim FMU script (one thin subclass per FMU)."""
 
@@ -109,8 +119,7 @@ class CosimFacade(Fmi2Slave):
         self.core = None
         self.start_time = 0.0
         self.time = 0.0             # the current communication point (s)
-        self.stale = False          # an input changed since the feedthrough outputs were computed
-        self.initializing = False   # in Initialization Mode
+        self.call_state = _CallState()
         for var in self.VARIABLES:
             self._register(var)
         # value reference -> name, for the per-step getReal/setReal paths (no lambdas there)
@@ -129,11 +138,11 @@ class CosimFacade(Fmi2Slave):
 
     def _register(self, var: Var) -> None:
         fmi_class = _TYPES[type(var.start)]
-        values, name = self.values, var.name
+        values, name, state, is_input = self.values, var.name, self.call_state, var.causality == "input"
 
-        def setter(value):
-            if self.initializing or (var.causality == "input" and values[name] != value):
-                self.stale = True
+        def setter(value):  # no reference to self: instances stay free of reference cycles
+            if state.initializing or (is_input and values[name] != value):
+                state.stale = True
             values[name] = value
 
         self.register_variable(fmi_class(
@@ -172,13 +181,14 @@ class CosimFacade(Fmi2Slave):
     def _refresh(self, vrs) -> None:
         """Compute the feedthrough outputs from the inputs set at the current time, once
         per input change, when one of ``vrs`` is such an output."""
-        if self.initializing:
-            if self.stale:
-                self.stale = False
+        if self.call_state.initializing:
+            if self.call_state.stale:
+                self.call_state.stale = False
                 self._provisional_outputs()
             return
-        if self.stale and self.core is not None and not self.failed and not self.feedthrough_vrs.isdisjoint(vrs):
-            self.stale = False
+        state = self.call_state
+        if state.stale and self.core is not None and not self.failed and not self.feedthrough_vrs.isdisjoint(vrs):
+            self.call_state.stale = False
             self._guard(lambda: self.evaluate(self.time), f"get at t={self.time:g} s")
 
     def get_real(self, vrs):
@@ -204,15 +214,15 @@ class CosimFacade(Fmi2Slave):
                 self.fail(f"{name} must be a finite number ({self.spec[name].unit or '1'}), "
                           f"got {value!r}")
             else:
-                if self.initializing or (name in inputs and store[name] != value):
-                    self.stale = True  # (an unchanged input leaves the outputs valid)
+                if self.call_state.initializing or (name in inputs and store[name] != value):
+                    self.call_state.stale = True  # (an unchanged input leaves the outputs valid)
                 store[name] = value
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self.start_time = self.time = float(start_time)
 
     def enter_initialization_mode(self):
-        self.initializing = self.stale = True
+        self.call_state.initializing = self.call_state.stale = True
 
     def _provisional_outputs(self) -> None:
         """The outputs at the start time from the values set so far (Initialization Mode)."""
@@ -225,7 +235,7 @@ class CosimFacade(Fmi2Slave):
             self.core = None
 
     def exit_initialization_mode(self):
-        self.initializing = False
+        self.call_state.initializing = False
         if not self.failed:
             self._guard(self._initialize, "exitInitializationMode")
 
@@ -236,21 +246,21 @@ class CosimFacade(Fmi2Slave):
         self.core = self.make_core()
         self.time = self.start_time
         self.publish_initial_outputs()
-        self.stale = bool(self.feedthrough_vrs)
+        self.call_state.stale = bool(self.feedthrough_vrs)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.failed or self.core is None:
             self.log("the instance is in an error state (see the errors above); "
                      "free or reset it", Fmi2Status.error, "logStatusError")
             return False
-        if self.stale:  # nobody read the feedthrough outputs since the inputs changed
+        if self.call_state.stale:  # nobody read the feedthrough outputs since the inputs changed
             self._refresh(self.feedthrough_vrs)
             if self.failed:
                 return False
         ok = self._guard(lambda: self.step(current_time, step_size), f"doStep at t={current_time:g} s")
         self.time = current_time + step_size
         # the state moved: outputs with feedthrough are recomputed on the next get
-        self.stale = bool(self.feedthrough_vrs)
+        self.call_state.stale = bool(self.feedthrough_vrs)
         return ok
 
     # --- for subclasses ---------------------------------------------------------------
