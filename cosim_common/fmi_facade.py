@@ -108,6 +108,9 @@ class CosimFacade(Fmi2Slave):
     NON_FINITE_INPUTS: frozenset[str] = frozenset()
     # canHandleVariableCommunicationStepSize: True only if every step size > 0 works
     VARIABLE_STEP: bool = True
+    # answer gets in Initialization Mode from a provisional core (False for a core whose
+    # construction has side effects, such as connecting to a device)
+    PROVISIONAL_OUTPUTS: bool = True
     author = "tremor-cosim"
     license = "MIT"
 
@@ -182,7 +185,7 @@ class CosimFacade(Fmi2Slave):
         """Compute the feedthrough outputs from the inputs set at the current time, once
         per input change, when one of ``vrs`` is such an output."""
         if self.call_state.initializing:
-            if self.call_state.stale:
+            if self.call_state.stale and self.PROVISIONAL_OUTPUTS:
                 self.call_state.stale = False
                 self._provisional_outputs()
             return

@@ -14,7 +14,7 @@ from orchestrator.catalog import project_fmus
 from tests.fmu_harness import FMI2_ERROR, FmuHarness
 
 # FMUs whose previews, delays or samples are tied to sample_time (5 ms)
-FIXED_STEP = {"MPCController", "TremorPredictor", "TremorSource"}
+FIXED_STEP = {"MPCController", "TremorPredictor", "TremorSource", "DeviceBridge"}
 NAMES = [spec.name for spec in project_fmus()]
 
 
@@ -26,6 +26,8 @@ def test_flags_hold(project_fmu, name):
     assert not cosim.canGetAndSetFMUstate and not cosim.canSerializeFMUstate
     assert not cosim.providesDirectionalDerivative and not cosim.canInterpolateInputs
     assert not cosim.canBeInstantiatedOnlyOncePerProcess  # isolated: many instances, many FMUs
+    if name == "DeviceBridge":  # runs only against a device (test_device_bridge.py)
+        return
     # a stop time that is no whole number of steps: a variable-step FMU ends with a shorter
     # step, a fixed-step one stops at the last whole step (FMPy reads the flag)
     result = simulate_fmu(str(path), stop_time=0.0123, output_interval=0.005)

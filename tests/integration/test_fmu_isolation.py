@@ -13,7 +13,9 @@ import pytest
 
 from orchestrator.catalog import project_fmus
 
-NAMES = [spec.name for spec in project_fmus()]
+# every FMU that runs alone (DeviceBridge needs a device to talk to: test_device_bridge.py)
+NAMES = [spec.name for spec in project_fmus() if spec.name != "DeviceBridge"]
+ALL = [spec.name for spec in project_fmus()]
 
 # runs in a fresh interpreter: a crash (the stock PythonFMU binary on '#' or 'ü') fails one
 # test, not the session
@@ -74,7 +76,7 @@ def test_every_ordered_pair_of_fmus_in_one_process(tmp_path, project_fmu):
 
 def test_each_fmu_carries_its_code_under_its_own_namespace_and_no_tools(project_fmu):
     seen = set()
-    for name in NAMES:
+    for name in ALL:
         with zipfile.ZipFile(project_fmu(name)) as archive:
             info = json.loads(archive.read("resources/tremorcosim_build.json"))
             namespace = info["namespace"]
