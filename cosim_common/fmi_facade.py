@@ -116,6 +116,8 @@ class CosimFacade(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        if self.resources:
+            follow_resources(type(self).__module__, self.resources)
         self.values: dict[str, Any] = {v.name: v.start for v in self.VARIABLES}
         self.spec = {v.name: v for v in self.VARIABLES}
         self.failed = False
@@ -284,6 +286,26 @@ class CosimFacade(Fmi2Slave):
         """Advance the core from ``current_time`` by ``step_size`` (after ``evaluate`` at
         ``current_time``); write the outputs without feedthrough, values at the new time."""
         raise NotImplementedError
+
+
+def follow_resources(script_module: str, resources: str) -> None:
+    """Point this FMU's code package (``<namespace>``, its script ``<namespace>_fmu``) at the
+    resources folder of the instance being created. PythonFMU imports a script once per
+    process: a later instance of the same build, unpacked elsewhere (the first folder
+    perhaps deleted, as FMPy's ``simulate_fmu`` does), would otherwise import the modules
+    it has not loaded yet from the first folder."""
+    import sys
+    from pathlib import Path
+
+    if not script_module.endswith("_fmu"):
+        return
+    namespace = script_module[:-len("_fmu")]
+    root = Path(resources) / namespace
+    if namespace not in sys.modules or not root.is_dir():
+        return
+    for name, module in list(sys.modules.items()):
+        if (name == namespace or name.startswith(namespace + ".")) and hasattr(module, "__path__"):
+            module.__path__[:] = [str(root.joinpath(*name.split(".")[1:]))]
 
 
 def parameters_from_settings(settings_class) -> tuple[Var, ...]:

@@ -60,6 +60,9 @@ def missing_module_message(module: str) -> str:
     the FMU was built and tested with, when its requirements file says so)."""
     resources = Path(__file__).resolve().parents[2]  # resources/<namespace>/cosim_common/
     top = (module or "?").split(".")[0]
+    if top == Path(__file__).resolve().parents[1].name:  # this FMU's own code
+        return (f"this FMU's module {module} is missing from {resources} (its unpacked folder was "
+                "deleted or is incomplete)")
     try:
         pins = read_requirements((resources / REQUIREMENTS).read_text())
     except OSError:

@@ -22,12 +22,20 @@ def cmd_build(args) -> int:
     from cosim_common.fmu_build import build_fmu
 
     dest = Path(args.dest) if args.dest else default_fmu_dir()
-    specs = [fmu_spec(n) for n in args.names] if args.names else list(project_fmus())
+    specs = [fmu_spec(n) for n in args.names if n != "WristPlantC"] if args.names else list(project_fmus())
     for spec in specs:
         result = build_fmu(spec, dest, force=args.force)
         state = "built" if result.rebuilt else "up to date"
         shim = "" if result.status_shim else "  (no status shim: errors reported as PythonFMU does)"
         print(f"{spec.name:<20} {state:<10} {result.path}{shim}")
+    if not args.names or "WristPlantC" in args.names:
+        from plant_c.build import CPlantBuildError, build_c_plant
+
+        try:
+            path, rebuilt = build_c_plant(dest, force=args.force)
+            print(f"{'WristPlantC':<20} {'built' if rebuilt else 'up to date':<10} {path}")
+        except CPlantBuildError as exc:
+            print(f"{'WristPlantC':<20} {'skipped':<10} {exc}")
     return 0
 
 
@@ -80,9 +88,18 @@ def cmd_run(args) -> int:
     from orchestrator.scenario import parse_override
 
     overrides = dict(parse_override(text) for text in args.set)
+    swaps = {}
+    for text in args.swap:
+        instance, sep, fmu = text.partition("=")
+        if not sep or not instance or not fmu:
+            print(f"tremorsim run: --swap takes INSTANCE=FMU (e.g. plant=WristPlantC.fmu), got {text!r}",
+                  file=sys.stderr)
+            return 2
+        swaps[instance] = fmu
     try:
         result = run_scenario(args.scenario, Path(args.out) if args.out else None, args.stop_time,
-                              args.realtime, progress=not args.quiet, overrides=overrides)
+                              args.realtime, progress=not args.quiet, overrides=overrides,
+                              swaps=swaps, drop_missing=args.drop_missing)
     except CosimulationFailed as exc:
         print(f"tremorsim run: the run stopped: {exc}", file=sys.stderr)
         print(f"kept {exc.result.steps_done} recorded step(s) in {exc.result.out_dir}", file=sys.stderr)
@@ -262,6 +279,11 @@ def make_parser() -> argparse.ArgumentParser:
                    help="pace to the wall clock, FACTOR times faster (default 1)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (plant.hand_preset=p95_male) or a key (seed=3); repeatable")
+    p.add_argument("--swap", action="append", default=[], metavar="INSTANCE=FMU",
+                   help="run another FMU in an instance (a path, or WristPlantC for the C plant); "
+                        "repeatable")
+    p.add_argument("--drop-missing", action="store_true",
+                   help="with --swap: drop (and list) the parameters and connections the new FMU lacks")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_run)
 

@@ -9,12 +9,13 @@ from orchestrator.scenario import load_scenario
 
 def run_scenario(source: str | Path, out_dir: Path | None = None, stop_time: float | None = None,
                  realtime: float | None = None, progress: bool = True,
-                 overrides: dict | None = None) -> RunResult:
+                 overrides: dict | None = None, swaps: dict | None = None,
+                 drop_missing: bool = False) -> RunResult:
     """Load ``source`` (path or shipped name) with ``overrides`` (see ``load_scenario``),
     run it and record into ``out_dir`` (default ``runs/<scenario name>``). Raises
     ScenarioError for a bad scenario and CosimulationFailed (with the partial result
     recorded) when an FMU fails."""
-    scenario = load_scenario(source, overrides)
+    scenario = load_scenario(source, overrides, swaps, drop_missing)
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scenario.name
     with CoSimulation(scenario, out_dir) as cosim:
         return cosim.run(stop_time=stop_time, realtime=realtime, progress=progress)

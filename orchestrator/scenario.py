@@ -33,7 +33,7 @@ import difflib
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +83,9 @@ class FmuInterface:
     guid: str
     model_identifier: str
     variables: dict[str, Variable]
+    # unit name -> (exponents of kg, m, s, A, K, mol, cd, rad; factor, offset), from the
+    # model description's UnitDefinitions
+    unit_bases: dict[str, tuple] = field(default_factory=dict)
 
     def outputs(self) -> list[Variable]:
         return [v for v in self.variables.values() if v.causality == "output"]
@@ -152,17 +155,52 @@ def read_interface(path: Path) -> FmuInterface:
                                      v.unit or (v.declaredType.unit if v.declaredType else "") or "",
                                      v.start, v.name in feedthrough)
     identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
-    return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables)
+    unit_bases = {}
+    for unit in getattr(md, "unitDefinitions", None) or []:
+        base = unit.baseUnit
+        if base is not None:
+            unit_bases[unit.name] = tuple(getattr(base, k, 0) or 0 for k in BASE_UNIT_KEYS) + (
+                float(getattr(base, "factor", 1.0) or 1.0), float(getattr(base, "offset", 0.0) or 0.0))
+    return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables, unit_bases)
+
+
+BASE_UNIT_KEYS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def unit_base(interface: FmuInterface, unit: str) -> tuple | None:
+    """The base units of ``unit`` as ``interface`` defines them, else as this project
+    spells SI units (``N.m``, also written ``N*m``), else None (unknown)."""
+    if unit in interface.unit_bases:
+        return interface.unit_bases[unit]
+    from cosim_common.fmu_build import UNIT_BASE
+
+    known = UNIT_BASE.get(unit) or UNIT_BASE.get(unit.replace("*", "."))
+    if known is None:
+        return None
+    return tuple(known.get(k, 0) for k in BASE_UNIT_KEYS) + (1.0, 0.0)
+
+
+def same_unit(a: FmuInterface, unit_a: str, b: FmuInterface, unit_b: str) -> bool:
+    """Equal names, or the same base units (``N*m`` and ``N.m``: kg m^2 s^-2)."""
+    if unit_a == unit_b:
+        return True
+    base_a, base_b = unit_base(a, unit_a), unit_base(b, unit_b)
+    return base_a is not None and base_a == base_b
 
 
 # --- loading ---------------------------------------------------------------------------
 
-def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
+                  swaps: dict[str, str] | None = None, drop_missing: bool = False) -> Scenario:
     """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or a
     shipped scenario by name (see ``shipped_scenarios``).
 
     ``overrides`` set values before validation: ``{"stop_time": 5.0}`` for a top-level key,
     ``{"plant.hand_preset": "p95_male"}`` for an FMU instance's parameter.
+    ``swaps`` replace instances' FMUs: ``{"plant": "WristPlantC.fmu"}`` (a path or a project
+    FMU). The parameters the new FMU lacks, and the connections and recorded signals of
+    variables it lacks, are a ScenarioError listing them, or with ``drop_missing`` dropped
+    and listed in the notes.
     """
     path = resolve_scenario_path(source)
     if path.suffix in (".ssp", ".ssd"):
@@ -177,7 +215,62 @@ def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -
         definition.setdefault("name", path.stem)
         base = path.parent
     apply_overrides(definition, overrides or {}, str(path))
-    return scenario_from_definition(definition, base, path)
+    notes = apply_swaps(definition, swaps or {}, drop_missing, base, str(path))
+    scenario = scenario_from_definition(definition, base, path)
+    return replace(scenario, notes=tuple(notes) + scenario.notes) if notes else scenario
+
+
+def apply_swaps(definition: dict, swaps: dict[str, str], drop_missing: bool, base: Path, source: str) -> list[str]:
+    """Put each swapped FMU in its instance; return the notes of what was dropped."""
+    import fnmatch
+
+    problems, notes = [], []
+    fmus = definition.get("fmus", {})
+    for instance, fmu in swaps.items():
+        entry = fmus.get(instance)
+        if not isinstance(entry, dict):
+            problems.append(f"swap {instance}={fmu}: no FMU instance {instance!r}{_suggest(instance, fmus)}")
+            continue
+        try:
+            interface = read_interface(resolve_fmu_source(str(fmu), Path.cwd()))
+        except (FileNotFoundError, KeyError, OSError) as exc:
+            problems.append(f"swap {instance}={fmu}: {exc.args[0] if exc.args else exc}")
+            continue
+        entry["fmu"] = str(interface.path.resolve())
+        lacking = [name for name in entry.get("parameters", {}) if name not in interface.variables]
+        dead = []
+        for connection in definition.get("connections", []):
+            for side in ("from", "to"):
+                endpoint = connection.get(side) if isinstance(connection, dict) else None
+                if isinstance(endpoint, str) and endpoint.split(".", 1)[0] == instance and "." in endpoint:
+                    pattern = endpoint.split(".", 1)[1]
+                    if not fnmatch.filter(interface.variables, pattern):
+                        dead.append(connection)
+        record = definition.get("record")
+        unrecorded = [r for r in record if isinstance(r, str) and r.split(".", 1)[0] == instance and "." in r
+                      and not fnmatch.filter(interface.variables, r.split(".", 1)[1])] if isinstance(record, list) else []
+        what = [f"parameter(s) {', '.join(lacking)}"] if lacking else []
+        if unrecorded:
+            what.append(f"recorded signal(s) {', '.join(unrecorded)}")
+        if dead:
+            what.append("connection(s) " + ", ".join(f"{c['from']} -> {c['to']}" for c in dead))
+        if not what:
+            continue
+        if not drop_missing:
+            problems.append(f"swap {instance}={fmu}: {interface.model_name} has no variable for the "
+                            f"{' and the '.join(what)}; drop them with --drop-missing (check that the "
+                            "scenario still means what it says without them)")
+            continue
+        for name in lacking:
+            del entry["parameters"][name]
+        definition["connections"] = [c for c in definition.get("connections", []) if c not in dead]
+        if unrecorded:
+            definition["record"] = [r for r in record if r not in unrecorded]
+        notes.append(f"{instance}: swapped to {interface.path.name}, which lacks them: dropped the "
+                     + " and the ".join(what))
+    if problems:
+        raise ScenarioError(problems, source)
+    return notes
 
 
 def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) -> None:
@@ -330,10 +423,9 @@ def resolve_fmu_source(source: str, base: Path) -> Path:
         if not path.exists():
             raise FileNotFoundError(f"no such FMU file: {path}")
         return path
-    from cosim_common.fmu_build import build_fmu
-    from orchestrator.catalog import default_fmu_dir, fmu_spec
+    from orchestrator.catalog import build_named_fmu
 
-    return build_fmu(fmu_spec(source), default_fmu_dir()).path
+    return build_named_fmu(source)
 
 
 def compact_names(names: list[str]) -> list[str]:
@@ -464,8 +556,9 @@ def _check_pair(src: FmuInstance, output: str, dst: FmuInstance, input_: str, wh
         problems.append(f"{where}: type mismatch, {out_var.type} output into {in_var.type} input")
     elif out_var.type != "Real":
         problems.append(f"{where}: only Real variables can be connected, got {out_var.type}")
-    if out_var.unit and in_var.unit and out_var.unit != in_var.unit:
-        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input")
+    if out_var.unit and in_var.unit and not same_unit(src.interface, out_var.unit, dst.interface, in_var.unit):
+        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input "
+                        "(not the same base units)")
 
 
 def _check_inputs_fed_once(connections: list[Connection], instances, problems) -> None:

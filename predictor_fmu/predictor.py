@@ -220,9 +220,10 @@ class DelayedNetworkForecast:
         checkpoint = load_checkpoint(path)
         needed = PREVIEW_STEPS + delay_samples + lead_samples
         if checkpoint.horizon < needed:
+            lead = f" and {lead_samples} sample(s) ahead (output_timing next_step)" if lead_samples else ""
             raise ValueError(f"model_file {path.name} forecasts {checkpoint.horizon} samples, but "
-                             f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples "
-                             f"(and {lead_samples} of lead) need at least {needed}")
+                             f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples{lead} "
+                             f"need at least {needed}")
         self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
                                        settings.nn_engine)
         if self.network.input_samples > settings.history_length:

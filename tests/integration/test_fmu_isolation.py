@@ -88,3 +88,24 @@ def test_each_fmu_carries_its_code_under_its_own_namespace_and_no_tools(project_
             assert project == [], f"{name}: project code outside its namespace: {project}"
             for tool in ("commands.py", "studies.py", "study.py", "plotting.py", "fmu_build.py", "training.py"):
                 assert not [n for n in files if n.endswith("/" + tool)], f"{name} carries {tool}"
+
+
+def test_a_later_copy_of_the_same_build_imports_from_its_own_folder(tmp_path, project_fmu):
+    """FMPy's simulate_fmu deletes its unpack folder; a later instance of the same build,
+    unpacked elsewhere, loads the modules not imported yet (here the nn backend's) from
+    its own folder."""
+    path = str(project_fmu("TremorPredictor"))
+    script = HOST_NN.replace("PATH", repr(path))
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.strip().splitlines()[-1] == "ok"
+
+
+HOST_NN = r"""
+from fmpy import simulate_fmu
+simulate_fmu(PATH, stop_time=0.01, output_interval=0.005)  # bmflc: tremor_networks not imported
+result = simulate_fmu(PATH, stop_time=0.01, output_interval=0.005,
+                      start_values={"backend": "nn", "model_file": "inloop_S4", "nn_engine": "torchscript"})
+assert len(result) == 3
+print("ok")
+"""
