@@ -101,6 +101,7 @@ class MPCControllerFacade(CosimFacade):
     def publish_initial_outputs(self) -> None:
         self.before = None  # the core's state before this time's command, once computed
         self.tremor_now = None  # next_step: the forecast of the current time, from the last step
+        self.model_now = None   # next_step: the nominal model's prediction of the current state
         if self.next_step_timing:  # the first command, from the initial inputs
             self._command(self.start_time, *self._inputs())
 
@@ -124,9 +125,15 @@ class MPCControllerFacade(CosimFacade):
             from controller_fmu.controller import predict_state, shift_preview
 
             x0, reference, tremor = self._inputs()
+            x0 = np.asarray(x0, dtype=float)
             predicted = predict_state(core.model, x0, core.command.last, tremor, h, core.settings.tremor_hold,
                                       self.tremor_now)
-            self.tremor_now = tremor[0].copy()
+            # what the model missed over the last step (an unforecast tremor, the user's
+            # torque) is assumed to act over the next one as well
+            missed = x0 - self.model_now if self.model_now is not None else 0.0
+            self.model_now, self.tremor_now = predicted, tremor[0].copy()
+            if np.all(np.isfinite(missed)):
+                predicted = predicted + missed
             self._command(current_time + h, predicted, shift_preview(reference), shift_preview(tremor))
 
     def _command(self, t: float, x0, reference, tremor) -> None:

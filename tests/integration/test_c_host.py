@@ -33,6 +33,7 @@ def run_ssp(tmp_path_factory):
     return binary
 
 
+@pytest.mark.slow  # six FMUs started in a C process
 def test_c_host_runs_the_whole_loop_as_tremorsim_does(tmp_path, run_ssp):
     name, steps = "posture_tremor_mpc_bmflc", 100
     scenario = load_scenario(name, {"stop_time": steps * 0.005})

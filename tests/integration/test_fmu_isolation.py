@@ -90,6 +90,7 @@ def test_each_fmu_carries_its_code_under_its_own_namespace_and_no_tools(project_
                 assert not [n for n in files if n.endswith("/" + tool)], f"{name} carries {tool}"
 
 
+@pytest.mark.slow  # imports torch in a fresh interpreter
 def test_a_later_copy_of_the_same_build_imports_from_its_own_folder(tmp_path, project_fmu):
     """FMPy's simulate_fmu deletes its unpack folder; a later instance of the same build,
     unpacked elsewhere, loads the modules not imported yet (here the nn backend's) from

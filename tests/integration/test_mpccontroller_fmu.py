@@ -199,14 +199,15 @@ def test_the_command_follows_the_inputs_set_at_the_same_time(controller):
 
 def test_next_step_timing_publishes_the_command_for_the_predicted_state(controller):
     """output_timing = next_step: doStep(t_k) publishes the core's command for the state
-    predicted at t_k+1 (nominal model, the command being applied, the tremor forecast) and
-    the previews shifted by one sample; the command read at t_k does not follow the inputs."""
+    predicted at t_k+1 (nominal model, the command being applied, the tremor forecast, plus
+    what the model missed over the last step) and the previews shifted by one sample; the
+    command read at t_k does not follow the inputs."""
     from controller_fmu.controller import predict_state, shift_preview
 
     inst = controller.initialized("ahead", time_budget=10.0, solver="daqp", output_timing="next_step")
     core = make_controller(ControllerSettings(time_budget=10.0, solver="daqp"))
     u_core = core.make_step(np.zeros(4), np.zeros((N, 4)), np.zeros((N, 2))).u  # from the initial inputs
-    now, x = None, np.array([0.05, -0.1, 0.3, -0.2])
+    now, model_now, x = None, None, np.array([0.05, -0.1, 0.3, -0.2])
     for k in range(20):
         reference, tremor = preview(k)
         x = x + 0.01 * np.array([1.0, -0.5, 0.2, 0.1])
@@ -215,8 +216,9 @@ def test_next_step_timing_publishes_the_command_for_the_predicted_state(controll
         assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), u_core, rtol=0, atol=1e-12)
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         predicted = predict_state(core.model, x, u_core, tremor, H, "zero", now)
-        now = tremor[0]
-        u_core = core.make_step(predicted, shift_preview(reference), shift_preview(tremor)).u
+        missed = x - model_now if model_now is not None else 0.0
+        now, model_now = tremor[0], predicted
+        u_core = core.make_step(predicted + missed, shift_preview(reference), shift_preview(tremor)).u
     inst.slave.freeInstance()
 
 
