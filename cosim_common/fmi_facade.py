@@ -282,6 +282,19 @@ class CosimFacade(Fmi2Slave):
         ``current_time``, without advancing; may run several times at one time (restore
         what an earlier call at the same time changed). Default: none to compute."""
 
+    def redo_safely(self, current_time: float, compute) -> None:
+        """Run ``compute()``, which takes the inputs of ``current_time`` into a stateful core,
+        once per input change: a repeat at the same time starts again from a copy of the
+        core taken before the first (for cores with no undo of their own)."""
+        import copy
+
+        redo = getattr(self, "_redo", None)
+        if redo is not None and redo[0] == current_time:
+            self.core = copy.deepcopy(redo[1])
+        else:
+            self._redo = (current_time, copy.deepcopy(self.core))
+        compute()
+
     def step(self, current_time: float, step_size: float) -> None:
         """Advance the core from ``current_time`` by ``step_size`` (after ``evaluate`` at
         ``current_time``); write the outputs without feedthrough, values at the new time."""

@@ -14,7 +14,7 @@ from orchestrator.catalog import project_fmus
 from tests.fmu_harness import FMI2_ERROR, FmuHarness
 
 # FMUs whose previews, delays or samples are tied to sample_time (5 ms)
-FIXED_STEP = {"MPCController", "TremorPredictor", "TremorSource", "DeviceBridge"}
+FIXED_STEP = {"MPCController", "TremorPredictor", "TremorSource", "DeviceBridge", "Actuator", "StateEstimator"}
 NAMES = [spec.name for spec in project_fmus()]
 
 
