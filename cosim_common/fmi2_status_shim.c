@@ -10,9 +10,24 @@
  * status and the worst status logged during the call, with fmi2Discard promoted to
  * fmi2Error when an error was logged. It also keeps the inner logger always on, so error
  * messages reach the host even when debug logging is off (FMI 2.0 section 2.1.5).
+ *
+ * Log messages are data. The stock binary hands the facade's text to the logger as the
+ * message argument with no variadic arguments, so the text is never used as a format here
+ * (a '%s' in a parameter value would read a missing argument); it reaches the host with
+ * each '%' doubled, the form of a printf format without arguments that FMI 2.0 asks for.
+ *
+ * Process exit: the stock binary holds its Python state in a static std::shared_ptr whose
+ * destructor runs among the exit handlers, and an ELF destructor of the same library then
+ * resets that already destroyed shared_ptr (releasing its control block a second time: an
+ * invalid read, and heap corruption in some runs). The library never unloads (its unique
+ * symbols pin it), so both always run at exit. The shim therefore pins itself too, and
+ * registers, right after loading the stock binary, an exit handler that calls the binary's
+ * finalizePythonInterpreter(): exit handlers run in reverse order of registration, so the
+ * state is released once, while the shared_ptr is alive, and both later resets see null.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -46,63 +61,104 @@ typedef struct {
 } fmi2CallbackFunctions;
 
 /* One wrapped instance: the inner component and the logging state of the current call. */
-typedef struct {
+struct Shim {
     fmi2Component inner;
     fmi2CallbackFunctions host;   /* the importer's callbacks */
     fmi2CallbackFunctions mine;   /* handed to the inner binary; must outlive the instance */
     char *instance_name;
     int host_debug_logging;
     int worst_logged;             /* worst status logged during the current call */
-} Shim;
+};
 
 static void *inner_lib = NULL;
+static void (*inner_finalize)(void) = NULL;
+static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
 
-static void *inner_symbol(const char *name) {
-    if (inner_lib == NULL) {
-        Dl_info info;
-        char path[4096];
-        if (dladdr((void *)&inner_symbol, &info) == 0 || info.dli_fname == NULL) return NULL;
-        snprintf(path, sizeof path, "%s", info.dli_fname);
-        char *slash = strrchr(path, '/');
-        if (slash == NULL) return NULL;
-        snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "pythonfmu-export.so");
-        inner_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-        if (inner_lib == NULL) return NULL;
-    }
-    return dlsym(inner_lib, name);
+static void finalize_inner_interpreter(void) {
+    if (inner_finalize != NULL) inner_finalize();
+    inner_finalize = NULL;
 }
 
-/* The stock binary lives exactly as long as this library, as it would without the shim: the
-   host unloads us after freeing the last instance, and the stock binary's static state (its
-   PyState and worker thread) must be torn down then, while the interpreter is still alive,
-   not at process exit after Python has finalised (seen: heap corruption at exit). */
-__attribute__((destructor)) static void unload_inner(void) {
-    if (inner_lib != NULL) dlclose(inner_lib);
-    inner_lib = NULL;
+static void load_inner(void) {
+    Dl_info info;
+    char path[4096];
+    if (dladdr((void *)&load_inner, &info) == 0 || info.dli_fname == NULL) return;
+    /* pinned: our exit handler must stay mapped until exit, like the stock binary */
+    dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+    snprintf(path, sizeof path, "%s", info.dli_fname);
+    char *slash = strrchr(path, '/');
+    if (slash == NULL) return;
+    snprintf(slash + 1, sizeof path - (size_t)(slash + 1 - path), "pythonfmu-export.so");
+    inner_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (inner_lib == NULL) return;
+    inner_finalize = (void (*)(void))dlsym(inner_lib, "finalizePythonInterpreter");
+    if (inner_finalize != NULL) atexit(finalize_inner_interpreter);
+}
+
+static void *inner_symbol(const char *name) {
+    pthread_once(&inner_once, load_inner);
+    return inner_lib == NULL ? NULL : dlsym(inner_lib, name);
+}
+
+/* The instances alive in this library: a call with any other component (freed twice, never
+   instantiated) is refused instead of touching freed memory. */
+typedef struct Shim Shim;
+static Shim **live = NULL;
+static size_t n_live = 0, live_capacity = 0;
+static pthread_mutex_t live_mutex = PTHREAD_MUTEX_INITIALIZER;
+
+static int add_live(Shim *s) {
+    int ok = 1;
+    pthread_mutex_lock(&live_mutex);
+    if (n_live == live_capacity) {
+        size_t capacity = live_capacity ? 2 * live_capacity : 8;
+        Shim **grown = (Shim **)realloc(live, capacity * sizeof *grown);
+        if (grown == NULL) ok = 0;
+        else { live = grown; live_capacity = capacity; }
+    }
+    if (ok) live[n_live++] = s;
+    pthread_mutex_unlock(&live_mutex);
+    return ok;
+}
+
+static int is_live(const void *c, int remove) {
+    int found = 0;
+    pthread_mutex_lock(&live_mutex);
+    for (size_t i = 0; i < n_live; i++) {
+        if (live[i] == c) {
+            found = 1;
+            if (remove) live[i] = live[--n_live];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&live_mutex);
+    return found;
+}
+
+/* The message as FMI 2.0 hands it on: a printf format without arguments ('%' doubled). */
+static void log_to_host(const fmi2CallbackFunctions *host, fmi2String instance, fmi2Status status,
+                        fmi2String category, const char *text) {
+    if (host == NULL || host->logger == NULL) return;
+    size_t n = strlen(text), percents = 0;
+    for (size_t i = 0; i < n; i++) percents += text[i] == '%';
+    char *escaped = (char *)malloc(n + percents + 1);
+    if (escaped == NULL) return;
+    size_t j = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    host->logger(host->componentEnvironment, instance, status, category ? category : "", escaped);
+    free(escaped);
 }
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...) {
     Shim *s = (Shim *)env;
-    char text[8192];
-    va_list args;
-    va_start(args, message);
-    vsnprintf(text, sizeof text, message ? message : "", args);
-    va_end(args);
     if (status > s->worst_logged) s->worst_logged = status;
-    if (s->host.logger != NULL && (status >= fmi2Warning || s->host_debug_logging)) {
-        /* the message argument is a printf format: pass the text with '%' escaped, not as
-           "%s" plus an argument, since hosts such as FMPy read no variadic arguments */
-        char escaped[2 * sizeof text];
-        size_t j = 0;
-        for (size_t i = 0; text[i] != '\0' && j + 2 < sizeof escaped; i++) {
-            if (text[i] == '%') escaped[j++] = '%';
-            escaped[j++] = text[i];
-        }
-        escaped[j] = '\0';
-        s->host.logger(s->host.componentEnvironment, instance, status, category ? category : "",
-                       escaped);
-    }
+    if (status >= fmi2Warning || s->host_debug_logging)
+        log_to_host(&s->host, instance, status, category, message ? message : "");
 }
 
 static fmi2Status merged(Shim *s, fmi2Status status) {
@@ -114,7 +170,10 @@ static fmi2Status merged(Shim *s, fmi2Status status) {
 }
 
 #define INNER(name) ((name##_t)inner_symbol(#name))
-#define BEGIN(c) Shim *s = (Shim *)(c); s->worst_logged = fmi2OK
+#define BEGIN(c)                          \
+    if (!is_live((c), 0)) return fmi2Error; \
+    Shim *s = (Shim *)(c);                \
+    s->worst_logged = fmi2OK
 
 typedef const char *(*fmi2GetTypesPlatform_t)(void);
 typedef const char *(*fmi2GetVersion_t)(void);
@@ -131,9 +190,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     fmi2Instantiate_t instantiate = INNER(fmi2Instantiate);
     if (instantiate == NULL || functions == NULL) {
-        if (functions != NULL && functions->logger != NULL)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
-                              "cannot load pythonfmu-export.so beside the FMU binary: %s", dlerror());
+        char text[4608];
+        const char *why = dlerror();
+        snprintf(text, sizeof text, "cannot load pythonfmu-export.so beside the FMU binary: %s",
+                 why ? why : "not found");
+        log_to_host(functions, instanceName, fmi2Fatal, "logStatusFatal", text);
         return NULL;
     }
     Shim *s = (Shim *)calloc(1, sizeof(Shim));
@@ -152,11 +213,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     s->worst_logged = fmi2OK;
+    if (!add_live(s)) {
+        fmi2FreeInstance_t free_instance = INNER(fmi2FreeInstance);
+        if (free_instance != NULL) free_instance(s->inner);
+        free(s->instance_name);
+        free(s);
+        return NULL;
+    }
     return s;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
-    if (c == NULL) return;
+    if (c == NULL || !is_live(c, 1)) return;
     Shim *s = (Shim *)c;
     fmi2FreeInstance_t free_instance = INNER(fmi2FreeInstance);
     if (free_instance != NULL) free_instance(s->inner);

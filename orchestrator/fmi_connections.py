@@ -18,6 +18,12 @@ def status_name(version: str, status: int) -> str:
     return f"fmi{version}{name}"
 
 
+def fmi2_message_text(message: bytes | None) -> str:
+    """The text of an FMI 2.0 log message: the standard passes it as a printf format, and a
+    message without arguments (what an FMU that logs data sends) only escapes '%' as '%%'."""
+    return message.decode(errors="replace").replace("%%", "%") if message else ""
+
+
 def connect(interface, unzip_dir: str, instance_name: str):
     """An instantiated connection to the FMU of ``interface`` (a scenario.FmuInterface)."""
     cls = Fmi3Connection if interface.fmi_version.startswith("3.") else Fmi2Connection
@@ -37,7 +43,7 @@ class Fmi2Connection:
                                modelIdentifier=interface.model_identifier, instanceName=instance_name)
 
         def logger(env, name, status, category, message):
-            self.log.append(f"[{status_name('2', status)}] {message.decode(errors='replace') if message else ''}")
+            self.log.append(f"[{status_name('2', status)}] {fmi2_message_text(message)}")
 
         self._callbacks = fmi2CallbackFunctions()  # must live as long as the instance
         self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)

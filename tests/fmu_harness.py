@@ -9,6 +9,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from orchestrator.fmi_connections import fmi2_message_text
+
 
 FMI2_WARNING, FMI2_ERROR = 1, 3
 
@@ -51,7 +53,7 @@ class FmuHarness:
         inst = Instance(slave, self.vr)
 
         def logger(env, instance_name, status, category, message):
-            inst.logs.append((status, message.decode()))
+            inst.logs.append((status, fmi2_message_text(message)))
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(logger)
