@@ -18,6 +18,7 @@ linearly from the first two forecasts (``stage_tremor``).
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,6 +114,19 @@ class MPCController:
         self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
         self._plan_age = 0                     # samples since it was computed
 
+    def warm_up(self) -> float:
+        """Import, allocate and run every part of a step once on a throwaway QP of the same
+        backend (this controller's QP keeps its first set-up for real data and its warm
+        start), so that the first real step costs what the others do; returns the seconds
+        spent. Call it before a real-time clock starts (the FMU does, at initialisation)."""
+        start = time.perf_counter()
+        s = self.settings
+        x0 = np.zeros(N_STATES)
+        lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
+        affine = lin.K + stage_tremor(np.zeros((s.horizon, N_INPUTS)), s.tremor_hold) @ lin.E.T
+        make_qp(s).solve(lin.A, lin.B, x0, affine, np.zeros((s.horizon, N_STATES)), self.command.last)
+        return time.perf_counter() - start
+
     def make_step(self, x0, reference, tremor=None, bias=None) -> ControlStep:
         """One controller step at state ``x0`` = [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s),
         ``reference`` (N, 4) = x_1^des..x_N^des, predicted tremor torque ``tremor``
@@ -164,6 +178,10 @@ class PDController:
         self.model = nominal_model_from_settings(self.settings)
         self.kp, self.kd = self.settings.pd_gains
         self.command = _SafeCommand(self.settings)
+
+    def warm_up(self) -> float:
+        """Nothing to warm (no QP): 0 s."""
+        return 0.0
 
     def make_step(self, x0, reference, tremor=None, bias=None) -> ControlStep:
         """Same arguments as ``MPCController.make_step``; the tremor preview is not used, the

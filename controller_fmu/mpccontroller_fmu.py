@@ -80,7 +80,9 @@ class MPCControllerFacade(CosimFacade):
         n = settings.horizon
         self.reference_names = [name for row in REFERENCE_INPUTS[:n] for name in row]
         self.tremor_names = [name for row in TREMOR_INPUTS[:n] for name in row]
-        return make_controller(settings)
+        controller = make_controller(settings)
+        controller.warm_up()  # at initialisation, before any real-time clock starts
+        return controller
 
     def step(self, current_time: float, step_size: float) -> None:
         core, v = self.core, self.values

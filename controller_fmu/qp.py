@@ -377,7 +377,9 @@ class DaqpCondensedQP:
 
     def __init__(self, weights: QpWeights):
         import daqp
+        from scipy.linalg.lapack import dpotrf, dtrtri  # here, not in the first (timed) solve
 
+        self._dpotrf, self._dtrtri = dpotrf, dtrtri
         self.weights = w = weights
         N, n, m, n_phi = w.horizon, N_STATES, N_INPUTS, w.n_amplitudes
         self._n_inputs, n_z = N * m, N * m + n_phi
@@ -424,8 +426,7 @@ class DaqpCondensedQP:
 
     def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
         """Same arguments as ``PiqpSparseQP.solve``."""
-        from scipy.linalg.lapack import dpotrf, dtrtri
-
+        dpotrf, dtrtri = self._dpotrf, self._dtrtri
         start = time.perf_counter()
         w, nu, n = self.weights, self._n_inputs, N_STATES
         N = w.horizon

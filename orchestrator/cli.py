@@ -5,6 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from cosim_common.cli_types import positive
+
 EPILOG = """examples:
   tremorsim demo                       the main job: runs/demo/report.md
   tremorsim scenarios                  list the shipped scenarios
@@ -75,27 +77,32 @@ COMMAND_MODULES: tuple[str, ...] = ("plant_exudyn.commands", "tremor_data.comman
 
 def cmd_run(args) -> int:
     from orchestrator.master import CosimulationFailed
+    from orchestrator.pacing import RealtimeOptions
     from orchestrator.run import run_scenario
-
     from orchestrator.scenario import parse_override
 
     overrides = dict(parse_override(text) for text in args.set)
+    realtime = None
+    if args.realtime is not None:
+        realtime = RealtimeOptions(args.realtime, args.catch_up, args.pin_cpu, args.rt_priority)
+        realtime.validate_or_raise()
+    elif args.pin_cpu is not None or args.rt_priority is not None:
+        raise ValueError("--pin-cpu and --rt-priority apply to a paced run: add --realtime")
     try:
         result = run_scenario(args.scenario, Path(args.out) if args.out else None, args.stop_time,
-                              args.realtime, progress=not args.quiet, overrides=overrides)
+                              realtime, progress=not args.quiet, overrides=overrides)
     except CosimulationFailed as exc:
         print(f"tremorsim run: the run stopped: {exc}", file=sys.stderr)
         print(f"kept {exc.result.steps_done} recorded step(s) in {exc.result.out_dir}", file=sys.stderr)
+        if exc.result.realtime:
+            print("\n".join(exc.result.realtime.summary()), file=sys.stderr)
         return 1
     if not args.quiet:
         for line in result.log:
             print(f"note: {line}")
         print(f"{result.steps_done} steps in {result.wall_time:.2f} s wall time; results in {result.out_dir}")
-        if result.realtime:
-            rt = result.realtime
-            print(f"real time x{rt.factor:g}: {rt.deadline_misses} deadline miss(es); lateness "
-                  f"p50 {rt.lateness_p50 * 1e3:.3f} ms, p99 {rt.lateness_p99 * 1e3:.3f} ms, "
-                  f"max {rt.lateness_max * 1e3:.3f} ms")
+    if result.realtime:  # also with --quiet: the point of a paced run
+        print("\n".join(result.realtime.summary()))
     return 0
 
 
@@ -258,11 +265,19 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario file or shipped scenario name (tremorsim scenarios)")
     p.add_argument("--out", help="run folder (default runs/<scenario name>)")
     p.add_argument("--stop-time", type=float, help="stop here instead (s)")
-    p.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
-                   help="pace to the wall clock, FACTOR times faster (default 1)")
+    p.add_argument("--realtime", nargs="?", type=positive(float), const=1.0, metavar="FACTOR",
+                   help="pace to the wall clock, FACTOR (> 0) times faster (default 1); prints the "
+                   "deadline statistics, also with --quiet")
+    p.add_argument("--catch-up", choices=("skip", "run-late"), default="skip",
+                   help="after a deadline miss: skip (start the next step at once, move the schedule; "
+                   "default) or run-late (keep the schedule, run late steps back to back)")
+    p.add_argument("--pin-cpu", type=int, metavar="CPU", help="with --realtime: pin the master's thread to this CPU")
+    p.add_argument("--rt-priority", type=int, metavar="P",
+                   help="with --realtime: run the master's thread under SCHED_FIFO priority P (1-99) where "
+                   "the OS allows (said in the log otherwise)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (plant.hand_preset=p95_male) or a key (seed=3); repeatable")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or notes (the real-time summary stays)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios (name first on each line)")

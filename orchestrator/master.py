@@ -17,6 +17,7 @@ Boolean outputs (diagnostics such as a QP status) add one get call of their type
 from __future__ import annotations
 
 import datetime
+import gc
 import hashlib
 import platform
 import time
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.fmi_connections import connect, status_name
+from orchestrator.pacing import Pacer, RealtimeOptions, RealtimeReport
 from orchestrator.recorder import Recorder
 from orchestrator.scenario import FmuInstance, Scenario
 
@@ -69,15 +71,6 @@ class _Runtime:
     @property
     def log(self) -> list[str]:
         return self.fmu.log
-
-
-@dataclass
-class RealtimeReport:
-    factor: float
-    deadline_misses: int
-    lateness_p50: float  # s
-    lateness_p99: float
-    lateness_max: float
 
 
 @dataclass
@@ -175,7 +168,9 @@ class CoSimulation:
         self.dostep_times = [0.0] * len(self.order)
         self.recorder: Recorder | None = None
         self._record_slots = [self._slots[tuple(s.split(".", 1))] for s in scenario.record]
+        setup_start = time.perf_counter()
         self._instantiate_and_initialize()
+        self.setup_time = time.perf_counter() - setup_start  # s: instantiation, initialisation (the FMUs' warm-up)
 
     @property
     def time(self) -> float:
@@ -292,22 +287,35 @@ class CoSimulation:
         return (["time"] + list(self.scenario.record)
                 + [f"{name}.dostep_time" for name in self.order] + ["master.step_time"])
 
-    def run(self, stop_time: float | None = None, realtime: float | None = None,
+    def run(self, stop_time: float | None = None, realtime: float | RealtimeOptions | None = None,
             progress: bool = True) -> RunResult:
         """Run to ``stop_time`` (default: the scenario's), recording to ``out_dir`` when set.
 
-        ``realtime``: pace steps to the wall clock, ``factor`` times faster than real time.
+        ``realtime``: pace steps to the wall clock, ``factor`` times faster than real time (a
+        number > 0, or ``RealtimeOptions`` with a catch-up policy, CPU pinning, priority);
+        the clock starts after everything is warm (``orchestrator.pacing`` defines the
+        statistics of ``RunResult.realtime``).
         """
         stop = self.scenario.stop_time if stop_time is None else stop_time
         n_steps = int(round((stop - self.time) / self.h))
         if n_steps <= 0 or abs(self.time + n_steps * self.h - stop) > 1e-9 * max(1.0, abs(stop)):
             raise ValueError(f"stop_time must be a whole number of {self.h:g} s steps after "
                              f"t = {self.time:g} s, got {stop!r}")
+        options = None
+        if realtime is not None:
+            options = realtime if isinstance(realtime, RealtimeOptions) else RealtimeOptions(factor=realtime)
+            options.validate_or_raise()
+        warm_start = time.perf_counter()
         recorder = Recorder(self.out_dir, self.columns()) if self.out_dir is not None else None
         rows: list[list[float]] = []
-        lateness: list[float] = []
         bar = _progress_bar(n_steps, progress)
-        wall_start = time.perf_counter()
+        pacer = None
+        if options is not None:
+            pacer = Pacer(self.h, options)
+            _settle_garbage()
+            pacer.warmup = self.setup_time + time.perf_counter() - warm_start
+            pacer.claim_cpu()
+        wall_start = pacer.start() if pacer is not None else time.perf_counter()
         failure = ""
         try:
             for k in range(n_steps):
@@ -318,18 +326,22 @@ class CoSimulation:
                     recorder.append(row)
                 else:
                     rows.append(row)
-                if realtime:
-                    lateness.append(_pace(wall_start + (k + 1) * self.h / realtime))
                 if bar is not None and k % 100 == 99:
                     bar.update(100)
+                if pacer is not None:
+                    pacer.finish_step(step_start)
         except CosimulationError as exc:
             failure = str(exc)
             self.run_log.append(failure)
         finally:
+            if pacer is not None:
+                pacer.release_cpu()
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - wall_start
-        report = _realtime_report(realtime, lateness) if realtime else None
+        report = pacer.report() if pacer is not None else None
+        if report is not None:
+            self.run_log += report.setup
         result = RunResult(self.out_dir, self.k, not failure, wall, failure, report, self.run_log,
                            self.columns(), np.array(rows) if recorder is None else None)
         if recorder is not None:
@@ -353,7 +365,7 @@ class CoSimulation:
             "steps_done": result.steps_done, "completed": result.completed, "failure": result.message,
             "wall_time_s": result.wall_time,
             "real_time_factor": (result.steps_done * s.step_size / result.wall_time) if result.wall_time else None,
-            "realtime": result.realtime.__dict__ if result.realtime else None,
+            "realtime": result.realtime.to_dict() if result.realtime else None,
             "fmus": {i.name: {"source": i.source, "path": str(i.interface.path),
                               "sha256": _sha256(i.interface.path), "model": i.interface.model_name,
                               "parameters": i.parameters} for i in s.instances},
@@ -393,23 +405,9 @@ class CosimulationFailed(RuntimeError):
         super().__init__(result.message)
 
 
-def _pace(deadline: float) -> float:
-    """Wait for ``deadline`` (perf_counter s); return how late the step finished (s)."""
-    now = time.perf_counter()
-    late = now - deadline
-    if late >= 0:
-        return late
-    if -late > 0.002:
-        time.sleep(-late - 0.001)  # coarse sleep, then spin for the last millisecond
-    while time.perf_counter() < deadline:
-        pass
-    return 0.0
-
-
-def _realtime_report(factor: float, lateness: list[float]) -> RealtimeReport:
-    late = np.asarray(lateness) if lateness else np.zeros(1)
-    return RealtimeReport(factor, int(np.count_nonzero(late > 0)), float(np.percentile(late, 50)),
-                          float(np.percentile(late, 99)), float(late.max()))
+def _settle_garbage() -> None:
+    """Collect the set-up's garbage now, not in a pass during the first paced steps."""
+    gc.collect()
 
 
 def _progress_bar(total: int, enabled: bool):

@@ -125,11 +125,32 @@ def test_failing_fmu_stops_the_run_and_keeps_every_step_before(tmp_path, wristpl
     assert not meta["completed"] and "breaker" in meta["failure"]
 
 
-def test_realtime_pacing_reports_lateness(tmp_path, pd_loop):
+def test_realtime_pacing_reports_its_statistics_also_with_quiet(tmp_path, pd_loop, capsys):
+    from orchestrator.cli import main
+
     result = run_scenario(pd_loop(stop_time=0.5), tmp_path / "rt", realtime=5.0, progress=False)
     assert result.wall_time >= 0.5 / 5.0 * 0.98
     report = result.realtime
-    assert report.factor == 5.0 and report.lateness_max >= report.lateness_p99 >= report.lateness_p50 >= 0
+    assert report.factor == 5.0 and report.steps == 100 and report.catch_up == "skip"
+    assert report.lateness["max"] >= report.lateness["p99"] >= report.lateness["p50"] >= 0
+    assert report.step_time["p50"] > 0 and report.warmup > 0
+    saved = json.loads((tmp_path / "rt" / "run.json").read_text())["realtime"]
+    assert saved["deadline_misses"] == report.deadline_misses and "lateness" in saved["definitions"]
+
+    assert main(["run", str(pd_loop(stop_time=0.1)), "--out", str(tmp_path / "q"), "--realtime", "4",
+                 "--quiet", "--catch-up", "run-late"]) == 0
+    out = capsys.readouterr().out
+    assert "real time x4 (catch-up: run-late)" in out and "lateness (end of step - its deadline" in out
+    assert "wake-up jitter" in out and "step time" in out
+
+
+@pytest.mark.parametrize("factor", ["0", "-2", "nan"])
+def test_a_realtime_factor_that_is_not_positive_is_refused(factor, capsys):
+    from orchestrator.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["run", "pd_posture", "--realtime", factor])
+    assert f"must be > 0, got {factor}" in capsys.readouterr().err
 
 
 # --- malformed scenarios: each with the message it must print ----------------------------
