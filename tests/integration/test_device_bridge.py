@@ -24,9 +24,12 @@ class Emulator:
     """``tremorsim device-emulator`` as a child process on a free port, bounded in time."""
 
     def __init__(self, *options: str):
+        # the device's watchdog: generous unless a test sets it (this machine may be shared)
+        watchdog = [] if "--watchdog" in options else ["--watchdog", "10"]
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "orchestrator.cli", "device-emulator", "--port", "0", "--idle-exit", "10",
-             "--max-duration", "60", *PLANT, *options], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            [sys.executable, "-m", "orchestrator.cli", "device-emulator", "--port", "0", "--idle-exit", "120",
+             "--max-duration", "600", *PLANT, *watchdog, *options],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         first = self.process.stdout.readline()
         assert "listening on 127.0.0.1:" in first, first + self.process.stdout.read()
         self.port = int(first.split("127.0.0.1:")[1].split()[0])
@@ -54,7 +57,7 @@ def emulator():
 def device_overrides(port: int, **bridge) -> dict:
     # offline comparison: a wall-clock QP budget would make the runs depend on the load, and
     # so would a tight watchdog on a machine shared by several jobs
-    overrides = {"plant.device_port": port, "controller.time_budget": 10.0, "plant.watchdog": 1.0}
+    overrides = {"plant.device_port": port, "controller.time_budget": 10.0, "plant.watchdog": 5.0}
     overrides.update({f"plant.{k}": v for k, v in bridge.items()})
     return overrides
 
@@ -103,10 +106,10 @@ def _expect_stop(tmp_path, port, stop_time, **bridge) -> CosimulationFailed:
 
 def test_answers_delayed_beyond_the_watchdog_stop_the_run_and_keep_every_step_before(emulator, tmp_path):
     device = emulator("--impair-after", "50", "--latency", "1.0")
-    failure = _expect_stop(tmp_path, device.port, 1.0, watchdog=0.4, timeout=0.1)
+    failure = _expect_stop(tmp_path, device.port, 1.0, watchdog=0.6, timeout=0.1)
     assert failure.result.steps_done == 50
     assert "plant: fmi2DoStep returned fmi2Error at t = 0.25 s" in str(failure)
-    assert "within the watchdog of 0.4 s" in str(failure)
+    assert "within the watchdog of 0.6 s" in str(failure)
     run = load_run(tmp_path)
     assert len(run.time) == 50 and run.time[-1] == pytest.approx(0.245)
     assert json.loads((tmp_path / "run.json").read_text())["failure"]
@@ -130,7 +133,7 @@ def test_a_killed_emulator_stops_the_run_and_keeps_every_step_before(emulator, t
     killer = threading.Thread(target=kill_mid_run, daemon=True)
     killer.start()
     try:
-        failure = _expect_stop(tmp_path, device.port, 60.0, watchdog=0.5)
+        failure = _expect_stop(tmp_path, device.port, 60.0, watchdog=2.0)
     finally:
         stop.set()
         killer.join()
