@@ -12,12 +12,14 @@ u_k), then the plant (integrates t_k -> t_k+1 with u_k held): no extra delay. Wi
 
 Per FMU and step the master makes one set call for its connected Real inputs and one get
 call for its needed Real outputs, on ctypes arrays prepared once; recorded Integer or
-Boolean outputs (diagnostics such as a QP status) add one get call of their type.
+Boolean outputs (diagnostics such as a QP status) add one get call of their type. Values
+move between those arrays and the master's table of every connected or recorded output
+by numpy index arrays over the ctypes memory (one gather or scatter per array and step,
+not a Python loop over the 40- and 80-value previews).
 """
 from __future__ import annotations
 
 import datetime
-import gc
 import hashlib
 import platform
 import time
@@ -52,9 +54,14 @@ class _OutputGroup:
     """Outputs of one FMI type, read with one call per step into a prepared array."""
 
     read: object               # callable filling ``values``
-    values: object
-    slots: list[int]
-    fresh: list[bool]          # visible within the same step (direct feedthrough)
+    values: object             # the ctypes array
+    slots: np.ndarray          # table slot of each value
+    fresh: np.ndarray          # bool: visible within the same step (direct feedthrough)
+
+    def __post_init__(self):
+        self.view = np.ctypeslib.as_array(self.values)  # the same memory, as numpy
+        self.fresh_index, self.fresh_slots = np.flatnonzero(self.fresh), self.slots[self.fresh]
+        self.held_index, self.held_slots = np.flatnonzero(~self.fresh), self.slots[~self.fresh]
 
 
 @dataclass
@@ -63,9 +70,10 @@ class _Runtime:
 
     instance: FmuInstance
     fmu: object                # an orchestrator.fmi_connections connection
-    in_values: object = None
+    in_values: object = None   # the ctypes array sent by ``send_inputs``, and its numpy view
+    in_view: np.ndarray | None = None
     send_inputs: object = None
-    in_slots: list[int] = field(default_factory=list)
+    in_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     outputs: list[_OutputGroup] = field(default_factory=list)  # Real first; others only if recorded
 
     @property
@@ -163,11 +171,11 @@ class CoSimulation:
                 self._unzipped[key] = extract(key)
         self._slots: dict[tuple[str, str], int] = {}
         self._plan_slots()
-        self.table = [0.0] * len(self._slots)
-        self._pending: list[tuple[int, float]] = []
+        self.table = np.zeros(len(self._slots))
+        self._pending: list[tuple[np.ndarray, np.ndarray]] = []
         self.dostep_times = [0.0] * len(self.order)
         self.recorder: Recorder | None = None
-        self._record_slots = [self._slots[tuple(s.split(".", 1))] for s in scenario.record]
+        self._record_slots = np.array([self._slots[tuple(s.split(".", 1))] for s in scenario.record], dtype=np.intp)
         setup_start = time.perf_counter()
         self._instantiate_and_initialize()
         self.setup_time = time.perf_counter() - setup_start  # s: instantiation, initialisation (the FMUs' warm-up)
@@ -192,15 +200,13 @@ class CoSimulation:
         for name in self.order:  # upstream FMUs first, so inputs see initialised outputs
             rt = self.runtimes[name]
             self._prepare_transfers(rt)
-            if rt.in_slots:
-                for j, slot in enumerate(rt.in_slots):
-                    rt.in_values[j] = self.table[slot]
+            if rt.in_slots.size:
+                np.take(self.table, rt.in_slots, out=rt.in_view)
                 self._call(rt, "set inputs", rt.send_inputs)
             self._call(rt, "exitInitializationMode", rt.fmu.exit_initialization)
             for group in rt.outputs:
                 self._call(rt, "get outputs", group.read)
-                for j, slot in enumerate(group.slots):
-                    self.table[slot] = float(group.values[j])
+                self.table[group.slots] = group.view
 
     def _instantiate(self, inst: FmuInstance) -> _Runtime:
         interface = inst.interface
@@ -221,17 +227,19 @@ class CoSimulation:
     def _prepare_transfers(self, rt: _Runtime) -> None:
         name, variables = rt.instance.name, rt.instance.interface.variables
         inputs = [c for c in self.scenario.connections if c.target == name]
-        rt.in_slots = [self._slots[(c.source, c.output)] for c in inputs]
+        rt.in_slots = np.array([self._slots[(c.source, c.output)] for c in inputs], dtype=np.intp)
         if inputs:
             rt.in_values, rt.send_inputs = rt.fmu.real_setter([variables[c.input].value_reference for c in inputs])
+            rt.in_view = np.ctypeslib.as_array(rt.in_values)
         jacobi = self.scenario.algorithm == "jacobi"
         rt.outputs = []
         for fmi_type in ("Real", "Integer", "Boolean"):
             keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type]
             if keys:
                 values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
-                rt.outputs.append(_OutputGroup(read, values, [self._slots[key] for key in keys],
-                                               [variables[v].feedthrough and not jacobi for _, v in keys]))
+                rt.outputs.append(_OutputGroup(
+                    read, values, np.array([self._slots[key] for key in keys], dtype=np.intp),
+                    np.array([bool(variables[v].feedthrough) and not jacobi for _, v in keys], dtype=bool)))
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -247,16 +255,14 @@ class CoSimulation:
         """Advance every FMU from t_k to t_k+1; return the row recorded for t_k."""
         from fmpy.fmi1 import FMICallException
 
-        t, h, table = self.time, self.h, self.table
-        start = list(table) if self.scenario.algorithm == "jacobi" else table
+        t, h, table, pending = self.time, self.h, self.table, self._pending
+        start = table.copy() if self.scenario.algorithm == "jacobi" else table
         rt, function = None, ""
         try:
             for i, name in enumerate(self.order):
                 rt = self.runtimes[name]
-                if rt.in_slots:
-                    values = rt.in_values
-                    for j, slot in enumerate(rt.in_slots):
-                        values[j] = start[slot]
+                if rt.in_view is not None:
+                    np.take(start, rt.in_slots, out=rt.in_view)
                     function = "set inputs"
                     rt.send_inputs()
                 function = "doStep"
@@ -266,20 +272,18 @@ class CoSimulation:
                 function = "get outputs"
                 for group in rt.outputs:
                     group.read()
-                    values = group.values
-                    for j, slot in enumerate(group.slots):
-                        if group.fresh[j]:
-                            table[slot] = values[j]
-                        else:
-                            self._pending.append((slot, values[j]))
+                    if group.fresh_index.size:
+                        table[group.fresh_slots] = group.view[group.fresh_index]
+                    if group.held_index.size:  # a copy: the next read refills the view
+                        pending.append((group.held_slots, group.view[group.held_index]))
         except FMICallException as exc:
             self._pending.clear()
             label = f"fmi{rt.fmu.version}DoStep" if function == "doStep" else function
             raise CosimulationError(rt.instance.name, label, t, exc.status, rt.log, rt.fmu.version) from None
-        row = [t] + [table[s] for s in self._record_slots] + self.dostep_times
-        for slot, value in self._pending:
-            table[slot] = value
-        self._pending.clear()
+        row = [t] + table[self._record_slots].tolist() + self.dostep_times
+        for slots, values in pending:
+            table[slots] = values
+        pending.clear()
         self.k += 1
         return row
 
@@ -311,8 +315,10 @@ class CoSimulation:
         bar = _progress_bar(n_steps, progress)
         pacer = None
         if options is not None:
+            # no forced gc.collect() here: with one, 2 of 12 paced runs aborted at exit on a
+            # corrupted heap (PythonFMU's module references are unbalanced, see
+            # plant_exudyn/tremorcosim_wristplant.py)
             pacer = Pacer(self.h, options)
-            _settle_garbage()
             pacer.warmup = self.setup_time + time.perf_counter() - warm_start
             pacer.claim_cpu()
         wall_start = pacer.start() if pacer is not None else time.perf_counter()
@@ -403,11 +409,6 @@ class CosimulationFailed(RuntimeError):
     def __init__(self, result: RunResult):
         self.result = result
         super().__init__(result.message)
-
-
-def _settle_garbage() -> None:
-    """Collect the set-up's garbage now, not in a pass during the first paced steps."""
-    gc.collect()
 
 
 def _progress_bar(total: int, enabled: bool):
