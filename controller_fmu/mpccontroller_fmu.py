@@ -8,6 +8,7 @@ The FMU's script is ``tremorcosim_mpccontroller.py``, which only subclasses this
 plant_exudyn/tremorcosim_wristplant.py for why).
 """
 import math
+import operator
 
 import numpy as np
 from pythonfmu.enums import Fmi2Status
@@ -78,8 +79,10 @@ class MPCControllerFacade(CosimFacade):
             raise ValueError(f"horizon must be in [1, {PREVIEW_LENGTH}] samples (the preview "
                              f"length of this FMU), got {settings.horizon!r}")
         n = settings.horizon
-        self.reference_names = [name for row in REFERENCE_INPUTS[:n] for name in row]
-        self.tremor_names = [name for row in TREMOR_INPUTS[:n] for name in row]
+        # the previews read in one C call each (120 values per step)
+        self.read_reference = operator.itemgetter(*(name for row in REFERENCE_INPUTS[:n] for name in row))
+        self.read_tremor = operator.itemgetter(*(name for row in TREMOR_INPUTS[:n] for name in row))
+        self.read_state = operator.itemgetter(*STATE_INPUTS)
         controller = make_controller(settings)
         controller.warm_up()  # at initialisation, before any real-time clock starts
         return controller
@@ -91,9 +94,9 @@ class MPCControllerFacade(CosimFacade):
             raise ValueError(f"communicationStepSize must equal sample_time = {h:g} s (the "
                              f"previews are sampled at it), got {step_size!r}")
         n = core.settings.horizon
-        x0 = [v[name] for name in STATE_INPUTS]
-        reference = np.array([v[name] for name in self.reference_names]).reshape(n, 4)
-        tremor = np.array([v[name] for name in self.tremor_names]).reshape(n, 2)
+        x0 = self.read_state(v)
+        reference = np.array(self.read_reference(v)).reshape(n, 4)
+        tremor = np.array(self.read_tremor(v)).reshape(n, 2)
         result = core.make_step(x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
         v["tau_exo_rud"], v["tau_exo_fe"] = float(result.u[0]), float(result.u[1])
         v["solve_time"] = result.solve_time

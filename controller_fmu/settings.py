@@ -43,8 +43,8 @@ class ControllerSettings:
     """
 
     mode: str = setting("mpc", "", "control law: mpc (thesis 3.2.1) or pd (PD + gravity feed-forward, 3.2.3)")
-    solver: str = setting("piqp", "", "QP path: piqp (PIQP's own sparse API), cvxpy (DPP reference "
-                                      "path) or daqp (DAQP on the condensed form)")
+    solver: str = setting("daqp", "", "QP path: daqp (DAQP on the condensed form, the fastest), piqp "
+                                      "(PIQP's own sparse API) or cvxpy (DPP reference path)")
     cvxpy_solver: str = setting("PIQP", "", "solver behind the cvxpy path: PIQP, OSQP or CLARABEL")
     discretisation: str = setting("euler", "", "euler (thesis eq. 3.9b) or zoh (exact zero-order hold)")
     sample_time: float = setting(0.005, "s", "controller sample time = communication step, (0, 0.1]")

@@ -118,10 +118,19 @@ class CosimFacade(Fmi2Slave):
     # --- FMI entry points -------------------------------------------------------------
     def get_real(self, vrs):
         values, names = self.values, self.real_names
-        return [float(values[names[vr]]) for vr in vrs]
+        return [values[names[vr]] for vr in vrs]  # PythonFMU converts each with PyFloat_AsDouble
 
     def set_real(self, vrs, values):
         store, names = self.values, self.settable_reals
+        # the per-step path (the controller's 120 preview values): one sum tells whether every
+        # value is finite (a NaN or an infinity makes it non-finite; an overflow of large finite
+        # values only sends them down the checked path), one dict update stores them
+        if math.isfinite(sum(values)):
+            try:
+                store.update(zip([names[vr] for vr in vrs], values))
+                return
+            except KeyError:
+                pass  # an unknown reference: the checked path below names it
         for vr, value in zip(vrs, values):
             name = names.get(vr)
             if name is None:

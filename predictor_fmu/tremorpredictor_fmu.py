@@ -78,7 +78,6 @@ class TremorPredictorFacade(CosimFacade):
                   else None)
         preview = core.make_step((v["tremor_rud"], v["tremor_fe"]), future)
         for column, names in enumerate(self.PREVIEW_NAMES):
-            for name, value in zip(names, preview[:, column].tolist()):
-                v[name] = value
+            v.update(zip(names, preview[:, column].tolist()))
         v["prediction_ready"] = core.ready
         self.next_time = current_time + step_size

@@ -56,7 +56,7 @@ def tracking_metrics(times, states, refs):
 
 @pytest.fixture(scope="module")
 def piqp_run():
-    return run_closed_loop()
+    return run_closed_loop(solver="piqp")
 
 
 def test_tracking_meets_the_thesis_bounds(piqp_run):

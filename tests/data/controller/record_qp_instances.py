@@ -67,7 +67,7 @@ def record(samples_per_scenario=55, steps=400):
     rng = np.random.default_rng(2026)
     rows = {k: [] for k in ("scenario", "x0", "u_last", "reference", "tremor", "u0", "u_plan")}
     for index, (name, (value, rate, tremor)) in enumerate(scenario_references().items()):
-        controller = MPCController(ControllerSettings(time_budget=10.0,
+        controller = MPCController(ControllerSettings(solver="piqp", time_budget=10.0,
                                                       **SCENARIO_SETTINGS.get(name, {})))
         q0 = value(0.0)
         plant = WristPlantSimulator(PlantSettings(q0_rud=float(q0[0]), q0_fe=float(q0[1])))
@@ -100,7 +100,7 @@ def record(samples_per_scenario=55, steps=400):
 def record_closed_loop():
     from tests.unit.test_controller_closed_loop import run_closed_loop
 
-    times, states, _, commands, _, _ = run_closed_loop()
+    times, states, _, commands, _, _ = run_closed_loop(solver="piqp")
     np.savez_compressed(CLOSED_LOOP_OUT, angles=states[:, :2], commands=commands)
     print(f"{CLOSED_LOOP_OUT}: {len(times)} samples")
 
