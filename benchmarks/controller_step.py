@@ -90,7 +90,7 @@ def bench_fmu(data, rounds, solver):
 
     from controller_fmu.mpccontroller_fmu import REFERENCE_INPUTS, STATE_INPUTS, TREMOR_INPUTS
     from cosim_common.fmu_build import build_fmu
-    from orchestrator.catalog import default_fmu_dir, fmu_spec
+    from tremorsim.catalog import default_fmu_dir, fmu_spec
 
     path = build_fmu(fmu_spec("MPCController"), default_fmu_dir()).path
     md = read_model_description(str(path))

@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from cosim_common.fmu_build import build_fmu
-    from orchestrator.catalog import default_fmu_dir, fmu_spec
+    from tremorsim.catalog import default_fmu_dir, fmu_spec
     from plant_exudyn import PlantSettings
 
     fmu = build_fmu(fmu_spec("WristPlant"), default_fmu_dir()).path

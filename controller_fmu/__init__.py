@@ -2,9 +2,10 @@
 successive-linearisation MPC on PIQP (or cvxpy, or DAQP on the condensed form), PD + gravity
 feed-forward, and the MPCController FMU. Solvers are imported only when a controller is built."""
 from controller_fmu.controller import ControlStep, MPCController, PDController, make_controller
-from controller_fmu.nominal_model import AffineModel, NominalWristModel
+from controller_fmu.model import AffineModel, NominalModel
+from controller_fmu.nominal_model import NominalWristModel
 from controller_fmu.qp import QpStatus
 from controller_fmu.settings import ControllerSettings
 
-__all__ = ["AffineModel", "ControlStep", "ControllerSettings", "MPCController", "NominalWristModel",
+__all__ = ["AffineModel", "ControlStep", "ControllerSettings", "MPCController", "NominalModel", "NominalWristModel",
            "PDController", "QpStatus", "make_controller"]

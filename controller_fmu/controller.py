@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller_fmu.nominal_model import N_INPUTS, N_STATES, nominal_model_from_settings
+from controller_fmu.model import N_INPUTS, N_STATES
+from controller_fmu.nominal_model import nominal_model_from_settings
 from controller_fmu.qp import QpSolution, QpStatus, make_qp
 from controller_fmu.settings import ControllerSettings
 

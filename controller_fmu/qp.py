@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller_fmu.nominal_model import N_INPUTS, N_STATES
+from controller_fmu.model import N_INPUTS, N_STATES
 
 STAGE_SIZE = N_INPUTS + 2 * N_STATES  # u_k, x_{k+1}, s_{k+1}
 # PIQP's relative tolerance: its residuals are relative to the largest cost and multiplier

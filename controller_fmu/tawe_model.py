@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller_fmu.nominal_model import LinearisedModel
+from controller_fmu.model import NominalModel
 from wrist_model.hand import DEFAULT_GRAVITY, HandModel
 from wrist_model.tawe import EXO_DAMPING, assemble
 from wrist_model.tawe_dynamics import TaweReducedModel
@@ -152,7 +152,7 @@ def closed_loop_terms(model: TaweReducedModel):
     return terms
 
 
-class TaweNominalModel(LinearisedModel):
+class TaweNominalModel(NominalModel):
     """Forearm + wrist + TAWE for the controller (SI units, axis order RUD, FE): the
     commands are the actuator torques at w1 (``u[0]``) and w2 (``u[1]``), the tremor acts at
     the wrist joints.

@@ -1,20 +1,20 @@
-"""Run a scenario from start to end: the API behind ``tremorsim run``."""
+"""Run a scenario from start to end."""
 from __future__ import annotations
 
 from pathlib import Path
 
 from orchestrator.master import CoSimulation, RunResult
-from orchestrator.scenario import load_scenario
+from orchestrator.scenario import Catalogue, load_scenario
 
 
 def run_scenario(source: str | Path, out_dir: Path | None = None, stop_time: float | None = None,
                  realtime: float | None = None, progress: bool = True,
-                 overrides: dict | None = None) -> RunResult:
-    """Load ``source`` (path or shipped name) with ``overrides`` (see ``load_scenario``),
-    run it and record into ``out_dir`` (default ``runs/<scenario name>``). Raises
-    ScenarioError for a bad scenario and CosimulationFailed (with the partial result
-    recorded) when an FMU fails."""
-    scenario = load_scenario(source, overrides)
+                 overrides: dict | None = None, catalogue: Catalogue | None = None) -> RunResult:
+    """Load ``source`` (a path, or a name the ``catalogue`` resolves) with ``overrides``
+    (see ``load_scenario``), run it and record into ``out_dir`` (default
+    ``runs/<scenario name>``). Raises ScenarioError for a bad scenario and
+    CosimulationFailed (with the partial result recorded) when an FMU fails."""
+    scenario = load_scenario(source, overrides, catalogue)
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scenario.name
     with CoSimulation(scenario, out_dir) as cosim:
         return cosim.run(stop_time=stop_time, realtime=realtime, progress=progress)

@@ -33,11 +33,12 @@ import difflib
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
-from cosim_common.cli_types import parse_override  # noqa: F401  (re-exported: --set of tremorsim run)
+from orchestrator.scenario_types import (Connection, FmuInstance, FmuInterface, ScenarioError, Scenario, Variable,
+                                         read_interface)
+from orchestrator.ssp import read_ssp_definition
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 TOP_LEVEL_KEYS = {"name", "description", "start_time", "stop_time", "step_size", "seed",
@@ -46,128 +47,34 @@ FMU_KEYS = {"fmu", "parameters"}
 CONNECTION_KEYS = {"from", "to"}
 PYTHON_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
 RECORDABLE = ("Real", "Integer", "Boolean")
-# FMI 3.0 types as the master handles them (FMI 2.0 names)
-FMI3_KINDS = {"Float64": "Real", "Int32": "Integer"}
-
-
-class ScenarioError(ValueError):
-    """The scenario is invalid; ``problems`` lists every problem found."""
-
-    def __init__(self, problems: list[str], source: str):
-        self.problems = list(problems)
-        self.source = source
-        lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"{source}: {len(self.problems)} problem(s):\n{lines}")
-
-
-@dataclass(frozen=True)
-class Variable:
-    """One FMU variable as the master sees it."""
-
-    name: str
-    value_reference: int
-    causality: str
-    type: str
-    unit: str
-    start: Any
-    feedthrough: bool  # outputs: depends directly on an input within a step; inputs: an output depends on it so
-
-
-@dataclass(frozen=True)
-class FmuInterface:
-    """What the master needs from one FMU's model description."""
-
-    path: Path
-    model_name: str
-    fmi_version: str
-    guid: str
-    model_identifier: str
-    variables: dict[str, Variable]
-
-    def outputs(self) -> list[Variable]:
-        return [v for v in self.variables.values() if v.causality == "output"]
-
-    def inputs(self) -> list[Variable]:
-        return [v for v in self.variables.values() if v.causality == "input"]
-
-
-@dataclass(frozen=True)
-class FmuInstance:
-    """An FMU instance of the scenario."""
-
-    name: str
-    source: str       # as written in the scenario (project name or path)
-    interface: FmuInterface
-    parameters: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class Connection:
-    source: str   # instance
-    output: str
-    target: str   # instance
-    input: str
-
-    def __str__(self) -> str:
-        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
-
-
-@dataclass(frozen=True)
-class Scenario:
-    name: str
-    description: str
-    start_time: float
-    stop_time: float
-    step_size: float
-    seed: int
-    algorithm: str
-    instances: tuple[FmuInstance, ...]
-    connections: tuple[Connection, ...]
-    record: tuple[str, ...]          # "instance.variable"
-    notes: tuple[str, ...] = ()      # facts for the run log (unconnected inputs, skips)
-    source_file: Path | None = None
-    definition: dict = field(default_factory=dict)  # the parsed file, for the run metadata
-
-    @property
-    def n_steps(self) -> int:
-        return int(round((self.stop_time - self.start_time) / self.step_size))
-
-    def instance(self, name: str) -> FmuInstance:
-        return next(i for i in self.instances if i.name == name)
-
-
-def read_interface(path: Path) -> FmuInterface:
-    """Read an FMU's model description into the master's view of it."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(path))
-    feedthrough = {u.variable.name for u in md.outputs if u.dependencies is None or u.dependencies}
-    if any(u.dependencies is None for u in md.outputs):   # no list: on every input
-        feedthrough |= {v.name for v in md.modelVariables if v.causality == "input"}
-    else:
-        feedthrough |= {d.name for u in md.outputs for d in u.dependencies}
-    variables = {}
-    for v in md.modelVariables:
-        variables[v.name] = Variable(v.name, v.valueReference, v.causality, FMI3_KINDS.get(v.type, v.type),
-                                     v.unit or (v.declaredType.unit if v.declaredType else "") or "",
-                                     v.start, v.name in feedthrough)
-    identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
-    return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables)
 
 
 # --- loading ---------------------------------------------------------------------------
 
-def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
-    """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or a
-    shipped scenario by name (see ``shipped_scenarios``).
+class Catalogue(Protocol):
+    """Names an application lends the loader: ``fmu = "WristPlant"`` and ``tremorsim run
+    pd_posture`` resolve through it. The loader itself knows only files."""
+
+    def fmu_path(self, name: str) -> Path:
+        """The .fmu file of FMU ``name`` (built if the application builds it); KeyError
+        naming the known FMUs if there is none."""
+
+    def scenario_path(self, name: str) -> Path:
+        """The scenario file shipped as ``name``; KeyError naming the known ones if none."""
+
+
+def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
+                  catalogue: Catalogue | None = None) -> Scenario:
+    """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or,
+    with a ``catalogue``, a scenario it names.
 
     ``overrides`` set values before validation: ``{"stop_time": 5.0}`` for a top-level key,
-    ``{"plant.hand_preset": "p95_male"}`` for an FMU instance's parameter.
+    ``{"plant.hand_preset": "p95_male"}`` for an FMU instance's parameter. An instance's
+    ``fmu`` is a path to an .fmu file (relative to the scenario's folder) or a name the
+    ``catalogue`` resolves.
     """
-    path = resolve_scenario_path(source)
+    path = resolve_scenario_path(source, catalogue)
     if path.suffix in (".ssp", ".ssd"):
-        from orchestrator.ssp import read_ssp_definition
-
         definition, base = read_ssp_definition(path)
     else:
         try:
@@ -177,7 +84,7 @@ def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -
         definition.setdefault("name", path.stem)
         base = path.parent
     apply_overrides(definition, overrides or {}, str(path))
-    return scenario_from_definition(definition, base, path)
+    return scenario_from_definition(definition, base, path, catalogue)
 
 
 def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) -> None:
@@ -197,35 +104,27 @@ def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) ->
         raise ScenarioError(problems, source)
 
 
-def shipped_scenario_dir() -> Path:
-    return Path(__file__).resolve().parent / "scenarios"
-
-
-def shipped_scenarios() -> list[tuple[str, str]]:
-    """(name, description) of every scenario shipped with the package."""
-    found = []
-    for path in sorted(shipped_scenario_dir().glob("*.toml")):
-        definition = tomllib.loads(path.read_text())
-        found.append((path.stem, str(definition.get("description", ""))))
-    return found
-
-
-def resolve_scenario_path(source: str | Path) -> Path:
+def resolve_scenario_path(source: str | Path, catalogue: Catalogue | None = None) -> Path:
+    """``source`` itself if it names a .toml, .ssp or .ssd file, else the ``catalogue``'s
+    scenario of that name."""
     path = Path(source)
     if path.suffix in (".toml", ".ssp", ".ssd"):
         if not path.exists():
             raise ScenarioError([f"no such scenario file: {path}"], str(path))
         return path
-    shipped = shipped_scenario_dir() / f"{source}.toml"
-    if shipped.exists():
-        return shipped
-    names = ", ".join(n for n, _ in shipped_scenarios())
-    raise ScenarioError([f"{source!r} is neither a scenario file (.toml, .ssp, .ssd) nor a "
-                         f"shipped scenario ({names})"], str(source))
+    if catalogue is None:
+        raise ScenarioError([f"{source!r} is not a scenario file (.toml, .ssp, .ssd)"], str(source))
+    try:
+        return catalogue.scenario_path(str(source))
+    except KeyError as exc:
+        raise ScenarioError([f"{source!r} is neither a scenario file (.toml, .ssp, .ssd) nor "
+                             f"{exc.args[0] if exc.args else 'a known scenario'}"], str(source)) from None
 
 
-def scenario_from_definition(definition: dict, base: Path, source_file: Path | None = None) -> Scenario:
-    """Validate a parsed scenario and resolve its FMUs; every problem is reported at once."""
+def scenario_from_definition(definition: dict, base: Path, source_file: Path | None = None,
+                             catalogue: Catalogue | None = None) -> Scenario:
+    """Validate a parsed scenario and resolve its FMUs (paths, or names through
+    ``catalogue``); every problem is reported at once."""
     label = str(source_file) if source_file else "scenario"
     problems: list[str] = []
     notes: list[str] = []
@@ -250,7 +149,7 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
     if algorithm not in ALGORITHMS:
         problems.append(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
 
-    instances = _instances(definition.get("fmus"), base, problems)
+    instances = _instances(definition.get("fmus"), base, catalogue, problems)
     by_name = {i.name: i for i in instances}
     connections = _connections(definition.get("connections", []), by_name, problems, notes)
     _check_inputs_fed_once(connections, instances, problems)
@@ -279,7 +178,7 @@ def _number(definition, key, default, problems):
     return float(value)
 
 
-def _instances(fmus, base: Path, problems: list[str]) -> list[FmuInstance]:
+def _instances(fmus, base: Path, catalogue: Catalogue | None, problems: list[str]) -> list[FmuInstance]:
     if not isinstance(fmus, dict) or not fmus:
         problems.append("[fmus] must define at least one FMU instance, e.g. [fmus.plant] fmu = \"WristPlant\"")
         return []
@@ -298,7 +197,7 @@ def _instances(fmus, base: Path, problems: list[str]) -> list[FmuInstance]:
             problems.append(f"{where}.fmu must name a project FMU or a path to an .fmu file")
             continue
         try:
-            path = resolve_fmu_source(source, base)
+            path = resolve_fmu_source(source, base, catalogue)
             interface = read_interface(path)
         except (FileNotFoundError, KeyError, OSError) as exc:
             problems.append(f"{where}.fmu: {exc.args[0] if exc.args else exc}")
@@ -322,18 +221,17 @@ def _instances(fmus, base: Path, problems: list[str]) -> list[FmuInstance]:
     return instances
 
 
-def resolve_fmu_source(source: str, base: Path) -> Path:
-    """A path to an .fmu (relative to the scenario's folder), or a project FMU name (built
-    if stale)."""
+def resolve_fmu_source(source: str, base: Path, catalogue: Catalogue | None = None) -> Path:
+    """A path to an .fmu (relative to the scenario's folder), or a name the ``catalogue``
+    resolves."""
     if source.endswith(".fmu"):
         path = (base / source) if not Path(source).is_absolute() else Path(source)
         if not path.exists():
             raise FileNotFoundError(f"no such FMU file: {path}")
         return path
-    from cosim_common.fmu_build import build_fmu
-    from orchestrator.catalog import default_fmu_dir, fmu_spec
-
-    return build_fmu(fmu_spec(source), default_fmu_dir()).path
+    if catalogue is None:
+        raise FileNotFoundError(f"{source!r} is not a path to an .fmu file (no FMU catalogue resolves names here)")
+    return catalogue.fmu_path(source)
 
 
 def compact_names(names: list[str]) -> list[str]:

@@ -16,7 +16,7 @@ def project_fmu(fmu_dir):
     """``project_fmu("WristPlant")`` -> path of that FMU, built (with the status shim) on
     first use in this session."""
     from cosim_common.fmu_build import build_fmu
-    from orchestrator.catalog import fmu_spec
+    from tremorsim.catalog import fmu_spec
 
     built = {}
 

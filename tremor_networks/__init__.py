@@ -25,14 +25,13 @@ API::
     backend.forecast(history)          # history: predictor_fmu.predictor.TremorHistory -> (20, 2)
     NetworkForecast("model.pt", 0.005, 20, engine="torchscript")   # default engine: onnxruntime
 
-    from tremor_networks.studies import StudySettings, run_study   # the chapter-2 tables on Dask
-    run_study("table2.1", StudySettings(max_epochs=10, stride=20), Path("runs/nn_studies"), client)
+The chapter-2 tables (Tables 2.1-2.5, EMG ablation, BMFLC baseline) are thesis studies of
+the application: ``tremorsim.nn_studies``.
 
 Modules: ``settings`` (the dataclasses, torch-free), ``architectures``, ``losses``,
 ``metrics`` (RMSE, R^2, Pearson r; numpy only), ``training``, ``checkpoint``,
 ``evaluation``, ``inference`` (the fast batch-1 paths: ONNX Runtime and TorchScript),
-``forecaster``, ``studies`` (Tables 2.1-2.5, EMG ablation, BMFLC baseline on Dask),
-``commands`` (``tremorsim nn ...``). torch, Dask and ONNX Runtime are imported only by the
+``forecaster``, ``commands`` (``tremorsim nn ...``). torch and ONNX Runtime are imported only by the
 functions that need them, never by this package or the command line at start-up.
 """
 from tremor_networks.settings import ARCHITECTURES, DISPLAY_NAMES, NetworkSettings, TrainSettings

@@ -1,6 +1,6 @@
-"""``tremorsim nn train``, ``tremorsim nn evaluate`` and ``tremorsim nn study``: thin
-commands over ``tremor_networks.training``, ``tremor_networks.evaluation`` and
-``tremor_networks.studies`` (torch and Dask are imported only when a command runs)."""
+"""``tremorsim nn train`` and ``tremorsim nn evaluate``: thin commands over
+``tremor_networks.training`` and ``tremor_networks.evaluation`` (torch is imported only when
+a command runs)."""
 from __future__ import annotations
 
 import argparse
@@ -19,24 +19,6 @@ NN_EPILOG = """examples:
       --epochs 20 --out runs/nn/S1_inloop.pt                      a one-channel 200 Hz model, 200 -> 20 samples
   tremorsim nn evaluate runs/nn/S1_seq_cnn_lstm1.pt data/synthetic/S5.csv   scores on S5's test part
 architectures: """ + ", ".join(f"{k} ({v})" for k, v in DISPLAY_NAMES.items())
-
-STUDY_NAMES = ("table2.1", "table2.2", "table2.3", "table2.4", "table2.5", "emg-ablation", "bmflc-baseline")
-STUDY_EPILOG = """studies (thesis section 2.4; cells fan out on Dask, finished cells are never recomputed):
-  table2.1        the eight architectures x subjects S1..S5 (EMG + FE angle, 1 s in, 100 ms ahead)
-  table2.2        Seq CNN-LSTM 1 with the thesis's eight (input, prediction) windows, mean of S1, S4, S5
-  table2.3        activations tanh, relu, leaky_relu, sigmoid    table2.4   learning rates 0.01, 0.001, 0.0001
-  table2.5        constraint-loss weights (gamma1, gamma2) of eq. 2.11
-  emg-ablation    Seq CNN-LSTM 1 and MLP with and without the EMG inputs, per subject
-  bmflc-baseline  BMFLC on the networks' FE-angle test windows, 100 ms ahead: the thesis's 3.2.4 settings
-                  (ridge S = 50 I), and S chosen on the validation part
-examples:
-  tremorsim nn study table2.1                                  the thesis's setup: 100 epochs, every window
-  nice tremorsim nn study table2.1 --epochs 10 --stride 20      capped: 10 epochs, every 20th window
-  tremorsim nn study emg-ablation --subjects S1 S4 --epochs 20
-  tremorsim nn study table2.4 --scheduler tcp://10.0.0.5:8786   on an existing Dask cluster
-  tremorsim nn study bmflc-baseline --stride 10                 seconds, no training
-output: OUT/STUDY/table.md, table.csv, study.json (wall times), cells/*.json (one per cell, with its wall time)"""
-
 
 TRAIN_OPTIONS = ("architecture", "rate", "input_s", "output_s", "stride", "inputs", "target", "epochs",
                  "batch_size", "lr", "patience", "gamma1", "gamma2", "seed", "device")
@@ -125,36 +107,9 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def cmd_study(args) -> int:
-    from tremor_networks.studies import StudySettings, check_records, run_study, study_cells
-
-    settings = StudySettings(data_dir=args.data, subjects=tuple(args.subjects or ()),
-                             architectures=tuple(args.architectures or ()), rate_hz=args.rate,
-                             stride=args.stride, max_epochs=args.epochs, patience=args.patience, seed=args.seed,
-                             learning_rate=args.lr)
-    check_records(study_cells(args.study, settings))   # every settings problem before a cluster starts
-    from dask.distributed import Client, LocalCluster
-
-    if args.scheduler:
-        client = Client(args.scheduler)
-    else:
-        client = Client(LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                     dashboard_address=":0"))
-    try:
-        print(f"Dask: {client.scheduler.address}, {len(client.scheduler_info()['workers'])} worker(s)")
-        result = run_study(args.study, settings, Path(args.out), client, progress=not args.quiet)
-    finally:
-        cluster = client.cluster
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    print(result.markdown)
-    print(f"{result.computed} cell(s) computed, {result.reused} reused, {result.wall_s:.1f} s wall time; "
-          f"wrote {result.table_md}, {result.table_csv}")
-    return 0
-
-
-def register_commands(subparsers) -> None:
+def register_commands(subparsers):
+    """Add ``nn train`` and ``nn evaluate``; returns the ``nn`` sub-parsers (the application adds
+    ``nn study`` there)."""
     raw = argparse.RawDescriptionHelpFormatter
     nn = subparsers.add_parser("nn", help="tremor networks (thesis ch. 2): train, evaluate, study",
                                epilog=NN_EPILOG, formatter_class=raw)
@@ -191,25 +146,4 @@ def register_commands(subparsers) -> None:
     p.add_argument("--split", choices=("train", "validation", "test"), default="test", help="default test")
     p.add_argument("--json", action="store_true", help="print the scores (with per-step lists) as JSON")
     p.set_defaults(func=cmd_evaluate)
-
-    p = sub.add_parser("study", help="a chapter-2 study (Tables 2.1-2.5, EMG ablation, BMFLC baseline) on Dask",
-                       epilog=STUDY_EPILOG, formatter_class=raw)
-    p.add_argument("study", choices=STUDY_NAMES, help="which study (see below)")
-    p.add_argument("--subjects", nargs="+", metavar="NAME",
-                   help="subjects (records DATA/NAME.csv; default: the study's, S1..S5 or S1 S4 S5)")
-    p.add_argument("--architectures", nargs="+", choices=ARCHITECTURES, metavar="NAME",
-                   help="table2.1, emg-ablation: architectures (default: all eight; seq_cnn_lstm1 mlp)")
-    p.add_argument("--data", default="data/synthetic", help="folder of the records (default data/synthetic)")
-    p.add_argument("--epochs", type=positive(int), default=100, help="epoch cap per training (default 100)")
-    p.add_argument("--stride", type=positive(int), default=1, help="samples between windows (default 1)")
-    p.add_argument("--rate", type=positive(float), default=1000.0, help="processing rate in Hz (default 1000)")
-    p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience (default 7)")
-    p.add_argument("--lr", type=positive(float), default=1e-3,
-                   help="Adam learning rate of every cell but table2.4's own (default 0.001)")
-    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
-    p.add_argument("--out", default="runs/nn_studies", help="studies folder (default runs/nn_studies)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
-    p.add_argument("--workers", type=positive(int), default=2,
-                   help="local cluster: worker processes, one thread each (default 2)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar: one line per finished cell instead")
-    p.set_defaults(func=cmd_study)
+    return sub

@@ -1,5 +1,5 @@
 """The delay sweep (issue [timing]), shortened: hold degrades with the delay, the figure is written."""
-from orchestrator.studies import SWEEP_BACKENDS, delay_sweep
+from tremorsim.studies import SWEEP_BACKENDS, delay_sweep
 
 
 def test_delay_sweep_writes_the_figure_and_hold_degrades_with_the_delay(tmp_path):

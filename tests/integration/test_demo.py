@@ -1,5 +1,5 @@
 """The main job end to end, shortened: FMUs, a synthetic subject, four runs, the report."""
-from orchestrator.demo import DEMO_RUNS, run_demo
+from tremorsim.demo import DEMO_RUNS, run_demo
 
 
 def test_demo_writes_the_report_and_the_table(tmp_path):

@@ -30,8 +30,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.scenario import (Connection, FmuInstance, FmuInterface, Scenario, Variable, load_scenario,
-                                   shipped_scenarios)
+from orchestrator.scenario import Connection, FmuInstance, FmuInterface, Scenario, Variable
+from tremorsim.catalog import shipped_scenarios
+from tremorsim.run import load_scenario
 
 H = 0.005
 TREMOR_INPUTS = ("tremor_rud", "tremor_fe")

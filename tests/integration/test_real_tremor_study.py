@@ -3,7 +3,7 @@ is there, the oracle bounds the predictors, the table and figure are written; a 
 record is refused by name."""
 import pytest
 
-from orchestrator.studies import REAL_TREMOR_RUNS, real_tremor_study
+from tremorsim.studies import REAL_TREMOR_RUNS, real_tremor_study
 
 
 def test_real_tremor_study_compares_the_predictors_per_subject(tmp_path):

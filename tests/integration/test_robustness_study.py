@@ -3,7 +3,7 @@
 table and figure are written."""
 import pytest
 
-from orchestrator.studies import robustness_study
+from tremorsim.studies import robustness_study
 
 
 def test_the_heavy_hand_tracks_worse_than_the_nominal_one(tmp_path):

@@ -4,8 +4,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from orchestrator.recorder import load_run
-from orchestrator.run import run_scenario
-from orchestrator.scenario import compact_names, load_scenario, shipped_scenarios
+from tremorsim.run import run_scenario
+from orchestrator.scenario import compact_names
+from tremorsim.catalog import shipped_scenarios
+from tremorsim.run import load_scenario
 
 H = 0.005
 

@@ -3,7 +3,7 @@ reduced model drives the Exudyn closed chain through the actuators at w1, w2."""
 import numpy as np
 
 from orchestrator.recorder import load_run
-from orchestrator.run import run_scenario
+from tremorsim.run import run_scenario
 
 STOP_TIME = 2.0           # s: the first second settles, the second is measured
 # measured over 1..2 s: RMS 9.9e-5 rad RUD, 5.1e-5 rad FE, max 1.3e-4 rad (the forearm-only

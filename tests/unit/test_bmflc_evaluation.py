@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.cli import main
+from tremorsim.cli import main
 from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.evaluation import (SIGNALS, TremorRecord, read_tremor_record, score_forecasts,
                                       signal_record)

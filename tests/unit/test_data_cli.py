@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from orchestrator.cli import main
+from tremorsim.cli import main
 
 
 @pytest.fixture(scope="module")

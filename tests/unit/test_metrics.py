@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 from numpy.testing import assert_allclose
 
-from orchestrator.metrics import add_suppression, band_rms, compute_metrics, format_table
+from tremorsim.metrics import add_suppression, band_rms, compute_metrics, format_table
 from orchestrator.recorder import RunData
 
 H = 0.005

@@ -12,7 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cosim_common.settings import SettingsError
-from tremor_networks.studies import (STUDIES, StudySettings, bmflc_window_forecasts, cell_id, run_study,
+from tremorsim.nn_studies import (STUDIES, StudySettings, bmflc_window_forecasts, cell_id, run_study,
                                      study_cells, table_rows)
 
 
@@ -133,7 +133,7 @@ def test_every_study_has_cells_and_bad_settings_are_listed(data_dir):
 
 
 def test_study_command_refuses_missing_records_before_starting_a_cluster(tmp_path, capsys):
-    from orchestrator.cli import main
+    from tremorsim.cli import main
 
     assert main(["nn", "study", "bmflc-baseline", "--data", str(tmp_path), "--subjects", "S1", "S9"]) == 2
     captured = capsys.readouterr()

@@ -129,7 +129,7 @@ def test_untrainable_dataset_is_refused_with_every_reason(dataset):
 
 
 def test_commands_train_and_evaluate(record_path, tmp_path, capsys):
-    from orchestrator.cli import main
+    from tremorsim.cli import main
 
     out = tmp_path / "inloop.pt"
     assert main(["nn", "train", str(record_path), "--rate", "200", "--inputs", "angle_fe", "--stride", "4",

@@ -1,7 +1,7 @@
 """Record the scenario regression references: ``python -m tests.data.scenarios.record_reference_metrics``.
 
 Runs each headline scenario for ``STOP_TIME`` under the master with the project's FMUs and
-writes its metrics (``orchestrator.metrics``: tracking, tremor-band RMS, torques, limit
+writes its metrics (``tremorsim.metrics``: tracking, tremor-band RMS, torques, limit
 violations, fallbacks; step times are left out, they measure the machine) to
 ``reference_metrics.json`` beside this file, which
 ``tests/regression/test_scenario_references.py`` compares against. Rerun it after a change
@@ -26,9 +26,9 @@ COUNT_METRICS = ("samples_outside_rom", "samples_outside_torque_limits", "fallba
 
 def scenario_metrics(name: str, out_dir: Path) -> dict:
     """The compared metrics of shipped scenario ``name`` run for ``STOP_TIME`` into ``out_dir``."""
-    from orchestrator.metrics import compute_metrics
+    from tremorsim.metrics import compute_metrics
     from orchestrator.recorder import load_run
-    from orchestrator.run import run_scenario
+    from tremorsim.run import run_scenario
 
     run_scenario(name, out_dir, stop_time=STOP_TIME, progress=False)
     metrics = compute_metrics(load_run(out_dir))

@@ -75,9 +75,9 @@ def run_demo(out_dir: Path = Path("runs/demo"), subject: str = "S1", stop_time: 
     unless there), or on the tremor record ``record`` (a CSV + JSON sidecar of
     ``tremor_data``, e.g. a patient's) when given."""
     from cosim_common.fmu_build import build_fmu
-    from orchestrator.catalog import default_fmu_dir, project_fmus
-    from orchestrator.report import compare_table, write_report
-    from orchestrator.run import run_scenario
+    from tremorsim.catalog import default_fmu_dir, project_fmus
+    from tremorsim.report import compare_table, write_report
+    from tremorsim.run import run_scenario
 
     out_dir = Path(out_dir)
     record, title = tremor_record(out_dir, subject, record, log)  # a missing record fails before the builds

@@ -26,9 +26,9 @@ class DelaySweep:
 
 def _run_for_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool, log):
     """Run shipped ``scenario`` into ``run_dir`` with ``overrides``; the run's metrics."""
-    from orchestrator.metrics import compute_metrics
+    from tremorsim.metrics import compute_metrics
     from orchestrator.recorder import load_run
-    from orchestrator.run import run_scenario
+    from tremorsim.run import run_scenario
 
     log(f"running {scenario} -> {run_dir.name}")
     result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
@@ -120,13 +120,13 @@ class RealTremorStudy:
 
 def real_tremor_study(out_dir: Path, subjects=("S1", "S4", "S5"), records=(), stop_time: float | None = None,
                       progress: bool = True, log=print) -> RealTremorStudy:
-    """Thesis Fig. 3.17: the demo's headline comparison (``orchestrator.demo``) replayed for
+    """Thesis Fig. 3.17: the demo's headline comparison (``tremorsim.demo``) replayed for
     each synthetic subject in ``subjects`` and each tremor record file in ``records`` (a
     patient's), each with its own report in ``out_dir/<subject>``; then the tremor-band RMS
     of MPC alone and with hold, BMFLC, the network and the oracle, over gravity feed-forward
     only, side by side (table ``real_tremor.md`` and figure ``real_tremor.png``)."""
-    from orchestrator.demo import check_record, run_demo
-    from orchestrator.metrics import compute_metrics
+    from tremorsim.demo import check_record, run_demo
+    from tremorsim.metrics import compute_metrics
     from orchestrator.recorder import load_run
 
     for record in records:
@@ -205,7 +205,7 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     replayed, and the MPC fed by ``predictor`` (``network``: the shipped in-loop model, or
     ``bmflc``). ``loop = "measured"``: the same in the measured loop (``measured_*``
     scenarios: sensors, an estimator that also keeps the mannequin model, offset-free MPC)."""
-    from orchestrator.demo import replay_overrides, tremor_record
+    from tremorsim.demo import replay_overrides, tremor_record
 
     if predictor not in ("network", "bmflc"):
         raise ValueError(f"predictor must be 'network' or 'bmflc', got {predictor!r}")

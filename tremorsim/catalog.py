@@ -1,12 +1,16 @@
-"""The FMUs this project builds, and where built FMUs go."""
+"""The project's catalogue: the FMUs this project builds, where built FMUs go, and the
+shipped scenarios (``tremorsim/scenarios/*.toml``). The generic loader
+(``orchestrator.scenario``) resolves names through ``PROJECT``."""
 from __future__ import annotations
 
 import os
+import tomllib
 from pathlib import Path
 
 from cosim_common.fmu_build import FmuSpec
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 
 def _fmu(name: str, package: str, *carried: str) -> FmuSpec:
@@ -48,3 +52,33 @@ def fmu_spec(name: str) -> FmuSpec:
             return spec
     known = ", ".join(s.name for s in project_fmus())
     raise KeyError(f"unknown FMU {name!r}; this project builds: {known}")
+
+
+def shipped_scenarios() -> list[tuple[str, str]]:
+    """(name, description) of every scenario shipped with the package."""
+    found = []
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        definition = tomllib.loads(path.read_text())
+        found.append((path.stem, str(definition.get("description", ""))))
+    return found
+
+
+class ProjectCatalogue:
+    """The project's FMUs (built into ``fmu_dir`` when stale) and shipped scenarios."""
+
+    def __init__(self, fmu_dir: Path | None = None):
+        self.fmu_dir = fmu_dir
+
+    def fmu_path(self, name: str) -> Path:
+        from cosim_common.fmu_build import build_fmu
+
+        return build_fmu(fmu_spec(name), self.fmu_dir or default_fmu_dir()).path
+
+    def scenario_path(self, name: str) -> Path:
+        path = SCENARIO_DIR / f"{name}.toml"
+        if not path.exists():
+            raise KeyError(f"a shipped scenario ({', '.join(n for n, _ in shipped_scenarios())})")
+        return path
+
+
+PROJECT = ProjectCatalogue()

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.contract import AXES
-from orchestrator.metrics import TREMOR_BAND, add_suppression, compute_metrics, format_table
+from tremorsim.metrics import TREMOR_BAND, add_suppression, compute_metrics, format_table
 from orchestrator.recorder import RunData, load_run
 
 AXIS_LABELS = {"rud": "RUD (deg, + radial)", "fe": "FE (deg, + extension)"}

@@ -20,7 +20,7 @@ EPILOG = """examples:
 
 
 def cmd_build(args) -> int:
-    from orchestrator.catalog import default_fmu_dir, fmu_spec, project_fmus
+    from tremorsim.catalog import default_fmu_dir, fmu_spec, project_fmus
     from cosim_common.fmu_build import build_fmu
 
     dest = Path(args.dest) if args.dest else default_fmu_dir()
@@ -40,7 +40,7 @@ def resolve_fmu(name_or_path: str) -> Path:
         if not path.exists():
             raise FileNotFoundError(f"no such FMU: {path}")
         return path
-    from orchestrator.catalog import default_fmu_dir, fmu_spec
+    from tremorsim.catalog import default_fmu_dir, fmu_spec
     from cosim_common.fmu_build import build_fmu
 
     return build_fmu(fmu_spec(name_or_path), default_fmu_dir()).path
@@ -55,7 +55,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_plant_demo(args) -> int:
-    from orchestrator.plant_demo import run_plant_demo
+    from tremorsim.plant_demo import run_plant_demo
 
     fmu = resolve_fmu("WristPlant")
     result = run_plant_demo(fmu, Path(args.out), hand_preset=args.hand)
@@ -71,15 +71,14 @@ def cmd_plant_demo(args) -> int:
 
 # Packages that add their own commands: each module has ``register_commands(subparsers)``,
 # which adds argparse sub-parsers (light imports only) whose ``func`` takes ``args``.
-COMMAND_MODULES: tuple[str, ...] = ("plant_exudyn.commands", "tremor_data.commands", "predictor_fmu.commands",
-                                      "tremor_networks.commands")
+COMMAND_MODULES: tuple[str, ...] = ("plant_exudyn.commands", "tremor_data.commands", "predictor_fmu.commands")
 
 
 def cmd_run(args) -> int:
     from orchestrator.master import CosimulationFailed
+    from cosim_common.cli_types import parse_override
     from orchestrator.pacing import RealtimeOptions
-    from orchestrator.run import run_scenario
-    from orchestrator.scenario import parse_override
+    from tremorsim.run import run_scenario
 
     overrides = dict(parse_override(text) for text in args.set)
     realtime = None
@@ -107,7 +106,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from orchestrator.scenario import shipped_scenarios
+    from tremorsim.catalog import shipped_scenarios
 
     for name, description in shipped_scenarios():
         print(f"{name}  {description}".rstrip())
@@ -115,7 +114,7 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from orchestrator.plotting import plot_signals
+    from tremorsim.plotting import plot_signals
 
     runs = [Path(args.run)] + [Path(r) for r in args.compare]
     out = Path(args.out) if args.out else Path(args.run) / "plot.png"
@@ -124,7 +123,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_export_ssp(args) -> int:
-    from orchestrator.scenario import load_scenario
+    from tremorsim.run import load_scenario
     from orchestrator.ssp import export_ssp
 
     print(f"wrote {export_ssp(load_scenario(args.scenario), Path(args.out))}")
@@ -143,7 +142,7 @@ def _print_study(result) -> int:
 
 
 def cmd_demo(args) -> int:
-    from orchestrator.demo import run_demo
+    from tremorsim.demo import run_demo
 
     result = run_demo(Path(args.out), args.subject, args.stop_time, progress=not args.quiet, log=_study_log(args))
     print(result.table)
@@ -152,8 +151,8 @@ def cmd_demo(args) -> int:
 
 
 def cmd_delay_sweep(args) -> int:
-    from orchestrator.demo import replay_overrides
-    from orchestrator.studies import delay_sweep
+    from tremorsim.demo import replay_overrides
+    from tremorsim.studies import delay_sweep
 
     overrides = replay_overrides(args.record) if args.record else {}
     if args.stop_time:
@@ -163,14 +162,14 @@ def cmd_delay_sweep(args) -> int:
 
 
 def cmd_real_tremor(args) -> int:
-    from orchestrator.studies import real_tremor_study
+    from tremorsim.studies import real_tremor_study
 
     return _print_study(real_tremor_study(Path(args.out), tuple(args.subjects), tuple(args.record), args.stop_time,
                                           progress=not args.quiet, log=_study_log(args)))
 
 
 def cmd_robustness(args) -> int:
-    from orchestrator.studies import robustness_study
+    from tremorsim.studies import robustness_study
 
     return _print_study(robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject,
                                          args.record, args.stop_time, progress=not args.quiet,
@@ -206,7 +205,7 @@ def cmd_bandwidth_sweep(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from orchestrator.report import write_report
+    from tremorsim.report import write_report
 
     baselines = {"baseline": Path(args.baseline)} if args.baseline else None
     out = Path(args.out) if args.out else Path(args.runs[0])
@@ -215,11 +214,88 @@ def cmd_report(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from orchestrator.report import compare_table
+    from tremorsim.report import compare_table
 
     baselines = {"baseline": Path(args.baseline)} if args.baseline else None
     print(compare_table([Path(r) for r in args.runs], baselines))
     return 0
+
+
+# ``tremorsim nn study``: the chapter-2 thesis studies (``tremorsim.nn_studies``) on Dask
+STUDY_NAMES = ("table2.1", "table2.2", "table2.3", "table2.4", "table2.5", "emg-ablation", "bmflc-baseline")
+STUDY_EPILOG = """studies (thesis section 2.4; cells fan out on Dask, finished cells are never recomputed):
+  table2.1        the eight architectures x subjects S1..S5 (EMG + FE angle, 1 s in, 100 ms ahead)
+  table2.2        Seq CNN-LSTM 1 with the thesis's eight (input, prediction) windows, mean of S1, S4, S5
+  table2.3        activations tanh, relu, leaky_relu, sigmoid    table2.4   learning rates 0.01, 0.001, 0.0001
+  table2.5        constraint-loss weights (gamma1, gamma2) of eq. 2.11
+  emg-ablation    Seq CNN-LSTM 1 and MLP with and without the EMG inputs, per subject
+  bmflc-baseline  BMFLC on the networks' FE-angle test windows, 100 ms ahead: the thesis's 3.2.4 settings
+                  (ridge S = 50 I), and S chosen on the validation part
+examples:
+  tremorsim nn study table2.1                                  the thesis's setup: 100 epochs, every window
+  nice tremorsim nn study table2.1 --epochs 10 --stride 20      capped: 10 epochs, every 20th window
+  tremorsim nn study emg-ablation --subjects S1 S4 --epochs 20
+  tremorsim nn study table2.4 --scheduler tcp://10.0.0.5:8786   on an existing Dask cluster
+  tremorsim nn study bmflc-baseline --stride 10                 seconds, no training
+output: OUT/STUDY/table.md, table.csv, study.json (wall times), cells/*.json (one per cell, with its wall time)"""
+
+
+
+def cmd_nn_study(args) -> int:
+    from tremorsim.nn_studies import StudySettings, check_records, run_study, study_cells
+
+    settings = StudySettings(data_dir=args.data, subjects=tuple(args.subjects or ()),
+                             architectures=tuple(args.architectures or ()), rate_hz=args.rate,
+                             stride=args.stride, max_epochs=args.epochs, patience=args.patience, seed=args.seed,
+                             learning_rate=args.lr)
+    check_records(study_cells(args.study, settings))   # every settings problem before a cluster starts
+    from dask.distributed import Client, LocalCluster
+
+    if args.scheduler:
+        client = Client(args.scheduler)
+    else:
+        client = Client(LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                                     dashboard_address=":0"))
+    try:
+        print(f"Dask: {client.scheduler.address}, {len(client.scheduler_info()['workers'])} worker(s)")
+        result = run_study(args.study, settings, Path(args.out), client, progress=not args.quiet)
+    finally:
+        cluster = client.cluster
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    print(result.markdown)
+    print(f"{result.computed} cell(s) computed, {result.reused} reused, {result.wall_s:.1f} s wall time; "
+          f"wrote {result.table_md}, {result.table_csv}")
+    return 0
+
+
+def _add_nn_study_parser(nn_sub) -> None:
+    from cosim_common.cli_types import positive
+    from tremor_networks.settings import ARCHITECTURES
+
+    raw = argparse.RawDescriptionHelpFormatter
+    p = nn_sub.add_parser("study", help="a chapter-2 study (Tables 2.1-2.5, EMG ablation, BMFLC baseline) on Dask",
+                       epilog=STUDY_EPILOG, formatter_class=raw)
+    p.add_argument("study", choices=STUDY_NAMES, help="which study (see below)")
+    p.add_argument("--subjects", nargs="+", metavar="NAME",
+                   help="subjects (records DATA/NAME.csv; default: the study's, S1..S5 or S1 S4 S5)")
+    p.add_argument("--architectures", nargs="+", choices=ARCHITECTURES, metavar="NAME",
+                   help="table2.1, emg-ablation: architectures (default: all eight; seq_cnn_lstm1 mlp)")
+    p.add_argument("--data", default="data/synthetic", help="folder of the records (default data/synthetic)")
+    p.add_argument("--epochs", type=positive(int), default=100, help="epoch cap per training (default 100)")
+    p.add_argument("--stride", type=positive(int), default=1, help="samples between windows (default 1)")
+    p.add_argument("--rate", type=positive(float), default=1000.0, help="processing rate in Hz (default 1000)")
+    p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience (default 7)")
+    p.add_argument("--lr", type=positive(float), default=1e-3,
+                   help="Adam learning rate of every cell but table2.4's own (default 0.001)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    p.add_argument("--out", default="runs/nn_studies", help="studies folder (default runs/nn_studies)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
+    p.add_argument("--workers", type=positive(int), default=2,
+                   help="local cluster: worker processes, one thread each (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar: one line per finished cell instead")
+    p.set_defaults(func=cmd_nn_study)
 
 
 def _add_run_length_and_quiet(p: argparse.ArgumentParser) -> None:
@@ -390,6 +466,9 @@ def make_parser() -> argparse.ArgumentParser:
 
     for module in COMMAND_MODULES:
         importlib.import_module(module).register_commands(sub)
+    from tremor_networks.commands import register_commands as register_nn_commands
+
+    _add_nn_study_parser(register_nn_commands(sub))
     return parser
 
 
