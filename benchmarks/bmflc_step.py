@@ -3,7 +3,7 @@ baselines solving the same fit from scratch each step (numpy lstsq of the ridge 
 and the thesis's QP with cvxpy + PIQP).
 
 Reports median and p99 in microseconds and each median as a ratio to the lstsq baseline
-measured in the same run. Goal (issue [tremor]): predictor step median <= 50 us.
+measured in the same run. Goal: predictor step median <= 50 us.
 
     python benchmarks/bmflc_step.py [--steps 4000] [--qp-steps 200] [--json out.json]
 """
@@ -32,12 +32,12 @@ def bench_core(samples, bmflc, history) -> np.ndarray:
     """The predictor core's make_step (history push + forecast), as the FMU calls it."""
     from predictor_fmu.predictor import PredictorSettings, TremorPredictorCore
 
-    core = TremorPredictorCore(PredictorSettings(history_length=history), bmflc)
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=0.0, history_length=history), bmflc)
     times = np.empty(len(samples))
     clock = time.perf_counter
     for k, row in enumerate(samples):
         t0 = clock()
-        core.make_step(row)
+        core.make_step(k * H, row)
         times[k] = clock() - t0
     return times[bmflc.window:]  # steady state: after the warm-up of zero forecasts
 
@@ -98,7 +98,7 @@ def bench_fmu(fmu_path: Path, samples, parameters: dict[str, int | float]) -> np
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
-    in_vr, out_vr = [vr["tremor_rud"], vr["tremor_fe"]], [vr[n] for n in PREVIEW]
+    in_vr, out_vr = [vr["tau_tremor_obs_rud"], vr["tau_tremor_obs_fe"]], [vr[n] for n in PREVIEW]
     times = np.empty(len(samples))
     for k, row in enumerate(samples):
         t0 = time.perf_counter()

@@ -1,13 +1,13 @@
 """Controller cost per 5 ms step on the recorded QP instances: PIQP-direct and DAQP (condensed)
 against cvxpy+PIQP.
 
-A controller step is ``MPCController.make_step``: successive linearisation, discretisation,
+A controller step is ``MpcCore.make_step``: successive linearisation, discretisation,
 QP update and solve, fallback bookkeeping and clipping. All paths run the same recorded
 instances (tests/data/controller/qp_instances.npz: tracking, range-of-motion, torque-limit
 and fast-with-tremor scenarios), one controller per scenario, the paths taking turns round
 by round so that a change in the machine's load hits them alike. Reported: median and p99
 in microseconds, each median as a ratio to the cvxpy+PIQP baseline measured in the same run,
-plus the parts of the steps and the FMU's doStep. Goal (issue [controller]): step median
+plus the parts of the steps and the FMU's doStep. Goal: step median
 <= 100 us, p99 <= 300 us.
 
     python benchmarks/controller_step.py [--rounds 5] [--json out.json]
@@ -36,10 +36,10 @@ def load_instances():
 
 
 def controllers_for(solver, overrides):
-    from controller_fmu import ControllerSettings, MPCController
+    from controller_fmu import ControllerSettings, MpcCore
 
     # a generous budget: the benchmark measures every solve, it must not fall back
-    return [MPCController(ControllerSettings(solver=solver, time_budget=10.0, **o)) for o in overrides]
+    return [MpcCore(ControllerSettings(solver=solver, time_budget=10.0, **o)) for o in overrides]
 
 
 def bench_pass(controllers, data, total, qp):
@@ -50,7 +50,7 @@ def bench_pass(controllers, data, total, qp):
         controller.command.last = data["u_last"][i].copy()
         x0, reference, tremor = data["x0"][i], data["reference"][i], data["tremor"][i]
         t0 = time.perf_counter()
-        step = controller.make_step(x0, reference, tremor)
+        step = controller.make_step(0.0, x0, reference, tremor)
         total.append(time.perf_counter() - t0)
         qp.append(step.solve_time)
         if step.fallback_active:

@@ -2,7 +2,7 @@
 
 Times (median of ``--repeats``), each also as a ratio to two baselines measured in the same
 run: loading the raw record from its CSV file, and one plain scipy ``sosfiltfilt`` pass of a
-5th-order Butterworth over one sEMG channel. Goal (issue [data]): preprocessing of one 60 s
+5th-order Butterworth over one sEMG channel. Goal: preprocessing of one 60 s
 subject, all channels to windows, under 2 s.
 
     python benchmarks/data_preprocessing.py [--repeats 5] [--subject S1] [--json out.json]

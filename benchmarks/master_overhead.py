@@ -3,7 +3,7 @@
 Overhead = the master's wall time per step minus the FMUs' own doStep times (both recorded
 every step; the per-step write of the recorder comes after and is shown as the mean step
 of a run recorded to disk). Baseline in the same run: a plain Python loop calling the same cores (one
-multiplication per FMU). Goal (issue [master]): overhead <= 30 us per step for 5 FMUs.
+multiplication per FMU). Goal: overhead <= 30 us per step for 5 FMUs.
 
     python benchmarks/master_overhead.py [--steps 20000] [--json out.json]
 """

@@ -17,7 +17,7 @@
    ``TremorDataset.torch_dataset`` (one window copied per item, then collated).
 
 Every timing is a median and p99 over many calls after a warm-up; each ratio is the speed-up
-over the eager baseline (> 1: faster) measured in this run on this machine. Goals (issue 7):
+over the eager baseline (> 1: faster) measured in this run on this machine. Goals:
 <= 250 us at 1 kHz, <= 100 us in the loop. Weights are random (Keras initialisation): the
 cost does not depend on their values.
 

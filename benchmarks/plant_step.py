@@ -1,12 +1,12 @@
 """Plant cost per 5 ms communication step: raw Exudyn, the Python core, the FMU under FMPy.
 
 Reports median and p99 in microseconds and each as a ratio to the raw-Exudyn baseline
-measured in the same run. Goal (issue [plant]): FMU doStep median <= 50 us.
+measured in the same run. Goal: FMU doStep median <= 50 us.
 
     python benchmarks/plant_step.py [--steps 4000] [--hand cad] [--exoskeleton] [--json out.json]
 
 With --exoskeleton the plant carries the TAWE closed chain (implicit integration of the
-index-3 loop); goal (issue [tawe]): FMU doStep median <= 300 us. The forearm-only FMU is then
+index-3 loop); goal: FMU doStep median <= 300 us. The forearm-only FMU is then
 measured in the same run too, its doStep interleaved with the TAWE's, and the TAWE doStep
 is also reported as a ratio to it.
 """
@@ -59,7 +59,7 @@ def bench_core(settings, profile) -> np.ndarray:
     times = np.empty(len(profile))
     for k, row in enumerate(profile):
         t0 = time.perf_counter()
-        plant.make_step(H, row[0:2], row[2:4], row[4:6])
+        plant.make_step(plant.time + H, row[0:2], row[2:4], row[4:6])
         times[k] = time.perf_counter() - t0
     return times
 

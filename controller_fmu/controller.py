@@ -9,10 +9,10 @@ Safety rules that hold in every mode and on every path:
   shifted by the number of samples since it was computed, is applied (``fallback_active``);
   with no plan yet, the last command is held.
 
-Timing convention of the previews (``signals.md``): row ``k-1`` of ``reference`` and
+Timing convention of the previews (``docs/signals.md``): row ``k-1`` of ``reference`` and
 ``tremor`` is the value at ``t + k h``, k = 1..N. The reference rows are x_1^des..x_N^des of
 eq. 3.12. The stage j covers the step t+jh -> t+(j+1)h, over which the plant holds the tremor
-torque as ``tremor_hold`` says: its start value (``zero``) or the mean of its start and end
+torque as ``tremor_hold`` says: its start value (``zero_order``) or the mean of its start and end
 values (``first``, a ramp). The contract has no sample for t itself, so it is extrapolated
 linearly from the first two forecasts (``stage_tremor``).
 """
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller_fmu.model import N_INPUTS, N_STATES
+from cosim_common.contract import FIRST_ORDER
 from controller_fmu.nominal_model import nominal_model_from_settings
 from controller_fmu.qp import QpSolution, QpStatus, make_qp
 from controller_fmu.settings import ControllerSettings
@@ -65,21 +66,21 @@ class _SafeCommand:
         self.last = np.minimum(np.maximum(np.asarray(u, dtype=float), self.lower), self.upper)
         return self.last
 
-    def hold_for_invalid_state(self, x0) -> ControlStep:
+    def hold_for_invalid_state(self, t: float, x0) -> ControlStep:
         return ControlStep(self.last.copy(), QpStatus.INVALID_STATE, fallback_active=True,
-                           warning=f"non-finite state {np.asarray(x0).tolist()}: holding the "
+                           warning=f"t={t:g} s: non-finite state {np.asarray(x0).tolist()}: holding the "
                                    f"last command {self.last.tolist()} N*m")
 
 
 def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
     """The tremor torque (N*m) each stage j = 0..N-1 of the prediction should carry, from
-    the forecast rows for t + h .. t + N h: the value at t + j h (``hold = "zero"``), or the
-    mean over the step of a ramp through t + j h and t + (j+1) h (``"first"``). The value at
+    the forecast rows for t + h .. t + N h: the value at t + j h (``hold = "zero_order"``), or the
+    mean over the step of a ramp through t + j h and t + (j+1) h (``"first_order"``). The value at
     t is extrapolated linearly; a quadratic extrapolation would be exact to a higher order on
     a smooth forecast but amplifies a noisy one (a network's) 4.4-fold rather than 2.2-fold."""
     start = 2.0 * tremor[0] - tremor[1] if len(tremor) > 1 else tremor[0]
     samples = np.vstack([start, tremor])          # t, t + h, .., t + N h
-    if hold == "first":
+    if hold == FIRST_ORDER:
         return 0.5 * (samples[:-1] + samples[1:])
     return samples[:-1]
 
@@ -100,7 +101,7 @@ def _finite_bias(bias) -> np.ndarray:
     return bias
 
 
-class MPCController:
+class MpcCore:
     """Successive-linearisation MPC: linearise at the current state and the last command,
     discretise (Euler or ZOH), solve the soft-bounded QP, apply its first input."""
 
@@ -108,7 +109,7 @@ class MPCController:
         self.settings = settings if settings is not None else ControllerSettings()
         self.settings.validate_or_raise()
         if self.settings.mode != "mpc":
-            raise ValueError(f"MPCController needs mode 'mpc', got {self.settings.mode!r}")
+            raise ValueError(f"MpcCore needs mode 'mpc', got {self.settings.mode!r}")
         self.model = nominal_model_from_settings(self.settings)
         self.qp = make_qp(self.settings)
         self.command = _SafeCommand(self.settings)
@@ -128,12 +129,12 @@ class MPCController:
         make_qp(s).solve(lin.A, lin.B, x0, affine, np.zeros((s.horizon, N_STATES)), self.command.last)
         return time.perf_counter() - start
 
-    def make_step(self, x0, reference, tremor=None, bias=None) -> ControlStep:
-        """One controller step at state ``x0`` = [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s),
-        ``reference`` (N, 4) = x_1^des..x_N^des, predicted tremor torque ``tremor``
-        (N, 2) N*m (None: no predictor, zero) and the estimated slow disturbance torque
-        ``bias`` [RUD, FE] (N*m at the wrist joints; used with ``disturbance_compensation``,
-        held over the horizon: the offset-free model)."""
+    def make_step(self, t: float, x0, reference, tremor=None, bias=None) -> ControlStep:
+        """The command at time ``t`` (s) from the state ``x0`` = [q_rud, q_fe, dq_rud, dq_fe]
+        (rad, rad/s) at t, ``reference`` (N, 4) = x_1^des..x_N^des, the predicted tremor
+        torque ``tremor`` (N, 2) N*m (None: no predictor, zero) for t + h .. t + N h and the
+        estimated slow disturbance torque ``bias`` [RUD, FE] (N*m at the wrist joints; used
+        with ``disturbance_compensation``, held over the horizon: the offset-free model)."""
         s = self.settings
         N = s.horizon
         x0 = np.asarray(x0, dtype=float)
@@ -141,7 +142,7 @@ class MPCController:
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
         if x0.shape != (N_STATES,) or not np.isfinite(x0).all():
-            return self.command.hold_for_invalid_state(x0)
+            return self.command.hold_for_invalid_state(t, x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
         disturbance = stage_tremor(tremor, s.tremor_hold)
         if s.disturbance_compensation and bias is not None:
@@ -163,11 +164,11 @@ class MPCController:
             u = self.command.apply(self.command.last)
             held = "the last command (no plan yet)"
         return ControlStep(u, status, solution.iterations, solution.solve_time, 0.0, True, solution,
-                           warning=f"QP {status.name.lower()} after {solution.solve_time * 1e3:.3f} ms "
+                           warning=f"t={t:g} s: QP {status.name.lower()} after {solution.solve_time * 1e3:.3f} ms "
                                    f"({solution.iterations} iterations): applying {held}")
 
 
-class PDController:
+class PdCore:
     """PD + gravity feed-forward (thesis 3.2.3; the authors' kp = kd = 0.1):
     ``u = kp (r_q - q) + kd (r_dq - dq) - tau_g(q)``, with ``r`` the first preview row."""
 
@@ -175,7 +176,7 @@ class PDController:
         self.settings = settings if settings is not None else ControllerSettings(mode="pd")
         self.settings.validate_or_raise()
         if self.settings.mode != "pd":
-            raise ValueError(f"PDController needs mode 'pd', got {self.settings.mode!r}")
+            raise ValueError(f"PdCore needs mode 'pd', got {self.settings.mode!r}")
         self.model = nominal_model_from_settings(self.settings)
         self.kp, self.kd = self.settings.pd_gains
         self.command = _SafeCommand(self.settings)
@@ -184,8 +185,8 @@ class PDController:
         """Nothing to warm (no QP): 0 s."""
         return 0.0
 
-    def make_step(self, x0, reference, tremor=None, bias=None) -> ControlStep:
-        """Same arguments as ``MPCController.make_step``; the tremor preview is not used, the
+    def make_step(self, t: float, x0, reference, tremor=None, bias=None) -> ControlStep:
+        """Same arguments as ``MpcCore.make_step``; the tremor preview is not used, the
         ``bias`` (with ``disturbance_compensation``) is cancelled by the command."""
         x0 = np.asarray(x0, dtype=float)
         reference = np.asarray(reference, dtype=float)
@@ -193,7 +194,7 @@ class PDController:
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
         if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
-            return self.command.hold_for_invalid_state(x0)
+            return self.command.hold_for_invalid_state(t, x0)
         target = reference[0]
         u = self.kp * (target[:2] - x0[:2]) + self.kd * (target[2:] - x0[2:])
         if self.settings.pd_gravity_feedforward:
@@ -206,4 +207,4 @@ class PDController:
 def make_controller(settings: ControllerSettings):
     """The controller for ``settings.mode``."""
     settings.validate_or_raise()
-    return MPCController(settings) if settings.mode == "mpc" else PDController(settings)
+    return MpcCore(settings) if settings.mode == "mpc" else PdCore(settings)

@@ -70,3 +70,11 @@ class NominalModel:
 
     def _evaluate(self, x, u, tau_tremor, jacobians: bool) -> np.ndarray:
         raise NotImplementedError
+
+
+def _split(terms: np.ndarray) -> AffineModel:
+    """``AffineModel`` views of the flat ``[A, B, E (row-major), K]`` of ``_evaluate``."""
+    n, m = N_STATES, N_INPUTS
+    b, e = n * n, n * (n + m)
+    return AffineModel(terms[:b].reshape(n, n), terms[b:e].reshape(n, m), terms[e:e + n * m].reshape(n, m),
+                       terms[e + n * m:])

@@ -1,6 +1,6 @@
 """MPCController FMU facade: the wrist controller as an FMI 2.0 co-simulation slave.
 
-Variables follow ``signals.md``: the plant state and the N = 20 sample previews of the
+Variables follow ``docs/signals.md``: the plant state and the N = 20 sample previews of the
 reference and of the predicted tremor torque in, the exoskeleton torques and the QP
 diagnostics out (every output depends directly on the inputs of the same step: the
 controller reads the state at t_k and writes u_k). Parameters mirror ``ControllerSettings``.
@@ -97,7 +97,7 @@ class MPCControllerFacade(CosimFacade):
         x0 = self.read_state(v)
         reference = np.array(self.read_reference(v)).reshape(n, 4)
         tremor = np.array(self.read_tremor(v)).reshape(n, 2)
-        result = core.make_step(x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
+        result = core.make_step(current_time, x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
         v["tau_exo_rud"], v["tau_exo_fe"] = float(result.u[0]), float(result.u[1])
         v["solve_time"] = result.solve_time
         v["qp_status"] = int(result.status)
@@ -105,4 +105,4 @@ class MPCControllerFacade(CosimFacade):
         v["slack_max"] = result.slack_max
         v["fallback_active"] = result.fallback_active
         if result.warning:
-            self.log(f"t={current_time:g} s: {result.warning}", Fmi2Status.warning, "logStatusWarning")
+            self.log(result.warning, Fmi2Status.warning, "logStatusWarning")

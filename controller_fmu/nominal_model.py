@@ -117,14 +117,6 @@ class NominalWristModel(NominalModel):
                          *inverse, *inverse, 0.0, 0.0, k2, k3])
 
 
-def _split(terms: np.ndarray) -> AffineModel:
-    """``AffineModel`` views of the flat ``[A, B, E (row-major), K]`` of ``_evaluate``."""
-    n, m = N_STATES, N_INPUTS
-    b, e = n * n, n * (n + m)
-    return AffineModel(terms[:b].reshape(n, n), terms[b:e].reshape(n, m), terms[e:e + n * m].reshape(n, m),
-                       terms[e + n * m:])
-
-
 def nominal_model_from_settings(settings) -> NominalModel:
     """The nominal model of ``controller_fmu.settings.ControllerSettings``: the forearm
     model, or with ``with_exoskeleton`` the TAWE's (``controller_fmu.tawe_model``)."""

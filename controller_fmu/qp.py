@@ -72,8 +72,9 @@ _DAQP_STATUS = {-1: QpStatus.INFEASIBLE, -4: QpStatus.MAX_ITERATIONS}
 
 
 @dataclass(frozen=True)
-class QpWeights:
-    """Constant data of the QP (SI units, diagonal weights on [q_rud, q_fe, dq_rud, dq_fe])."""
+class QpSetup:
+    """What stays fixed over a run of the QP: horizon, weights (diagonal, on [q_rud, q_fe, dq_rud,
+    dq_fe] and [u_rud, u_fe]), bounds, slack penalties and the iteration limit (SI units)."""
 
     horizon: int
     state_weights: np.ndarray      # Q
@@ -91,7 +92,7 @@ class QpWeights:
     input_rate_weights: np.ndarray | None = None  # R_d on [u_rud, u_fe] changes; None: no such term
 
     @classmethod
-    def from_settings(cls, settings) -> "QpWeights":
+    def from_settings(cls, settings) -> "QpSetup":
         state_lower, state_upper = settings.state_bounds
         torque_lower, torque_upper = settings.torque_bounds
         return cls(settings.horizon, settings.state_weights, settings.terminal_weights,
@@ -149,7 +150,7 @@ class QpSolution:
 class PiqpSparseQP:
     """The sparse MPC QP on PIQP's own API, set up at the first solve, then updated in place."""
 
-    def __init__(self, weights: QpWeights):
+    def __init__(self, weights: QpSetup):
         import piqp
         import scipy.sparse as sp
 
@@ -281,7 +282,7 @@ class PiqpSparseQP:
 class CvxpyQP:
     """The same QP in cvxpy (DPP: compiled once, parameters updated per solve)."""
 
-    def __init__(self, weights: QpWeights, solver: str = "PIQP"):
+    def __init__(self, weights: QpSetup, solver: str = "PIQP"):
         import cvxpy as cp
 
         self.weights = w = weights
@@ -375,7 +376,7 @@ class DaqpCondensedQP:
     starts from the previous working set.
     """
 
-    def __init__(self, weights: QpWeights):
+    def __init__(self, weights: QpSetup):
         import daqp
         from scipy.linalg.lapack import dpotrf, dtrtri  # here, not in the first (timed) solve
 
@@ -503,7 +504,7 @@ def _cvxpy_options(solver: str, max_iterations: int) -> dict:
 
 def make_qp(settings):
     """The QP backend named by ``settings.solver`` (and ``cvxpy_solver``)."""
-    weights = QpWeights.from_settings(settings)
+    weights = QpSetup.from_settings(settings)
     if settings.solver == "piqp":
         return PiqpSparseQP(weights)
     if settings.solver == "cvxpy":

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim_common.contract import TREMOR_HOLDS
+from cosim_common.contract import SAMPLE_TIME, TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
@@ -47,7 +47,7 @@ class ControllerSettings:
                                       "(PIQP's own sparse API) or cvxpy (DPP reference path)")
     cvxpy_solver: str = setting("PIQP", "", "solver behind the cvxpy path: PIQP, OSQP or CLARABEL")
     discretisation: str = setting("euler", "", "euler (thesis eq. 3.9b) or zoh (exact zero-order hold)")
-    sample_time: float = setting(0.005, "s", "controller sample time = communication step, (0, 0.1]")
+    sample_time: float = setting(SAMPLE_TIME, "s", "controller sample time = communication step, (0, 0.1]")
     horizon: int = setting(20, "", f"prediction horizon N (samples), [1, {MAX_HORIZON}]; "
                                    "at most 20 in the FMU (its preview length)")
     nominal_preset: str = setting("cad", "", "hand preset of the nominal model: " + ", ".join(HAND_PRESETS))
@@ -96,9 +96,9 @@ class ControllerSettings:
     bmflc_f_low: float = setting(2.0, "Hz", "bmflc_naive: lowest component frequency, (0, bmflc_f_high)")
     bmflc_f_high: float = setting(7.0, "Hz", "bmflc_naive: highest component frequency, < 1 / (2 sample_time)")
     bmflc_reg: float = setting(50.0, "1", "bmflc_naive: S = bmflc_reg * I on the amplitudes (1/(N*m)^2), (0, 1e9]")
-    tremor_hold: str = setting("zero", "", "how the plant holds the tremor torque over a step: zero "
-                               "(its start value) or first (ramped to the next sample); set it as the "
-                               "plant's tremor_hold")
+    tremor_hold: str = setting(ZERO_ORDER, "", "how the plant holds the tremor torque over a step: "
+                               "zero_order (its start value) or first_order (ramped to the next sample); "
+                               "set it as the plant's tremor_hold")
     disturbance_compensation: bool = setting(False, "", "offset-free control: the estimated slow "
                                              "disturbance torque (input tau_bias_est_*) enters the "
                                              "prediction model as a constant over the horizon (MPC) or is "

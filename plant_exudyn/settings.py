@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim_common.contract import TREMOR_HOLDS
+from cosim_common.contract import TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
@@ -35,8 +35,8 @@ class PlantSettings:
     q0_fe: float = setting(0.0, "rad", "initial FE angle (+ extension), inside the end stops")
     dq0_rud: float = setting(0.0, "rad/s", "initial RUD rate, |.| <= 50")
     dq0_fe: float = setting(0.0, "rad/s", "initial FE rate, |.| <= 50")
-    tremor_hold: str = setting("zero", "", "tremor torque inside a step: zero (held) or first (ramped "
-                               "with dtau_tremor_*, each internal step at its midpoint value)")
+    tremor_hold: str = setting(ZERO_ORDER, "", "tremor torque inside a step: zero_order (held) or first_order "
+                               "(ramped with dtau_tremor_*, each internal step at its midpoint value)")
     internal_step: float = setting(MAX_INTERNAL_STEP, "s",
                               "largest RK4 step inside a macro step, (0, 1e-3] and <= macro step")
     exo_internal_step: float = setting(2.5e-3, "s", "with_exoskeleton: largest generalized-alpha step "

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim_common.contract import FIRST_ORDER
 from plant_exudyn.settings import PlantSettings
 from wrist_model.hand import HandModel, hand_preset
 from wrist_model.tawe import ATTACH_POINT, TAWE_JOINTS, assemble, closure_residual, consistent_rates
@@ -221,18 +222,26 @@ class WristPlantSimulator:
         """Number of integrator steps used for a macro step ``h`` (s)."""
         return max(1, math.ceil(h / getattr(self.settings, self.step_setting) - 1e-9))
 
-    def make_step(self, h: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0),
+    def make_step(self, t: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0),
                   dtau_tremor=(0.0, 0.0)) -> np.ndarray:
-        """Integrate from ``time`` to ``time + h`` with the torques held (N*m, [rud, fe]).
+        """Integrate from ``time`` to ``t`` (s) with the torques held (N*m, [rud, fe]) and
+        return the state at ``t``, ``[q_rud, q_fe, dq_rud, dq_fe]`` (the cores' step protocol,
+        ``cosim_common.core``).
 
         Forearm model: the exoskeleton, tremor and user torques all act at the wrist joints.
         With the exoskeleton, ``tau_exo`` acts at its actuated joints w1 and w2 instead.
-        With ``tremor_hold = "first"`` the tremor torque ramps as ``tau_tremor + s *
+        With ``tremor_hold = "first_order"`` the tremor torque ramps as ``tau_tremor + s *
         dtau_tremor`` (N*m/s) over the step: each internal step gets the ramp's value at its
-        midpoint (its mean over that step). Returns the new state ``[q_rud, q_fe, dq_rud, dq_fe]``.
+        midpoint (its mean over that step). A step ``t - time`` equal to the previous one
+        within 1e-9 of it continues the integer step counter (``t`` itself is not summed).
         """
+        h = t - self.time if isinstance(t, (int, float)) else math.nan
         if not (h > 0.0 and math.isfinite(h)):
-            raise ValueError(f"macro step h must be a finite number > 0 s, got {h!r}")
+            raise ValueError(f"t must be a finite time after the plant time {self.time:.9g} s, got {t!r}")
+        if self._h is not None and abs(h - self._h) <= 1e-9 * self._h:
+            h = self._h
+        else:  # a new step size: the caller's h, free of the subtraction's last-digit rounding
+            h = float(f"{h:.12g}")
         name = self.step_setting
         if h < getattr(self.settings, name) * (1.0 - 1e-12):
             raise ValueError(f"{name} must be in (0, {h:g}] s (not longer than the macro "
@@ -243,7 +252,7 @@ class WristPlantSimulator:
         t0, t1, n = self.time, self._t_base + (self._k + 1) * h, self.internal_steps(h)
         ramp = (float(dtau_tremor[0]), float(dtau_tremor[1]))
         dt = h / n
-        if self.settings.tremor_hold == "first" and ramp != (0.0, 0.0):
+        if self.settings.tremor_hold == FIRST_ORDER and ramp != (0.0, 0.0):
             for j in range(n):  # one solve per internal step, at the ramp's midpoint value
                 s = (j + 0.5) * dt
                 self._solve([wrist[0] + s * ramp[0], wrist[1] + s * ramp[1]], tau_exo,

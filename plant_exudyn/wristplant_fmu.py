@@ -23,7 +23,7 @@ class WristPlantFacade(CosimFacade):
         *(Var(f"tau_{channel}_{axis}", "input", 0.0, "N.m", f"{text} {AXIS_WORDS[axis]}")
           for channel, text in TORQUE_CHANNELS.items() for axis in AXES),
         *(Var(f"dtau_tremor_{axis}", "input", 0.0, "N.m/s", f"slope of the tremor torque {AXIS_WORDS[axis]} "
-              "over the step (used with tremor_hold = first)") for axis in AXES),
+              "over the step (used with tremor_hold = first_order)") for axis in AXES),
         *(Var(f"q_{axis}", "output", 0.0, "rad", f"wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"dq_{axis}", "output", 0.0, "rad/s", f"wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"q_exo_{i}", "output", 0.0, "rad", f"TAWE joint w{i} angle (0 without the exoskeleton)")
@@ -59,7 +59,7 @@ class WristPlantFacade(CosimFacade):
             raise ValueError(f"currentCommunicationPoint must equal the plant time "
                              f"{core.time:.9g} s (no jumps), got {current_time:.9g} s")
         v = self.values
-        self._publish(core.make_step(step_size,
+        self._publish(core.make_step(current_time + step_size,
                                      (v["tau_exo_rud"], v["tau_exo_fe"]),
                                      (v["tau_tremor_rud"], v["tau_tremor_fe"]),
                                      (v["tau_user_rud"], v["tau_user_fe"]),

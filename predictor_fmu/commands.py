@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-SIGNAL_HELP = ("tremor record: a CSV file (time_s, tremor_rud_Nm, tremor_fe_Nm at the sample time) "
+SIGNAL_HELP = ("tremor record: a CSV file (time_s, tau_tremor_rud_Nm, tau_tremor_fe_Nm at the sample time) "
                "or a named signal: grid, three-component, drifting, parkinsonian, essential "
                "(default parkinsonian)")
 
@@ -39,7 +39,7 @@ def _add_record_options(parser) -> None:
     parser.add_argument("--delay", type=float, default=DEFAULT_DELAY,
                         help=f"sensor delay in s, a whole number of samples: the predictor sees the tremor this "
                         f"late and forecasts t + k h of the loop's clock (default {DEFAULT_DELAY:g}: the "
-                        f"TremorSource's default; 0 forecasts from the current sample as in [tremor])")
+                        f"TremorSource's default; 0 forecasts k h after the newest sample)")
     parser.add_argument("--noise", type=float, default=0.0,
                         help="standard deviation of white sensor noise in N.m, seeded by --seed (default 0)")
 

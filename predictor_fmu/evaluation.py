@@ -2,7 +2,7 @@
 
 A record is the true tremor torque [RUD, FE] (N*m) sampled every ``sample_time`` s:
 one of the named signals (``SIGNALS``) or a CSV file with the columns
-``time_s``, ``tremor_rud_Nm``, ``tremor_fe_Nm``. The predictor sees it as the loop's
+``time_s``, ``tau_tremor_rud_Nm``, ``tau_tremor_fe_Nm``. The predictor sees it as the loop's
 sensor shows it (``observe``): ``tremor_delay`` of the predictor settings late (a whole
 number of samples here, since a record is sampled; 0 before the first measurement), with
 optional white noise. The predictor core is stepped through the record exactly as the FMU
@@ -26,7 +26,7 @@ from cosim_common.contract import AXES, PREVIEW_STEPS
 from predictor_fmu.bmflc import BmflcSettings, model_frequencies
 from predictor_fmu.predictor import UPPER_BOUND_BACKENDS, PredictorSettings, TremorPredictorCore
 
-TREMOR_COLUMNS = ("tremor_rud_Nm", "tremor_fe_Nm")
+TREMOR_COLUMNS = ("tau_tremor_rud_Nm", "tau_tremor_fe_Nm")
 SIGNALS = {
     "grid": "noise-free sum of sinusoids at the BMFLC default model frequencies (16 in 2-7 Hz)",
     "three-component": "clean tremor of three sinusoids off the model grid (4.15, 4.85, 5.5 Hz)",
@@ -37,8 +37,9 @@ SIGNALS = {
 
 
 @dataclass(frozen=True)
-class TremorRecord:
-    """Observed tremor ``torque`` (n, 2) [RUD, FE] (N*m) at ``time`` (n,) s."""
+class TorqueTrace:
+    """A tremor torque trace for forecasting: ``torque`` (n, 2) [RUD, FE] (N*m) at ``time``
+    (n,) s, evenly spaced (not a ``tremor_data.TremorRecord``: no EMG, no IMU)."""
 
     name: str
     time: np.ndarray
@@ -49,7 +50,7 @@ class TremorRecord:
         return float(self.time[1] - self.time[0])
 
 
-def signal_record(name: str, duration: float = 30.0, sample_time: float = 0.005, seed: int = 0) -> TremorRecord:
+def signal_record(name: str, duration: float = 30.0, sample_time: float = 0.005, seed: int = 0) -> TorqueTrace:
     """The named signal (``SIGNALS``) over ``duration`` s."""
     if name not in SIGNALS:
         raise ValueError(f"unknown signal {name!r}; choose one of {', '.join(SIGNALS)} or a CSV file")
@@ -79,20 +80,20 @@ def signal_record(name: str, duration: float = 30.0, sample_time: float = 0.005,
         from tremor_sources.synthetic_tremor import TREMOR_PRESETS, SyntheticTremor
 
         torque = SyntheticTremor(TREMOR_PRESETS[name], seed).torque(t)
-    return TremorRecord(name, t, torque)
+    return TorqueTrace(name, t, torque)
 
 
-def read_tremor_record(path, sample_time: float = 0.005) -> TremorRecord:
-    """A tremor record from CSV (``time_s``, ``tremor_rud_Nm``, ``tremor_fe_Nm``); its rate
+def read_tremor_record(path, sample_time: float = 0.005) -> TorqueTrace:
+    """A tremor record from CSV (``time_s``, ``tau_tremor_rud_Nm``, ``tau_tremor_fe_Nm``); its rate
     must match ``sample_time`` (s). Errors name the file and the column."""
     from tremor_sources.csv_table import check_sample_time, read_columns
 
     table = read_columns(path, TREMOR_COLUMNS, kind="tremor record")
     check_sample_time(path, table["time_s"], sample_time, kind="tremor record")
-    return TremorRecord(Path(path).stem, table["time_s"], np.column_stack([table[c] for c in TREMOR_COLUMNS]))
+    return TorqueTrace(Path(path).stem, table["time_s"], np.column_stack([table[c] for c in TREMOR_COLUMNS]))
 
 
-def replayed_record(path, sample_time: float = 0.005, start: float = 1.0, axes: str = "fe") -> TremorRecord:
+def replayed_record(path, sample_time: float = 0.005, start: float = 1.0, axes: str = "fe") -> TorqueTrace:
     """The tremor torque a TremorSource in replay mode gives for a subject recording
     (``tremor_data`` record), sampled every ``sample_time`` s from ``start`` s into the
     record (default 1 s: past the band-pass filter's edge) to its end."""
@@ -101,10 +102,10 @@ def replayed_record(path, sample_time: float = 0.005, start: float = 1.0, axes: 
     core = TremorSourceCore(TremorSourceSettings(mode="replay", record_file=str(path), replay_start=start,
                                                  replay_axes=axes))
     t = sample_time * np.arange(int(np.floor(core.signal.duration / sample_time)) + 1)
-    return TremorRecord(Path(path).stem, t, core.signal.torque(t))
+    return TorqueTrace(Path(path).stem, t, core.signal.torque(t))
 
 
-def observe(record: TremorRecord, delay: float, noise: float = 0.0, seed: int = 0) -> np.ndarray:
+def observe(record: TorqueTrace, delay: float, noise: float = 0.0, seed: int = 0) -> np.ndarray:
     """The record as the predictor's sensor reports it (n, 2): ``delay`` s late (a whole
     number of samples; 0 before the first measurement) plus white noise of standard
     deviation ``noise`` (N*m, seeded)."""
@@ -152,7 +153,7 @@ class ForecastScores:
         return float(np.percentile(self.step_times, 99))
 
 
-def run_forecasts(record: TremorRecord, settings: PredictorSettings, bmflc: BmflcSettings,
+def run_forecasts(record: TorqueTrace, settings: PredictorSettings, bmflc: BmflcSettings,
                   progress: bool = False, noise: float = 0.0, seed: int = 0
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step the predictor through ``record`` as its sensor reports it (``observe`` with the
@@ -174,13 +175,13 @@ def run_forecasts(record: TremorRecord, settings: PredictorSettings, bmflc: Bmfl
     clock = time.perf_counter
     for i in iterator:
         start = clock()
-        forecasts[i] = core.make_step(samples[i], None if truth is None else truth[i + 1:i + 1 + PREVIEW_STEPS])
+        forecasts[i] = core.make_step(i * settings.sample_time, samples[i], None if truth is None else truth[i + 1:i + 1 + PREVIEW_STEPS])
         step_times[i] = clock() - start
         ready[i] = core.ready
     return forecasts, ready, step_times
 
 
-def score_forecasts(record: TremorRecord, forecasts: np.ndarray, ready: np.ndarray,
+def score_forecasts(record: TorqueTrace, forecasts: np.ndarray, ready: np.ndarray,
                     step_times: np.ndarray) -> ForecastScores:
     """RMSE, R^2 and Pearson r per horizon step over the forecasts made while ready whose
     horizon lies inside the record."""
@@ -207,7 +208,7 @@ def score_forecasts(record: TremorRecord, forecasts: np.ndarray, ready: np.ndarr
     return ForecastScores(rmse, r2, pearson, int(origins.size), step_times, rmse_horizon, r2_horizon)
 
 
-def evaluate(record: TremorRecord, settings: PredictorSettings, bmflc: BmflcSettings,
+def evaluate(record: TorqueTrace, settings: PredictorSettings, bmflc: BmflcSettings,
              progress: bool = False, noise: float = 0.0, seed: int = 0) -> ForecastScores:
     """Forecasts of the predictor on ``record`` (observed ``settings.tremor_delay`` late,
     with ``noise`` N*m), scored."""

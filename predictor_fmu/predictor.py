@@ -3,12 +3,12 @@
 The predictor keeps the last ``history_length`` observed tremor samples [RUD, FE] (N*m,
 thesis assumption A5) in a ring buffer; at each step t a backend turns that history into
 a forecast for t + h .. t + N h (N = ``PREVIEW_STEPS``) of the loop's clock. The samples
-come from a sensor (TremorSource ``tremor_obs_*``) that delivers them ``tremor_delay`` s
+come from a sensor (TremorSource ``tau_tremor_obs_*``) that delivers them ``tremor_delay`` s
 late: the newest one was measured at t - tremor_delay, and the first
 ``ceil(tremor_delay / h)`` inputs precede the first measurement (the source reports 0
-then), so no backend uses them. The predictor's ``tremor_delay`` must be set to the
-source's (its default 0 keeps the [tremor] meaning, forecasts k h after the newest sample;
-``tests/integration/test_predictor_timing.py`` checks that shipped scenarios agree).
+then), so no backend uses them. The predictor's ``tremor_delay`` must equal the source's
+(both default to ``cosim_common.contract.TREMOR_DELAY``; the scenario loader reports a
+mismatch).
 Backends:
 
 * ``none``: forecasts zero (the MPC without a tremor model);
@@ -36,7 +36,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cosim_common.contract import AXES, PREVIEW_STEPS
+from cosim_common.contract import AXES, PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 from tremor_networks.inference import ENGINES as NN_ENGINES   # torch-free at import
@@ -54,11 +54,11 @@ class PredictorSettings:
 
     backend: str = setting("bmflc", "", "forecasting backend: none, hold (newest sample over the horizon), "
                            "bmflc, oracle (the true future: an upper bound only simulations have), nn")
-    sample_time: float = setting(0.005, "s", "spacing of the observed samples = communication step, (0, 1]")
+    sample_time: float = setting(SAMPLE_TIME, "s", "spacing of the observed samples = communication step, (0, 1]")
     history_length: int = setting(400, "", "samples of observed tremor kept for the backends, [1, 100000]")
-    tremor_delay: float = setting(0.0, "s", "age of the observed tremor at the input: set it to the "
-                                  "TremorSource's tremor_delay (default 0.005 s) so bmflc forecasts t + k h from "
-                                  "samples this old (0: forecasts k h after the newest sample); [0, 1]")
+    tremor_delay: float = setting(TREMOR_DELAY, "s", "age of the observed tremor at the input, the "
+                                  "TremorSource's tremor_delay (the same default): forecasts are for t + k h "
+                                  "from samples this old (0: k h after the newest sample); [0, 1]")
     model_file: str = setting("", "", "nn: a tremor_networks checkpoint: a path, or the name of one shipped in "
                               "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for at least "
                               "20 + tremor_delay / sample_time samples ahead")
@@ -229,15 +229,17 @@ class DelayedNetworkForecast:
 
 
 class TremorPredictorCore:
-    """History plus backend. Setup at construction; ``make_step(tremor, future)`` per sample.
+    """History plus backend. Setup at construction; ``make_step(t, tremor, future)`` per sample.
 
     Args:
         settings: common options (validated here, with ``bmflc``).
         bmflc: BMFLC options (used by backend ``bmflc``; validated whatever the backend,
             so a bad value is never silently carried along).
+        start_time: the time of the first sample (s); None: whatever the first step says.
     """
 
-    def __init__(self, settings: PredictorSettings, bmflc: BmflcSettings | None = None):
+    def __init__(self, settings: PredictorSettings, bmflc: BmflcSettings | None = None,
+                 start_time: float | None = None):
         bmflc = BmflcSettings() if bmflc is None else bmflc
         ProblemList(settings.validate(bmflc)).raise_if_any("predictor settings")
         self.settings = settings
@@ -254,6 +256,7 @@ class TremorPredictorCore:
             self.backend = DelayedNetworkForecast(settings, unmeasured)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
+        self._next_time = start_time
 
     @property
     def needs_future(self) -> bool:
@@ -265,10 +268,15 @@ class TremorPredictorCore:
         """True once the backend forecasts from data (False: it outputs zeros)."""
         return self.backend.ready(self.history)
 
-    def make_step(self, tremor, future=None) -> np.ndarray:
-        """Take the observed tremor sample at t, [RUD, FE] (N*m), and for the oracle the
-        true tremor at t + h .. t + N h, (N, 2); return the forecast for t + h .. t + N h,
-        shape (N, 2) (N*m; a view valid until the next step)."""
+    def make_step(self, t: float, tremor, future=None) -> np.ndarray:
+        """Take the observed tremor sample available at ``t`` (s), [RUD, FE] (N*m), and for
+        the oracle the true tremor at t + h .. t + N h, (N, 2); return the forecast for
+        t + h .. t + N h, shape (N, 2) (N*m; a view valid until the next step). Samples
+        come one ``sample_time`` apart: a jump in ``t`` raises ValueError."""
+        if self._next_time is not None and abs(t - self._next_time) > 1e-9 * max(1.0, abs(t)):
+            raise ValueError(f"t must be {self._next_time:.9g} s (one sample after the last, no jumps), "
+                             f"got {t:.9g} s")
+        self._next_time = t + self.settings.sample_time
         self.history.push(tremor)
         if self.needs_future:
             self.backend.set_future(future)

@@ -18,7 +18,7 @@ import numpy as np
 
 from cosim_common.settings import SettingsError
 from predictor_fmu.bmflc import BmflcSettings
-from predictor_fmu.evaluation import ForecastScores, TremorRecord, evaluate
+from predictor_fmu.evaluation import ForecastScores, TorqueTrace, evaluate
 from predictor_fmu.predictor import PredictorSettings
 
 STUDY_FIELDS = ("window", "stride", "components", "reg", "weight", "band")
@@ -58,7 +58,7 @@ def study_settings(values: dict[str, list], base: BmflcSettings, mode: str) -> l
     return cases
 
 
-def run_study(record: TremorRecord, cases: list[BmflcSettings], progress: bool = True, tremor_delay: float = 0.0,
+def run_study(record: TorqueTrace, cases: list[BmflcSettings], progress: bool = True, tremor_delay: float = 0.0,
               noise: float = 0.0, seed: int = 0) -> list[StudyCase]:
     """Evaluate every case on ``record`` observed ``tremor_delay`` s late with ``noise``
     N*m (``evaluation.observe``); the history buffer is sized to each window."""

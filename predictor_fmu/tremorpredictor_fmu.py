@@ -1,7 +1,7 @@
 """TremorPredictor FMU facade: the tremor predictor core as an FMI 2.0 co-simulation slave.
 
 Timing: the inputs set before ``doStep(t, h)`` are the observed sample available at t
-(connect the TremorSource's ``tremor_obs_*``, measured ``tremor_delay`` s earlier, never
+(connect the TremorSource's ``tau_tremor_obs_*``, measured ``tremor_delay`` s earlier, never
 its true ``tau_tremor_*``, which the plant integrates over this very step); after that
 step ``pred_tremor_*[k]`` is the forecast for t + k h (k = 1..20), ready for the
 controller's step at t (Gauss-Seidel order of the loop). Hence the outputs are declared
@@ -18,8 +18,7 @@ from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, 
 from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.predictor import BMFLC_PREFIX, PredictorSettings, TremorPredictorCore, bmflc_settings_from
 
-TREMOR_INPUTS = tuple(f"tremor_{axis}" for axis in AXES)
-EMG_INPUTS = ("emg_flexor", "emg_extensor")
+TREMOR_INPUTS = tuple(f"tau_tremor_obs_{axis}" for axis in AXES)
 # row k-1, column axis: the true tremor at t + k h (the TremorSource's names, so one
 # wildcard connection "source.tau_tremor_future_*" -> "predictor.tau_tremor_future_*" fits)
 FUTURE_INPUTS = tuple(tuple(f"tau_tremor_future_{axis}[{k}]" for axis in AXES) for k in range(1, PREVIEW_STEPS + 1))
@@ -42,16 +41,14 @@ class TremorPredictorFacade(CosimFacade):
                    "an upper bound only simulations have). tremor-cosim.")
     VARIABLES = (
         *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} available at t "
-              "(TremorSource tremor_obs_*, measured tremor_delay s earlier)")
+              "(TremorSource tau_tremor_obs_*, measured tremor_delay s earlier)")
           for name, axis in zip(TREMOR_INPUTS, AXES)),
-        *(Var(name, "input", 0.0, "V", f"{name[4:]} EMG envelope available at t (TremorSource emg_obs_*; "
-              "for the nn backend, the others ignore it)") for name in EMG_INPUTS),
         *(Var(name, "input", 0.0, "N.m", f"true tremor torque {AXIS_WORDS[axis]} at t + {k} h (TremorSource "
               "tau_tremor_future_*; oracle backend only: an upper bound only simulations have)")
           for k, row in enumerate(FUTURE_INPUTS, 1) for name, axis in zip(row, AXES)),
         *(Var(_preview_name(axis, k), "output", 0.0, "N.m",
               f"forecast tremor torque {AXIS_WORDS[axis]} at t + {k} h",
-              feedthrough=TREMOR_INPUTS + EMG_INPUTS + tuple(n for row in FUTURE_INPUTS for n in row))
+              feedthrough=TREMOR_INPUTS + tuple(n for row in FUTURE_INPUTS for n in row))
           for axis in AXES for k in range(1, PREVIEW_STEPS + 1)),
         Var("prediction_ready", "output", False, "",
             "True once the backend forecasts from data (bmflc: after bmflc_window samples)"),
@@ -61,9 +58,8 @@ class TremorPredictorFacade(CosimFacade):
     PREVIEW_NAMES = tuple(tuple(_preview_name(axis, k) for k in range(1, PREVIEW_STEPS + 1)) for axis in AXES)
 
     def make_core(self):
-        self.next_time = self.start_time
         return TremorPredictorCore(settings_from_parameters(PredictorSettings, self.values),
-                                   bmflc_settings_from(self.values))
+                                   bmflc_settings_from(self.values), self.start_time)
 
     def step(self, current_time: float, step_size: float) -> None:
         core, v = self.core, self.values
@@ -71,13 +67,9 @@ class TremorPredictorFacade(CosimFacade):
         if abs(step_size - sample_time) > 1e-9 * sample_time:
             raise ValueError(f"communicationStepSize must equal sample_time ({sample_time:g} s), "
                              f"got {step_size:.9g} s")
-        if abs(current_time - self.next_time) > 1e-9 * max(1.0, abs(current_time)):
-            raise ValueError(f"currentCommunicationPoint must be {self.next_time:.9g} s (one sample "
-                             f"after the last, no jumps), got {current_time:.9g} s")
         future = (np.array([[v[name] for name in row] for row in FUTURE_INPUTS]) if core.needs_future
                   else None)
-        preview = core.make_step((v["tremor_rud"], v["tremor_fe"]), future)
+        preview = core.make_step(current_time, tuple(v[name] for name in TREMOR_INPUTS), future)
         for column, names in enumerate(self.PREVIEW_NAMES):
             v.update(zip(names, preview[:, column].tolist()))
         v["prediction_ready"] = core.ready
-        self.next_time = current_time + step_size

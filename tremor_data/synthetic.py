@@ -288,7 +288,7 @@ def _integrate_hand(s: SubjectSettings, t: np.ndarray, tau_muscle: np.ndarray,
         states[k] = x
         hold = feedforward[k] - k_hold * (x[:2] - q_ref[k]) - b_hold * x[2:]
         holding[k] = hold
-        x = plant.make_step(SIM_STEP, (0.0, 0.0), tau_muscle[k], hold)
+        x = plant.make_step(plant.time + SIM_STEP, (0.0, 0.0), tau_muscle[k], hold)
         if k % 2000 == 1999:
             bar.update(2000)
     bar.close()

@@ -1,7 +1,7 @@
 """Reading named numeric columns from CSV files, with errors that name the file and column.
 
 Layout: one header row of column names (units in the names, e.g. ``time_s``,
-``q_fe_rad``, ``tremor_fe_Nm``), then one row per sample, comma separated. The column
+``q_fe_rad``, ``tau_tremor_fe_Nm``), then one row per sample, comma separated. The column
 ``time_s`` is required and must increase strictly.
 """
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """What a sensor reports of a continuous-time signal: the value some time ago, plus noise.
 
 In the co-simulation the plant holds its tremor input over each step, so a predictor
-that read the very sample the plant integrates would cancel it perfectly (issue [timing]).
+that read the very sample the plant integrates would cancel it perfectly.
 A sensor instead reports the signal ``delay`` seconds late::
 
     observed(t) = signal(t - delay) + noise(t),    noise ~ N(0, noise_std^2) per axis

@@ -1,4 +1,4 @@
-"""Tremor torque replayed from a subject recording (the [data] issue's loader).
+"""Tremor torque replayed from a subject recording (``tremor_data``'s loader).
 
 The record is loaded and preprocessed by ``tremor_data`` (thesis section 2.2: sEMG RMS
 envelopes, tremor angles integrated from the gyroscope and band-passed 1-20 Hz) on a

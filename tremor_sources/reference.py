@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
-from cosim_common.contract import PREVIEW_STEPS  # N of the contract: ref_*[k], k = 1..N, at t + k h
+from cosim_common.contract import PREVIEW_STEPS, SAMPLE_TIME  # N: ref_*[k], k = 1..N, at t + k h
 from cosim_common.settings import ProblemList, setting
 from tremor_sources.harmonics import quasi_periodic_reference
 from tremor_sources.csv_table import read_columns
@@ -43,7 +43,7 @@ class ReferenceSettings:
     """Reference options; fields of the other modes must stay at their defaults."""
 
     mode: str = setting("quasi_periodic", "", "quasi_periodic, constant or file")
-    sample_time: float = setting(0.005, "s", "preview spacing h = communication step, (0, 1]")
+    sample_time: float = setting(SAMPLE_TIME, "s", "preview spacing h = communication step, (0, 1]")
     seed: int = setting(0, "", "seed of the random amplitudes (quasi_periodic; other modes draw nothing), [0, 2**31-1]")
     components: int = setting(10, "", "quasi_periodic: harmonics per axis, [1, 100]")
     f_low: float = setting(0.2, "Hz", "quasi_periodic: lowest harmonic, (0, 5]")
@@ -79,7 +79,7 @@ class ReferenceSettings:
         return p
 
 
-class ReferenceTrajectory:
+class ReferenceTrajectoryCore:
     """The reference of ``settings``; ``preview(t)`` gives angles and rates at t + k h."""
 
     def __init__(self, settings: ReferenceSettings):
@@ -107,6 +107,7 @@ class ReferenceTrajectory:
         rates[(times < self._time[0]) | (times > self._time[-1])] = 0.0
         return angles, rates
 
-    def preview(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Angles (N + 1, 2) rad and rates (N + 1, 2) rad/s at t + k h, k = 0..N."""
+    def make_step(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reference at time ``t`` (s) and its preview: angles (N + 1, 2) rad and rates
+        (N + 1, 2) rad/s at t + k h, k = 0..N."""
         return self._evaluate(t + self.offsets)

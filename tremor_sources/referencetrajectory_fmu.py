@@ -8,7 +8,7 @@ eq. 3.12, read by the controller). No inputs. The FMU's script is
 """
 from cosim_common.contract import AXES, PREVIEW_STEPS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from tremor_sources.reference import ReferenceSettings, ReferenceTrajectory
+from tremor_sources.reference import ReferenceSettings, ReferenceTrajectoryCore
 
 AXIS_WORDS = {"rud": "RUD (+ radial)", "fe": "FE (+ extension)"}
 QUANTITIES = (("q", "rad", "angle"), ("dq", "rad/s", "rate"))
@@ -36,13 +36,13 @@ class ReferenceTrajectoryFacade(CosimFacade):
                     for index, (quantity, _, _) in enumerate(QUANTITIES) for j, axis in enumerate(AXES))
 
     def make_core(self):
-        return ReferenceTrajectory(settings_from_parameters(ReferenceSettings, self.values))
+        return ReferenceTrajectoryCore(settings_from_parameters(ReferenceSettings, self.values))
 
     def publish_initial_outputs(self) -> None:
         self._publish(self.start_time)
 
     def _publish(self, t: float) -> None:
-        preview = self.core.preview(t)
+        preview = self.core.make_step(t)
         values = self.values
         for names, column, index in self.COLUMNS:
             for name, value in zip(names, preview[index][:, column].tolist()):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim_common.contract import PREVIEW_STEPS
+from cosim_common.contract import PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from tremor_sources.observation import DelayedSensor
 from tremor_sources.options import check_integer, check_unused_fields
@@ -63,13 +63,13 @@ class TremorSourceSettings:
     replay_axes: str = setting("fe", "", "replay: fe (recorded FE motion, RUD held at 0, as the thesis) or both")
     hand_preset: str = setting("cad", "", "replay: nominal hand of the inverse dynamics (wrist_model preset)")
     replay_damping: float = setting(0.1, "N.m.s/rad", "replay: wrist damping of the inverse dynamics, [0, 10]")
-    sample_time: float = setting(0.005, "s", "communication step h (doStep must use it): spacing of the "
+    sample_time: float = setting(SAMPLE_TIME, "s", "communication step h (doStep must use it): spacing of the "
                                  "oracle preview, and the shortest non-zero tremor_delay, (0, 1]")
-    tremor_delay: float = setting(0.005, "s", "age of the observed tremor tremor_obs_* (sensor delay): 0 "
+    tremor_delay: float = setting(TREMOR_DELAY, "s", "age of the observed tremor tau_tremor_obs_* (sensor delay): 0 "
                                   "(on purpose; the predictor then sees the sample the plant integrates) or "
                                   "[sample_time, 1]; not a whole number of steps: the tremor at t - delay "
                                   "(interpolated)")
-    tremor_noise: float = setting(0.0, "N.m", "standard deviation of white noise on tremor_obs_* (seeded), [0, 10]")
+    tremor_noise: float = setting(0.0, "N.m", "standard deviation of white noise on tau_tremor_obs_* (seeded), [0, 10]")
     emg_delay: float = setting(0.005, "s", "age of the observed EMG envelopes emg_obs_*, [0, 1]")
     oracle_preview: bool = setting(False, "", "output the true tremor at t + k h, k = 1..20 "
                                    "(tau_tremor_future_*), for the predictor's oracle backend: an upper bound "
@@ -189,7 +189,7 @@ class TremorSourceCore:
         self.preview_offsets = settings.sample_time * np.arange(1, PREVIEW_STEPS + 1)
         self._no_preview = np.zeros((PREVIEW_STEPS, 2))
         self.warnings = [] if settings.tremor_delay > 0 else [
-            "tremor_delay = 0: tremor_obs_* is the very sample the plant integrates over the same step, so a "
+            "tremor_delay = 0: tau_tremor_obs_* is the very sample the plant integrates over the same step, so a "
             "predictor reading it cancels the tremor perfectly, which no sensor allows; set tremor_delay >= "
             f"sample_time ({settings.sample_time:g} s) for an honest loop"]
 

@@ -5,8 +5,8 @@ initialisation, at t + h after ``doStep(t, h)`` (a source: no input, no feedthro
 
 * ``tau_tremor_*``: the true tremor torque, for the plant (it holds it over the step);
 * ``dtau_tremor_*``: its slope over the coming step, (tau(t + h) - tau(t)) / h, for a plant
-  with a first-order hold (``WristPlant`` with ``tremor_hold = "first"``);
-* ``tremor_obs_*``, ``emg_obs_*``: what a sensor reports, for the predictor: the torque
+  with a first-order hold (``WristPlant`` with ``tremor_hold = "first_order"``);
+* ``tau_tremor_obs_*``, ``emg_obs_*``: what a sensor reports, for the predictor: the torque
   ``tremor_delay`` s late with optional noise, the EMG envelopes ``emg_delay`` s late;
 * ``emg_*``: the true EMG envelopes (for recording);
 * ``tau_tremor_future_*[k]`` (with ``oracle_preview``): the true torque at t + k h, for
@@ -26,7 +26,7 @@ MUSCLES = ("flexor", "extensor")
 TORQUE_NAMES = tuple(f"tau_tremor_{axis}" for axis in AXES)
 EMG_NAMES = tuple(f"emg_{muscle}" for muscle in MUSCLES)
 TORQUE_RATE_NAMES = tuple(f"dtau_tremor_{axis}" for axis in AXES)
-TORQUE_OBS_NAMES = tuple(f"tremor_obs_{axis}" for axis in AXES)
+TORQUE_OBS_NAMES = tuple(f"tau_tremor_obs_{axis}" for axis in AXES)
 EMG_OBS_NAMES = tuple(f"emg_obs_{muscle}" for muscle in MUSCLES)
 # (axis, k) -> name; columns of TremorSample.future
 FUTURE_NAMES = tuple(tuple(f"tau_tremor_future_{axis}[{k}]" for k in range(1, PREVIEW_STEPS + 1)) for axis in AXES)

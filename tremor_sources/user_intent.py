@@ -26,13 +26,14 @@ class UserIntentSettings:
         return p
 
 
-class UserIntent:
-    """``make_step(ref_q, ref_dq, q, dq)`` -> voluntary torque [RUD, FE] (N*m)."""
+class UserIntentCore:
+    """``make_step(t, ref_q, ref_dq, q, dq)`` -> voluntary torque [RUD, FE] (N*m) at ``t``."""
 
     def __init__(self, settings: UserIntentSettings):
         ProblemList(settings.validate()).raise_if_any("user intent settings")
         self.settings = settings
 
-    def make_step(self, ref_q, ref_dq, q, dq) -> np.ndarray:
+    def make_step(self, t: float, ref_q, ref_dq, q, dq) -> np.ndarray:
+        """The torque at ``t`` (s) from the reference and the wrist state at ``t``."""
         s = self.settings
         return s.kp * (np.asarray(ref_q) - np.asarray(q)) + s.kd * (np.asarray(ref_dq) - np.asarray(dq))

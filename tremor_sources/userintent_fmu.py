@@ -8,7 +8,7 @@ initial inputs. The FMU's script is ``tremorcosim_userintent.py`` (see
 """
 from cosim_common.contract import AXES, AXIS_WORDS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from tremor_sources.user_intent import UserIntent, UserIntentSettings
+from tremor_sources.user_intent import UserIntentCore, UserIntentSettings
 
 INPUT_GROUPS = (("ref_q", "rad", "reference angle"), ("ref_dq", "rad/s", "reference rate"),
                 ("q", "rad", "wrist angle"), ("dq", "rad/s", "wrist rate"))
@@ -30,15 +30,15 @@ class UserIntentFacade(CosimFacade):
     )
 
     def make_core(self):
-        return UserIntent(settings_from_parameters(UserIntentSettings, self.values))
+        return UserIntentCore(settings_from_parameters(UserIntentSettings, self.values))
 
     def publish_initial_outputs(self) -> None:
-        self._publish()
+        self._publish(self.start_time)
 
-    def _publish(self) -> None:
+    def _publish(self, t: float) -> None:
         v = self.values
-        torque = self.core.make_step(*([v[name] for name in names] for names in INPUT_NAMES))
+        torque = self.core.make_step(t, *([v[name] for name in names] for names in INPUT_NAMES))
         v["tau_user_rud"], v["tau_user_fe"] = torque.tolist()
 
     def step(self, current_time: float, step_size: float) -> None:
-        self._publish()
+        self._publish(current_time)

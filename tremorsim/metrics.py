@@ -6,20 +6,57 @@ reference; the zero posture when there is none), ``controller.tau_exo_*`` and
 ``controller.fallback_active``, and every ``*.dostep_time`` plus ``master.step_time``. All
 angle metrics skip the first ``settle`` seconds (default 1 s, as the thesis's tracking
 bound).
+
+Limits and the tremor band come from the run's own parameters (``run.json``): the torque
+limits and the range of motion are the ``controller`` instance's (``ControllerSettings``
+fields, its defaults where the scenario sets none), the band is ``ANALYSIS_BAND`` widened
+to hold the ``tremor`` instance's synthetic tremor band (``TremorSourceSettings.band``).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from cosim_common.contract import AXES
 from orchestrator.recorder import RunData
 
-TREMOR_BAND = (2.0, 8.0)  # Hz: where the tremor lives, far above the 0.2-0.4 Hz references
-RANGE_OF_MOTION = {"rud": (-0.79, 0.44), "fe": (-1.31, 1.31)}  # rad, thesis 3.2.2
-TORQUE_LIMITS = {"rud": (-9.5, 11.0), "fe": (-12.0, 7.0)}  # N*m, thesis (ulnar/radial, flexion/extension)
+ANALYSIS_BAND = (2.0, 8.0)  # Hz: holds the Parkinsonian 3-6 Hz tremor, far above the 0.2-0.4 Hz references
+
+
+def _instance_settings(run: RunData, instance: str, settings_class):
+    """``settings_class`` with the parameters the run's scenario set on ``instance`` (the
+    defaults of the class elsewhere, and for a run without metadata)."""
+    given = run.metadata.get("fmus", {}).get(instance, {}).get("parameters", {})
+    names = {f.name for f in fields(settings_class)}
+    return settings_class(**{k: v for k, v in given.items() if k in names})
+
+
+def run_limits(run: RunData) -> tuple[dict, dict]:
+    """Range of motion (rad) and torque limits (N*m) per axis, ``{axis: (low, high)}``, of
+    the run's controller."""
+    from controller_fmu.settings import ControllerSettings
+
+    s = _instance_settings(run, "controller", ControllerSettings)
+    rom = {a: (getattr(s, f"q_{a}_min"), getattr(s, f"q_{a}_max")) for a in AXES}
+    torque = {a: (getattr(s, f"tau_{a}_min"), getattr(s, f"tau_{a}_max")) for a in AXES}
+    return rom, torque
+
+
+def tremor_band(run: RunData) -> tuple[float, float]:
+    """The band (Hz) the tremor-band RMS is taken in: ``ANALYSIS_BAND``, widened to the
+    synthetic tremor band of the run's ``tremor`` instance (a replayed record: unchanged)."""
+    from tremor_sources.tremor_source import TremorSourceSettings
+
+    source = run.metadata.get("fmus", {}).get("tremor")
+    if source is None:
+        return ANALYSIS_BAND
+    s = _instance_settings(run, "tremor", TremorSourceSettings)
+    if s.mode != "synthetic":
+        return ANALYSIS_BAND
+    band = s.band()
+    return (min(ANALYSIS_BAND[0], band.f_low), max(ANALYSIS_BAND[1], band.f_high))
 
 
 @dataclass
@@ -38,10 +75,11 @@ class RunMetrics:
     fallbacks: int | None
     step_time: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # p50, p99, max
     real_time_factor: float | None = None
+    tremor_band: tuple[float, float] = ANALYSIS_BAND  # Hz, of tremor_band_rms
     suppression_vs: dict[str, tuple[float, float]] = field(default_factory=dict)  # band RMS ratios
 
 
-def band_rms(t: np.ndarray, x: np.ndarray, band=TREMOR_BAND) -> float:
+def band_rms(t: np.ndarray, x: np.ndarray, band=ANALYSIS_BAND) -> float:
     """RMS of ``x`` band-passed to ``band`` (Hz) with a zero-phase 4th-order Butterworth."""
     from scipy.signal import butter, sosfiltfilt
 
@@ -56,6 +94,8 @@ def compute_metrics(run: RunData, settle: float = 1.0) -> RunMetrics:
     keep = t >= t[0] + settle
     if np.count_nonzero(keep) < 10:
         raise ValueError(f"{run.path}: the run is too short for metrics after the first {settle:g} s")
+    rom, limits = run_limits(run)
+    frequencies = tremor_band(run)
     tracking_rms, tracking_max, band, outside_rom = [], [], [], 0
     for axis in AXES:
         q = run[f"plant.q_{axis}"]
@@ -63,15 +103,15 @@ def compute_metrics(run: RunData, settle: float = 1.0) -> RunMetrics:
         error = (reference - q)[keep]
         tracking_rms.append(float(np.sqrt(np.mean(error ** 2))))
         tracking_max.append(float(np.max(np.abs(error))))
-        band.append(band_rms(t[keep], q[keep]))
-        low, high = RANGE_OF_MOTION[axis]
+        band.append(band_rms(t[keep], q[keep], frequencies))
+        low, high = rom[axis]
         outside_rom += int(np.count_nonzero((q < low) | (q > high)))
     torque_rms = torque_peak = outside_torque = None
     if all(f"controller.tau_exo_{a}" in signals for a in AXES):
         torques = [signals[f"controller.tau_exo_{a}"] for a in AXES]
         torque_rms = tuple(float(np.sqrt(np.mean(u[keep] ** 2))) for u in torques)
         torque_peak = tuple(float(np.max(np.abs(u))) for u in torques)
-        outside_torque = int(sum(np.count_nonzero((u < TORQUE_LIMITS[a][0] - 1e-9) | (u > TORQUE_LIMITS[a][1] + 1e-9))
+        outside_torque = int(sum(np.count_nonzero((u < limits[a][0] - 1e-9) | (u > limits[a][1] + 1e-9))
                                  for a, u in zip(AXES, torques)))
     fallbacks = int(np.count_nonzero(signals["controller.fallback_active"])) \
         if "controller.fallback_active" in signals else None
@@ -82,7 +122,7 @@ def compute_metrics(run: RunData, settle: float = 1.0) -> RunMetrics:
     rtf = run.metadata.get("real_time_factor") or (h / step_time["master"][0] if "master" in step_time else None)
     return RunMetrics(run.path.name, float(t[-1] - t[0] + h), tuple(tracking_rms), tuple(tracking_max),
                       tuple(band), torque_rms, torque_peak, outside_rom, outside_torque, fallbacks,
-                      step_time, rtf)
+                      step_time, rtf, frequencies)
 
 
 def add_suppression(metrics: RunMetrics, baseline: RunMetrics, label: str) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.contract import AXES
-from tremorsim.metrics import TREMOR_BAND, add_suppression, compute_metrics, format_table
+from tremorsim.metrics import add_suppression, compute_metrics, format_table
 from orchestrator.recorder import RunData, load_run
 
 AXIS_LABELS = {"rud": "RUD (deg, + radial)", "fe": "FE (deg, + extension)"}
@@ -34,11 +34,14 @@ def write_report(run_dirs: list[Path], out_dir: Path, baselines: dict[str, Path]
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = {"angles": _plot_angles, "errors": _plot_errors, "torques": _plot_torques,
                "spectra": _plot_spectra, "step_times": _plot_step_times}
-    written = {name: plot(runs, out_dir / f"{name}.png") for name, plot in figures.items()}
+    bands = sorted({row.tremor_band for row in rows})
+    band = (min(b[0] for b in bands), max(b[1] for b in bands))
+    written = {name: plot(runs, out_dir / f"{name}.png", band) if name == "spectra" else plot(runs, out_dir / f"{name}.png")
+               for name, plot in figures.items()}
     lines = [f"# {title}", "",
              f"Generated {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC from "
              f"{len(runs)} run(s). Angles in degrees (RUD / FE), metrics after the first second; "
-             f"tremor band {TREMOR_BAND[0]:g}-{TREMOR_BAND[1]:g} Hz.", ""]
+             "tremor band " + ", ".join(f"{low:g}-{high:g} Hz" for low, high in bands) + ".", ""]
     for run in runs:
         meta = run.metadata
         lines.append(f"- **{run.path.name}**: {meta.get('description') or meta.get('scenario', '')}"
@@ -112,7 +115,7 @@ def _plot_torques(runs, path):
                           lambda axis: f"tau_exo_{axis} (N·m)")
 
 
-def _plot_spectra(runs, path):
+def _plot_spectra(runs, path, band):
     from scipy.signal import welch
 
     plt, fig, axes = _figure(2, "Spectra of the wrist angles (after the first second)")
@@ -122,7 +125,7 @@ def _plot_spectra(runs, path):
             rate = 1.0 / np.median(np.diff(run.time))
             f, p = welch(np.degrees(run[f"plant.q_{axis}"][keep]), fs=rate, nperseg=min(1024, keep.sum()))
             ax.semilogy(f, p, lw=0.8, label=run.path.name)
-        ax.axvspan(*TREMOR_BAND, color="orange", alpha=0.15, label="tremor band")
+        ax.axvspan(*band, color="orange", alpha=0.15, label="tremor band")
         ax.set_xlim(0, 20)
         ax.set_ylabel(f"PSD {axis} (deg²/Hz)")
         ax.grid(alpha=0.3, which="both")

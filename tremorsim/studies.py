@@ -1,5 +1,5 @@
 """Studies over shipped scenarios: the suppression ratio against the sensor delay
-(``tremorsim delay-sweep``, issue [timing]) and the real-tremor comparison of BMFLC against
+(``tremorsim delay-sweep``) and the real-tremor comparison of BMFLC against
 the network over subjects (``tremorsim real-tremor``, thesis Fig. 3.17), and the light and
 heavy hands under a controller that keeps the mannequin model (``tremorsim robustness``,
 thesis Fig. 3.14)."""

@@ -16,7 +16,7 @@ class PdLaw:
     q_ref: tuple[float, float] = (0.0, 0.0)
     tau_ff: tuple[float, float] = (0.0, 0.0)
 
-    def make_step(self, state) -> tuple[float, float]:
+    def make_step(self, t, state) -> tuple[float, float]:
         return tuple(self.kp * (self.q_ref[i] - state[i]) - self.kd * state[2 + i] + self.tau_ff[i]
                      for i in range(2))
 
@@ -36,7 +36,7 @@ class TestPdControllerFacade(CosimFacade):
         return PdLaw(v["kp"], v["kd"], (v["q_ref_rud"], v["q_ref_fe"]), (v["tau_ff_rud"], v["tau_ff_fe"]))
 
     def step(self, current_time, step_size):
-        tau = self.core.make_step([self.values[n] for n in STATE_NAMES])
+        tau = self.core.make_step(current_time, [self.values[n] for n in STATE_NAMES])
         self.values["tau_exo_rud"], self.values["tau_exo_fe"] = tau
 
 

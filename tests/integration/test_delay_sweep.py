@@ -1,4 +1,4 @@
-"""The delay sweep (issue [timing]), shortened: hold degrades with the delay, the figure is written."""
+"""The delay sweep, shortened: hold degrades with the delay, the figure is written."""
 from tremorsim.studies import SWEEP_BACKENDS, delay_sweep
 
 

@@ -54,8 +54,8 @@ def plain_loop(n_steps):
     state = plant.state
     for _ in range(n_steps):
         states.append(state)
-        commands.append(law.make_step(state))
-        state = plant.make_step(H, commands[-1])
+        commands.append(law.make_step(plant.time, state))
+        state = plant.make_step(plant.time + H, commands[-1])
     return np.array(states), np.array(commands)
 
 
@@ -82,7 +82,7 @@ def test_jacobi_feeds_the_previous_step_values(pd_loop):
     states = result.rows[:, [columns.index(f"plant.{n}") for n in ("q_rud", "q_fe", "dq_rud", "dq_fe")]]
     law = PdLaw(PD["kp"], PD["kd"], (0.0, 0.0), (0.0, PD["tau_ff_fe"]))
     # the command applied over step k was computed from the state at t_(k-1)
-    expected = np.array([law.make_step(states[k - 1]) for k in range(1, len(states))])
+    expected = np.array([law.make_step((k - 1) * H, states[k - 1]) for k in range(1, len(states))])
     assert_allclose(u[1:], expected, rtol=0, atol=1e-12)
 
 

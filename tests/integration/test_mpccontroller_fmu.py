@@ -91,9 +91,9 @@ def test_fmu_reproduces_the_core(controller, options):
     for k in range(100):
         u_fmu = fmu_step(inst, k, x)
         reference, tremor = preview(k)
-        u_core = core.make_step(x, reference, tremor).u
+        u_core = core.make_step(plant.time, x, reference, tremor).u
         assert_allclose(u_fmu, u_core, rtol=0, atol=1e-12)
-        x = plant.make_step(H, u_fmu)
+        x = plant.make_step(plant.time + H, u_fmu)
     expected_status = QpStatus.SOLVED if mode == "mpc" else QpStatus.NO_QP
     assert integers(inst, "qp_status")[0] == expected_status
     assert not boolean(inst, "fallback_active")
@@ -154,7 +154,7 @@ def test_step_size_other_than_the_sample_time_is_an_fmi2_error(controller):
 
 
 def test_closed_loop_with_the_plant_fmu(controller, wristplant):
-    """Both FMUs in one process, stepped Gauss-Seidel as signals.md orders them (a short
+    """Both FMUs in one process, stepped Gauss-Seidel as docs/signals.md orders them (a short
     stand-in for the master's closed loop)."""
     from tremor_sources.harmonics import quasi_periodic_reference
 
@@ -197,7 +197,7 @@ def test_fifty_instantiate_free_cycles_do_not_grow_memory(controller, solver):
 @pytest.mark.parametrize("preset", ["cad", "p5_female"])
 def test_nominal_model_predicts_one_step_of_the_plant_fmu(wristplant, preset):
     """The controller's nominal dynamics (RK4 at 1 ms, as the plant integrates) against one
-    5 ms doStep of WristPlant.fmu with the same preset: < 1e-6 rad (the issue's bound)."""
+    5 ms doStep of WristPlant.fmu with the same preset: < 1e-6 rad (the bound of a model that drives any plant)."""
     from controller_fmu.nominal_model import nominal_model_from_settings
 
     model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset))

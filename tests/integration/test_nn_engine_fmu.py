@@ -15,8 +15,8 @@ def test_both_engines_in_the_fmu_match_the_core(tmp_path, project_fmu):
     predictor = FmuHarness(project_fmu("TremorPredictor"))
     path = save_checkpoint(tmp_path / "inloop.pt", make_checkpoint())
     samples = tremor(230)
-    core = TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), nn_engine="torchscript"))
-    expected = [core.make_step(row).copy() for row in samples]
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=0.0, backend="nn", model_file=str(path), nn_engine="torchscript"))
+    expected = [core.make_step(k * 0.005, row).copy() for k, row in enumerate(samples)]
     for engine in ("onnxruntime", "torchscript"):
         inst = predictor.initialized(engine, backend="nn", model_file=str(path), nn_engine=engine)
         previews, ready = run_fmu(inst, samples)

@@ -1,5 +1,5 @@
 """The loop's timing rule, checked on scenarios: no predictor reads the tremor sample that
-the plant integrates in the same step (issue [timing]).
+the plant integrates in the same step.
 
 The plant holds its tremor input over each step, and the controller's first stage uses
 the predictor's first forecast, so a predictor that reads the very sample the plant is
@@ -8,13 +8,13 @@ below work on a loaded scenario (``orchestrator.scenario.load_scenario``) and go
 signal contract's variable names, not by FMU names, so a swapped-in predictor or source
 is checked too:
 
-* ``timing_problems``: a predictor's tremor input (``tremor_rud``, ``tremor_fe``) must
+* ``timing_problems``: a predictor's tremor input (``tau_tremor_obs_rud``, ``tau_tremor_obs_fe``) must
   not come from the true tremor (an output named ``tau_tremor_*``, or any output that also
-  feeds some instance's ``tau_tremor_*`` input), nor from an observed ``tremor_obs_*``
+  feeds some instance's ``tau_tremor_*`` input), nor from an observed ``tau_tremor_obs_*``
   output whose ``tremor_delay`` is 0 or unknown. The trace goes upstream through outputs
   with direct feedthrough (in Gauss-Seidel order they pass on the same step's sample) and
   stops at outputs without (those are at least one step old).
-* ``wiring_problems``: a predictor fed by ``tremor_obs_*`` must be told the same
+* ``wiring_problems``: a predictor fed by ``tau_tremor_obs_*`` must be told the same
   ``tremor_delay`` as the source (else its forecasts are for the wrong times); an
   ``oracle`` predictor must read every ``tau_tremor_future_*`` input from a source with
   ``oracle_preview`` on (else it sees zeros).
@@ -35,9 +35,9 @@ from tremorsim.catalog import shipped_scenarios
 from tremorsim.run import load_scenario
 
 H = 0.005
-TREMOR_INPUTS = ("tremor_rud", "tremor_fe")
+TREMOR_INPUTS = ("tau_tremor_obs_rud", "tau_tremor_obs_fe")
 TRUE_TREMOR = ("tau_tremor_rud", "tau_tremor_fe")
-OBSERVED_PREFIX = "tremor_obs_"
+OBSERVED_PREFIX = "tau_tremor_obs_"
 FUTURE_PREFIX = "tau_tremor_future_"
 
 
@@ -96,7 +96,7 @@ def timing_problems(scenario: Scenario) -> list[str]:
                 where = f"{predictor.name}.{input_} reads {source_name}.{output}"
                 if output in TRUE_TREMOR or (source_name, output) in plant_feeders:
                     problems.append(f"{where}: the true tremor, the sample the plant integrates over the same "
-                                    f"step; connect the observed tremor (TremorSource tremor_obs_*) instead")
+                                    f"step; connect the observed tremor (TremorSource tau_tremor_obs_*) instead")
                 elif output.startswith(OBSERVED_PREFIX):
                     delay = parameter(source, "tremor_delay")
                     if delay is None:
@@ -163,7 +163,7 @@ def loop_fmus(project_fmu):
     return {name: project_fmu(name) for name in ("TremorSource", "TremorPredictor", "WristPlant", "MPCController")}
 
 
-def write(tmp_path, loop_fmus, source="", predictor="", tremor_from="tremor_obs_*", extra="", record="",
+def write(tmp_path, loop_fmus, source="", predictor="", tremor_from="tau_tremor_obs_*", extra="", record="",
           name="loop"):
     """Source -> plant (true tremor) and source -> predictor (``tremor_from``), loaded."""
     path = Path(tmp_path) / f"{name}.toml"
@@ -186,7 +186,7 @@ def write(tmp_path, loop_fmus, source="", predictor="", tremor_from="tremor_obs_
         to = "plant.tau_tremor_*"
         [[connections]]
         from = "source.{tremor_from}"
-        to = "predictor.tremor_*"
+        to = "predictor.tau_tremor_obs_*"
         {extra}
         """))
     return load_scenario(path)
@@ -212,10 +212,10 @@ def test_a_loop_reading_the_observed_tremor_passes(tmp_path, loop_fmus, options)
 
 @pytest.mark.parametrize("options,check,problems", [
     ({"tremor_from": "tau_tremor_*"}, timing_problems,
-     [f"predictor.tremor_{a} reads source.tau_tremor_{a}: the true tremor, the sample the plant integrates over "
-      "the same step; connect the observed tremor (TremorSource tremor_obs_*) instead" for a in ("rud", "fe")]),
+     [f"predictor.tau_tremor_obs_{a} reads source.tau_tremor_{a}: the true tremor, the sample the plant integrates over "
+      "the same step; connect the observed tremor (TremorSource tau_tremor_obs_*) instead" for a in ("rud", "fe")]),
     ({"source": "tremor_delay = 0.0"}, timing_problems,
-     [f"predictor.tremor_{a} reads source.tremor_obs_{a} with source.tremor_delay = 0: the sample the plant "
+     [f"predictor.tau_tremor_obs_{a} reads source.tau_tremor_obs_{a} with source.tremor_delay = 0: the sample the plant "
       "integrates over the same step; use a delay of at least one step" for a in ("rud", "fe")]),
     ({"source": "tremor_delay = 0.02"}, wiring_problems,
      ["predictor.tremor_delay = 0 s but source.tremor_delay = 0.02 s: the forecasts would be for the wrong "
@@ -229,8 +229,8 @@ def test_a_loop_that_leaks_or_mislabels_the_tremor_fails(tmp_path, loop_fmus, op
 
 
 @pytest.mark.parametrize("controller_hold,problems", [
-    ("zero", []),
-    ("first", ["controller.tremor_hold = 'first' but plant.tremor_hold = 'zero': set both alike"]),
+    ("zero_order", []),
+    ("first_order", ["controller.tremor_hold = 'first_order' but plant.tremor_hold = 'zero_order': set both alike"]),
 ])
 def test_a_controller_must_hold_the_tremor_as_the_plant_does(tmp_path, loop_fmus, controller_hold, problems):
     controller = f"""
@@ -260,7 +260,7 @@ def test_the_trace_goes_through_feedthrough_relays_and_stops_at_a_step_delay():
         source = instance("source", var("tau_tremor_rud", "output"), var("tau_tremor_fe", "output"))
         relay = instance("relay", var("u_rud", "input"), var("u_fe", "input"),
                          var("y_rud", "output", relay_feedthrough), var("y_fe", "output", relay_feedthrough))
-        predictor = instance("predictor", var("tremor_rud", "input"), var("tremor_fe", "input"))
+        predictor = instance("predictor", var("tau_tremor_obs_rud", "input"), var("tau_tremor_obs_fe", "input"))
         connections = [Connection("source", f"tau_tremor_{a}", "relay", f"u_{a}") for a in ("rud", "fe")]
         connections += [Connection("relay", f"y_{a}", "predictor", f"tremor_{a}") for a in ("rud", "fe")]
         return Scenario(name="relay", description="", start_time=0.0, stop_time=1.0, step_size=H, seed=0,
@@ -294,6 +294,6 @@ def test_in_the_run_the_predictor_sees_the_sample_the_plant_integrated_one_step_
         assert_allclose(run["predictor.pred_tremor_fe[1]"][lag:], plant_fe[:n - lag], atol=1e-13)
         assert_allclose(run["predictor.pred_tremor_rud[20]"][lag:], plant_rud[:n - lag], atol=1e-13)
         assert np.max(np.abs(np.diff(plant_fe))) > 1e-3  # so a lag of one step is visible
-        warned = "tremor_delay = 0: tremor_obs_* is the very sample" in (out / "run.log").read_text()
+        warned = "tremor_delay = 0: tau_tremor_obs_* is the very sample" in (out / "run.log").read_text()
         assert warned == (delay == 0.0)
         assert (timing_problems(scenario) == []) == (delay > 0)

@@ -7,6 +7,7 @@ from orchestrator.recorder import load_run
 from tremorsim.run import run_scenario
 from orchestrator.scenario import compact_names
 from tremorsim.catalog import shipped_scenarios
+from tremorsim.metrics import run_limits
 from tremorsim.run import load_scenario
 
 H = 0.005
@@ -38,10 +39,10 @@ def plain_mpc_loop(n_steps: int, seed: int):
     state, states, commands = plant.state, [], []
     for k in range(n_steps):
         times = H * (k + np.arange(1, 21))
-        step = controller.make_step(state, np.hstack([reference.value(times), reference.rate(times)]))
+        step = controller.make_step(plant.time, state, np.hstack([reference.value(times), reference.rate(times)]))
         states.append(state)
         commands.append(step.u)
-        state = plant.make_step(H, step.u)
+        state = plant.make_step(plant.time + H, step.u)
     return np.array(states), np.array(commands)
 
 
@@ -58,8 +59,9 @@ def test_mpc_tracking_meets_the_thesis_bounds_and_equals_the_plain_loop(tmp_path
         error = (run[f"reference.ref_q_{axis}"] - run[f"plant.q_{axis}"])[after]
         assert np.sqrt(np.mean(error ** 2)) <= 0.005
         assert np.max(np.abs(error)) <= 0.05
-    u_rud, u_fe = run["controller.tau_exo_rud"], run["controller.tau_exo_fe"]
-    assert np.all((-9.5 <= u_rud) & (u_rud <= 11.0)) and np.all((-12.0 <= u_fe) & (u_fe <= 7.0))
+    _, limits = run_limits(run)
+    for axis, (low, high) in limits.items():
+        assert np.all((low <= run[f"controller.tau_exo_{axis}"]) & (run[f"controller.tau_exo_{axis}"] <= high))
     assert not np.any(run["controller.fallback_active"])
     # The reference FMU forms its preview times as t + j*h, the plain loop as (k + j)*h:
     # they differ in the last bit, and PIQP's interior-point iterations carry that to

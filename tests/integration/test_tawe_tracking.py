@@ -3,6 +3,7 @@ reduced model drives the Exudyn closed chain through the actuators at w1, w2."""
 import numpy as np
 
 from orchestrator.recorder import load_run
+from tremorsim.metrics import run_limits
 from tremorsim.run import run_scenario
 
 STOP_TIME = 2.0           # s: the first second settles, the second is measured
@@ -11,18 +12,18 @@ STOP_TIME = 2.0           # s: the first second settles, the second is measured
 TRACKING_RMS_BOUND = 5e-4      # rad, per axis
 TRACKING_MAX_BOUND = 1e-3      # rad, per axis
 CLOSURE_BOUND = 1e-9           # m or rad (measured 7.9e-11)
-TORQUE_LIMITS = {"rud": (-9.5, 11.0), "fe": (-12.0, 7.0)}   # N*m, the controller's defaults
 
 
 def test_tawe_tracking_follows_the_reference_through_the_actuators(tmp_path):
     run_scenario("tawe_tracking", tmp_path, stop_time=STOP_TIME, progress=False)
     run = load_run(tmp_path)
     after = run.time >= 1.0
+    _, torque_limits = run_limits(run)   # the run's own: the actuators' limits at w1, w2
     for axis in ("rud", "fe"):
         error = (run[f"reference.ref_q_{axis}"] - run[f"plant.q_{axis}"])[after]
         assert np.sqrt(np.mean(error ** 2)) <= TRACKING_RMS_BOUND, axis
         assert np.max(np.abs(error)) <= TRACKING_MAX_BOUND, axis
-        low, high = TORQUE_LIMITS[axis]
+        low, high = torque_limits[axis]
         u = run[f"controller.tau_exo_{axis}"]
         assert np.all((low <= u) & (u <= high)), axis
     assert not np.any(run["controller.fallback_active"])

@@ -12,7 +12,7 @@ from predictor_fmu.predictor import PredictorSettings, TremorPredictorCore
 from tests.fmu_harness import FMI2_ERROR, FmuHarness
 
 H = 0.005
-INPUTS = ["tremor_rud", "tremor_fe", "emg_flexor", "emg_extensor"]
+INPUTS = ["tau_tremor_obs_rud", "tau_tremor_obs_fe"]
 PREVIEW = [f"pred_tremor_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
 FUTURE = [f"tau_tremor_future_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
 
@@ -37,7 +37,7 @@ def tremor(n, seed=0):
 def run_fmu(inst, samples):
     previews, ready = [], []
     for k, row in enumerate(samples):
-        inst.slave.setReal([inst.vr[n] for n in INPUTS], [row[0], row[1], 0.3, 0.1])
+        inst.slave.setReal([inst.vr[n] for n in INPUTS], [row[0], row[1]])
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
         ready.append(inst.slave.getBoolean([inst.vr["prediction_ready"]])[0])
@@ -76,10 +76,10 @@ def test_backend_none_outputs_zeros(predictor):
 ], ids=["thesis", "tuned"])
 def test_bmflc_matches_the_core(predictor, parameters, bmflc, history):
     samples = tremor(600)
-    inst = predictor.initialized("bmflc", backend="bmflc", **parameters)
+    inst = predictor.initialized("bmflc", backend="bmflc", tremor_delay=0.0, **parameters)
     previews, ready = run_fmu(inst, samples)
-    core = TremorPredictorCore(PredictorSettings(history_length=history), bmflc)
-    expected = np.array([core.make_step(row).copy() for row in samples])
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=0.0, history_length=history), bmflc)
+    expected = np.array([core.make_step(k * H, row).copy() for k, row in enumerate(samples)])
     assert np.max(np.abs(previews - expected)) <= 1e-12
     assert not ready[bmflc.window - 2] and ready[bmflc.window - 1]
     assert np.max(np.abs(previews)) > 0.02  # real forecasts (the thesis ridge shrinks them)
@@ -108,9 +108,9 @@ def test_step_size_other_than_the_sample_time_is_an_fmi2_error(predictor):
 def test_non_finite_tremor_input_is_an_fmi2_error(predictor):
     inst = predictor.initialized("nan")
     with pytest.raises(FMICallException) as info:
-        inst.set(tremor_fe=math.nan)
+        inst.set(tau_tremor_obs_fe=math.nan)
     assert info.value.status == FMI2_ERROR
-    assert (FMI2_ERROR, "tremor_fe must be a finite number (N.m), got nan") in inst.logs
+    assert (FMI2_ERROR, "tau_tremor_obs_fe must be a finite number (N.m), got nan") in inst.logs
     inst.slave.freeInstance()
 
 
@@ -121,11 +121,11 @@ def test_baselines_match_the_core(predictor, backend):
     inst = predictor.initialized(backend, backend=backend, tremor_delay=0.01)
     previews = []
     for k, row in enumerate(samples):
-        inst.set(tremor_rud=row[0], tremor_fe=row[1], **dict(zip(FUTURE, future[k].T.reshape(-1).tolist())))
+        inst.set(tau_tremor_obs_rud=row[0], tau_tremor_obs_fe=row[1], **dict(zip(FUTURE, future[k].T.reshape(-1).tolist())))
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
     core = TremorPredictorCore(PredictorSettings(backend=backend, tremor_delay=0.01))
-    assert_allclose(previews, [core.make_step(row, f).copy() for row, f in zip(samples, future)], atol=0)
+    assert_allclose(previews, [core.make_step(k * H, row, f).copy() for k, (row, f) in enumerate(zip(samples, future))], atol=0)
     if backend == "oracle":
         assert_allclose(previews, future, atol=0)
     else:
@@ -145,15 +145,15 @@ def test_predictor_fmu_fed_by_the_tremor_source_fmu(project_fmu, predictor):
     steps = 800
     forecasts, observed = [], []
     for k in range(steps):
-        observed.append(source.get("tremor_obs_rud", "tremor_obs_fe"))  # the source's reading at t = k h
-        inst.set(tremor_rud=observed[-1][0], tremor_fe=observed[-1][1])
+        observed.append(source.get("tau_tremor_obs_rud", "tau_tremor_obs_fe"))  # the source's reading at t = k h
+        inst.set(tau_tremor_obs_rud=observed[-1][0], tau_tremor_obs_fe=observed[-1][1])
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         source.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
     truth = TremorSourceCore(TremorSourceSettings(seed=4)).signal.torque(H * np.arange(steps + 20))
     assert_allclose(observed[1:], truth[:steps - 1], atol=1e-13)
     core = TremorPredictorCore(PredictorSettings(tremor_delay=H), BmflcSettings(window=400, stride=2, reg=0.01))
-    assert_allclose(forecasts, [core.make_step(row).copy() for row in observed], atol=1e-12)
+    assert_allclose(forecasts, [core.make_step(k * H, row).copy() for k, row in enumerate(observed)], atol=1e-12)
     ahead = np.array([f[19] for f in forecasts[401:]])
     assert_allclose(ahead, truth[421:steps + 20], atol=0.05)  # made at k h, for (k + 20) h
     for instance in (source, inst):
@@ -186,7 +186,7 @@ def test_nn_backend_in_the_fmu_matches_the_core(tmp_path, predictor):
     inst = predictor.initialized("nn", backend="nn", model_file=str(path), tremor_delay=0.005)
     previews, ready = run_fmu(inst, samples)
     core = TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), tremor_delay=0.005))
-    expected = [core.make_step(row).copy() for row in samples]
+    expected = [core.make_step(k * H, row).copy() for k, row in enumerate(samples)]
     assert ready[-1] and not ready[0]
     assert_allclose(previews, expected, rtol=0, atol=1e-12)
     inst.slave.freeInstance()

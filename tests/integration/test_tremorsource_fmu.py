@@ -11,7 +11,7 @@ from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
 H = 0.005
 OUTPUTS = ["tau_tremor_rud", "tau_tremor_fe", "emg_flexor", "emg_extensor"]
 RATES = ["dtau_tremor_rud", "dtau_tremor_fe"]
-OBSERVED = ["tremor_obs_rud", "tremor_obs_fe", "emg_obs_flexor", "emg_obs_extensor"]
+OBSERVED = ["tau_tremor_obs_rud", "tau_tremor_obs_fe", "emg_obs_flexor", "emg_obs_extensor"]
 FUTURE = [f"tau_tremor_future_{axis}[{k}]" for axis in ("rud", "fe") for k in range(1, 21)]
 
 
@@ -34,10 +34,10 @@ def test_outputs_are_sources_without_feedthrough(source):
     assert [u.variable.name for u in outputs] == OUTPUTS[:2] + RATES + OUTPUTS[2:] + OBSERVED + FUTURE
     assert all(u.dependencies == [] for u in outputs)
     variables = {v.name: v for v in source.md.modelVariables}
-    units = {name: variables[name].unit for name in ("tau_tremor_fe", "tremor_obs_rud", "emg_obs_extensor",
+    units = {name: variables[name].unit for name in ("tau_tremor_fe", "tau_tremor_obs_rud", "emg_obs_extensor",
                                                      "tau_tremor_future_fe[20]", "tremor_delay", "emg_delay",
                                                      "tremor_noise", "sample_time")}
-    assert units == {"tau_tremor_fe": "N.m", "tremor_obs_rud": "N.m", "emg_obs_extensor": "V",
+    assert units == {"tau_tremor_fe": "N.m", "tau_tremor_obs_rud": "N.m", "emg_obs_extensor": "V",
                      "tau_tremor_future_fe[20]": "N.m", "tremor_delay": "s", "emg_delay": "s",
                      "tremor_noise": "N.m", "sample_time": "s"}
     assert variables["oracle_preview"].type == "Boolean" and variables["tremor_delay"].start == "0.005"
@@ -86,7 +86,7 @@ def test_bad_parameters_are_an_fmi2_error_at_initialization(source, parameters, 
 
 
 def test_replay_of_a_subject_recording_matches_the_core(source, tmp_path):
-    """Mode replay: a synthetic subject of the [data] issue, replayed under FMPy, equals
+    """Mode replay: a synthetic subject (tremor_data.synthetic), replayed under FMPy, equals
     the core's torque and EMG envelopes at every communication point."""
     from tremor_data import SubjectSettings, write_subject
 
@@ -116,7 +116,7 @@ def run_source(source, steps, names, **parameters):
 
 
 def test_observed_tremor_is_delayed_and_noisy_as_the_core(source):
-    """tremor_delay = 10 ms with noise: the FMU's tremor_obs_* equal the core's at every
+    """tremor_delay = 10 ms with noise: the FMU's tau_tremor_obs_* equal the core's at every
     communication point (seeded noise included), two steps behind the true torque."""
     parameters = {"seed": 6, "tremor_delay": 0.01, "tremor_noise": 0.01}
     inst, values = run_source(source, 100, OUTPUTS[:2] + OBSERVED[:2], **parameters)

@@ -33,7 +33,7 @@ def run_fmu(inst, profile):
 
 def run_core(settings, profile):
     plant = WristPlantSimulator(settings)
-    return np.array([plant.make_step(H, row[0:2], row[2:4], row[4:6]) for row in profile])
+    return np.array([plant.make_step(plant.time + H, row[0:2], row[2:4], row[4:6]) for row in profile])
 
 
 def test_fmpy_validate_reports_no_problem(wristplant_fmu):
@@ -161,7 +161,7 @@ def test_fmu_with_the_exoskeleton_matches_the_core_and_outputs_the_linkage(wrist
     inst = wristplant.initialized("tawe", with_exoskeleton=True, q0_fe=0.2)
     fmu_states = run_fmu(inst, profile)
     plant = WristPlantSimulator(PlantSettings(with_exoskeleton=True, q0_fe=0.2))
-    core_states = np.array([plant.make_step(H, row[0:2], row[2:4], row[4:6]) for row in profile])
+    core_states = np.array([plant.make_step(plant.time + H, row[0:2], row[2:4], row[4:6]) for row in profile])
     assert_allclose(fmu_states, core_states, rtol=0, atol=1e-12)
     assert_allclose(inst.get(*EXO_OUTPUTS), plant.exo_angles, rtol=0, atol=1e-12)
     assert np.max(np.abs(plant.exo_angles)) > 0.01

@@ -10,7 +10,7 @@ from predictor_fmu.evaluation import evaluate, signal_record
 from predictor_fmu.predictor import PredictorSettings
 
 H = 0.005
-TUNED = BmflcSettings(window=400, stride=2, reg=0.01)  # the issue's tuned settings
+TUNED = BmflcSettings(window=400, stride=2, reg=0.01)  # the tuned settings the shipped scenarios use
 
 
 def window_of(signal, t_now, settings):
@@ -91,18 +91,18 @@ def test_axes_are_fitted_independently():
 def test_noise_free_sinusoids_on_the_model_grid_are_predicted_100_ms_ahead():
     """R^2 > 0.999 at t + 20 h (100 ms) on a sum of sinusoids at the model's own
     frequencies, with a long window and a negligible ridge."""
-    scores = evaluate(signal_record("grid", duration=10.0), PredictorSettings(history_length=400),
+    scores = evaluate(signal_record("grid", duration=10.0), PredictorSettings(tremor_delay=0.0, history_length=400),
                       BmflcSettings(window=400, stride=2, reg=1e-6))
     assert np.all(scores.r2[19] > 0.999)
     assert np.all(scores.r2 > 0.999)
 
 
 def test_thesis_defaults_and_tuned_settings_on_a_clean_three_component_tremor():
-    """The issue's quick check: R^2 at 100 ms about 0.24 with the thesis defaults (30
+    """A quick check: R^2 at 100 ms about 0.24 with the thesis defaults (30
     samples fit 32 amplitudes under S = 50), about 0.98 with M = 400, Delta = 2, S = 0.01."""
     record = signal_record("three-component", duration=10.0)
-    thesis = evaluate(record, PredictorSettings(), BmflcSettings())
-    tuned = evaluate(record, PredictorSettings(history_length=400), TUNED)
+    thesis = evaluate(record, PredictorSettings(tremor_delay=0.0), BmflcSettings())
+    tuned = evaluate(record, PredictorSettings(tremor_delay=0.0, history_length=400), TUNED)
     assert_allclose(thesis.r2[19], 0.24, atol=0.03)
     assert_allclose(tuned.r2[19], 0.98, atol=0.01)
     assert np.all(np.diff(thesis.r2[:, 0]) < 0.02)  # the error grows with the horizon

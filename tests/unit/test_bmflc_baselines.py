@@ -6,7 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
-from predictor_fmu.evaluation import TremorRecord, evaluate, observe, signal_record
+from predictor_fmu.evaluation import TorqueTrace, evaluate, observe, signal_record
 from predictor_fmu.predictor import PREVIEW_STEPS, PredictorSettings, TremorPredictorCore
 
 H = 0.005
@@ -21,7 +21,7 @@ def test_hold_repeats_the_newest_measured_sample_over_the_horizon():
     core = TremorPredictorCore(PredictorSettings(backend="hold", tremor_delay=0.01))
     data = tremor(H * np.arange(30))
     for i, sample in enumerate(data):
-        forecast = core.make_step(sample)
+        forecast = core.make_step(i * H, sample)
         assert forecast.shape == (PREVIEW_STEPS, 2)
         if i < 2:  # the first ceil(10 ms / 5 ms) inputs precede the first measurement
             assert not core.ready
@@ -35,11 +35,11 @@ def test_oracle_passes_the_true_future_through_and_needs_it():
     core = TremorPredictorCore(PredictorSettings(backend="oracle"))
     assert core.needs_future and core.ready
     future = tremor(H * np.arange(1, 21))
-    assert_allclose(core.make_step((0.0, 0.0), future), future, atol=0)
+    assert_allclose(core.make_step(0.0, (0.0, 0.0), future), future, atol=0)
     with pytest.raises(ValueError, match="backend 'oracle' needs the true future tremor"):
-        core.make_step((0.0, 0.0))
+        core.make_step(H, (0.0, 0.0))
     with pytest.raises(ValueError, match=r"must have shape \(20, 2\), got \(19, 2\)"):
-        core.make_step((0.0, 0.0), future[:19])
+        core.make_step(2 * H, (0.0, 0.0), future[:19])
     assert not TremorPredictorCore(PredictorSettings(backend="bmflc")).needs_future
 
 
@@ -53,7 +53,7 @@ def test_bmflc_with_a_sensor_delay_forecasts_the_loop_clock():
     t = H * np.arange(600)
     observed = np.vstack([np.zeros((2, 2)), tremor(t[:-2])])  # what the source's sensor reports
     for i, sample in enumerate(observed):
-        forecast = core.make_step(sample)
+        forecast = core.make_step(i * H, sample)
         assert core.ready == (i >= 401)
         if i == 401:
             assert_allclose(forecast, model.forecast(observed[2:402]), atol=1e-15)
@@ -112,7 +112,7 @@ def test_hold_scores_are_the_tremor_increments_and_the_oracle_is_exact():
 
 def test_horizon_scores_pool_the_steps():
     t = H * np.arange(200)
-    record = TremorRecord("ramp", t, np.column_stack([np.sin(t), np.cos(3 * t)]))
+    record = TorqueTrace("ramp", t, np.column_stack([np.sin(t), np.cos(3 * t)]))
     from predictor_fmu.evaluation import score_forecasts
 
     rng = np.random.default_rng(0)

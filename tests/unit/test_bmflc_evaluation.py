@@ -7,7 +7,7 @@ from numpy.testing import assert_allclose
 
 from tremorsim.cli import main
 from predictor_fmu.bmflc import BmflcSettings
-from predictor_fmu.evaluation import (SIGNALS, TremorRecord, read_tremor_record, score_forecasts,
+from predictor_fmu.evaluation import (SIGNALS, TorqueTrace, read_tremor_record, score_forecasts,
                                       signal_record)
 from tremor_sources.csv_table import TableFileError
 
@@ -52,18 +52,18 @@ def write(path, header, rows):
 
 def test_tremor_record_from_csv(tmp_path):
     t = H * np.arange(100)
-    path = write(tmp_path / "rec.csv", "time_s,tremor_rud_Nm,tremor_fe_Nm", np.column_stack([t, 0 * t, np.sin(t)]))
+    path = write(tmp_path / "rec.csv", "time_s,tau_tremor_rud_Nm,tau_tremor_fe_Nm", np.column_stack([t, 0 * t, np.sin(t)]))
     record = read_tremor_record(path)
-    assert isinstance(record, TremorRecord) and record.name == "rec"
+    assert isinstance(record, TorqueTrace) and record.name == "rec"
     assert_allclose(record.torque[:, 1], np.sin(t), atol=1e-15)
 
 
 @pytest.mark.parametrize("rows,header,message", [
-    ([[0, 0, 0], [H, float("nan"), 0], [2 * H, 0, 0]], "time_s,tremor_rud_Nm,tremor_fe_Nm",
-     "column 'tremor_rud_Nm' has 1 missing or non-finite value(s) (NaN gaps), first at data row 2"),
-    ([[0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]], "time_s,tremor_rud_Nm,tremor_fe_Nm",
+    ([[0, 0, 0], [H, float("nan"), 0], [2 * H, 0, 0]], "time_s,tau_tremor_rud_Nm,tau_tremor_fe_Nm",
+     "column 'tau_tremor_rud_Nm' has 1 missing or non-finite value(s) (NaN gaps), first at data row 2"),
+    ([[0, 0, 0], [0.001, 0, 0], [0.002, 0, 0]], "time_s,tau_tremor_rud_Nm,tau_tremor_fe_Nm",
      "column 'time_s' must be spaced by 0.005 s (200 Hz), got 0.001 s at data row 2 (rate mismatch)"),
-    ([[0, 0], [H, 0]], "time_s,tremor_rud_Nm", "missing column 'tremor_fe_Nm'"),
+    ([[0, 0], [H, 0]], "time_s,tau_tremor_rud_Nm", "missing column 'tau_tremor_fe_Nm'"),
 ])
 def test_bad_tremor_records_name_the_file_and_column(tmp_path, rows, header, message):
     path = write(tmp_path / "bad.csv", header, rows)
@@ -83,9 +83,9 @@ def test_predict_eval_command_writes_table_csv_and_plot(tmp_path, capsys):
 
 
 def test_predict_eval_reports_a_bad_record_as_an_error(tmp_path, capsys):
-    path = write(tmp_path / "gap.csv", "time_s,tremor_rud_Nm,tremor_fe_Nm", [[0, 0, 0], [H, 0, "nan"]])
+    path = write(tmp_path / "gap.csv", "time_s,tau_tremor_rud_Nm,tau_tremor_fe_Nm", [[0, 0, 0], [H, 0, "nan"]])
     assert main(["predict-eval", "--signal", str(path), "--out", str(tmp_path)]) == 2
-    assert "column 'tremor_fe_Nm'" in capsys.readouterr().err
+    assert "column 'tau_tremor_fe_Nm'" in capsys.readouterr().err
 
 
 def test_bmflc_study_command_sweeps_and_reports_invalid_cases(tmp_path, capsys):

@@ -29,8 +29,8 @@ def test_history_returns_the_newest_samples_oldest_first():
 
 def test_backend_none_forecasts_zero():
     core = TremorPredictorCore(PredictorSettings(backend="none"))
-    for sample in samples(50):
-        assert_allclose(core.make_step(sample), 0.0, atol=0)
+    for i, sample in enumerate(samples(50)):
+        assert_allclose(core.make_step(i * H, sample), 0.0, atol=0)
         assert core.ready
 
 
@@ -38,11 +38,11 @@ def test_bmflc_forecasts_zero_until_a_full_window_then_the_fit():
     """In the first M - 1 steps there is no full window: zero forecast, ready False; from
     the M-th sample on, the forecast of the last M samples."""
     settings = BmflcSettings()
-    core = TremorPredictorCore(PredictorSettings(), settings)
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=0.0), settings)
     model = BmflcPredictor(settings, H, PREVIEW_STEPS)
     data = samples(400)
     for i, sample in enumerate(data):
-        forecast = core.make_step(sample)
+        forecast = core.make_step(i * H, sample)
         if i < settings.window - 1:
             assert not core.ready
             assert_allclose(forecast, 0.0, atol=0)

@@ -28,5 +28,5 @@ STORED_R2 = {  # rows k = 1..20 (t + 5 ms .. t + 100 ms); columns RUD, FE
 @pytest.mark.parametrize("label", list(STORED_R2))
 def test_r2_per_horizon_step_matches_the_stored_reference(label):
     settings, stored = STORED_R2[label]
-    scores = evaluate(signal_record("parkinsonian", duration=10.0), PredictorSettings(), settings)
+    scores = evaluate(signal_record("parkinsonian", duration=10.0), PredictorSettings(tremor_delay=0.0), settings)
     assert_allclose(scores.r2, stored, atol=R2_TOLERANCE)

@@ -1,6 +1,6 @@
 """Closed loop of the controller core with the Exudyn plant core in a plain Python loop
 (5 ms steps, the authors' quasi-periodic reference, thesis weights, no tremor): the
-issue's tracking bounds, the torque limits, and a recorded reference run.
+thesis's tracking bound (0.05 rad) tightened to 5 mrad RMS, the torque limits, and a recorded reference run.
 
 Record the reference run again with
 ``python -m tests.data.controller.record_qp_instances`` (it also writes
@@ -16,7 +16,7 @@ from controller_fmu import ControllerSettings, QpStatus, make_controller
 
 H, N = 0.005, 20
 REFERENCE_RUN = Path(__file__).resolve().parents[1] / "data" / "controller" / "closed_loop_tracking.npz"
-TRACKING_RMS_BOUND = 0.005        # rad per axis after the first second (the issue)
+TRACKING_RMS_BOUND = 0.005        # rad per axis after the first second
 TRACKING_MAX_BOUND = 0.05         # rad (the thesis's bound)
 CLOSED_LOOP_ANGLE_TOLERANCE = 1e-7    # rad, against the recorded run
 CLOSED_LOOP_TORQUE_TOLERANCE = 1e-5   # N*m, against the recorded run
@@ -40,8 +40,8 @@ def run_closed_loop(seconds=20.0, seed=1, plant_preset="cad", **controller_optio
     for k in range(steps):
         preview_times = k * H + H * np.arange(1, N + 1)
         preview = np.hstack([reference.value(preview_times), reference.rate(preview_times)])
-        step = controller.make_step(x, preview)
-        x = plant.make_step(H, step.u)
+        step = controller.make_step(plant.time, x, preview)
+        x = plant.make_step(plant.time + H, step.u)
         states.append(x)
         commands.append(step.u)
         statuses.append(int(step.status))
@@ -82,7 +82,7 @@ def test_closed_loop_reproduces_the_recorded_run(piqp_run):
 
 
 def test_daqp_path_tracks_as_well_over_the_whole_run():
-    """20 s on the condensed DAQP path: the issue's bounds, no fallback, no command outside
+    """20 s on the condensed DAQP path: the tracking bounds, no fallback, no command outside
     the limits, and the recorded PIQP-direct run up to the QP accuracy (measured: 1.1e-7 rad
     and 1.3e-5 N*m, PIQP's ~4e-6 N*m per step carried through the loop)."""
     times, states, refs, commands, statuses, settings = run_closed_loop(solver="daqp")

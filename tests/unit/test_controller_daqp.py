@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from controller_fmu import ControllerSettings, MPCController, QpStatus
+from controller_fmu import ControllerSettings, MpcCore, QpStatus
 from controller_fmu.controller import stage_tremor
 from tests.unit.test_controller_mpc import PATHS_U0_TOLERANCE, hold_reference, recorded_instances, replay
 
@@ -42,10 +42,10 @@ def test_planned_violations_only_where_the_sparse_path_has_them(both_replays):
 def test_plan_states_are_the_prediction_of_the_linear_model(both_replays):
     """The condensed X = G z + c against a plain rollout of x+ = A x + B u + e."""
     data, _, _ = both_replays
-    controller = MPCController(ControllerSettings(solver="daqp", time_budget=10.0))
+    controller = MpcCore(ControllerSettings(solver="daqp", time_budget=10.0))
     for i in (3, 100, 219):
         controller.command.last = data["u_last"][i].copy()
-        step = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+        step = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
         s = controller.settings
         lin = controller.model.discretize(data["x0"][i], data["u_last"][i], s.sample_time, s.discretisation)
         tremor = data["tremor"][i]
@@ -64,10 +64,10 @@ def test_inexact_slack_penalties_give_the_sparse_paths_violations(linear, quadra
     ``rho s + sigma s^2`` exactly (measured: slacks equal to 7e-8 rad and 1e-8 rad)."""
     steps = {}
     for solver in ("piqp", "daqp"):
-        controller = MPCController(ControllerSettings(solver=solver, time_budget=10.0,
+        controller = MpcCore(ControllerSettings(solver=solver, time_budget=10.0,
                                                       slack_penalty_linear=linear,
                                                       slack_penalty_quadratic=quadratic))
-        steps[solver] = controller.make_step([-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
+        steps[solver] = controller.make_step(0.0, [-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
         assert steps[solver].status is QpStatus.SOLVED
     sparse, condensed = steps["piqp"].plan, steps["daqp"].plan
     assert sparse.slack.max() > 1.0
@@ -81,14 +81,14 @@ def test_warm_start_does_not_change_the_solution(both_replays):
     _, overrides = recorded_instances()
     for i in (10, 60, 120, 200):
         scenario = data["scenario"][i]
-        fresh = MPCController(ControllerSettings(solver="daqp", time_budget=10.0, **overrides[scenario]))
+        fresh = MpcCore(ControllerSettings(solver="daqp", time_budget=10.0, **overrides[scenario]))
         fresh.command.last = data["u_last"][i].copy()
-        step = fresh.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+        step = fresh.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
         assert_allclose(step.u, u0_warm[i], rtol=0, atol=1e-9)
 
 
 def test_iteration_limit_is_reported_and_falls_back():
-    controller = MPCController(ControllerSettings(solver="daqp", max_iterations=1, time_budget=10.0))
-    step = controller.make_step([-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
+    controller = MpcCore(ControllerSettings(solver="daqp", max_iterations=1, time_budget=10.0))
+    step = controller.make_step(0.0, [-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
     assert step.status is QpStatus.MAX_ITERATIONS and step.fallback_active
     assert "the last command (no plan yet)" in step.warning

@@ -9,8 +9,8 @@ from controller_fmu.nominal_model import nominal_model_from_settings
 from wrist_model.hand import HAND_PRESETS, hand_preset
 
 H = 0.005
-LINEARISATION_RELATIVE_TOLERANCE = 1e-6   # the issue's bound
-ONE_STEP_TOLERANCE = 1e-6                 # rad, the issue's bound against the plant
+LINEARISATION_RELATIVE_TOLERANCE = 1e-6   # relative, against central differences
+ONE_STEP_TOLERANCE = 1e-6                 # rad, against one 5 ms step of the Exudyn plant
 
 
 def random_points(seed, n=8):
@@ -109,7 +109,7 @@ def rk4(model, x, u, h, steps, tremor=(0.0, 0.0)):
 @pytest.mark.parametrize("preset", ["cad", "mannequin", "p95_male"])
 def test_one_predicted_step_matches_the_plant(preset):
     """The nominal dynamics, integrated as the plant does (RK4 at 1 ms), predict one 5 ms
-    plant step within the issue's 1e-6 rad (measured: about 1e-15 rad). The linearised
+    plant step within 1e-6 rad (measured: about 1e-15 rad). The linearised
     prediction is not held to that bound: it misses the bilinear term u dM^-1/dq dq, up to
     1e-4 rad over 5 ms for 3 N*m on the light mannequin."""
     from plant_exudyn import PlantSettings, WristPlantSimulator
@@ -120,7 +120,7 @@ def test_one_predicted_step_matches_the_plant(preset):
         x = np.clip(x, [-0.7, -1.2, -1.0, -1.0], [0.4, 1.2, 1.0, 1.0])
         plant = WristPlantSimulator(PlantSettings(hand_preset=preset, q0_rud=x[0], q0_fe=x[1],
                                                   dq0_rud=x[2], dq0_fe=x[3]))
-        measured = plant.make_step(H, u, tremor)
+        measured = plant.make_step(plant.time + H, u, tremor)
         predicted = rk4(model, x, u, H, 5, tremor)
         assert np.abs(predicted[:2] - measured[:2]).max() < ONE_STEP_TOLERANCE
         assert_allclose(predicted[2:], measured[2:], rtol=0, atol=1e-6)

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from controller_fmu import ControllerSettings, MPCController, PDController, QpStatus
+from controller_fmu import ControllerSettings, MpcCore, PdCore, QpStatus
 from controller_fmu.qp import QpSolution
 
 H, N = 0.005, 20
 DATA = Path(__file__).resolve().parents[1] / "data" / "controller" / "qp_instances.npz"
 LQR_TOLERANCE = 1e-6             # N*m, QP vs Riccati on the whole plan
-PATHS_U0_TOLERANCE = 1e-5        # N*m, PIQP-direct vs cvxpy+PIQP (the issue's bound)
+PATHS_U0_TOLERANCE = 1e-5        # N*m, PIQP-direct vs cvxpy+PIQP
 REGRESSION_U0_TOLERANCE = 1e-6   # N*m, PIQP-direct vs the recorded PIQP-direct u0
 BOUND_TOLERANCE = 1e-7           # rad, rad/s: interior-point feasibility
 WIDE = dict(tau_rud_min=-1e6, tau_rud_max=1e6, tau_fe_min=-1e6, tau_fe_max=1e6,
@@ -29,7 +29,7 @@ def hold_reference(q_rud=0.0, q_fe=0.0):
 @pytest.mark.parametrize("solver", ["piqp", "cvxpy", "daqp"])
 def test_unconstrained_mpc_equals_finite_horizon_lqr(solver):
     settings = ControllerSettings(solver=solver, **WIDE)
-    controller = MPCController(settings)
+    controller = MpcCore(settings)
     x0 = np.array([0.1, -0.3, 0.8, -1.2])
     u_last = np.array([0.3, -0.4])
     lin = controller.model.discretize(x0, u_last, H, "euler")
@@ -81,11 +81,11 @@ def replay(data, overrides, solver):
     u0, plans = [], []
     for i, scenario in enumerate(data["scenario"]):
         if scenario not in controllers:
-            controllers[scenario] = MPCController(ControllerSettings(
+            controllers[scenario] = MpcCore(ControllerSettings(
                 solver=solver, time_budget=10.0, **overrides[scenario]))
         controller = controllers[scenario]
         controller.command.last = data["u_last"][i].copy()  # the linearisation input
-        step = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+        step = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
         assert step.status is QpStatus.SOLVED
         u0.append(step.u)
         plans.append(step.plan)
@@ -131,11 +131,11 @@ def test_other_cvxpy_solvers_agree_on_sampled_instances(piqp_replay, cvxpy_solve
     for i in picks:
         scenario = data["scenario"][i]
         if scenario not in controllers:
-            controllers[scenario] = MPCController(ControllerSettings(
+            controllers[scenario] = MpcCore(ControllerSettings(
                 solver="cvxpy", cvxpy_solver=cvxpy_solver, time_budget=10.0, **overrides[scenario]))
         controller = controllers[scenario]
         controller.command.last = data["u_last"][i].copy()
-        step = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+        step = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
         assert step.status is QpStatus.SOLVED
         assert_allclose(step.u, u0_piqp[i], rtol=0, atol=tolerance)
 
@@ -145,9 +145,9 @@ def test_other_cvxpy_solvers_agree_on_sampled_instances(piqp_replay, cvxpy_solve
 def test_reference_beyond_the_range_of_motion_keeps_the_plan_inside_up_to_the_slack(solver):
     settings = ControllerSettings(solver=solver, time_budget=10.0)
     lower, upper = settings.state_bounds
-    controller = MPCController(settings)
+    controller = MpcCore(settings)
     # start near full extension, moving out, and ask for 2 rad of extension and ulnar 1.2 rad
-    step = controller.make_step([-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
+    step = controller.make_step(0.0, [-0.6, 1.1, -2.0, 4.0], hold_reference(-1.2, 2.0))
     plan = step.plan
     assert step.status is QpStatus.SOLVED and not step.fallback_active
     assert np.all(plan.x <= upper + plan.slack + BOUND_TOLERANCE)
@@ -163,8 +163,8 @@ def test_reference_beyond_the_range_of_motion_keeps_the_plan_inside_up_to_the_sl
 def test_state_outside_the_bounds_still_gives_a_solution_with_reported_slack(solver):
     settings = ControllerSettings(solver=solver, time_budget=10.0)
     lower, upper = settings.state_bounds
-    controller = MPCController(settings)
-    step = controller.make_step([0.0, 1.4, 0.0, 6.0], hold_reference(0.0, 1.4))  # past 1.31 rad, 3pi/2 rad/s
+    controller = MpcCore(settings)
+    step = controller.make_step(0.0, [0.0, 1.4, 0.0, 6.0], hold_reference(0.0, 1.4))  # past 1.31 rad, 3pi/2 rad/s
     plan = step.plan
     assert step.status is QpStatus.SOLVED
     assert step.slack_max > 0.05
@@ -195,60 +195,60 @@ class ScriptedQp:
 
 
 def test_failed_and_late_solves_apply_the_shifted_previous_plan():
-    controller = MPCController(ControllerSettings(time_budget=0.5))
+    controller = MpcCore(ControllerSettings(time_budget=0.5))
     controller.qp = ScriptedQp(controller.qp, ["ok", "fail", "late", "ok"])
     x, reference = np.array([0.0, 0.2, 0.0, 0.0]), hold_reference(0.1, -0.3)
-    first = controller.make_step(x, reference)
+    first = controller.make_step(0.0, x, reference)
     assert first.status is QpStatus.SOLVED and not first.fallback_active
     plan = first.plan.u
-    failed = controller.make_step(x, reference)
+    failed = controller.make_step(0.0, x, reference)
     assert failed.status is QpStatus.NUMERICAL and failed.fallback_active and failed.iterations == 7
     assert_allclose(failed.u, plan[1])
     assert "applying the previous plan shifted by 1 sample(s)" in failed.warning
-    late = controller.make_step(x, reference)
+    late = controller.make_step(0.0, x, reference)
     assert late.status is QpStatus.TIME_BUDGET and late.fallback_active
     assert_allclose(late.u, plan[2])
-    recovered = controller.make_step(x, reference)
+    recovered = controller.make_step(0.0, x, reference)
     assert recovered.status is QpStatus.SOLVED and not recovered.fallback_active
     assert recovered.warning == ""
 
 
 def test_failure_before_any_plan_holds_the_last_command():
-    controller = MPCController(ControllerSettings())
+    controller = MpcCore(ControllerSettings())
     controller.qp = ScriptedQp(controller.qp, ["fail"])
-    step = controller.make_step(np.zeros(4), hold_reference())
+    step = controller.make_step(0.0, np.zeros(4), hold_reference())
     assert step.fallback_active and "the last command (no plan yet)" in step.warning
     assert_allclose(step.u, [0.0, 0.0])
 
 
 def test_command_is_clipped_to_the_torque_limits():
     settings = ControllerSettings(time_budget=10.0)
-    controller = MPCController(settings)
+    controller = MpcCore(settings)
     controller.qp = ScriptedQp(controller.qp, ["wild"])
-    step = controller.make_step(np.zeros(4), hold_reference())
+    step = controller.make_step(0.0, np.zeros(4), hold_reference())
     assert step.u.tolist() == [settings.tau_rud_max, settings.tau_fe_min]
 
 
-@pytest.mark.parametrize("controller_class,mode", [(MPCController, "mpc"), (PDController, "pd")])
+@pytest.mark.parametrize("controller_class,mode", [(MpcCore, "mpc"), (PdCore, "pd")])
 def test_nan_state_holds_the_last_safe_command(controller_class, mode):
     controller = controller_class(ControllerSettings(mode=mode, time_budget=10.0))
-    good = controller.make_step([0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
-    bad = controller.make_step([np.nan, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    good = controller.make_step(0.0, [0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    bad = controller.make_step(0.0, [np.nan, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
     assert bad.status is QpStatus.INVALID_STATE and bad.fallback_active
     assert_allclose(bad.u, good.u)
     assert "non-finite state" in bad.warning and "holding the last command" in bad.warning
-    again = controller.make_step([0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    again = controller.make_step(0.0, [0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
     assert not again.fallback_active
 
 
 def test_non_finite_previews_are_rejected():
-    controller = MPCController(ControllerSettings())
+    controller = MpcCore(ControllerSettings())
     reference = hold_reference()
     reference[3, 1] = np.inf
     with pytest.raises(ValueError, match="reference and tremor previews must be finite"):
-        controller.make_step(np.zeros(4), reference)
+        controller.make_step(0.0, np.zeros(4), reference)
     with pytest.raises(ValueError, match=r"reference preview must have shape \(20, 4\)"):
-        controller.make_step(np.zeros(4), reference[:5])
+        controller.make_step(0.0, np.zeros(4), reference[:5])
 
 
 # --- tremor preview and PD baseline ------------------------------------------------------
@@ -256,7 +256,7 @@ def closed_loop_error(settings, tremor_known: bool, seconds=1.0):
     """Angle RMS (rad) after 0.2 s holding zero against a 4-5 Hz, 0.4 N*m tremor torque."""
     from plant_exudyn import WristPlantSimulator
 
-    controller = MPCController(settings)
+    controller = MpcCore(settings)
     plant = WristPlantSimulator()
 
     def tremor(t):
@@ -266,8 +266,8 @@ def closed_loop_error(settings, tremor_known: bool, seconds=1.0):
     for k in range(int(seconds / H)):
         t = k * H
         preview = tremor(t + H * np.arange(1, N + 1)) if tremor_known else None
-        step = controller.make_step(x, hold_reference(), preview)
-        x = plant.make_step(H, step.u, tremor(np.array([t]))[0])
+        step = controller.make_step(plant.time, x, hold_reference(), preview)
+        x = plant.make_step(plant.time + H, step.u, tremor(np.array([t]))[0])
         errors.append(x[:2])
     return np.sqrt(np.mean(np.square(errors[int(0.2 / H):]), axis=0))
 
@@ -284,11 +284,11 @@ def test_predicted_tremor_enters_as_a_known_disturbance(solver):
 
 def test_pd_law_with_gravity_feed_forward():
     settings = ControllerSettings(mode="pd", pd_kp_rud=2.0, pd_kp_fe=3.0, pd_kd_rud=0.5, pd_kd_fe=0.25)
-    controller = PDController(settings)
+    controller = PdCore(settings)
     x = np.array([0.1, -0.2, 0.3, -0.4])
     reference = hold_reference(0.2, 0.1)
     reference[0, 2:] = [1.0, -1.0]
-    step = controller.make_step(x, reference)
+    step = controller.make_step(0.0, x, reference)
     expected = (np.array([2.0 * 0.1 + 0.5 * 0.7, 3.0 * 0.3 + 0.25 * -0.6])
                 - controller.model.gravity_torque(x[:2]))
     assert_allclose(step.u, expected, rtol=1e-12)
@@ -298,26 +298,26 @@ def test_pd_law_with_gravity_feed_forward():
 def test_pd_gravity_feed_forward_alone_holds_the_hand_still():
     from plant_exudyn import PlantSettings, WristPlantSimulator
 
-    controller = PDController(ControllerSettings(mode="pd", pd_kp_rud=0.0, pd_kp_fe=0.0,
+    controller = PdCore(ControllerSettings(mode="pd", pd_kp_rud=0.0, pd_kp_fe=0.0,
                                                  pd_kd_rud=0.0, pd_kd_fe=0.0))
     plant = WristPlantSimulator(PlantSettings(q0_rud=0.2, q0_fe=-0.3))
     x = plant.state
     for _ in range(100):
-        x = plant.make_step(H, controller.make_step(x, hold_reference()).u)
+        x = plant.make_step(plant.time + H, controller.make_step(plant.time, x, hold_reference()).u)
     assert_allclose(x, [0.2, -0.3, 0.0, 0.0], atol=1e-9)
 
 
 # --- the naive BMFLC-in-MPC variant (thesis 3.2.4) ----------------------------------------
 def test_bmflc_naive_paths_agree_and_use_the_amplitudes(piqp_replay):
     data, _, _ = piqp_replay
-    controllers = {solver: MPCController(ControllerSettings(solver=solver, tremor_model="bmflc_naive",
+    controllers = {solver: MpcCore(ControllerSettings(solver=solver, tremor_model="bmflc_naive",
                                                             bmflc_components=6, time_budget=10.0))
                    for solver in ("piqp", "cvxpy", "daqp")}
     for i in np.flatnonzero(data["scenario"] != 2)[::20]:  # default-settings scenarios
         steps = {}
         for solver, controller in controllers.items():
             controller.command.last = data["u_last"][i].copy()
-            steps[solver] = controller.make_step(data["x0"][i], data["reference"][i], data["tremor"][i])
+            steps[solver] = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
             assert steps[solver].status is QpStatus.SOLVED
         assert_allclose(steps["cvxpy"].u, steps["piqp"].u, rtol=0, atol=PATHS_U0_TOLERANCE)
         assert_allclose(steps["daqp"].u, steps["piqp"].u, rtol=0, atol=PATHS_U0_TOLERANCE)
@@ -329,9 +329,9 @@ def test_bmflc_naive_paths_agree_and_use_the_amplitudes(piqp_replay):
 @pytest.mark.parametrize("solver", ["piqp", "daqp"])
 def test_bmflc_naive_with_a_huge_penalty_is_the_plain_mpc(solver):
     x0, reference = np.array([0.1, -0.2, 0.5, 1.0]), hold_reference(0.0, 0.3)
-    plain = MPCController(ControllerSettings(solver=solver, time_budget=10.0)).make_step(x0, reference)
-    stiff = MPCController(ControllerSettings(solver=solver, tremor_model="bmflc_naive", bmflc_reg=1e9,
-                                             time_budget=10.0)).make_step(x0, reference)
+    plain = MpcCore(ControllerSettings(solver=solver, time_budget=10.0)).make_step(0.0, x0, reference)
+    stiff = MpcCore(ControllerSettings(solver=solver, tremor_model="bmflc_naive", bmflc_reg=1e9,
+                                             time_budget=10.0)).make_step(0.0, x0, reference)
     assert np.abs(stiff.plan.phi).max() < 1e-6
     assert_allclose(stiff.u, plain.u, rtol=0, atol=1e-5)
 
@@ -348,7 +348,7 @@ def test_bmflc_regressors_are_eq_3_18():
     assert ControllerSettings().bmflc_regressors() is None
 
 
-@pytest.mark.parametrize("hold,offset", [("zero", 0.0), ("first", 0.5)])
+@pytest.mark.parametrize("hold,offset", [("zero_order", 0.0), ("first_order", 0.5)])
 def test_stage_tremor_is_the_torque_the_plant_applies_over_each_stage(hold, offset):
     """A ramp forecast tau(t + k h), k = 1..N: stage j carries tau(t + j h) with the tremor
     held (the value at t extrapolated), and tau(t + (j + 1/2) h), the ramp's mean over
@@ -363,7 +363,7 @@ def test_stage_tremor_is_the_torque_the_plant_applies_over_each_stage(hold, offs
 
 def test_tremor_hold_is_checked():
     problems = ControllerSettings(tremor_hold="linear").validate()
-    assert any("tremor_hold" in p and "first" in p for p in problems)
+    assert any("tremor_hold" in p and "first_order" in p for p in problems)
 
 
 RATE_WEIGHTS = dict(rate_weight_rud=5.0, rate_weight_fe=20.0)
@@ -390,9 +390,9 @@ def test_the_input_rate_term_is_the_same_problem_on_every_path():
 @pytest.mark.parametrize("solver", ["piqp", "daqp", "cvxpy"])
 def test_a_heavy_input_rate_weight_keeps_the_last_command(solver):
     settings = ControllerSettings(solver=solver, rate_weight_rud=1e7, rate_weight_fe=1e7, **WIDE)
-    controller = MPCController(settings)
+    controller = MpcCore(settings)
     controller.command.last = np.array([0.3, -0.4])
-    step = controller.make_step(np.array([0.1, -0.3, 0.8, -1.2]), hold_reference(0.2, 0.1))
+    step = controller.make_step(0.0, np.array([0.1, -0.3, 0.8, -1.2]), hold_reference(0.2, 0.1))
     changes = np.diff(np.vstack([[0.3, -0.4], step.plan.u]), axis=0)
     assert np.abs(changes).max() < 5e-4   # N*m per step (measured 3.0e-4; 15.5 without R_d)
 

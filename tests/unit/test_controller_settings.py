@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from controller_fmu import ControllerSettings, MPCController, PDController, make_controller
+from controller_fmu import ControllerSettings, MpcCore, PdCore, make_controller
 from cosim_common.settings import SettingsError
 
 
@@ -44,7 +44,7 @@ def test_every_problem_is_reported_at_once():
     settings = ControllerSettings(mode="lqr", solver="qpoases", horizon=0, r_weight_rud=-1.0,
                                   time_budget=math.nan, nominal_preset="robot")
     with pytest.raises(SettingsError) as info:
-        MPCController(settings)
+        MpcCore(settings)
     problems = info.value.problems
     assert len(problems) == 6
     assert "mode must be one of 'mpc', 'pd', got 'lqr'" in problems
@@ -60,9 +60,9 @@ def test_unknown_options_are_rejected():
 
 
 def test_make_controller_picks_the_mode():
-    assert isinstance(make_controller(ControllerSettings(mode="pd")), PDController)
-    with pytest.raises(ValueError, match="MPCController needs mode 'mpc', got 'pd'"):
-        MPCController(ControllerSettings(mode="pd"))
+    assert isinstance(make_controller(ControllerSettings(mode="pd")), PdCore)
+    with pytest.raises(ValueError, match="MpcCore needs mode 'mpc', got 'pd'"):
+        MpcCore(ControllerSettings(mode="pd"))
 
 
 def test_bmflc_options_are_checked():

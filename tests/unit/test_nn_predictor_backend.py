@@ -15,7 +15,7 @@ def feed(core, n, seed=0):
     t = 0.005 * np.arange(n)
     out = None
     for k in range(n):
-        out = core.make_step([0.1 * np.sin(2 * np.pi * 4.0 * t[k]), 0.2 * np.sin(2 * np.pi * 5.0 * t[k])
+        out = core.make_step(t[k], [0.1 * np.sin(2 * np.pi * 4.0 * t[k]), 0.2 * np.sin(2 * np.pi * 5.0 * t[k])
                               + 0.01 * rng.standard_normal()])
     return out.copy()
 
@@ -57,7 +57,7 @@ def test_history_shorter_than_the_network_window_is_refused(tmp_path):
     path = tmp_path / "net.pt"
     save_checkpoint(path, make_checkpoint())
     with pytest.raises(ValueError, match=r"history_length must be >= 200 samples .* got 100"):
-        TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), history_length=100),
+        TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), history_length=100, tremor_delay=0.0),
                             BmflcSettings(window=100))
 
 
@@ -65,7 +65,7 @@ def test_history_shorter_than_the_network_window_is_refused(tmp_path):
 def test_nn_engine_setting_selects_the_engine(tmp_path, engine):
     path = tmp_path / "net.pt"
     save_checkpoint(path, make_checkpoint())
-    core = TremorPredictorCore(PredictorSettings(backend="nn", model_file=str(path), nn_engine=engine))
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=0.0, backend="nn", model_file=str(path), nn_engine=engine))
     assert core.backend.network.engine == engine
     forecast = feed(core, 210)
     expected = NetworkForecast(str(path), 0.005, 20, engine="torchscript").forecast(core.history)

@@ -24,7 +24,7 @@ def test_static_gravity_torque_is_analytical(preset):
         settings = PlantSettings(hand_preset=preset, q0_rud=q[0], q0_fe=q[1])
         plant = WristPlantSimulator(settings)
         holding = -plant.hand.gravity_torque(np.array(q), settings.gravity)
-        state = plant.make_step(H, holding)
+        state = plant.make_step(plant.time + H, holding)
         assert_allclose(state[:2], q, atol=1e-14)
         assert_allclose(state[2:], 0.0, atol=1e-12)
         assert np.linalg.norm(holding) > 0.02  # a real load, not a hand without gravity
@@ -36,7 +36,7 @@ def test_mannequin_gravity_torque_closed_form_in_exudyn():
     for q in POSES:
         plant = WristPlantSimulator(PlantSettings(hand_preset="mannequin", q0_rud=q[0], q0_fe=q[1]))
         tau_fe = 0.400 * STANDARD_GRAVITY * half_length * math.cos(q[1])
-        assert_allclose(plant.make_step(H, (0.0, tau_fe))[2:], 0.0, atol=1e-12)
+        assert_allclose(plant.make_step(plant.time + H, (0.0, tau_fe))[2:], 0.0, atol=1e-12)
 
 
 def _zero_crossing_period(t, x):
@@ -59,7 +59,7 @@ def test_small_oscillation_period_of_the_mannequin(axis):
         hand_preset="mannequin", damping_rud=0.0, damping_fe=0.0, gravity_x=HANGING[0],
         gravity_y=HANGING[1], gravity_z=HANGING[2], q0_rud=q0[0], q0_fe=q0[1]))
     steps = int(10.0 / H)
-    trajectory = np.array([plant.make_step(H, (0.0, 0.0))[axis] for _ in range(steps)])
+    trajectory = np.array([plant.make_step(plant.time + H, (0.0, 0.0))[axis] for _ in range(steps)])
     t = H * np.arange(1, steps + 1)
     assert_allclose(_zero_crossing_period(t, trajectory), expected, rtol=5e-3)
 
@@ -80,7 +80,7 @@ def test_energy_is_conserved_without_damping(preset, gravity, q0, dq0):
     e0 = plant.energy()
     drift = []
     for _ in range(int(10.0 / H)):
-        plant.make_step(H, (0.0, 0.0))
+        plant.make_step(plant.time + H, (0.0, 0.0))
         drift.append(plant.energy() - e0)
     assert np.max(np.abs(drift)) / (e0 - rest) < 1e-4
 
@@ -95,7 +95,7 @@ def test_macro_steps_equal_one_continuous_exudyn_run():
     profile = rng.uniform(-0.6, 0.6, size=(n_macro, 2))
     settings = PlantSettings(hand_preset="cad", q0_rud=0.1, q0_fe=-0.2)
     plant = WristPlantSimulator(settings)
-    stepped = np.array([plant.make_step(H, profile[k]) for k in range(n_macro)])
+    stepped = np.array([plant.make_step(plant.time + H, profile[k]) for k in range(n_macro)])
 
     sc, mbs, node, tree = build_exudyn_model(settings, plant.hand)
     recorded = {}
@@ -126,22 +126,22 @@ def test_end_stops_catch_a_hand_pushed_past_the_range_of_motion():
     settings = PlantSettings(hand_preset="mannequin")
     plant = WristPlantSimulator(settings)
     for _ in range(400):
-        state = plant.make_step(H, push)
+        state = plant.make_step(plant.time + H, push)
     # static penetration ~ torque / stiffness (3 / 100 and 5 / 100 rad) plus gravity
     assert settings.stop_rud_lower - 0.05 < state[0] < settings.stop_rud_lower
     assert settings.stop_fe_lower - 0.07 < state[1] < settings.stop_fe_lower
     free = WristPlantSimulator(PlantSettings(hand_preset="mannequin", end_stops=False))
     for _ in range(400):
-        free_state = free.make_step(H, push)
+        free_state = free.make_step(free.time + H, push)
     assert free_state[1] < settings.stop_fe_lower - 0.5
 
 
 def test_time_follows_an_integer_step_counter():
     plant = WristPlantSimulator(PlantSettings(), start_time=1.0)
     for _ in range(2000):
-        plant.make_step(H, (0.0, 0.0))
+        plant.make_step(plant.time + H, (0.0, 0.0))
     assert plant.time == 1.0 + 2000 * H  # exact: t = t0 + k*h, no accumulated sum
-    plant.make_step(0.002, (0.0, 0.0))
+    plant.make_step(plant.time + 0.002, (0.0, 0.0))
     assert_allclose(plant.time, 11.002, rtol=0, atol=1e-12)
 
 
@@ -151,7 +151,7 @@ def test_trajectory_does_not_depend_on_the_start_time(with_exoskeleton):
     from_zero, from_later = WristPlantSimulator(settings), WristPlantSimulator(settings, start_time=-3.25)
     for k in range(100):
         torque = (0.2 * np.sin(0.1 * k), 0.4)
-        assert_allclose(from_later.make_step(H, torque), from_zero.make_step(H, torque), rtol=0, atol=1e-12)
+        assert_allclose(from_later.make_step(from_later.time + H, torque), from_zero.make_step(from_zero.time + H, torque), rtol=0, atol=1e-12)
     assert_allclose(from_later.time, -3.25 + 100 * H, atol=1e-12)
 
 
@@ -171,7 +171,7 @@ def test_settings_report_every_problem_at_once():
 def test_internal_step_longer_than_the_macro_step_is_rejected():
     plant = WristPlantSimulator(PlantSettings(internal_step=1e-3))
     with pytest.raises(ValueError, match=r"internal_step must be in \(0, 0.0005\] s"):
-        plant.make_step(0.0005, (0.0, 0.0))
+        plant.make_step(plant.time + 0.0005, (0.0, 0.0))
 
 
 def test_first_order_hold_ramps_the_tremor_inside_the_step():
@@ -182,24 +182,24 @@ def test_first_order_hold_ramps_the_tremor_inside_the_step():
 
     tremor = HarmonicSignal.random(np.arange(3.0, 6.01, 0.5), 0.1, seed=0).value(H * np.arange(401))
     hanging = dict(hand_preset="mannequin", gravity_x=0.0, gravity_y=STANDARD_GRAVITY, gravity_z=0.0)
-    ramped = WristPlantSimulator(PlantSettings(tremor_hold="first", **hanging))
+    ramped = WristPlantSimulator(PlantSettings(tremor_hold="first_order", **hanging))
     held = WristPlantSimulator(PlantSettings(**hanging))
     fine = WristPlantSimulator(PlantSettings(internal_step=1e-4, **hanging))
     ramp_error = held_error = 0.0
     for k in range(400):
         slope = (tremor[k + 1] - tremor[k]) / H
-        a = ramped.make_step(H, (0.0, 0.0), tremor[k], (0.0, 0.0), slope)
-        b = held.make_step(H, (0.0, 0.0), tremor[k])
+        a = ramped.make_step(ramped.time + H, (0.0, 0.0), tremor[k], (0.0, 0.0), slope)
+        b = held.make_step(held.time + H, (0.0, 0.0), tremor[k])
         for j in range(50):
-            c = fine.make_step(1e-4, (0.0, 0.0), tremor[k] + (j + 0.5) * 1e-4 * slope)
+            c = fine.make_step(fine.time + 1e-4, (0.0, 0.0), tremor[k] + (j + 0.5) * 1e-4 * slope)
         ramp_error = max(ramp_error, np.max(np.abs(a - c)[:2]))
         held_error = max(held_error, np.max(np.abs(b - c)[:2]))
     assert ramp_error < 5e-5 and held_error > 100 * ramp_error
 
 
 def test_first_order_hold_without_a_slope_is_the_zero_order_hold():
-    ramped = WristPlantSimulator(PlantSettings(tremor_hold="first", q0_fe=0.2))
+    ramped = WristPlantSimulator(PlantSettings(tremor_hold="first_order", q0_fe=0.2))
     held = WristPlantSimulator(PlantSettings(q0_fe=0.2))
     for k in range(50):
-        assert_allclose(ramped.make_step(H, (0.1, 0.2), (0.05, -0.05)), held.make_step(H, (0.1, 0.2), (0.05, -0.05)),
+        assert_allclose(ramped.make_step(ramped.time + H, (0.1, 0.2), (0.05, -0.05)), held.make_step(held.time + H, (0.1, 0.2), (0.05, -0.05)),
                         rtol=0, atol=0)

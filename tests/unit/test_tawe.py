@@ -53,7 +53,7 @@ def test_closure_holds_within_1e9_over_a_60_s_run():
     worst = 0.0
     for k in range(int(60.0 / H)):
         t = k * H
-        plant.make_step(H, (0.3 * np.sin(2.1 * t), 0.6 + 0.5 * np.sin(1.3 * t)),
+        plant.make_step(plant.time + H, (0.3 * np.sin(2.1 * t), 0.6 + 0.5 * np.sin(1.3 * t)),
                         (0.1 * np.sin(31.4 * t), 0.1 * np.cos(28.0 * t)))
         worst = max(worst, np.max(np.abs(plant.closure_residual())))
     assert worst < 1e-9
@@ -64,7 +64,7 @@ def test_closure_error_is_the_largest_closure_residual():
     Exudyn) against the kinematic residual of wrist_model; 0 without the exoskeleton."""
     plant = _plant(dq0_fe=2.0)
     for k in range(40):
-        plant.make_step(H, (0.5, -0.4), (0.1 * np.sin(31.4 * k * H), 0.0))
+        plant.make_step(plant.time + H, (0.5, -0.4), (0.1 * np.sin(31.4 * k * H), 0.0))
         assert_allclose(plant.closure_error(), np.max(np.abs(plant.closure_residual())), rtol=1e-3, atol=1e-14)
     assert plant.closure_error() > 0.0
     assert WristPlantSimulator(PlantSettings()).closure_error() == 0.0
@@ -97,7 +97,7 @@ def test_closed_chain_conserves_energy_without_damping(gravity_z, internal_step,
     e0 = _total_energy(plant)
     drift = 0.0
     for _ in range(200):
-        plant.make_step(H, (0.0, 0.0))
+        plant.make_step(plant.time + H, (0.0, 0.0))
         drift = max(drift, abs(_total_energy(plant) - e0))
     assert drift / abs(e0) < tolerance
 
@@ -134,15 +134,15 @@ def test_held_torque_jumps_are_integrated_to_second_order():
     plant = _plant(end_stops=False)
     torques = [(3.0, -2.0), (-1.0, 2.5), (0.5, 0.0), (2.0, 1.0)]
     expected = reduced_model_rk4(TaweReducedModel(plant.hand), plant.state, plant.exo_angles, torques, 2.5e-4)
-    measured = np.array([plant.make_step(H, u) for u in torques])
+    measured = np.array([plant.make_step(plant.time + H, u) for u in torques])
     assert np.abs(measured[:, :2] - expected[:, :2]).max() < JUMP_TOLERANCE
 
 
 def test_actuators_drive_the_wrist_through_the_linkage():
     free, driven = _plant(gravity_z=0.0), _plant(gravity_z=0.0)
     for _ in range(40):
-        a = free.make_step(H, (0.0, 0.0))
-        b = driven.make_step(H, (0.0, 0.2))  # w2 only
+        a = free.make_step(free.time + H, (0.0, 0.0))
+        b = driven.make_step(driven.time + H, (0.0, 0.2))  # w2 only
     assert np.max(np.abs(b[:2] - a[:2])) > 1e-3
     assert_allclose(free.state[:2], [0.1, 0.3], atol=1e-9)  # nothing moves without load
 
@@ -151,5 +151,5 @@ def test_exo_internal_step_is_checked():
     assert PlantSettings(exo_internal_step=0.01).validate() == ["exo_internal_step must be in (0, 0.005] s, got 0.01"]
     plant = _plant(exo_internal_step=5e-3)
     with pytest.raises(ValueError, match=r"exo_internal_step must be in \(0, 0.0025\] s"):
-        plant.make_step(0.0025, (0.0, 0.0))
+        plant.make_step(plant.time + 0.0025, (0.0, 0.0))
     assert plant.internal_steps(H) == 1 and _plant().internal_steps(H) == 2

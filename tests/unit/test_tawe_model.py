@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from controller_fmu import ControllerSettings, MPCController
+from controller_fmu import ControllerSettings, MpcCore
 from controller_fmu.nominal_model import nominal_model_from_settings
 from controller_fmu.tawe_model import TaweNominalModel
 from plant_exudyn import PlantSettings, WristPlantSimulator
@@ -111,11 +111,11 @@ def test_velocity_terms_conserve_the_kinetic_energy():
 def hold_posture(controller, plant, steps, tremor=np.zeros(2), preview=None):
     x = plant.state
     for _ in range(steps):
-        step = controller.make_step(x, np.zeros((20, 4)), preview)
+        step = controller.make_step(plant.time, x, np.zeros((20, 4)), preview)
         assert not step.fallback_active
         lower, upper = controller.settings.torque_bounds
         assert np.all(step.u >= lower) and np.all(step.u <= upper)
-        x = plant.make_step(H, step.u, tremor)
+        x = plant.make_step(plant.time + H, step.u, tremor)
     return x
 
 
@@ -126,10 +126,10 @@ def test_mpc_with_the_tawe_model_holds_the_closed_chain_plant():
     through E, the wrist-torque map, not through the actuator map B."""
     settings = ControllerSettings(with_exoskeleton=True, time_budget=10.0)
     plant_settings = PlantSettings(with_exoskeleton=True, q0_rud=0.1, q0_fe=0.2)
-    x = hold_posture(MPCController(settings), WristPlantSimulator(plant_settings), 100)
+    x = hold_posture(MpcCore(settings), WristPlantSimulator(plant_settings), 100)
     assert np.abs(x[:2]).max() < 2e-4 and np.abs(x[2:]).max() < 1e-3
     disturbance = np.array([0.4, -0.3])
-    blind = hold_posture(MPCController(settings), WristPlantSimulator(plant_settings), 100, disturbance)
-    informed = hold_posture(MPCController(settings), WristPlantSimulator(plant_settings), 100, disturbance,
+    blind = hold_posture(MpcCore(settings), WristPlantSimulator(plant_settings), 100, disturbance)
+    informed = hold_posture(MpcCore(settings), WristPlantSimulator(plant_settings), 100, disturbance,
                             np.tile(disturbance, (20, 1)))
     assert np.abs(informed[:2]).max() < 0.1 * np.abs(blind[:2]).max()

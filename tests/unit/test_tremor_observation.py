@@ -66,7 +66,7 @@ def test_zero_delay_only_on_purpose_and_then_a_warning():
     core, samples = run(TremorSourceSettings(seed=4, tremor_delay=0.0), 50)
     assert_allclose([s.torque_obs for s in samples], [s.torque for s in samples], atol=0)
     [warning] = core.warnings
-    assert warning.startswith("tremor_delay = 0: tremor_obs_* is the very sample the plant integrates")
+    assert warning.startswith("tremor_delay = 0: tau_tremor_obs_* is the very sample the plant integrates")
 
 
 def test_preview_is_the_true_tremor_over_the_horizon_only_when_asked():

@@ -6,15 +6,15 @@ from numpy.testing import assert_allclose
 from cosim_common.settings import SettingsError
 from tremor_sources.csv_table import TableFileError
 from tremor_sources.harmonics import quasi_periodic_reference
-from tremor_sources.reference import PREVIEW_STEPS, ReferenceSettings, ReferenceTrajectory
+from tremor_sources.reference import PREVIEW_STEPS, ReferenceSettings, ReferenceTrajectoryCore
 
 H = 0.005
 
 
 def test_quasi_periodic_preview_is_the_authors_reference_at_t_plus_k_h():
-    reference = ReferenceTrajectory(ReferenceSettings(seed=7))
+    reference = ReferenceTrajectoryCore(ReferenceSettings(seed=7))
     signal = quasi_periodic_reference(seed=7)
-    angles, rates = reference.preview(2.5)
+    angles, rates = reference.make_step(2.5)
     times = 2.5 + H * np.arange(PREVIEW_STEPS + 1)
     assert_allclose(angles, signal.value(times), atol=0)
     assert_allclose(rates, signal.rate(times), atol=0)
@@ -23,7 +23,7 @@ def test_quasi_periodic_preview_is_the_authors_reference_at_t_plus_k_h():
 
 def test_constant_posture():
     # any seed is accepted: the master hands the scenario's seed to every FMU that has one
-    angles, rates = ReferenceTrajectory(ReferenceSettings(mode="constant", constant_fe=-0.3, seed=9)).preview(4.0)
+    angles, rates = ReferenceTrajectoryCore(ReferenceSettings(mode="constant", constant_fe=-0.3, seed=9)).make_step(4.0)
     assert_allclose(angles, np.tile([0.0, -0.3], (21, 1)), atol=0)
     assert_allclose(rates, 0.0, atol=0)
 
@@ -37,14 +37,14 @@ def test_file_replay_interpolates_and_differentiates(tmp_path):
     t = np.arange(0.0, 2.0, 0.01)
     rows = np.column_stack([t, 0.1 * t, np.sin(t)])
     path = write_csv(tmp_path / "ref.csv", ["time_s", "q_rud_rad", "q_fe_rad"], rows)
-    reference = ReferenceTrajectory(ReferenceSettings(mode="file", file=str(path)))
-    angles, rates = reference.preview(0.5)
+    reference = ReferenceTrajectoryCore(ReferenceSettings(mode="file", file=str(path)))
+    angles, rates = reference.make_step(0.5)
     times = 0.5 + H * np.arange(21)
     assert_allclose(angles[:, 0], 0.1 * times, atol=1e-12)
     assert_allclose(angles[:, 1], np.sin(times), atol=2e-5)
     assert_allclose(rates[:, 0], 0.1, atol=1e-9)
     assert_allclose(rates[:, 1], np.cos(times), atol=1e-3)
-    end_angles, end_rates = reference.preview(5.0)  # after the file: last posture, at rest
+    end_angles, end_rates = reference.make_step(5.0)  # after the file: last posture, at rest
     assert_allclose(end_angles, np.tile(rows[-1, 1:], (21, 1)), atol=0)
     assert_allclose(end_rates, 0.0, atol=0)
 
@@ -53,7 +53,7 @@ def test_file_rates_are_used_when_given(tmp_path):
     t = np.arange(0.0, 1.0, 0.01)
     rows = np.column_stack([t, 0 * t, 0 * t, 0 * t + 0.3, 0 * t - 0.2])
     path = write_csv(tmp_path / "ref.csv", ["time_s", "q_rud_rad", "q_fe_rad", "dq_rud_rad_s", "dq_fe_rad_s"], rows)
-    _, rates = ReferenceTrajectory(ReferenceSettings(mode="file", file=str(path))).preview(0.2)
+    _, rates = ReferenceTrajectoryCore(ReferenceSettings(mode="file", file=str(path))).make_step(0.2)
     assert_allclose(rates, np.tile([0.3, -0.2], (21, 1)), atol=1e-12)
 
 
@@ -68,7 +68,7 @@ def test_file_rates_are_used_when_given(tmp_path):
 def test_bad_files_name_the_file_and_column(tmp_path, header, rows, message):
     path = write_csv(tmp_path / "bad.csv", header, rows)
     with pytest.raises(TableFileError) as info:
-        ReferenceTrajectory(ReferenceSettings(mode="file", file=str(path)))
+        ReferenceTrajectoryCore(ReferenceSettings(mode="file", file=str(path)))
     assert str(path) in str(info.value) and message in str(info.value)
 
 
@@ -84,4 +84,4 @@ def test_bad_files_name_the_file_and_column(tmp_path, header, rows, message):
 def test_bad_settings_name_the_field(settings, message):
     assert message in settings.validate()
     with pytest.raises(SettingsError):
-        ReferenceTrajectory(settings)
+        ReferenceTrajectoryCore(settings)

@@ -1,4 +1,4 @@
-"""Unit tests of the replayed tremor: a synthetic subject of the [data] issue, turned into a
+"""Unit tests of the replayed tremor: a synthetic subject (tremor_data.synthetic), turned into a
 torque by inverse dynamics of the nominal hand (no FMI)."""
 import numpy as np
 import pytest
@@ -39,7 +39,7 @@ def test_replayed_torque_drives_the_plant_along_the_recorded_tremor(subject_reco
     rate0 = np.interp(0.0, tremor.time, np.gradient(tremor.angles[:, 1], tremor.time))
     plant = WristPlantSimulator(PlantSettings(hand_preset="cad", q0_fe=float(angle[0]), dq0_fe=float(rate0)))
     hold = -hand_preset("cad").gravity_torque(np.zeros(2))
-    q = np.array([plant.make_step(h, hold, tremor.torque(tk + h / 2))[:2] for tk in t[:-1]])
+    q = np.array([plant.make_step(tk + h, hold, tremor.torque(tk + h / 2))[:2] for tk in t[:-1]])
     amplitude = np.max(np.abs(angle))
     assert amplitude > np.radians(2.0)
     assert np.max(np.abs(q[:, 1] - angle[1:])) < 0.05 * amplitude

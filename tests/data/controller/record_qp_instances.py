@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller_fmu import ControllerSettings, MPCController
+from controller_fmu import ControllerSettings, MpcCore
 from plant_exudyn import PlantSettings, WristPlantSimulator
 from tremor_sources.harmonics import HarmonicSignal, quasi_periodic_reference
 
@@ -67,7 +67,7 @@ def record(samples_per_scenario=55, steps=400):
     rng = np.random.default_rng(2026)
     rows = {k: [] for k in ("scenario", "x0", "u_last", "reference", "tremor", "u0", "u_plan")}
     for index, (name, (value, rate, tremor)) in enumerate(scenario_references().items()):
-        controller = MPCController(ControllerSettings(solver="piqp", time_budget=10.0,
+        controller = MpcCore(ControllerSettings(solver="piqp", time_budget=10.0,
                                                       **SCENARIO_SETTINGS.get(name, {})))
         q0 = value(0.0)
         plant = WristPlantSimulator(PlantSettings(q0_rud=float(q0[0]), q0_fe=float(q0[1])))
@@ -79,7 +79,7 @@ def record(samples_per_scenario=55, steps=400):
             reference = np.hstack([value(times), rate(times)])
             tremor_preview = np.zeros((N, 2)) if tremor is None else tremor.value(times)
             u_last = controller.command.last.copy()
-            step = controller.make_step(x, reference, tremor_preview)
+            step = controller.make_step(plant.time, x, reference, tremor_preview)
             if k in picked:
                 rows["scenario"].append(index)
                 rows["x0"].append(x)
@@ -89,7 +89,7 @@ def record(samples_per_scenario=55, steps=400):
                 rows["u0"].append(step.u)
                 rows["u_plan"].append(step.plan.u)
             tau_tremor = (0.0, 0.0) if tremor is None else tremor.value(t)
-            x = plant.make_step(H, step.u, tau_tremor)
+            x = plant.make_step(plant.time + H, step.u, tau_tremor)
     names = list(scenario_references())
     np.savez_compressed(OUT, scenario_names=np.array(names),
                         scenario_settings=np.array([json.dumps(SCENARIO_SETTINGS.get(n, {})) for n in names]),
