@@ -167,8 +167,8 @@ MALFORMED = [
      "algorithm must be one of gauss-seidel, jacobi, got 'rk4'"),
     ("missing FMU file", 'stop_time = 1.0\n[fmus.plant]\nfmu = "nowhere/Missing.fmu"\n',
      "no such FMU file"),
-    ("unknown project FMU", 'stop_time = 1.0\n[fmus.plant]\nfmu = "WristPlantt"\n',
-     "unknown FMU 'WristPlantt'"),
+    ("a name without a catalogue", 'stop_time = 1.0\n[fmus.plant]\nfmu = "WristPlant"\n',
+     "'WristPlant' is not a path to an .fmu file (no FMU catalogue resolves names here)"),
     ("unknown parameter", 'stop_time = 1.0\n[fmus.plant]\nfmu = "{plant}"\nparameters = {{ mass_scal = 2.0 }}\n',
      "WristPlant has no variable 'mass_scal' (did you mean mass_scale?)"),
     ("parameter type mismatch", 'stop_time = 1.0\n[fmus.plant]\nfmu = "{plant}"\nparameters = {{ hand_preset = 3 }}\n',
@@ -215,6 +215,14 @@ def test_malformed_scenario_is_rejected_with_its_message(tmp_path, wristplant_fm
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     assert message in str(info.value)
+
+
+def test_the_project_catalogue_names_its_fmus_and_refuses_others(tmp_path):
+    from tremorsim.run import load_scenario as load_project_scenario
+
+    path = write_scenario(tmp_path, 'stop_time = 1.0\n[fmus.plant]\nfmu = "WristPlantt"\n')
+    with pytest.raises(ScenarioError, match="unknown FMU 'WristPlantt'; this project builds: WristPlant, "):
+        load_project_scenario(path)
 
 
 def test_every_problem_is_listed_at_once(tmp_path, wristplant_fmu):

@@ -18,7 +18,7 @@ def test_both_engines_in_the_fmu_match_the_core(tmp_path, project_fmu):
     core = TremorPredictorCore(PredictorSettings(tremor_delay=0.0, backend="nn", model_file=str(path), nn_engine="torchscript"))
     expected = [core.make_step(k * 0.005, row).copy() for k, row in enumerate(samples)]
     for engine in ("onnxruntime", "torchscript"):
-        inst = predictor.initialized(engine, backend="nn", model_file=str(path), nn_engine=engine)
+        inst = predictor.initialized(engine, backend="nn", model_file=str(path), nn_engine=engine, tremor_delay=0.0)
         previews, ready = run_fmu(inst, samples)
         assert ready[-1]
         assert_allclose(previews, expected, rtol=0, atol=1e-5)

@@ -218,7 +218,7 @@ def test_a_loop_reading_the_observed_tremor_passes(tmp_path, loop_fmus, options)
      [f"predictor.tau_tremor_obs_{a} reads source.tau_tremor_obs_{a} with source.tremor_delay = 0: the sample the plant "
       "integrates over the same step; use a delay of at least one step" for a in ("rud", "fe")]),
     ({"source": "tremor_delay = 0.02"}, wiring_problems,
-     ["predictor.tremor_delay = 0 s but source.tremor_delay = 0.02 s: the forecasts would be for the wrong "
+     ["predictor.tremor_delay = 0.005 s but source.tremor_delay = 0.02 s: the forecasts would be for the wrong "
       "times; set both alike"] * 2),
     ({"predictor": 'backend = "oracle", tremor_delay = 0.005', "extra": ORACLE_CONNECTION}, wiring_problems,
      ["predictor.tau_tremor_future_rud[1] (backend oracle) is not fed by a tremor source with oracle_preview = "
@@ -262,14 +262,14 @@ def test_the_trace_goes_through_feedthrough_relays_and_stops_at_a_step_delay():
                          var("y_rud", "output", relay_feedthrough), var("y_fe", "output", relay_feedthrough))
         predictor = instance("predictor", var("tau_tremor_obs_rud", "input"), var("tau_tremor_obs_fe", "input"))
         connections = [Connection("source", f"tau_tremor_{a}", "relay", f"u_{a}") for a in ("rud", "fe")]
-        connections += [Connection("relay", f"y_{a}", "predictor", f"tremor_{a}") for a in ("rud", "fe")]
+        connections += [Connection("relay", f"y_{a}", "predictor", f"tau_tremor_obs_{a}") for a in ("rud", "fe")]
         return Scenario(name="relay", description="", start_time=0.0, stop_time=1.0, step_size=H, seed=0,
                         algorithm="gauss-seidel", instances=(source, relay, predictor),
                         connections=tuple(connections), record=())
 
     flagged = timing_problems(scenario(relay_feedthrough=True))
     assert len(flagged) == 4  # each predictor input reaches both true tremor outputs through the relay
-    assert flagged[0].startswith("predictor.tremor_rud reads source.tau_tremor_rud: the true tremor")
+    assert flagged[0].startswith("predictor.tau_tremor_obs_rud reads source.tau_tremor_rud: the true tremor")
     assert timing_problems(scenario(relay_feedthrough=False)) == []
 
 

@@ -62,6 +62,7 @@ def test_mpc_tracking_meets_the_thesis_bounds_and_equals_the_plain_loop(tmp_path
     _, limits = run_limits(run)
     for axis, (low, high) in limits.items():
         assert np.all((low <= run[f"controller.tau_exo_{axis}"]) & (run[f"controller.tau_exo_{axis}"] <= high))
+    u_rud, u_fe = run["controller.tau_exo_rud"], run["controller.tau_exo_fe"]
     assert not np.any(run["controller.fallback_active"])
     # The reference FMU forms its preview times as t + j*h, the plain loop as (k + j)*h:
     # they differ in the last bit, and PIQP's interior-point iterations carry that to
