@@ -85,9 +85,9 @@ class LinkCounters:
     stale: int
 
 
-class DeviceBridge:
-    """A session with one device: ``connect(t0, h)`` (HELLO), then ``step`` per communication
-    step, ``close()`` (BYE)."""
+class DeviceBridgeCore:
+    """A session with one device: ``connect(t0)`` (HELLO), then ``make_step(t, torques)`` per
+    communication step (the cores' step protocol, ``cosim_common.core``), ``close()`` (BYE)."""
 
     def __init__(self, settings: BridgeSettings | None = None):
         self.settings = settings if settings is not None else BridgeSettings()
@@ -99,6 +99,7 @@ class DeviceBridge:
         self.round_trip = 0.0       # s, the last step's (host clock)
         self.device_time = 0.0      # s, the device's clock at its last answer
         self.device_status = 0
+        self.time = 0.0             # s, the communication point of the device's last state
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._socket.connect(self.address)  # answers from anywhere else are not delivered
 
@@ -110,21 +111,25 @@ class DeviceBridge:
         """Start the session at ``t0`` (s); return the device's initial state
         [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s)."""
         self.seq = 0
+        self.time = t0
         h = self.settings.step_size
         packet = lambda send_ns: proto.pack_hello(self.session, t0, send_ns, h)
         return self._exchange(packet, t0, self.settings.connect_timeout, self.settings.connect_timeout,
                               f"HELLO at t = {t0:g} s")
 
-    def step(self, t: float, h: float, torques) -> tuple[float, ...]:
-        """Send the eight ``COMMAND_NAMES`` torques for [t, t + h); return the state at t + h."""
-        if not math.isclose(h, self.settings.step_size, rel_tol=1e-9):
-            raise DeviceError(f"communicationStepSize must equal step_size = {self.settings.step_size:g} s "
-                              f"(the device's), got {h!r}")
+    def make_step(self, t: float, torques) -> tuple[float, ...]:
+        """Send the eight ``COMMAND_NAMES`` torques for [time, t); return the state at ``t`` (s)."""
+        start, h = self.time, self.settings.step_size
+        if not math.isclose(t - start, h, rel_tol=1e-9):
+            raise DeviceError(f"communicationStepSize must equal step_size = {h:g} s (the device's), "
+                              f"got {t - start!r}")
         self.seq += 1
         seq = self.seq
-        packet = lambda send_ns: proto.pack_command(self.session, seq, t, send_ns, torques, h)
-        return self._exchange(packet, t + h, self.settings.timeout, self.settings.watchdog,
-                              f"COMMAND {seq} at t = {t:g} s")
+        packet = lambda send_ns: proto.pack_command(self.session, seq, start, send_ns, torques, h)
+        state = self._exchange(packet, t, self.settings.timeout, self.settings.watchdog,
+                               f"COMMAND {seq} at t = {start:g} s")
+        self.time = t
+        return state
 
     def _exchange(self, make_packet, t_answer: float, timeout: float, watchdog: float, what: str):
         s = self.settings

@@ -43,10 +43,10 @@ class DeviceBridgeFacade(CosimFacade):
     )
 
     def make_core(self):
-        from device_bridge.bridge import DeviceBridge
+        from device_bridge.bridge import DeviceBridgeCore
 
         settings = settings_from_parameters(BridgeSettings, self.values)
-        bridge = DeviceBridge(settings)
+        bridge = DeviceBridgeCore(settings)
         try:
             self._state = bridge.connect(self.start_time)
         except Exception:
@@ -67,7 +67,7 @@ class DeviceBridgeFacade(CosimFacade):
 
     def step(self, current_time: float, step_size: float) -> None:
         v = self.values
-        self._publish(self.core.step(current_time, step_size, [v[name] for name in TORQUE_INPUTS]))
+        self._publish(self.core.make_step(current_time + step_size, [v[name] for name in TORQUE_INPUTS]))
 
     def terminate(self):
         if self.core is not None:

@@ -22,7 +22,7 @@ def register_commands(subparsers) -> None:
     p = subparsers.add_parser(
         "device-emulator", help="the plant as a real-time device on 127.0.0.1 (DeviceBridge protocol, "
         "docs/device_protocol.md), with optional latency, jitter and loss",
-        epilog="examples:\n  tremorsim device-emulator --set tremor_hold=first &\n"
+        epilog="examples:\n  tremorsim device-emulator --set tremor_hold=first_order &\n"
         "  tremorsim run posture_tremor_mpc_device --realtime\n"
         "  tremorsim device-emulator --port 0 --latency 0.0005 --jitter 0.0005 --loss 0.01 --sessions 1",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -36,7 +36,7 @@ def register_commands(subparsers) -> None:
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=int, default=getattr(defaults, name),
                        help=f"{_setting_text(EmulatorSettings, name)} (default {getattr(defaults, name)})")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a plant setting (those of the WristPlant FMU's parameters), e.g. tremor_hold=first; repeatable")
+                   help="a plant setting (those of the WristPlant FMU's parameters), e.g. tremor_hold=first_order; repeatable")
     p.set_defaults(func=cmd_device_emulator)
 
 

@@ -219,7 +219,7 @@ class DeviceEmulator:
             log(f"device time {self.device_time(now):.3f} s: no command for {self.settings.watchdog:g} s "
                 f"(watchdog), safe state: zero exo torque, the plant free-running from t = {session.t_sim:g} s")
         while session.safe_tick_ns <= now:  # free run on the device's clock
-            session.state = tuple(float(v) for v in session.plant.make_step(session.step_size, (0.0, 0.0)))
+            session.state = tuple(float(v) for v in session.plant.make_step(session.plant.time + session.step_size, (0.0, 0.0)))
             session.t_sim += session.step_size
             session.safe_tick_ns += h_ns
 
@@ -280,7 +280,7 @@ class DeviceEmulator:
             else:
                 session.status &= ~proto.STATUS_LATE_COMMAND
             session.last_command_ns = now
-            state = session.plant.make_step(step_size, torques[0:2], torques[2:4], torques[4:6], torques[6:8])
+            state = session.plant.make_step(session.plant.time + step_size, torques[0:2], torques[2:4], torques[4:6], torques[6:8])
             session.state = tuple(float(v) for v in state)
             session.t_sim = session.plant.time
         session.seq = header.seq

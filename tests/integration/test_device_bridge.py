@@ -14,9 +14,9 @@ import pytest
 
 from orchestrator.master import CosimulationFailed
 from orchestrator.recorder import load_run
-from orchestrator.run import run_scenario
+from tremorsim.run import run_scenario
 
-PLANT = ["--set", "hand_preset=cad", "--set", "tremor_hold=first"]
+PLANT = ["--set", "hand_preset=cad", "--set", "tremor_hold=first_order"]
 STATE = ("plant.q_rud", "plant.q_fe", "plant.dq_rud", "plant.dq_fe")
 
 
@@ -27,7 +27,7 @@ class Emulator:
         # the device's watchdog: generous unless a test sets it (this machine may be shared)
         watchdog = [] if "--watchdog" in options else ["--watchdog", "10"]
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "orchestrator.cli", "device-emulator", "--port", "0", "--idle-exit", "120",
+            [sys.executable, "-m", "tremorsim.cli", "device-emulator", "--port", "0", "--idle-exit", "120",
              "--max-duration", "600", *PLANT, *watchdog, *options],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         first = self.process.stdout.readline()
@@ -148,17 +148,17 @@ def test_a_pause_longer_than_the_device_watchdog_puts_it_in_its_safe_state(emula
     """The device's own watchdog: the host stops sending for longer than it; the device
     holds zero exo torque and lets the plant run on its clock, and says so in every
     answer, which the bridge turns into an error."""
-    from device_bridge.bridge import BridgeSettings, DeviceBridge, DeviceError
+    from device_bridge.bridge import BridgeSettings, DeviceBridgeCore, DeviceError
 
     device = emulator("--watchdog", "0.05")
-    bridge = DeviceBridge(BridgeSettings(device_port=device.port))
+    bridge = DeviceBridgeCore(BridgeSettings(device_port=device.port))
     try:
         bridge.connect(0.0)
         for k in range(5):
-            bridge.step(k * 0.005, 0.005, [0.0] * 8)
+            bridge.make_step((k + 1) * 0.005, [0.0] * 8)
         time.sleep(0.3)
         with pytest.raises(DeviceError, match="safe state"):
-            bridge.step(0.025, 0.005, [0.0] * 8)
+            bridge.make_step(0.030, [0.0] * 8)
     finally:
         bridge.close()
     assert "no command for 0.05 s (watchdog), safe state" in device.stop()

@@ -7,7 +7,7 @@ import threading
 import pytest
 
 from cosim_common import device_protocol as proto
-from device_bridge.bridge import BridgeSettings, DeviceBridge, DeviceError
+from device_bridge.bridge import BridgeSettings, DeviceBridgeCore, DeviceError
 
 H = 0.005
 
@@ -93,7 +93,7 @@ def state(header, seq=None, t_sim=None, status=0, q=(0.0, 0.0, 0.0, 0.0)):
 
 def bridge_with(answer, **settings):
     device = ScriptedDevice(answer)
-    bridge = DeviceBridge(BridgeSettings(device_port=device.port, **settings))
+    bridge = DeviceBridgeCore(BridgeSettings(device_port=device.port, **settings))
     return device, bridge
 
 
@@ -111,8 +111,8 @@ def test_a_lost_answer_is_resent_counted_and_its_late_copy_dropped_as_stale():
     device, bridge = bridge_with(answer, timeout=0.01, watchdog=0.2)
     try:
         assert bridge.connect(0.0) == (0.0, 0.0, 0.0, 0.0)
-        assert bridge.step(0.0, H, [0.0] * 8)[0] == 1.0
-        bridge.step(H, H, [0.0] * 8)
+        assert bridge.make_step(H, [0.0] * 8)[0] == 1.0
+        bridge.make_step(2 * H, [0.0] * 8)
         assert (bridge.lost, bridge.stale) == (1, 1)
         assert [h.seq for h in device.received if h.type == proto.COMMAND] == [1, 1, 2]
     finally:
@@ -135,7 +135,7 @@ def test_each_violation_is_a_device_error_naming_it(rule, answer, words):
     try:
         bridge.connect(0.0)
         with pytest.raises(DeviceError, match=words):
-            bridge.step(0.0, H, [0.0] * 8)
+            bridge.make_step(H, [0.0] * 8)
     finally:
         bridge.close()
         device.close()
@@ -143,7 +143,7 @@ def test_each_violation_is_a_device_error_naming_it(rule, answer, words):
 
 def test_settings_list_every_problem():
     with pytest.raises(ValueError) as info:
-        DeviceBridge(BridgeSettings(device_host="lab-device", device_port=0, timeout=0.1, watchdog=0.05))
+        DeviceBridgeCore(BridgeSettings(device_host="lab-device", device_port=0, timeout=0.1, watchdog=0.05))
     text = str(info.value)
     assert "device_host must be an IPv4 address" in text and "device_port must be an integer in [1, 65535]" in text
     assert "timeout must be in (0, 0.05] s" in text
