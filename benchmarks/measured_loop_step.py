@@ -17,7 +17,7 @@ import numpy as np
 
 def run_once(name: str, seconds: float) -> dict[str, np.ndarray]:
     from orchestrator.master import CoSimulation
-    from orchestrator.scenario import load_scenario
+    from tremorsim.run import load_scenario
 
     scenario = load_scenario(name, {"stop_time": seconds})
     with CoSimulation(scenario) as cosim:

@@ -94,7 +94,7 @@ class ActuatorSettings:
         return p
 
 
-class Actuator:
+class ActuatorCore:
     """``make_step(t, tau_cmd, dq)`` -> the mean joint torque [RUD, FE] (N*m) over
     [t, t + sample_time), for the command ``tau_cmd`` set at t and the joint rate ``dq``
     (rad/s) at t; then the actuator's state is at t + sample_time. Call once per step."""

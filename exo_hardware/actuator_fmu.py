@@ -10,7 +10,7 @@ import math
 
 from cosim_common.contract import AXES, AXIS_WORDS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from exo_hardware.actuator import Actuator, ActuatorSettings
+from exo_hardware.actuator import ActuatorCore, ActuatorSettings
 
 COMMANDS = tuple(f"tau_cmd_{axis}" for axis in AXES)
 RATES = tuple(f"dq_{axis}" for axis in AXES)
@@ -33,7 +33,7 @@ class ActuatorFacade(CosimFacade):
     )
 
     def make_core(self):
-        return Actuator(settings_from_parameters(ActuatorSettings, self.values), self.start_time)
+        return ActuatorCore(settings_from_parameters(ActuatorSettings, self.values), self.start_time)
 
     def step(self, current_time: float, step_size: float) -> None:
         h = self.core.settings.sample_time

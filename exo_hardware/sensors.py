@@ -96,7 +96,7 @@ class Measurement:
     gyro_bias: np.ndarray
 
 
-class Sensors:
+class SensorsCore:
     """``make_step(t, q, dq)`` -> ``Measurement`` at t from the true state at t; call it
     once per communication point, in order of time."""
 

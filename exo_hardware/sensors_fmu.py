@@ -10,7 +10,7 @@ FMU's script is ``tremorcosim_sensors.py`` (see ``plant_exudyn/tremorcosim_wrist
 """
 from cosim_common.contract import AXES, AXIS_WORDS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from exo_hardware.sensors import Sensors, SensorSettings
+from exo_hardware.sensors import SensorsCore, SensorSettings
 
 ANGLES = tuple(f"q_{axis}" for axis in AXES)
 RATES = tuple(f"dq_{axis}" for axis in AXES)
@@ -37,7 +37,7 @@ class SensorsFacade(CosimFacade):
     _initial_published = False  # the first step keeps the reading published at initialisation
 
     def make_core(self):
-        return Sensors(settings_from_parameters(SensorSettings, self.values), self.start_time)
+        return SensorsCore(settings_from_parameters(SensorSettings, self.values), self.start_time)
 
     def publish_initial_outputs(self) -> None:
         self._publish(self.start_time)

@@ -160,7 +160,7 @@ class Estimate:
 
 
 class WristStateEstimator:
-    """Set up from ``EstimatorSettings``; ``make_step(q_meas, dq_meas, tau_applied)`` per sample.
+    """Set up from ``EstimatorSettings``; ``make_step(t, q_meas, dq_meas, tau_applied)`` per sample.
 
     ``tau_applied``: the exoskeleton torque [RUD, FE] (N*m; with the TAWE, at w1, w2) applied
     over the last step, from the previous sample to this one (ignored at the first sample).
@@ -224,6 +224,7 @@ class WristStateEstimator:
         self.R = np.diag([s.encoder_std ** 2] * 2 + [s.gyro_std ** 2] * 2)
         self.filter = KalmanFilter(np.zeros(n), np.diag(P0))
         self._started = False
+        self._next_time: float | None = None
 
     # --- the model over one step ------------------------------------------------------
     def _linearize(self, u):
@@ -258,7 +259,13 @@ class WristStateEstimator:
             offset[:4] = gamma @ (lin.B @ u + lin.K)
         return Phi, offset
 
-    def make_step(self, q_meas, dq_meas, tau_applied) -> Estimate:
+    def make_step(self, t: float, q_meas, dq_meas, tau_applied) -> Estimate:
+        """The estimate at ``t`` (s) from the readings at ``t`` and the torque applied since the
+        previous sample, one ``sample_time`` earlier (a jump in ``t`` raises ValueError)."""
+        if self._next_time is not None and abs(t - self._next_time) > 1e-9 * max(1.0, abs(t)):
+            raise ValueError(f"t must be {self._next_time:.9g} s (one sample after the last, no jumps), "
+                             f"got {t:.9g} s")
+        self._next_time = t + self.settings.sample_time
         u = np.asarray(tau_applied, dtype=float)
         lin = self._linearize(u)   # at the last estimate: for the prediction and the gyroscope's age
         if self._started:

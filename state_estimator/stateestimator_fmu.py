@@ -64,7 +64,7 @@ class StateEstimatorFacade(CosimFacade):
             raise ValueError(f"communicationStepSize must equal sample_time = {h:g} s (the model is "
                              f"discretised at it), got {step_size!r}")
         v = self.values
-        est = self.core.make_step([v[n] for n in READINGS[:2]], [v[n] for n in READINGS[2:]],
+        est = self.core.make_step(current_time, [v[n] for n in READINGS[:2]], [v[n] for n in READINGS[2:]],
                                   [v[n] for n in TORQUES])
         for prefix, value, spread in (("q_est", est.x[:2], est.x_std[:2]), ("dq_est", est.x[2:], est.x_std[2:]),
                                       ("tau_tremor_est", est.tau_tremor, est.tau_tremor_std),

@@ -177,8 +177,8 @@ def cmd_robustness(args) -> int:
 
 
 def cmd_measured_loop(args) -> int:
-    from orchestrator.demo import replay_overrides, tremor_record
-    from orchestrator.measured_studies import ideal_vs_measured
+    from tremorsim.demo import replay_overrides, tremor_record
+    from tremorsim.measured_studies import ideal_vs_measured
 
     common = {"stop_time": args.stop_time} if args.stop_time else {}
     tremors = {"synthetic": {}} if args.synthetic else {}
@@ -192,8 +192,8 @@ def cmd_measured_loop(args) -> int:
 
 
 def cmd_bandwidth_sweep(args) -> int:
-    from orchestrator.demo import replay_overrides
-    from orchestrator.measured_studies import bandwidth_sweep
+    from tremorsim.demo import replay_overrides
+    from tremorsim.measured_studies import bandwidth_sweep
 
     overrides = replay_overrides(args.record) if args.record else {}
     if args.stop_time:

@@ -24,7 +24,7 @@ DEMO_RUNS = (  # (label, shipped scenario)
     ("mpc_bmflc", "posture_tremor_mpc_bmflc"),
     ("mpc_network", "posture_tremor_mpc_network"),
     ("mpc_oracle", "posture_tremor_mpc_oracle"),  # the upper bound only simulations have
-    # the same comparisons in the measured loop (orchestrator.measured_loop): sensors, a state
+    # the same comparisons in the measured loop (tremorsim.measured_loop): sensors, a state
     # and tremor estimator, an actuator, offset-free MPC; the rows above have ideal information
     ("measured_pd", "measured_posture_tremor_pd"),
     ("measured_mpc", "measured_posture_tremor_mpc"),

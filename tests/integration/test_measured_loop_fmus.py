@@ -5,8 +5,8 @@ import pytest
 from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
-from exo_hardware.actuator import Actuator, ActuatorSettings
-from exo_hardware.sensors import Sensors, SensorSettings
+from exo_hardware.actuator import ActuatorCore, ActuatorSettings
+from exo_hardware.sensors import SensorsCore, SensorSettings
 from state_estimator.estimator import EstimatorSettings, WristStateEstimator
 from tests.fmu_harness import FMI2_ERROR, FmuHarness
 
@@ -38,7 +38,7 @@ def test_declared_feedthrough(harness):
 
 def test_sensors_fmu_reproduces_the_core(harness):
     inst = harness["Sensors"].initialized("sensors", seed=9, gyro_rate=400.0)
-    core = Sensors(SensorSettings(seed=9, gyro_rate=400.0))
+    core = SensorsCore(SensorSettings(seed=9, gyro_rate=400.0))
     core.make_step(0.0, [0.0, 0.0], [0.0, 0.0])   # initialisation's reading (start values), kept by the first step
     inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
     rng = np.random.default_rng(1)
@@ -54,7 +54,7 @@ def test_sensors_fmu_reproduces_the_core(harness):
 
 def test_actuator_fmu_reproduces_the_core(harness):
     inst = harness["Actuator"].initialized("actuator", preset="cable_drive")
-    core = Actuator(ActuatorSettings(preset="cable_drive"))
+    core = ActuatorCore(ActuatorSettings(preset="cable_drive"))
     for k in range(40):
         u, dq = [np.sin(0.3 * k), 2.0], [0.1 * np.cos(0.2 * k), -0.05]
         inst.set(tau_cmd_rud=u[0], tau_cmd_fe=u[1], dq_rud=dq[0], dq_fe=dq[1])
@@ -72,7 +72,7 @@ def test_estimator_fmu_reproduces_the_core(harness):
         inst.set(q_meas_rud=y[0], q_meas_fe=y[1], dq_meas_rud=y[2], dq_meas_fe=y[3], tau_cmd_rud=u[0],
                  tau_cmd_fe=u[1])
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-        est = core.make_step(y[:2], y[2:], u)
+        est = core.make_step(k * H, y[:2], y[2:], u)
         assert_allclose(inst.get("q_est_rud", "q_est_fe", "dq_est_rud", "dq_est_fe", "tau_bias_est_fe",
                                  "tau_tremor_est_rud", "tau_tremor_est_std_fe", "nis"),
                         [*est.x, est.tau_bias[1], est.tau_tremor[0], est.tau_tremor_std[1], est.innovation.nis],
@@ -91,8 +91,8 @@ def test_bad_parameters_are_fmi2_errors_naming_the_field(harness):
 def test_measured_loop_orders_the_estimator_first_and_feeds_it_the_last_command(tmp_path):
     from orchestrator.master import gauss_seidel_order
     from orchestrator.recorder import load_run
-    from orchestrator.run import run_scenario
-    from orchestrator.scenario import load_scenario
+    from tremorsim.run import run_scenario
+    from tremorsim.run import load_scenario
 
     scenario = load_scenario("measured_posture_tremor_mpc")
     order = gauss_seidel_order(scenario)

@@ -23,8 +23,8 @@ def steady_error(mode, compensate, bias):
     model = nominal_model_from_settings(settings)
     x = TARGET.copy()
     preview = np.tile(TARGET, (N, 1))
-    for _ in range(400):
-        u = controller.make_step(x, preview, bias=bias).u
+    for k in range(400):
+        u = controller.make_step(k * 0.005, x, preview, bias=bias).u
         for _ in range(5):
             f = lambda xx: model.dynamics(xx, u, DISTURBANCE)
             k1 = f(x); k2 = f(x + 0.0005 * k1); k3 = f(x + 0.0005 * k2); k4 = f(x + 0.001 * k3)
@@ -53,4 +53,4 @@ def test_compensation_off_ignores_the_estimate():
 def test_non_finite_estimate_is_refused():
     controller = make_controller(ControllerSettings(time_budget=10.0, disturbance_compensation=True))
     with pytest.raises(ValueError, match="disturbance estimate"):
-        controller.make_step(TARGET, np.tile(TARGET, (N, 1)), bias=[np.nan, 0.0])
+        controller.make_step(0.0, TARGET, np.tile(TARGET, (N, 1)), bias=[np.nan, 0.0])

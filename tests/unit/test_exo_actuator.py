@@ -6,7 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cosim_common.settings import SettingsError
-from exo_hardware.actuator import ACTUATOR_PRESETS, Actuator, ActuatorSettings
+from exo_hardware.actuator import ACTUATOR_PRESETS, ActuatorCore, ActuatorSettings
 
 H = 0.005
 FREE = dict(preset="custom", dead_time=0.0, torque_max=1e3, torque_rate_max=1e9,
@@ -14,7 +14,7 @@ FREE = dict(preset="custom", dead_time=0.0, torque_max=1e3, torque_rate_max=1e9,
 
 
 def run(settings, commands, rates=None):
-    actuator = Actuator(settings)
+    actuator = ActuatorCore(settings)
     rates = np.zeros((len(commands), 2)) if rates is None else rates
     return np.array([actuator.make_step(k * H, u, dq) for k, (u, dq) in enumerate(zip(commands, rates))])
 
@@ -64,4 +64,4 @@ def test_presets_fix_their_fields():
     assert len(problems) == 1 and problems[0].startswith("bandwidth is set to 5.0 but preset 'direct_drive'")
     assert ActuatorSettings(preset="custom", bandwidth=5.0).validate() == []
     with pytest.raises(SettingsError):
-        Actuator(ActuatorSettings(preset="hydraulic"))
+        ActuatorCore(ActuatorSettings(preset="hydraulic"))

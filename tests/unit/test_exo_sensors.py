@@ -6,14 +6,14 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cosim_common.settings import SettingsError
-from exo_hardware.sensors import Sensors, SensorSettings
+from exo_hardware.sensors import SensorsCore, SensorSettings
 
 H = 0.005
 QUIET = dict(encoder_noise=0.0, gyro_noise_density=0.0, gyro_bias_random_walk=0.0, gyro_bias_initial=0.0)
 
 
 def test_noiseless_encoder_rounds_to_the_nearest_count():
-    sensors = Sensors(SensorSettings(encoder_bits=10, **QUIET))
+    sensors = SensorsCore(SensorSettings(encoder_bits=10, **QUIET))
     lsb = 2 * math.pi / 1024
     for k, q in enumerate(np.linspace(-1.0, 1.0, 41)):
         reading = sensors.make_step(k * H, [q, -q], [0.0, 0.0])
@@ -23,7 +23,7 @@ def test_noiseless_encoder_rounds_to_the_nearest_count():
 
 def test_encoder_error_has_the_stated_standard_deviation():
     s = SensorSettings(encoder_bits=14, encoder_noise=5e-4, seed=3)
-    sensors = Sensors(s)
+    sensors = SensorsCore(s)
     rng = np.random.default_rng(0)
     truth = rng.uniform(-1, 1, (4000, 2))
     errors = np.array([sensors.make_step(k * H, q, [0.0, 0.0]).q - q for k, q in enumerate(truth)])
@@ -35,7 +35,7 @@ def test_encoder_error_has_the_stated_standard_deviation():
 def test_gyro_reports_the_newest_sample_older_than_its_latency():
     # a rate ramp dq = a t, sampled at 300 Hz (not a divisor of 200 Hz), 7 ms latency
     s = SensorSettings(gyro_rate=300.0, gyro_latency=0.007, **QUIET)
-    sensors = Sensors(s)
+    sensors = SensorsCore(s)
     a = np.array([2.0, -1.0])
     for k in range(80):
         t = k * H
@@ -49,7 +49,7 @@ def test_gyro_reports_the_newest_sample_older_than_its_latency():
 def test_gyro_white_noise_follows_its_density_and_rate():
     s = SensorSettings(gyro_noise_density=3e-4, gyro_rate=200.0, gyro_latency=0.0,
                        gyro_bias_random_walk=0.0, gyro_bias_initial=0.0, seed=5)
-    sensors = Sensors(s)
+    sensors = SensorsCore(s)
     readings = np.array([sensors.make_step(k * H, [0, 0], [0.1, 0.2]).dq for k in range(5000)])
     assert abs((readings - [0.1, 0.2]).std() / (3e-4 * math.sqrt(200.0)) - 1.0) < 0.05
 
@@ -57,7 +57,7 @@ def test_gyro_white_noise_follows_its_density_and_rate():
 def test_gyro_bias_is_a_random_walk_of_the_stated_intensity():
     s = SensorSettings(gyro_bias_random_walk=1e-3, gyro_rate=200.0, gyro_latency=0.0,
                        gyro_noise_density=0.0, gyro_bias_initial=0.0, encoder_noise=0.0, seed=11)
-    sensors = Sensors(s)
+    sensors = SensorsCore(s)
     readings = [sensors.make_step(k * H, [0, 0], [0, 0]) for k in range(20001)]
     bias = np.array([r.gyro_bias for r in readings])
     assert_allclose(bias, [r.dq for r in readings], atol=0)          # zero true rate: the reading is the bias
@@ -67,7 +67,7 @@ def test_gyro_bias_is_a_random_walk_of_the_stated_intensity():
 
 def test_same_seed_same_readings_and_streams_are_independent():
     def run(**kw):
-        sensors = Sensors(SensorSettings(**kw))
+        sensors = SensorsCore(SensorSettings(**kw))
         return np.array([np.r_[r.q, r.dq] for r in (sensors.make_step(k * H, [0.1, 0.2], [0.3, 0.4])
                                                     for k in range(50))])
     assert_allclose(run(seed=4), run(seed=4), atol=0)
@@ -80,4 +80,4 @@ def test_bad_settings_name_every_field():
     problems = SensorSettings(encoder_bits=2, gyro_rate=0.0, gyro_latency=-1.0).validate()
     assert [p.split()[0] for p in problems] == ["encoder_bits", "gyro_rate", "gyro_latency"]
     with pytest.raises(SettingsError):
-        Sensors(SensorSettings(encoder_noise=float("nan")))
+        SensorsCore(SensorSettings(encoder_noise=float("nan")))

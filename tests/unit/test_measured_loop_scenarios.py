@@ -4,8 +4,8 @@ import tomllib
 
 import pytest
 
-from orchestrator.measured_loop import MEASURED_SCENARIOS, load_definition, measured_definition, to_toml
-from orchestrator.scenario import shipped_scenario_dir
+from tremorsim.measured_loop import MEASURED_SCENARIOS, load_definition, measured_definition, to_toml
+from tremorsim.catalog import SCENARIO_DIR
 
 
 def pairs(definition):
@@ -20,7 +20,7 @@ def test_the_controller_reads_the_estimator_and_the_plant_the_actuator():
             ("estimator.tau_bias_est_fe", "controller.tau_bias_est_fe"),
             ("controller.tau_exo_*", "actuator.tau_cmd_*"), ("actuator.tau_exo_*", "plant.tau_exo_*"),
             ("controller.tau_exo_*", "estimator.tau_cmd_*"), ("plant.*", "sensors.*"),
-            ("estimator.tau_tremor_est_*", "predictor.tremor_*")} <= links
+            ("estimator.tau_tremor_est_*", "predictor.tau_tremor_obs_*")} <= links
     # nothing of the true tremor reaches the predictor any more
     assert not any(to.startswith("predictor.") and src.startswith("tremor.") for src, to in links)
     assert measured["fmus"]["controller"]["parameters"]["disturbance_compensation"] is True
@@ -50,7 +50,7 @@ def test_a_scenario_without_plant_and_controller_is_refused():
 
 @pytest.mark.parametrize("name", MEASURED_SCENARIOS)
 def test_shipped_measured_scenarios_are_the_generators_output(name):
-    """Regression: regenerate them with ``python -m orchestrator.measured_loop``."""
-    shipped = (shipped_scenario_dir() / f"measured_{name}.toml").read_text()
+    """Regression: regenerate them with ``python -m tremorsim.measured_loop``."""
+    shipped = (SCENARIO_DIR / f"measured_{name}.toml").read_text()
     expected = measured_definition(load_definition(name))
     assert tomllib.loads(shipped) == tomllib.loads(to_toml(expected))

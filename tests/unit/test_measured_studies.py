@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.measured_studies import estimation_quality, survival
+from tremorsim.measured_studies import estimation_quality, survival
 from orchestrator.recorder import RunData
 
 H = 0.005

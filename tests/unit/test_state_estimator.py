@@ -17,7 +17,7 @@ from scipy.stats import chi2
 
 from controller_fmu.nominal_model import LinearisedModel
 from cosim_common.settings import SettingsError
-from exo_hardware.sensors import Sensors, SensorSettings
+from exo_hardware.sensors import SensorsCore, SensorSettings
 from state_estimator.estimator import EstimatorSettings, WristStateEstimator
 from state_estimator.kalman import KalmanFilter
 
@@ -75,7 +75,7 @@ def run_linear_truth(est, steps, rng):
         if k:
             z = Phi @ z + L_Q @ rng.standard_normal(n)
         y = est.H @ z + L_R @ rng.standard_normal(4)
-        yield z, est.make_step(y[:2], y[2:], np.zeros(2))
+        yield z, est.make_step(k * est.settings.sample_time, y[:2], y[2:], np.zeros(2))
 
 
 def test_nis_over_a_long_run_is_inside_its_chi_square_bounds():
@@ -117,14 +117,14 @@ def simulate_wrist(disturbance, seconds, settings=None, seed=0, lag=0.0, target=
     command reaches the wrist through a first-order lag of time constant ``lag`` (s)."""
     est = WristStateEstimator(settings or EstimatorSettings())
     model = est.model
-    sensors = Sensors(SensorSettings(seed=seed))
+    sensors = SensorsCore(SensorSettings(seed=seed))
     x = np.array([0.0, 0.2, 0.0, 0.0])
     u, applied = np.zeros(2), np.zeros(2)
     rows = []
     for k in range(int(round(seconds / H))):
         t = k * H
         reading = sensors.make_step(t, x[:2], x[2:])
-        estimate = est.make_step(reading.q, reading.dq, u)
+        estimate = est.make_step(t, reading.q, reading.dq, u)
         rows.append((t, x.copy(), disturbance(t), estimate))
         u = 2.0 * (np.array(target(t)) - estimate.x[:2]) - 0.05 * estimate.x[2:] - model.gravity_torque(estimate.x[:2])
         for i in range(4):

@@ -1,4 +1,4 @@
-"""Studies of the measured loop (``orchestrator.measured_loop``) beside the ideal one:
+"""Studies of the measured loop (``tremorsim.measured_loop``) beside the ideal one:
 
 * ``estimation_quality``: how well the estimator knows the state and the tremor torque in a run;
 * ``ideal_vs_measured``: the thesis's posture comparison (PD, MPC, MPC + hold / BMFLC /
@@ -66,9 +66,9 @@ def _r2(truth, estimate) -> float:
 
 
 def _run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool = False):
-    from orchestrator.metrics import compute_metrics
+    from tremorsim.metrics import compute_metrics
     from orchestrator.recorder import load_run
-    from orchestrator.run import run_scenario
+    from tremorsim.run import run_scenario
 
     result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
     run = load_run(result.out_dir)
@@ -160,7 +160,7 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
     the measured loop with a custom actuator of each bandwidth (Hz; the other actuator
     parameters the direct drive's), and with the ideal actuator. Returns (ratios, figure, table)."""
     from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
-    from orchestrator.measured_loop import actuator_time_constant
+    from tremorsim.measured_loop import actuator_time_constant
 
     out_dir = Path(out_dir)
     overrides = dict(overrides or {})
