@@ -15,7 +15,7 @@ from numpy.testing import assert_allclose
 from scipy.linalg import solve_discrete_are
 from scipy.stats import chi2
 
-from controller_fmu.nominal_model import LinearisedModel
+from controller_fmu.model import NominalModel
 from cosim_common.settings import SettingsError
 from exo_hardware.sensors import SensorsCore, SensorSettings
 from state_estimator.estimator import EstimatorSettings, WristStateEstimator
@@ -24,7 +24,7 @@ from state_estimator.kalman import KalmanFilter
 H = 0.005
 
 
-class LinearWrist(LinearisedModel):
+class LinearWrist(NominalModel):
     """x' = A x + B (u + tau): two decoupled inertias (2e-3 kg m^2) on springs
     (0.5 N m/rad) with damping (0.1 N m s/rad): a linear plant."""
 
