@@ -32,7 +32,7 @@ GOAL_MEDIAN_MS, GOAL_P99_MS = 0.5, 1.5
 
 def run_interleaved(seconds: float, chunk: float):
     from orchestrator.master import CoSimulation
-    from orchestrator.scenario import load_scenario
+    from tremorsim.run import load_scenario
 
     sims = {label: CoSimulation(load_scenario(name)) for label, name in SCENARIOS.items()}
     wall = {label: [] for label in sims}

@@ -126,7 +126,7 @@ def test_failing_fmu_stops_the_run_and_keeps_every_step_before(tmp_path, wristpl
 
 
 def test_realtime_pacing_reports_its_statistics_also_with_quiet(tmp_path, pd_loop, capsys):
-    from orchestrator.cli import main
+    from tremorsim.cli import main
 
     result = run_scenario(pd_loop(stop_time=0.5), tmp_path / "rt", realtime=5.0, progress=False)
     assert result.wall_time >= 0.5 / 5.0 * 0.98
@@ -146,7 +146,7 @@ def test_realtime_pacing_reports_its_statistics_also_with_quiet(tmp_path, pd_loo
 
 @pytest.mark.parametrize("factor", ["0", "-2", "nan"])
 def test_a_realtime_factor_that_is_not_positive_is_refused(factor, capsys):
-    from orchestrator.cli import main
+    from tremorsim.cli import main
 
     with pytest.raises(SystemExit):
         main(["run", "pd_posture", "--realtime", factor])
