@@ -3,7 +3,9 @@ beside today's ideal-information loop, for the same comparison.
 
 Both scenarios run under the master in memory (no recording to disk), alternated
 ``--repeats`` times so that a change of machine load hits both alike; reported: the median
-master step and each FMU's median doStep, and the ratio measured / ideal in the same run.
+master step and each FMU's median doStep (wall clock), the process's CPU time per step (on
+a machine shared with other work the wall clock also counts the time the scheduler gives
+to others; CPU time does not), and the ratios measured / ideal in the same run.
 
     python benchmarks/measured_loop_step.py [--scenario posture_tremor_mpc_bmflc] [--seconds 2] [--repeats 2]
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 import numpy as np
 
@@ -21,9 +24,13 @@ def run_once(name: str, seconds: float) -> dict[str, np.ndarray]:
 
     scenario = load_scenario(name, {"stop_time": seconds})
     with CoSimulation(scenario) as cosim:
+        cpu = time.process_time()
         result = cosim.run(progress=False)
+        cpu = (time.process_time() - cpu) / result.steps_done
     rows = result.rows[20:]   # skip warm-up steps
-    return {c: rows[:, i] for i, c in enumerate(result.columns) if c.endswith("dostep_time") or c == "master.step_time"}
+    times = {c: rows[:, i] for i, c in enumerate(result.columns) if c.endswith("dostep_time") or c == "master.step_time"}
+    times["process CPU per step"] = np.array([cpu])
+    return times
 
 
 def main(argv=None) -> int:
@@ -43,8 +50,9 @@ def main(argv=None) -> int:
         print(f"{name}: per-step medians (ms)")
         for column, value in sorted(medians[name].items(), key=lambda kv: -kv[1]):
             print(f"  {column:<28} {value:8.3f}")
-    ratio = medians[names[1]]["master.step_time"] / medians[names[0]]["master.step_time"]
-    print(f"\nwhole loop, measured / ideal: {ratio:.2f}x (same run, same machine load)")
+    for column in ("master.step_time", "process CPU per step"):
+        ratio = medians[names[1]][column] / medians[names[0]][column]
+        print(f"\nwhole loop, measured / ideal, {column}: {ratio:.2f}x (same run, same machine load)")
     return 0
 
 
