@@ -154,17 +154,19 @@ class ForecastScores:
 
 
 def run_forecasts(record: TorqueTrace, settings: PredictorSettings, bmflc: BmflcSettings,
-                  progress: bool = False, noise: float = 0.0, seed: int = 0
+                  progress: bool = False, noise: float = 0.0, seed: int = 0, sensed: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step the predictor through ``record`` as its sensor reports it (``observe`` with the
-    settings' ``tremor_delay``, ``noise`` N*m): forecasts (n, N, 2), ready flags (n,) and
-    the wall time of each step (n,) s."""
+    settings' ``tremor_delay``, ``noise`` N*m; of ``sensed`` (n, 2) N*m instead of the
+    record's torque when given, e.g. with the sensor noise of a corpus series): forecasts
+    (n, N, 2), ready flags (n,) and the wall time of each step (n,) s."""
     core = TremorPredictorCore(settings, bmflc)
     n = len(record.time)
     forecasts = np.zeros((n, PREVIEW_STEPS, 2))
     ready = np.zeros(n, dtype=bool)
     step_times = np.empty(n)
-    samples = observe(record, settings.tremor_delay, noise, seed)
+    measured = record if sensed is None else TorqueTrace(record.name, record.time, np.asarray(sensed, float))
+    samples = observe(measured, settings.tremor_delay, noise, seed)
     # the true future of step i is rows i+1 .. i+N; past the record's end (never scored) zero
     truth = np.vstack([record.torque, np.zeros((PREVIEW_STEPS, 2))]) if core.needs_future else None
     iterator = range(n)

@@ -23,7 +23,8 @@ Backends:
   from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
   checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N; run by
   ONNX Runtime (``nn_engine``, the default: the faster in ``benchmarks/nn_inference.py``)
-  or frozen TorchScript, one thread either way.
+  or frozen TorchScript, one thread either way; with ``nn_adapt`` its head is fine-tuned
+  online on the observed tremor (``tremor_networks.forecaster``), ``nn_adapt_rate`` per step.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
 and the same outputs; the oracle is handed the true future before each forecast
@@ -65,6 +66,9 @@ class PredictorSettings:
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
     nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (the faster, default; the "
                              "network is exported to ONNX at initialisation) or torchscript")
+    nn_adapt: bool = setting(False, "", "nn: fine-tune the network's head online on the observed tremor "
+                             "(window-scaled checkpoints; tremor_networks.forecaster)")
+    nn_adapt_rate: float = setting(0.05, "1", "nn: normalised-LMS step of the online fine-tuning, (0, 1]")
 
     @property
     def unmeasured_samples(self) -> int:
@@ -77,6 +81,9 @@ class PredictorSettings:
         p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
         p.check_choice("nn_axes", self.nn_axes, NN_AXES)
         p.check_choice("nn_engine", self.nn_engine, NN_ENGINES)
+        if not isinstance(self.nn_adapt, bool):
+            p.append(f"nn_adapt must be true or false, got {self.nn_adapt!r}")
+        p.check_range("nn_adapt_rate", self.nn_adapt_rate, 0.0, 1.0, "(-)", low_open=True)
         if self.backend == "nn" and not self.model_file:
             p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
         sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
@@ -215,7 +222,7 @@ class DelayedNetworkForecast:
                              f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples need at "
                              f"least {needed}")
         self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
-                                       settings.nn_engine)
+                                       settings.nn_engine, settings.nn_adapt, settings.nn_adapt_rate)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")

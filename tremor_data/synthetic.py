@@ -324,6 +324,30 @@ def _sensor_kinematics(hand, q: np.ndarray, dq: np.ndarray, fs: float, r_E: np.n
     return to_sensor(omega_E), to_sensor(specific_E)
 
 
+def muscle_drive(s: SubjectSettings, rng, fs: float, n: int, recorded=None):
+    """Steps 1-3 of the chain for ``n`` samples at ``fs`` Hz, drawing from ``rng``: the
+    instantaneous tremor frequency (Hz), the flexor and extensor activations (0..1) and
+    the unit muscle torque ``twitch(a_ext) - twitch(a_flex)`` after the electromechanical
+    delay (torque per unit activation difference; the caller scales it to N*m). The
+    frequency drift averages to zero over the samples where ``recorded`` is True (all by
+    default), so ``tremor_frequency_hz`` is their mean frequency."""
+    recorded = slice(None) if recorded is None else recorded
+    # 1. oscillator
+    drift = _slow_noise(rng, n, fs, 0.05)
+    frequency = s.tremor_frequency_hz + s.frequency_drift_hz * (drift - drift[recorded].mean())
+    phase = 2 * math.pi * np.cumsum(frequency) / fs + rng.uniform(0, 2 * math.pi)
+    modulation_cut = 0.3 if s.condition == "essential" else 0.1
+    amplitude = np.maximum(1.0 + s.amplitude_variation * _slow_noise(rng, n, fs, modulation_cut), 0.1)
+    # 2. activations
+    burst = s.burst_activation * amplitude
+    act_ext = np.clip(s.tonic_activation + burst * np.maximum(np.cos(phase), 0) ** s.burst_exponent, 0, 1)
+    act_flex = np.clip(s.tonic_activation + burst * np.maximum(-np.cos(phase), 0) ** s.burst_exponent, 0, 1)
+    # 3. muscle torque
+    dead = int(round(s.electromechanical_delay_s * fs))
+    unit_torque = _delayed(_twitch(act_ext, fs, s.twitch_time_s) - _twitch(act_flex, fs, s.twitch_time_s), dead)
+    return frequency, act_flex, act_ext, unit_torque
+
+
 def synthesize(settings: SubjectSettings, progress: bool = False) -> tuple[TremorRecord, SyntheticTruth]:
     """Generate one subject: the raw record (as a recording would hold it) and its truth."""
     from scipy.interpolate import CubicSpline
@@ -338,19 +362,7 @@ def synthesize(settings: SubjectSettings, progress: bool = False) -> tuple[Tremo
     n = t.size
 
     rec = t >= -1e-9  # the recorded span
-    # 1. oscillator; the drift averages to zero over the recording, so f0 is its mean frequency
-    drift = _slow_noise(rng, n, fs, 0.05)
-    frequency = s.tremor_frequency_hz + s.frequency_drift_hz * (drift - drift[rec].mean())
-    phase = 2 * math.pi * np.cumsum(frequency) / fs + rng.uniform(0, 2 * math.pi)
-    modulation_cut = 0.3 if s.condition == "essential" else 0.1
-    amplitude = np.maximum(1.0 + s.amplitude_variation * _slow_noise(rng, n, fs, modulation_cut), 0.1)
-    # 2. activations
-    burst = s.burst_activation * amplitude
-    act_ext = np.clip(s.tonic_activation + burst * np.maximum(np.cos(phase), 0) ** s.burst_exponent, 0, 1)
-    act_flex = np.clip(s.tonic_activation + burst * np.maximum(-np.cos(phase), 0) ** s.burst_exponent, 0, 1)
-    # 3. muscle torque
-    dead = int(round(s.electromechanical_delay_s * fs))
-    unit_torque = _delayed(_twitch(act_ext, fs, s.twitch_time_s) - _twitch(act_flex, fs, s.twitch_time_s), dead)
+    frequency, act_flex, act_ext, unit_torque = muscle_drive(s, rng, fs, n, rec)
     hand = hand_preset(s.hand_preset)
     gain = _fe_response_gain(s, hand, unit_torque)
     tau_muscle = gain * np.column_stack([s.rud_torque_ratio * unit_torque, unit_torque])

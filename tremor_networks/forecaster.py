@@ -8,6 +8,23 @@ sample_time`` and its horizon ``horizon``, or construction fails naming both val
 history is scaled with the checkpoint's min-max constants, the forecast scaled back to
 the signal's unit. Axes ``fe`` (the thesis: RUD tremor taken as zero, forecast 0) or
 ``both`` (the same network on each axis, one batch of two).
+
+Online fine-tuning (``adapt``; window-scaled checkpoints, ``scaling='window'``): the base
+model adapts to the person wearing the device by retraining its final Dense layer (the
+head) on the observed tremor, all else frozen. The engine then returns the head's input
+``h`` with the window's mean ``m``, scale ``s`` and the linear predictor's share ``base``
+(``architectures.ScaledParts``); the head ``W h + b`` and ``m + s (base + W h + b)`` are
+computed here. Each step, the forecast made ``horizon`` samples ago meets its truth (the
+newest ``horizon`` observed samples, kept in the predictor's ring buffer) and the head takes
+one normalised-LMS step on the scaled error ``e``:
+``W += rate e h^T / (|h|^2 + 1)`` (likewise ``b``), then a leak ``W -= leak (W - W0)``
+back towards the base weights ``W0``. Normalised LMS is stable for ``0 < rate < 2`` whatever
+the input's size when the error is fresh; here it arrives ``horizon`` steps late (delayed
+LMS), which wants smaller steps, hence ``0 < rate <= 1`` (0.05 by default: slow, quiet
+learning; 0.2 learns a new rhythm within seconds). The scaled error is clipped to +-``ERROR_CLIP``; a window whose RMS is
+below ``adapt_min_rms`` (a silent sensor) is not learnt from; a non-finite head resets to the
+base. Cost: one (horizon x features) outer product per step, no gradient through the network,
+so the step stays far inside the loop's 5 ms.
 """
 from __future__ import annotations
 
@@ -18,6 +35,64 @@ from tremor_networks.checkpoint import Checkpoint, load_checkpoint
 
 AXES_CHOICES = {"fe": (1,), "both": (0, 1)}   # columns of the predictor's [RUD, FE] history
 RATE_TOLERANCE = 1e-6  # relative: 1 / 0.005 s is 200 Hz up to rounding
+ERROR_CLIP = 5.0       # scaled units: a larger one-step surprise is an outlier, not a lesson
+
+
+class HeadAdapter:
+    """The online fine-tuning of the head (module docstring): one normalised-LMS step per
+    forecast whose truth has arrived. ``weight (rows, horizon, features)``, ``bias (rows,
+    horizon)``, one head per forecast axis, all starting at the base head."""
+
+    def __init__(self, weight: np.ndarray, bias: np.ndarray, rows: int, rate: float, leak: float,
+                 min_rms: float):
+        self.base_weight, self.base_bias = weight.astype(np.float64), bias.astype(np.float64)
+        self.weight = np.repeat(self.base_weight[None], rows, axis=0)
+        self.bias = np.repeat(self.base_bias[None], rows, axis=0)
+        self.rate, self.leak, self.min_rms = rate, leak, min_rms
+        horizon, features = weight.shape
+        # the parts of the last ``horizon`` forecasts, oldest first once full (a ring)
+        self._m = np.zeros((horizon, rows))
+        self._s = np.zeros((horizon, rows))
+        self._base = np.zeros((horizon, rows, horizon))
+        self._h = np.zeros((horizon, rows, features))
+        self._next = 0
+        self._stored = 0
+        self.updates = 0
+        self.resets = 0
+
+    def head(self, row: int, h: np.ndarray) -> np.ndarray:
+        return self.weight[row] @ h + self.bias[row]
+
+    def remember(self, m, s, base, h) -> None:
+        """The parts of this step's forecast, per row."""
+        i = self._next
+        self._m[i], self._s[i], self._base[i], self._h[i] = m, s, base, h
+        self._next = (i + 1) % self._m.shape[0]
+        self._stored += 1
+
+    def learn(self, truth: np.ndarray) -> None:
+        """``truth (horizon, rows)``: the observed samples the oldest remembered forecast
+        predicted (call before ``remember`` of this step, once ``horizon`` steps are stored)."""
+        if self._stored < self._m.shape[0]:
+            return
+        i = self._next   # the oldest entry: made horizon steps ago
+        for row in range(self.weight.shape[0]):
+            s = self._s[i, row]
+            if s < self.min_rms:
+                continue
+            h = self._h[i, row]
+            error = (truth[:, row] - self._m[i, row]) / s - (self._base[i, row] + self.head(row, h))
+            np.clip(error, -ERROR_CLIP, ERROR_CLIP, out=error)
+            gain = self.rate / (h @ h + 1.0)
+            self.weight[row] += gain * np.outer(error, h)
+            self.bias[row] += gain * error
+            if self.leak:
+                self.weight[row] -= self.leak * (self.weight[row] - self.base_weight)
+                self.bias[row] -= self.leak * (self.bias[row] - self.base_bias)
+            if not (np.isfinite(self.weight[row]).all() and np.isfinite(self.bias[row]).all()):
+                self.weight[row], self.bias[row] = self.base_weight, self.base_bias
+                self.resets += 1
+            self.updates += 1
 
 
 class NetworkForecast:
@@ -35,7 +110,8 @@ class NetworkForecast:
     """
 
     def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe",
-                 engine: str = "onnxruntime"):
+                 engine: str = "onnxruntime", adapt: bool = False, adapt_rate: float = 0.05,
+                 adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3):
         from tremor_networks.inference import ENGINES, batch_runner
 
         ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
@@ -55,6 +131,16 @@ class NetworkForecast:
         if len(ckpt.inputs) != 1 or tuple(ckpt.inputs) != tuple(ckpt.targets):
             problems.append(f"the forecaster needs a one-channel network whose input is its target; the "
                             f"checkpoint maps {list(ckpt.inputs)} to {list(ckpt.targets)}")
+        if adapt and ckpt.network.scaling != "window":
+            problems.append(f"online adaptation retrains the head of a window-scaled network (scaling 'window'); "
+                            f"the checkpoint's scaling is {ckpt.network.scaling!r}")
+        if adapt and not (isinstance(adapt_rate, (int, float)) and 0 < adapt_rate <= 1):
+            problems.append(f"adapt_rate must be in (0, 1] (delayed normalised LMS is stable there), "
+                            f"got {adapt_rate!r}")
+        if adapt and not (isinstance(adapt_leak, (int, float)) and 0 <= adapt_leak < 1):
+            problems.append(f"adapt_leak must be in [0, 1), got {adapt_leak!r}")
+        if adapt and not (isinstance(adapt_min_rms, (int, float)) and adapt_min_rms >= 0):
+            problems.append(f"adapt_min_rms must be >= 0 N.m, got {adapt_min_rms!r}")
         if problems:
             raise SettingsError(problems, "network checkpoint for the predictor")
         self.checkpoint = ckpt
@@ -65,7 +151,16 @@ class NetworkForecast:
         self._columns = AXES_CHOICES[axes]
         low, high = ckpt.scaler["low"][self.channel], ckpt.scaler["high"][self.channel]
         self._low, self._span = low, high - low
-        self._runner = batch_runner(ckpt.build_model(), self.input_samples, 1, len(self._columns), engine)
+        model = ckpt.build_model()
+        self.adapter = None
+        if adapt:
+            from tremor_networks.architectures import ScaledParts
+
+            head = model.body.out
+            self.adapter = HeadAdapter(head.weight.detach().numpy(), head.bias.detach().numpy(),
+                                       len(self._columns), adapt_rate, adapt_leak, adapt_min_rms)
+            model = ScaledParts(model)
+        self._runner = batch_runner(model, self.input_samples, 1, len(self._columns), engine)
         self._x_values = self._runner.input   # (batch, input_samples, 1), filled every step
         self._forecast = np.zeros((horizon, 2))
 
@@ -84,6 +179,22 @@ class NetworkForecast:
         for row, column in enumerate(self._columns):
             self._x_values[row, :, 0] = (window[:, column] - self._low) / self._span
         y = self._runner.run()
+        if self.adapter is not None:
+            return self._adapted_forecast(history, y)
         for row, column in enumerate(self._columns):
             self._forecast[:, column] = y[row] * self._span + self._low
+        return self._forecast
+
+    def _adapted_forecast(self, history, parts: np.ndarray) -> np.ndarray:
+        """Learn from the forecast whose truth just arrived, then forecast with the adapted
+        head; ``parts`` rows ``[m, s, base (horizon), h]`` (the window-scaled model's unit
+        is the signal's: its scaler is the identity)."""
+        n = self.checkpoint.horizon
+        adapter = self.adapter
+        if history.samples_seen >= self.input_samples + n:
+            adapter.learn(history.last(n)[:, self._columns])
+        m, s, base, h = parts[:, 0], parts[:, 1], parts[:, 2:2 + n], parts[:, 2 + n:]
+        adapter.remember(m, s, base, h)
+        for row, column in enumerate(self._columns):
+            self._forecast[:, column] = m[row] + s[row] * (base[row] + adapter.head(row, h[row]))
         return self._forecast

@@ -14,6 +14,13 @@ DISPLAY_NAMES = {"mlp": "MLP", "cnn1": "CNN 1", "lstm1": "LSTM 1", "seq_cnn_lstm
 DEVICES = ("auto", "cpu", "cuda")
 # activations of the Conv1D and Dense layers (Table 2.3); the LSTM cells keep tanh
 ACTIVATIONS = ("tanh", "relu", "leaky_relu", "sigmoid")
+# the final Dense layer: "same" = the layers' activation (the thesis's listings), "linear" = none
+OUTPUT_ACTIVATIONS = ("same", "linear")
+# where the input is scaled: "minmax" = outside, by the dataset's training constants (the thesis);
+# "window" = inside the network, each window by its own mean and RMS (one-channel networks)
+SCALINGS = ("minmax", "window")
+# "linear": the network adds a correction to a linear predictor of the scaled window
+RESIDUALS = ("none", "linear")
 
 
 def _from_mapping(cls, options: dict, context: str):
@@ -46,6 +53,13 @@ class NetworkSettings:
     dropout: float = setting(0.2, "1", "dropout after the first CNN block of the Y networks, [0, 1)")
     activation: str = setting("tanh", "", f"activation of the Conv1D and Dense layers (Table 2.3): "
                               f"{', '.join(ACTIVATIONS)}; the LSTM cells keep tanh")
+    output_activation: str = setting("same", "", "final Dense layer: same (the layers' activation, as the "
+                                     "listings) or linear (no saturation: the convolutional networks train)")
+    scaling: str = setting("minmax", "", "minmax (the dataset's training constants, outside the network) or "
+                           "window (inside: each window by its own mean and RMS, so the forecast scales with "
+                           "the input; one-channel networks whose input is their target)")
+    residual: str = setting("none", "", "none, or linear: the network corrects a linear predictor of the "
+                            "window (scaling window only)")
 
     @classmethod
     def from_mapping(cls, options: dict) -> "NetworkSettings":
@@ -58,6 +72,14 @@ class NetworkSettings:
         p = ProblemList()
         p.check_choice("architecture", self.architecture, ARCHITECTURES)
         p.check_choice("activation", self.activation, ACTIVATIONS)
+        p.check_choice("output_activation", self.output_activation, OUTPUT_ACTIVATIONS)
+        p.check_choice("scaling", self.scaling, SCALINGS)
+        p.check_choice("residual", self.residual, RESIDUALS)
+        if self.residual == "linear" and self.scaling != "window":
+            p.append(f"residual 'linear' needs scaling 'window', got scaling {self.scaling!r}")
+        if self.scaling == "window" and self.output_activation != "linear":
+            p.append("scaling 'window' forecasts in the signal's unit, unbounded: output_activation must be "
+                     f"'linear', got {self.output_activation!r}")
         for name, count in (("conv_filters", 2), ("mlp_units", 2)):
             value = getattr(self, name)
             if (not isinstance(value, tuple) or len(value) != count
