@@ -6,7 +6,9 @@
    two engines of ``tremor_networks.inference``: frozen TorchScript, and ONNX Runtime
    (exported in memory, one intra- and inter-op thread, sequential, IOBinding) at graph
    optimisation levels ``disable`` and ``all`` (which fuses Conv + tanh and Gemm + tanh; the
-   BatchNorm follows the tanh, Keras's order, so it cannot be folded into the Conv).
+   BatchNorm follows the tanh, Keras's order, so it cannot be folded into the Conv), and
+   ``all`` with int8 Dense weights (``weights='int8'``: its max |diff| from the float32
+   forecast is the accuracy cost, beside the output's range).
 2. The in-loop model (Seq CNN-LSTM 1 at 200 Hz, 200 samples of FE tremor torque in, 20
    out): the same paths on the network, then the full ``NetworkForecast.forecast(history)``
    step (scaling, network, unscaling) with each engine, and each engine's start-up time
@@ -81,13 +83,15 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int) -> dict:
         reference = model(x).numpy()
     runners = {"torchscript": TorchScriptRunner(model, input_samples, n_inputs),
                "onnxruntime_disable": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="disable"),
-               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all")}
+               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all"),
+               "onnxruntime_all_int8": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all",
+                                                         weights="int8")}
     errors = {}
     for name, runner in runners.items():
         runner.input[:] = x.numpy()
         paths[name] = stats(timings(runner.run, calls))
         errors[name] = float(np.abs(runner.run() - reference).max())
-    return {"paths": paths, "max_abs_difference": errors}
+    return {"paths": paths, "max_abs_difference": errors, "output_range": float(np.ptp(reference))}
 
 
 def bench_1khz(calls: int) -> dict:
@@ -204,7 +208,8 @@ def main(argv=None) -> int:
     network_paths = {"eager": "baseline: eager torch, no_grad",
                      "torchscript": "TorchScript, frozen, one thread",
                      "onnxruntime_disable": "ONNX Runtime, no graph optimisation",
-                     "onnxruntime_all": "ONNX Runtime, ORT_ENABLE_ALL (fused)"}
+                     "onnxruntime_all": "ONNX Runtime, ORT_ENABLE_ALL (fused)",
+                     "onnxruntime_all_int8": "ONNX Runtime, fused, int8 Dense weights"}
     table("Seq CNN-LSTM 1, 1 kHz (1000 x 3 -> 100), batch 1", one_khz, GOAL_1KHZ_US, network_paths)
     table("In-loop Seq CNN-LSTM 1, 200 Hz (200 x 1 -> 20), batch 1", loop, GOAL_LOOP_US,
           {**network_paths, "forecast_torchscript": "NetworkForecast.forecast, torchscript",

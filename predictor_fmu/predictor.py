@@ -41,6 +41,7 @@ from cosim_common.contract import AXES, PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 from tremor_networks.inference import ENGINES as NN_ENGINES   # torch-free at import
+from tremor_networks.inference import WEIGHT_FORMATS as NN_WEIGHT_FORMATS
 
 AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle", "nn")
 UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
@@ -66,6 +67,8 @@ class PredictorSettings:
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
     nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (the faster, default; the "
                              "network is exported to ONNX at initialisation) or torchscript")
+    nn_weights: str = setting("float32", "", "nn: float32 (exact) or int8 (Dense weights quantised: faster, "
+                              "slightly less accurate; onnxruntime only)")
     nn_adapt: bool = setting(False, "", "nn: fine-tune the network's head online on the observed tremor "
                              "(window-scaled checkpoints; tremor_networks.forecaster)")
     nn_adapt_rate: float = setting(0.05, "1", "nn: normalised-LMS step of the online fine-tuning, (0, 1]")
@@ -81,6 +84,7 @@ class PredictorSettings:
         p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
         p.check_choice("nn_axes", self.nn_axes, NN_AXES)
         p.check_choice("nn_engine", self.nn_engine, NN_ENGINES)
+        p.check_choice("nn_weights", self.nn_weights, NN_WEIGHT_FORMATS)
         if not isinstance(self.nn_adapt, bool):
             p.append(f"nn_adapt must be true or false, got {self.nn_adapt!r}")
         p.check_range("nn_adapt_rate", self.nn_adapt_rate, 0.0, 1.0, "(-)", low_open=True)
@@ -222,7 +226,8 @@ class DelayedNetworkForecast:
                              f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples need at "
                              f"least {needed}")
         self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
-                                       settings.nn_engine, settings.nn_adapt, settings.nn_adapt_rate)
+                                       settings.nn_engine, settings.nn_adapt, settings.nn_adapt_rate,
+                                       weights=settings.nn_weights)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")

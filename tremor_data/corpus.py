@@ -14,6 +14,9 @@ noise) and as it should be forecast (``clean``: the same without the sensor nois
 * ``harmonic``: the authors' generator (``tremor_sources.synthetic_tremor``): the
   ``parkinsonian`` and ``essential`` presets with other seeds than the loop's (0), and
   random bands (3-12 Hz, 3-17 components, slow envelopes).
+* ``multi``: sums of 2-4 components at random frequencies in 3-12 Hz (at most 4 Hz apart)
+  whose frequencies wander slowly (up to +-0.6 Hz) and whose amplitude drifts (up to 30 %):
+  the beating of several tremor oscillators.
 * ``replay``: the tremor torque the TremorSource replays from a subject's record (the
   Exudyn hand simulated under the muscle torque, its IMU and the inverse dynamics of
   ``tremor_sources.recorded_tremor``), for S1..S3 (seed + 1000) and drawn subjects.
@@ -28,8 +31,9 @@ stopping) hold drawn subjects disjoint from each other and from the test ones; `
 holds S4 and S5 (the records the loop replays: their own seeds, never seen in training,
 physiological and replayed) and drawn test subjects, and the loop's harmonic tremor (seed
 0); ``heldout`` holds tremor families left out of training: amplitudes at 0.25x the lowest
-and 4x the highest training RMS, three off-grid in-band components with a slow 20 %
-amplitude drift, and two components whose frequencies drift by +-0.5 Hz.
+and 4x the highest training RMS, three off-grid in-band components (3.7, 4.6, 5.3 Hz) with a
+slow 20 % amplitude drift, and two components (5.1, 3.8 Hz) whose frequencies drift by
++-0.5 Hz (series of the ``multi`` kind, with frequencies and drifts of their own).
 """
 from __future__ import annotations
 
@@ -42,7 +46,7 @@ import numpy as np
 
 from cosim_common.settings import ProblemList, setting
 
-FAMILIES = ("physiological", "harmonic", "replay", "heldout")
+FAMILIES = ("physiological", "harmonic", "multi", "replay", "heldout")
 SPLITS = ("train", "validation", "test", "heldout")
 GENERATION_RATE_HZ = 1000.0   # the muscle chain's grid (its filters), decimated to rate_hz
 REPLAY_SEED_OFFSET = 1000     # training recordings of the default subjects: other seeds
@@ -60,8 +64,10 @@ class CorpusSettings:
     train_subjects: int = setting(48, "", "drawn physiological subjects for training, [1, 10000]")
     validation_subjects: int = setting(8, "", "drawn physiological subjects for early stopping, [1, 10000]")
     test_subjects: int = setting(8, "", "drawn physiological subjects for testing, [1, 10000]")
-    harmonic_series: int = setting(16, "", "harmonic series for training (a quarter as many for validation), "
+    harmonic_series: int = setting(32, "", "harmonic series for training (a quarter as many for validation), "
                                    "[0, 10000]")
+    multi_series: int = setting(32, "", "multi-component series for training (a quarter as many for validation), "
+                                "[0, 10000]")
     replay_subjects: int = setting(3, "", "drawn subjects replayed through the hand for training (besides S1-S3), "
                                    "[0, 1000]; each costs a hand simulation")
     replay: bool = setting(True, "", "include the replayed family (hand simulations, about 5 s per 20 s record)")
@@ -79,7 +85,7 @@ class CorpusSettings:
         p.check_range("replay_duration_s", self.replay_duration_s, 5.0, 600.0, "s")
         for name, low, high in (("train_subjects", 1, 10_000), ("validation_subjects", 1, 10_000),
                                 ("test_subjects", 1, 10_000), ("harmonic_series", 0, 10_000),
-                                ("replay_subjects", 0, 1000), ("seed", 0, 2**32 - 1)):
+                                ("multi_series", 0, 10_000), ("replay_subjects", 0, 1000), ("seed", 0, 2**32 - 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
                 p.append(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
@@ -310,6 +316,18 @@ def build_corpus(settings: CorpusSettings | None = None, work_dir=None, progress
             torque, info = harmonic_torque(rng, s.duration_s, s.rate_hz, preset, seed)
             series.append(_series(f"H{split[:2]}{i:03d}-harmonic", f"H{split[:2]}{i:03d}", "harmonic", split,
                                   torque, rng, s, rms(), info={**info, "preset": preset or "random"}))
+    for split, count in (("train", s.multi_series), ("validation", (s.multi_series + 3) // 4)):
+        for i in range(count):
+            n_components = int(rng.integers(2, 5))
+            low = float(rng.uniform(3.0, 8.0))
+            frequencies = np.sort(rng.uniform(low, min(12.0, low + 4.0), n_components))
+            drift_hz, amplitude_drift = float(rng.uniform(0.0, 0.6)), float(rng.uniform(0.0, 0.3))
+            torque = drifting_components(rng, s.duration_s, s.rate_hz, frequencies, drift_hz,
+                                         float(rng.uniform(10.0, 40.0)), amplitude_drift)
+            name = f"M{split[:2]}{i:03d}"
+            series.append(_series(f"{name}-multi", name, "multi", split, torque, rng, s, rms(),
+                                  info={"frequencies_hz": frequencies.tolist(), "drift_hz": drift_hz,
+                                        "amplitude_drift": amplitude_drift}))
     torque, info = harmonic_torque(rng, 60.0, s.rate_hz, "parkinsonian", LOOP_HARMONIC_SEED)
     series.append(_series("harmonic-loop", "harmonic-loop", "harmonic", "test", torque, rng, s,
                           float(np.std(torque)), voluntary=False, info={**info, "preset": "parkinsonian"}))

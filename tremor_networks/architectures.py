@@ -24,6 +24,10 @@ Beyond the listings (``NetworkSettings``; the defaults are the thesis's):
   there, the convolutional networks collapse: Adam moves each of the 15936 weights of that
   layer by about the learning rate per step, so its pre-activation jumps by up to 15936 x lr
   x |input| and the tanh saturates, where its gradient vanishes.
+* ``batchnorm_momentum`` (Keras's convention, 0.99 by default): the moving statistics that
+  BatchNorm uses at evaluation keep 0.99 of themselves per batch, so after a hundred batches
+  they are still 37 % their initial (0, 1): a short run of a convolutional network trains
+  well and evaluates badly. 0.9 settles them within a few dozen batches.
 * ``scaling='window'`` (one-channel networks whose input is their target): the network
   scales each window by its own mean ``m`` and RMS ``s`` about it, ``z = (x - m) / s``, and
   returns ``m + s y(z)``: the forecast scales and shifts with the input, so no amplitude is
@@ -49,7 +53,6 @@ from cosim_common.settings import ProblemList, SettingsError
 from tremor_networks.settings import NetworkSettings
 
 KERAS_BN_EPSILON = 1e-3
-KERAS_BN_MOMENTUM = 0.01  # torch's convention: 1 - Keras's 0.99
 KERAS_LEAKY_SLOPE = 0.2   # tf.nn.leaky_relu's alpha (torch's default is 0.01)
 SCALE_FLOOR = 1e-6        # signal unit (N*m): the smallest window RMS a window is divided by
 
@@ -64,13 +67,13 @@ class ConvStack(nn.Module):
     """Conv1D(activation) -> BatchNorm -> MaxPool blocks; (batch, time, channels) in and out."""
 
     def __init__(self, n_inputs: int, filters: tuple[int, ...], kernel_size: int, pool_size: int,
-                 dropout_after_first: float = 0.0, activation: str = "tanh"):
+                 dropout_after_first: float = 0.0, activation: str = "tanh", keras_momentum: float = 0.99):
         super().__init__()
         layers: list[nn.Module] = []
         channels = n_inputs
         for i, width in enumerate(filters):
             layers += [nn.Conv1d(channels, width, kernel_size), activation_module(activation),
-                       nn.BatchNorm1d(width, eps=KERAS_BN_EPSILON, momentum=KERAS_BN_MOMENTUM),
+                       nn.BatchNorm1d(width, eps=KERAS_BN_EPSILON, momentum=1.0 - keras_momentum),
                        nn.MaxPool1d(pool_size)]
             if i == 0 and dropout_after_first > 0:
                 layers.append(nn.Dropout(dropout_after_first))
@@ -239,7 +242,7 @@ def build_network(settings: NetworkSettings, input_samples: int, n_inputs: int, 
     conv = lstm = None
     if arch in ("cnn1", "cnn2", "seq_cnn_lstm1", "seq_cnn_lstm2", "y_cnn_lstm1", "y_cnn_lstm2"):
         conv = ConvStack(n_inputs, s.conv_filters[:blocks], s.kernel_size, s.pool_size,
-                         s.dropout if arch.startswith("y_") else 0.0, s.activation)
+                         s.dropout if arch.startswith("y_") else 0.0, s.activation, s.batchnorm_momentum)
         conv_samples = conv.out_samples(input_samples)
         if conv_samples < 1:
             raise SettingsError([f"{arch} needs more than {input_samples} input samples: its {blocks} Conv1D "

@@ -163,8 +163,8 @@ def cmd_train_corpus(args) -> int:
 
 
 def register_commands(subparsers):
-    """Add ``nn train``, ``nn train-corpus`` and ``nn evaluate``; returns the ``nn`` sub-parsers (the application adds
-    ``nn study`` there)."""
+    """Add ``nn train``, ``nn train-corpus`` and ``nn evaluate``; returns the ``nn`` sub-parsers
+    (the application adds ``nn study`` there)."""
     raw = argparse.RawDescriptionHelpFormatter
     nn = subparsers.add_parser("nn", help="tremor networks (thesis ch. 2): train, evaluate, study",
                                epilog=NN_EPILOG, formatter_class=raw)

@@ -104,6 +104,10 @@ class NetworkForecast:
         horizon: samples to forecast, N (20 in the loop).
         axes: ``fe`` or ``both``.
         engine: ``onnxruntime`` (default, the faster) or ``torchscript`` (``inference.ENGINES``).
+        adapt, adapt_rate, adapt_leak, adapt_min_rms: online fine-tuning of the head (module
+            docstring): on/off, normalised-LMS step (0, 1], leak towards the base head per
+            step [0, 1), the window RMS (signal unit) below which nothing is learnt.
+        weights: ``float32`` (exact) or ``int8`` Dense weights (``inference.WEIGHT_FORMATS``).
 
     ``input_samples`` is the history it needs (samples); ``ready(history)`` is False, and
     the forecast zero, until that many samples have been observed.
@@ -111,8 +115,8 @@ class NetworkForecast:
 
     def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe",
                  engine: str = "onnxruntime", adapt: bool = False, adapt_rate: float = 0.05,
-                 adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3):
-        from tremor_networks.inference import ENGINES, batch_runner
+                 adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3, weights: str = "float32"):
+        from tremor_networks.inference import ENGINES, WEIGHT_FORMATS, batch_runner
 
         ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
         problems = []
@@ -131,6 +135,10 @@ class NetworkForecast:
         if len(ckpt.inputs) != 1 or tuple(ckpt.inputs) != tuple(ckpt.targets):
             problems.append(f"the forecaster needs a one-channel network whose input is its target; the "
                             f"checkpoint maps {list(ckpt.inputs)} to {list(ckpt.targets)}")
+        if weights not in WEIGHT_FORMATS:
+            problems.append(f"weights must be one of {', '.join(map(repr, WEIGHT_FORMATS))}, got {weights!r}")
+        elif weights != "float32" and engine == "torchscript":
+            problems.append(f"weights {weights!r} need engine 'onnxruntime' (torchscript runs float32)")
         if adapt and ckpt.network.scaling != "window":
             problems.append(f"online adaptation retrains the head of a window-scaled network (scaling 'window'); "
                             f"the checkpoint's scaling is {ckpt.network.scaling!r}")
@@ -160,7 +168,7 @@ class NetworkForecast:
             self.adapter = HeadAdapter(head.weight.detach().numpy(), head.bias.detach().numpy(),
                                        len(self._columns), adapt_rate, adapt_leak, adapt_min_rms)
             model = ScaledParts(model)
-        self._runner = batch_runner(model, self.input_samples, 1, len(self._columns), engine)
+        self._runner = batch_runner(model, self.input_samples, 1, len(self._columns), engine, weights)
         self._x_values = self._runner.input   # (batch, input_samples, 1), filled every step
         self._forecast = np.zeros((horizon, 2))
 

@@ -18,6 +18,13 @@ final Dense (15936 x 100 weights, 6.4 MB read per call) about 260 us, the LSTM o
 steps about 210 us, the Conv block about 80 us; the Dense is memory-bound, so float32
 batch-1 inference stays near 550 us whatever the engine.
 
+Weights (``WEIGHT_FORMATS``, ONNX Runtime only): ``float32`` (exact, the default) or ``int8``:
+the weights of the large Dense layers (``INT8_MIN_WEIGHTS`` or more; the LSTM, the Conv and
+small Dense layers stay float32) quantised after export by ONNX Runtime's dynamic
+quantisation (one scale per output channel, the activations quantised per call): a quarter
+of the bytes to read for the memory-bound Dense layers, at an accuracy cost that
+``benchmarks/nn_inference.py`` reports.
+
 Both serve exactly the ``(batch, input_samples, n_inputs)`` they were made for and compute
 the eager model's function (the tests check 1e-5). A runner's ``input`` is the float32
 buffer to fill; ``run()`` returns the ``(batch, horizon)`` float32 forecast (a buffer
@@ -32,6 +39,8 @@ from contextlib import contextmanager
 import numpy as np
 
 ENGINES = ("onnxruntime", "torchscript")
+WEIGHT_FORMATS = ("float32", "int8")
+INT8_MIN_WEIGHTS = 65_536   # weights of a Dense layer worth quantising (memory-bound at batch 1)
 ONNX_OPSET = 17
 GRAPH_OPTIMISATIONS = ("disable", "basic", "extended", "all")
 
@@ -103,19 +112,24 @@ class TorchScriptRunner:
 class OnnxRuntimeRunner:
     """An ONNX Runtime session on one thread with the input and output bound to buffers."""
 
-    def __init__(self, model, input_samples: int, n_inputs: int, batch: int = 1, optimisation: str = "all"):
+    def __init__(self, model, input_samples: int, n_inputs: int, batch: int = 1, optimisation: str = "all",
+                 weights: str = "float32"):
         import onnxruntime as ort
 
         if optimisation not in GRAPH_OPTIMISATIONS:
             raise ValueError(f"optimisation must be one of {', '.join(GRAPH_OPTIMISATIONS)}, got {optimisation!r}")
+        if weights not in WEIGHT_FORMATS:
+            raise ValueError(f"weights must be one of {', '.join(WEIGHT_FORMATS)}, got {weights!r}")
         options = ort.SessionOptions()
         options.intra_op_num_threads = 1
         options.inter_op_num_threads = 1
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         level = "ORT_DISABLE_ALL" if optimisation == "disable" else f"ORT_ENABLE_{optimisation.upper()}"
         options.graph_optimization_level = getattr(ort.GraphOptimizationLevel, level)
-        self.session = ort.InferenceSession(onnx_bytes(model, input_samples, n_inputs, batch), options,
-                                            providers=["CPUExecutionProvider"])
+        graph = onnx_bytes(model, input_samples, n_inputs, batch)
+        if weights == "int8":
+            graph = int8_dense_weights(graph)
+        self.session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
         horizon = self.session.get_outputs()[0].shape[1]
         self.input = np.zeros((batch, input_samples, n_inputs), np.float32)
         self._output = np.zeros((batch, horizon), np.float32)
@@ -129,9 +143,49 @@ class OnnxRuntimeRunner:
         return self._output
 
 
-def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engine: str = "onnxruntime"):
-    """A runner of ``model`` by ``engine`` (``ENGINES``)."""
+def int8_dense_weights(graph: bytes, min_weights: int = INT8_MIN_WEIGHTS) -> bytes:
+    """``graph`` with the weights of its large MatMul and Gemm nodes (``min_weights`` or
+    more) quantised to int8 per output channel (ONNX Runtime's dynamic quantisation, which
+    reads and writes files). The small layers (a residual's linear predictor, a forecast
+    head) carry most of the forecast and cost little: they stay float32."""
+    import logging
+    import tempfile
+    from pathlib import Path
+
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    model = onnx.load_from_string(graph)
+    sizes = {t.name: int(np.prod(t.dims)) for t in model.graph.initializer}
+    large = [n.name for n in model.graph.node if n.op_type in ("MatMul", "Gemm")
+             and max((sizes.get(i, 0) for i in n.input), default=0) >= min_weights]
+    if not large:
+        return graph
+    with tempfile.TemporaryDirectory() as folder:
+        source, target = Path(folder) / "float32.onnx", Path(folder) / "int8.onnx"
+        source.write_bytes(graph)
+        quiet = logging.getLogger().level
+        logging.getLogger().setLevel(logging.ERROR)   # its advice to pre-process: not needed for Dense weights
+        try:
+            # it rewrites a Gemm as a MatMul named <name>_MatMul before quantising: both names
+            quantize_dynamic(source, target, op_types_to_quantize=["MatMul", "Gemm"],
+                             nodes_to_quantize=large + [f"{name}_MatMul" for name in large],
+                             weight_type=QuantType.QInt8, per_channel=True)
+        finally:
+            logging.getLogger().setLevel(quiet)
+        return target.read_bytes()
+
+
+def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engine: str = "onnxruntime",
+                 weights: str = "float32"):
+    """A runner of ``model`` by ``engine`` (``ENGINES``) with ``weights`` (``WEIGHT_FORMATS``;
+    ``int8`` needs ``onnxruntime``)."""
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    runner = OnnxRuntimeRunner if engine == "onnxruntime" else TorchScriptRunner
-    return runner(model, input_samples, n_inputs, batch)
+    if weights not in WEIGHT_FORMATS:
+        raise ValueError(f"weights must be one of {', '.join(WEIGHT_FORMATS)}, got {weights!r}")
+    if engine == "torchscript":
+        if weights != "float32":
+            raise ValueError(f"weights {weights!r} need engine 'onnxruntime'; torchscript runs float32")
+        return TorchScriptRunner(model, input_samples, n_inputs, batch)
+    return OnnxRuntimeRunner(model, input_samples, n_inputs, batch, weights=weights)

@@ -55,6 +55,9 @@ class NetworkSettings:
                               f"{', '.join(ACTIVATIONS)}; the LSTM cells keep tanh")
     output_activation: str = setting("same", "", "final Dense layer: same (the layers' activation, as the "
                                      "listings) or linear (no saturation: the convolutional networks train)")
+    batchnorm_momentum: float = setting(0.99, "1", "BatchNormalization momentum, Keras's convention (the moving "
+                                        "statistics keep this share per batch), [0, 1): 0.9 settles them within a "
+                                        "few dozen batches, where short runs evaluate with Keras's 0.99 unsettled")
     scaling: str = setting("minmax", "", "minmax (the dataset's training constants, outside the network) or "
                            "window (inside: each window by its own mean and RMS, so the forecast scales with "
                            "the input; one-channel networks whose input is their target)")
@@ -73,6 +76,7 @@ class NetworkSettings:
         p.check_choice("architecture", self.architecture, ARCHITECTURES)
         p.check_choice("activation", self.activation, ACTIVATIONS)
         p.check_choice("output_activation", self.output_activation, OUTPUT_ACTIVATIONS)
+        p.check_range("batchnorm_momentum", self.batchnorm_momentum, 0.0, 1.0, "(-)", high_open=True)
         p.check_choice("scaling", self.scaling, SCALINGS)
         p.check_choice("residual", self.residual, RESIDUALS)
         if self.residual == "linear" and self.scaling != "window":

@@ -247,7 +247,8 @@ def cmd_nn_study(args) -> int:
     settings = StudySettings(data_dir=args.data, subjects=tuple(args.subjects or ()),
                              architectures=tuple(args.architectures or ()), rate_hz=args.rate,
                              stride=args.stride, max_epochs=args.epochs, patience=args.patience, seed=args.seed,
-                             learning_rate=args.lr)
+                             learning_rate=args.lr, output_activation=args.output_activation,
+                             batchnorm_momentum=args.bn_momentum)
     check_records(study_cells(args.study, settings))   # every settings problem before a cluster starts
     from dask.distributed import Client, LocalCluster
 
@@ -290,6 +291,11 @@ def _add_nn_study_parser(nn_sub) -> None:
     p.add_argument("--lr", type=positive(float), default=1e-3,
                    help="Adam learning rate of every cell but table2.4's own (default 0.001)")
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    p.add_argument("--output-activation", choices=("linear", "same"), default="linear",
+                   help="final Dense layer: linear (default; the convolutional networks train) or same (the "
+                   "listings' tanh, under which they collapse)")
+    p.add_argument("--bn-momentum", type=float, default=0.9,
+                   help="BatchNorm momentum, Keras's convention (default 0.9; the listings' 0.99 needs long runs)")
     p.add_argument("--out", default="runs/nn_studies", help="studies folder (default runs/nn_studies)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=positive(int), default=2,

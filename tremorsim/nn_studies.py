@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.settings import ProblemList, SettingsError, setting
-from tremor_networks.settings import ACTIVATIONS, ARCHITECTURES, DISPLAY_NAMES
+from tremor_networks.settings import ACTIVATIONS, ARCHITECTURES, DISPLAY_NAMES, OUTPUT_ACTIVATIONS
 
 EMG_AND_FE = ("emg_flexor", "emg_extensor", "angle_fe")
 FE_ONLY = ("angle_fe",)
@@ -78,9 +78,15 @@ class StudySettings:
     batch_size: int = setting(64, "", "windows per batch, [1, 65536]")
     learning_rate: float = setting(1e-3, "1", "Adam learning rate of every cell but Table 2.4's own, (0, 1]")
     seed: int = setting(0, "", "training seed, [0, 2**32)")
+    output_activation: str = setting("linear", "", "final Dense layer of every network: linear (the convolutional "
+                                     "networks train) or same (the listings' tanh, under which they collapse)")
+    batchnorm_momentum: float = setting(0.9, "1", "BatchNorm momentum (Keras's convention), [0, 1): 0.9 settles "
+                                        "the moving statistics in short runs; the listings' 0.99 needs long ones")
 
     def validate(self) -> list[str]:
         p = ProblemList()
+        p.check_choice("output_activation", self.output_activation, OUTPUT_ACTIVATIONS)
+        p.check_range("batchnorm_momentum", self.batchnorm_momentum, 0.0, 1.0, "(-)", high_open=True)
         if not isinstance(self.data_dir, str) or not self.data_dir:
             p.append(f"data_dir must name a folder, got {self.data_dir!r}")
         if not isinstance(self.subjects, tuple) or not all(isinstance(s, str) and s for s in self.subjects):
@@ -112,7 +118,8 @@ def _network_cell(s: StudySettings, subject: str, architecture: str = "seq_cnn_l
             "rate_hz": s.rate_hz, "input_samples": input_samples, "horizon_samples": horizon_samples,
             "stride": s.stride, "inputs": list(inputs), "architecture": architecture, "activation": activation,
             "learning_rate": learning_rate or s.learning_rate, "gamma1": gamma1, "gamma2": gamma2,
-            "max_epochs": s.max_epochs, "patience": s.patience, "batch_size": s.batch_size, "seed": s.seed}
+            "max_epochs": s.max_epochs, "patience": s.patience, "batch_size": s.batch_size, "seed": s.seed,
+            "output_activation": s.output_activation, "batchnorm_momentum": s.batchnorm_momentum}
 
 
 def _bmflc_cell(s: StudySettings, subject: str, regs: tuple) -> dict:
@@ -235,7 +242,9 @@ def _network_scores(cell: dict) -> dict:
 
     dataset = _cell_dataset(cell, cell["inputs"])
     result = train_network(
-        dataset, NetworkSettings(architecture=cell["architecture"], activation=cell["activation"]),
+        dataset, NetworkSettings(architecture=cell["architecture"], activation=cell["activation"],
+                                 output_activation=cell["output_activation"],
+                                 batchnorm_momentum=cell["batchnorm_momentum"]),
         TrainSettings(learning_rate=cell["learning_rate"], max_epochs=cell["max_epochs"],
                       batch_size=cell["batch_size"], patience=cell["patience"], gamma1=cell["gamma1"],
                       gamma2=cell["gamma2"], seed=cell["seed"], device="cpu"), progress=False)

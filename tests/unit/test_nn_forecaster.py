@@ -81,3 +81,32 @@ def test_multichannel_checkpoint_is_refused():
 def test_unknown_engine_is_refused_naming_the_engines():
     with pytest.raises(SettingsError, match=r"engine must be one of 'onnxruntime', 'torchscript', got 'tvm'"):
         NetworkForecast(_checkpoint(), 0.005, 20, engine="tvm")
+
+
+def test_int8_weights_quantise_the_large_dense_layers_only_and_stay_close():
+    from tremor_networks import NetworkSettings
+    from tremor_networks.architectures import build_network
+    from tremor_networks.inference import OnnxRuntimeRunner
+
+    torch.manual_seed(0)
+    model = build_network(NetworkSettings("mlp", output_activation="linear"), 200, 1, 20).eval()
+    x = np.random.default_rng(0).uniform(0, 1, (1, 200, 1)).astype(np.float32)
+    outputs = {}
+    for weights in ("float32", "int8"):
+        runner = OnnxRuntimeRunner(model, 200, 1, weights=weights)
+        runner.input[:] = x
+        outputs[weights] = runner.run().copy()
+    with torch.no_grad():
+        eager = model(torch.from_numpy(x)).numpy()
+    assert_allclose(outputs["float32"], eager, atol=1e-5)
+    error = np.abs(outputs["int8"] - eager).max()
+    # quantised (not equal), the forecast still there: the accuracy cost is measured by benchmarks/nn_inference.py
+    assert 0 < error < 0.5 * np.sqrt(np.mean(eager**2))
+    # the in-loop fixture's Dense layers are all small: int8 leaves it exact
+    checkpoint, history = _checkpoint(), _history(300)
+    exact = NetworkForecast(checkpoint, sample_time=0.005, horizon=20).forecast(history)[:, 1].copy()
+    assert_allclose(NetworkForecast(checkpoint, 0.005, 20, weights="int8").forecast(history)[:, 1], exact, atol=1e-6)
+    with pytest.raises(SettingsError, match="onnxruntime"):
+        NetworkForecast(checkpoint, sample_time=0.005, horizon=20, engine="torchscript", weights="int8")
+    with pytest.raises(SettingsError, match="weights must be one of"):
+        NetworkForecast(checkpoint, sample_time=0.005, horizon=20, weights="float16")
