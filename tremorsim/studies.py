@@ -211,7 +211,7 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
         raise ValueError(f"predictor must be 'network' or 'bmflc', got {predictor!r}")
     out_dir = Path(out_dir)
     common = {} if stop_time is None else {"stop_time": stop_time}
-    tremor = {"predictor.backend": "nn", "predictor.model_file": "inloop_S4"} if predictor == "network" else {}
+    tremor = {"predictor.backend": "nn", "predictor.model_file": "inloop_corpus_mlp"} if predictor == "network" else {}
     tremor |= replay_overrides(tremor_record(out_dir, subject, record, log)[0])
 
     def run(scenario: str, folder: str, overrides: dict):
