@@ -73,7 +73,7 @@ class ConvStack(nn.Module):
         channels = n_inputs
         for i, width in enumerate(filters):
             layers += [nn.Conv1d(channels, width, kernel_size), activation_module(activation),
-                       nn.BatchNorm1d(width, eps=KERAS_BN_EPSILON, momentum=1.0 - keras_momentum),
+                       nn.BatchNorm1d(width, eps=KERAS_BN_EPSILON, momentum=round(1.0 - keras_momentum, 12)),
                        nn.MaxPool1d(pool_size)]
             if i == 0 and dropout_after_first > 0:
                 layers.append(nn.Dropout(dropout_after_first))
