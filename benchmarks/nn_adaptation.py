@@ -58,7 +58,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     from predictor_fmu.evaluation import TorqueTrace
-    from tremor_data.corpus import TremorCorpus, build_corpus
+    from tremor_networks.corpus import TremorCorpus, build_corpus
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoint")
@@ -69,7 +69,7 @@ def main() -> int:
     parser.add_argument("--block", type=float, default=5.0, help="seconds per scoring block (default 5)")
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
-    from tremor_data.corpus import CorpusSettings
+    from tremor_networks.corpus import CorpusSettings
 
     corpus = TremorCorpus.load(args.corpus) if args.corpus else build_corpus(CorpusSettings(replay=False))
     h = 1.0 / corpus.settings.rate_hz

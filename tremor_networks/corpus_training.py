@@ -1,4 +1,4 @@
-"""Training of the in-loop forecaster on a corpus (``tremor_data.corpus``): windows of
+"""Training of the in-loop forecaster on a corpus (``tremor_networks.corpus``): windows of
 observed tremor torque in, the clean torque right after them out, in N*m.
 
 Design (``tremor_networks.architectures``): ``scaling='window'`` (each window by its own
@@ -86,7 +86,7 @@ class WindowSampler:
     """Windows of a list of series, optionally time-stretched (linear interpolation)."""
 
     def __init__(self, series: list, span: int, stretch: float = 0.0, stride: int = 1):
-        from tremor_data.corpus import window_starts
+        from tremor_networks.corpus import window_starts
 
         self.span = span
         self.stretch = stretch

@@ -474,7 +474,11 @@ def make_parser() -> argparse.ArgumentParser:
         importlib.import_module(module).register_commands(sub)
     from tremor_networks.commands import register_commands as register_nn_commands
 
-    _add_nn_study_parser(register_nn_commands(sub))
+    from tremorsim.nn_corpus import add_train_corpus_parser
+
+    nn_sub = register_nn_commands(sub)
+    _add_nn_study_parser(nn_sub)
+    add_train_corpus_parser(nn_sub)
     return parser
 
 

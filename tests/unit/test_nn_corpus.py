@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from cosim_common.settings import SettingsError
-from tremor_data.corpus import CorpusSettings, build_corpus, windows
 from tremor_networks import NetworkSettings
 from tremor_networks.architectures import build_network, fit_linear_predictor
+from tremor_networks.corpus import CorpusSettings, build_corpus, windows
 
 SMALL = CorpusSettings(duration_s=6.0, train_subjects=3, validation_subjects=1, test_subjects=1, harmonic_series=4,
                        replay=False, seed=3)
@@ -59,7 +59,7 @@ def test_windows_never_cross_two_series(corpus):
 
 
 def test_corpus_round_trips_through_its_file(tmp_path, corpus):
-    from tremor_data.corpus import TremorCorpus
+    from tremor_networks.corpus import TremorCorpus
 
     again = TremorCorpus.load(corpus.save(tmp_path / "c.npz"))
     assert again.card() == corpus.card()

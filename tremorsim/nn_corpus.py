@@ -1,5 +1,7 @@
-"""Scores of a forecaster on the series of a corpus, beside the trivial and the physical
-baselines on the very same forecast origins.
+"""``tremorsim nn train-corpus``: the in-loop forecaster trained on a corpus
+(``tremor_networks.corpus``, ``tremor_networks.corpus_training``) and its card: scores of a
+forecaster on the series of a corpus, beside the trivial and the physical baselines on the
+very same forecast origins.
 
 For every series, forecast origins every ``stride`` samples (after ``history`` samples of
 warm-up); at each, the history observed up to it (with its sensor noise) and the clean
@@ -12,15 +14,24 @@ of series (a split, a family) is summarised by the mean and the minimum of the p
 """
 from __future__ import annotations
 
+import argparse
 import itertools
+import json
+import shlex
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from cosim_common.cli_types import positive
 
 HISTORY = 400           # samples of history at each origin (BMFLC's window may use it all)
 BMFLC_GRID = {"window": (150, 400), "stride": (2, 5), "band": ((2.0, 7.0), (2.0, 13.0)),
               "reg": (0.01, 1.0, 50.0)}
 BMFLC_COMPONENTS_PER_HZ = 3.2   # the thesis's 16 components over 2-7 Hz (5 Hz)
+CORPUS_TRAIN_OPTIONS = ("architecture", "residual", "minutes", "epochs", "windows_per_epoch", "patience", "lr",
+                        "train_subjects", "corpus_seed", "seed")
 
 
 @dataclass
@@ -164,7 +175,7 @@ def summary_table(result: dict) -> str:
 def series_table(result: dict, step: int) -> str:
     """Markdown: one row per series, R^2 at ``step`` of each predictor."""
     predictors = result["predictors"]
-    lines = [f"| series | split | RMS N.m | " + " | ".join(f"{p} R2@{step}" for p in predictors) + " |",
+    lines = ["| series | split | RMS N.m | " + " | ".join(f"{p} R2@{step}" for p in predictors) + " |",
              "|" + "---|" * (3 + len(predictors))]
     for row in result["rows"]:
         lines.append(f"| {row['series']} | {row['split']} | {row['tremor_rms_Nm']:.3g} | "
@@ -207,3 +218,80 @@ def card_markdown(title: str, command: str, checkpoint, result: dict, tuned: dic
               summary_table(result), "", "### Per series, 20 samples ahead (100 ms)", "",
               series_table(result, 20), "", "### Per series, 1 sample ahead (5 ms)", "", series_table(result, 1), ""]
     return "\n".join(lines)
+
+
+def cmd_train_corpus(args) -> int:
+    from dataclasses import asdict
+
+    from cosim_common.settings import ProblemList
+    from tremor_networks.checkpoint import save_checkpoint
+    from tremor_networks.corpus import CorpusSettings, build_corpus
+    from tremor_networks.corpus_training import CorpusTrainSettings, train_on_corpus
+    from tremor_networks.settings import NetworkSettings
+
+    corpus_settings = CorpusSettings(seed=args.corpus_seed, train_subjects=args.train_subjects,
+                                     replay=not args.no_replay)
+    network = NetworkSettings(architecture=args.architecture, output_activation="linear", scaling="window",
+                              residual=args.residual)
+    settings = CorpusTrainSettings(learning_rate=args.lr, max_epochs=args.epochs, max_minutes=args.minutes,
+                                   windows_per_epoch=args.windows_per_epoch, patience=args.patience,
+                                   seed=args.seed)
+    ProblemList([*corpus_settings.validate(), *network.validate(), *settings.validate()]).raise_if_any(
+        "train-corpus options")
+    words = ["tremorsim", "nn", "train-corpus"]
+    for name in CORPUS_TRAIN_OPTIONS:
+        words += [f"--{name.replace('_', '-')}", str(getattr(args, name))]
+    command = shlex.join(words + (["--no-replay"] if args.no_replay else []) + ["--out", args.out])
+    started = time.perf_counter()
+    log = (lambda *a, **k: None) if args.quiet else print
+    corpus = build_corpus(corpus_settings, progress=not args.quiet)
+    log(f"corpus built in {time.perf_counter() - started:.0f} s")
+    result = train_on_corpus(corpus, network, settings, progress=not args.quiet, log=log)
+    validation = [origin_windows(s, settings.horizon, 20) for s in corpus.of("validation")]
+    tuned = {k: tune_bmflc(validation, 1.0 / corpus_settings.rate_hz, k) for k in (1, 20)}
+    scores = evaluate_corpus(result.model, settings.input_samples, corpus,
+                             tuned_bmflc={k: b for k, (b, _) in tuned.items()})
+    ckpt = result.checkpoint
+    ckpt.training["command"] = command
+    ckpt.training["wall_time_s"] = time.perf_counter() - started
+    ckpt.metrics = {"corpus": scores, "tuned_bmflc": {str(k): {"settings": asdict(b), "validation_r2": score}
+                                                     for k, (b, score) in tuned.items()}}
+    out = Path(args.out)
+    save_checkpoint(out, ckpt)
+    card = card_markdown(f"{out.stem}: in-loop tremor forecaster trained on a corpus", command, ckpt, scores, tuned)
+    out.with_suffix(".md").write_text(card)
+    out.with_suffix(".json").write_text(json.dumps({"checkpoint": str(out), "command": command,
+                                                    "training": ckpt.training, "metrics": ckpt.metrics},
+                                                   indent=1) + "\n")
+    if args.corpus_out:
+        corpus.save(args.corpus_out)
+    print(card)
+    print(f"wrote {out}, {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+    return 0
+
+
+def add_train_corpus_parser(nn_sub) -> None:
+    """Add ``nn train-corpus`` to the ``nn`` sub-parsers."""
+    from tremor_networks.settings import ARCHITECTURES
+
+    raw = argparse.RawDescriptionHelpFormatter
+    p = nn_sub.add_parser("train-corpus", help="train an in-loop forecaster on a generated corpus of many subjects; "
+                       "writes the checkpoint, its card (.md) and JSON", formatter_class=raw,
+                       epilog="example:\n  tremorsim nn train-corpus --architecture mlp --minutes 20 "
+                       "--out tremor_networks/models/inloop_corpus_mlp.pt")
+    p.add_argument("--architecture", choices=ARCHITECTURES, default="mlp", help="default mlp")
+    p.add_argument("--residual", choices=("linear", "none"), default="linear",
+                   help="linear: correct a least-squares linear predictor (default); none: the network alone")
+    p.add_argument("--minutes", type=positive(float), default=20.0, help="wall-time budget of training (default 20)")
+    p.add_argument("--epochs", type=positive(int), default=60, help="most epochs (default 60)")
+    p.add_argument("--windows-per-epoch", type=positive(int), default=16384, help="default 16384")
+    p.add_argument("--patience", type=positive(int), default=6, help="early-stopping patience in epochs (default 6)")
+    p.add_argument("--lr", type=positive(float), default=1e-3, help="Adam learning rate (default 0.001)")
+    p.add_argument("--train-subjects", type=positive(int), default=48, help="drawn training subjects (default 48)")
+    p.add_argument("--no-replay", action="store_true", help="leave out the replayed family (no hand simulations)")
+    p.add_argument("--corpus-seed", type=int, default=0, help="seed of the corpus (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the training (default 0)")
+    p.add_argument("--out", required=True, help="checkpoint path (.pt; the card and JSON go beside it)")
+    p.add_argument("--corpus-out", help="also save the corpus (.npz)")
+    p.add_argument("--quiet", action="store_true", help="only the card at the end")
+    p.set_defaults(func=cmd_train_corpus)
