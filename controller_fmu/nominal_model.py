@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from controller_fmu.model import N_INPUTS, N_STATES, AffineModel, NominalModel
+from controller_fmu.model import NominalModel
 from wrist_model.hand import DEFAULT_GRAVITY, HandModel, hand_preset
 
 class NominalWristModel(NominalModel):

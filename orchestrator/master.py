@@ -160,7 +160,7 @@ class CoSimulation:
         self.h = scenario.step_size
         self.t0 = scenario.start_time
         self.k = 0
-        self.run_log: list[str] = list(scenario.notes)
+        self.run_log: list[str] = list(scenario.notes) + [f"warning: {w}" for w in scenario.warnings]
         self.order = (gauss_seidel_order(scenario) if scenario.algorithm == "gauss-seidel"
                       else [i.name for i in scenario.instances])
         self._unzipped = {}
@@ -376,7 +376,7 @@ class CoSimulation:
                               "sha256": _sha256(i.interface.path), "model": i.interface.model_name,
                               "parameters": i.parameters} for i in s.instances},
             "connections": [str(c) for c in s.connections],
-            "notes": list(s.notes),
+            "notes": list(s.notes), "warnings": list(s.warnings),
             "versions": _versions(),
             "finished_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }

@@ -29,6 +29,7 @@ By default every Real, Integer and Boolean output whose name is not a preview el
 """
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import re
@@ -39,6 +40,10 @@ from typing import Any, Protocol
 from orchestrator.scenario_types import (Connection, FmuInstance, FmuInterface, ScenarioError, Scenario, Variable,
                                          read_interface)
 from orchestrator.ssp import read_ssp_definition
+
+__all__ = ["Catalogue", "Connection", "FmuInstance", "FmuInterface", "Scenario", "ScenarioError", "Variable",
+           "apply_overrides", "compact_names", "glob_regex", "load_scenario", "read_interface",
+           "resolve_fmu_source", "resolve_scenario_path", "scenario_from_definition"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 TOP_LEVEL_KEYS = {"name", "description", "start_time", "stop_time", "step_size", "seed",
@@ -61,6 +66,11 @@ class Catalogue(Protocol):
 
     def scenario_path(self, name: str) -> Path:
         """The scenario file shipped as ``name``; KeyError naming the known ones if none."""
+
+    def check(self, scenario: Scenario) -> tuple[list[str], list[str]]:
+        """``(problems, warnings)`` the application finds in a scenario that is valid for the
+        master (its signal contract: timing, wiring); problems refuse the scenario,
+        warnings go with it into the run log."""
 
 
 def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
@@ -162,9 +172,16 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
                          + ", ".join(compact_names(free)))
     if problems:
         raise ScenarioError(problems, label)
-    return Scenario(str(definition.get("name", "scenario")), str(definition.get("description", "")),
-                    float(start), float(stop), float(step), int(seed), algorithm, tuple(instances),
-                    tuple(connections), tuple(record), tuple(notes), source_file, definition)
+    scenario = Scenario(str(definition.get("name", "scenario")), str(definition.get("description", "")),
+                        float(start), float(stop), float(step), int(seed), algorithm, tuple(instances),
+                        tuple(connections), tuple(record), tuple(notes), source_file=source_file,
+                        definition=definition)
+    if catalogue is None:
+        return scenario
+    problems, warnings = catalogue.check(scenario)
+    if problems:
+        raise ScenarioError(problems, label)
+    return dataclasses.replace(scenario, warnings=tuple(warnings))
 
 
 def _number(definition, key, default, problems):

@@ -90,6 +90,7 @@ class Scenario:
     notes: tuple[str, ...] = ()      # facts for the run log (unconnected inputs, skips)
     source_file: Path | None = None
     definition: dict = field(default_factory=dict)  # the parsed file, for the run metadata
+    warnings: tuple[str, ...] = ()   # what the catalogue's checks found suspicious (run log, CLI)
 
     @property
     def n_steps(self) -> int:

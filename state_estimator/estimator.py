@@ -241,7 +241,7 @@ class WristStateEstimator:
         estimate (``lin``: that linearisation, when the caller has it)."""
         h = self.settings.sample_time
         lin = self._linearize(u) if lin is None else lin
-        A, E = lin.A, lin.E
+        A = lin.A
         Ah = A * h
         Phixx = np.eye(4) + Ah + 0.5 * Ah @ Ah
         gamma = h * (np.eye(4) + 0.5 * Ah)

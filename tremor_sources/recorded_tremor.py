@@ -62,7 +62,8 @@ class RecordedTremor:
 
     def __init__(self, path, hand_preset: str = "cad", damping: float = 0.1, axes: str = "fe",
                  start: float = 0.0):
-        from tremor_data import PreprocessSettings, load_record, preprocess
+        from tremor_data.formats import load_record
+        from tremor_data.preprocessing import PreprocessSettings, preprocess
 
         self.path = Path(path)
         signals = preprocess(load_record(self.path), PreprocessSettings(rate_hz=REPLAY_RATE_HZ))
@@ -119,7 +120,8 @@ def with_tremor_torque(path, preprocess_settings, hand_preset: str = "cad", damp
     ``tau_tremor_fe`` (N*m): what an in-loop network is trained on."""
     from dataclasses import replace
 
-    from tremor_data import load_record, preprocess
+    from tremor_data.formats import load_record
+    from tremor_data.preprocessing import preprocess
 
     signals = preprocess(load_record(Path(path)), preprocess_settings)
     tremor = RecordedTremor(path, hand_preset, damping, axes)

@@ -80,5 +80,11 @@ class ProjectCatalogue:
             raise KeyError(f"a shipped scenario ({', '.join(n for n, _ in shipped_scenarios())})")
         return path
 
+    def check(self, scenario) -> tuple[list[str], list[str]]:
+        """The signal contract's checks (``tremorsim.contract_checks``)."""
+        from tremorsim.contract_checks import contract_findings
+
+        return contract_findings(scenario)
+
 
 PROJECT = ProjectCatalogue()

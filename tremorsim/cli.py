@@ -75,21 +75,23 @@ COMMAND_MODULES: tuple[str, ...] = ("plant_exudyn.commands", "tremor_data.comman
 
 
 def cmd_run(args) -> int:
-    from orchestrator.master import CosimulationFailed
     from cosim_common.cli_types import parse_override
+    from orchestrator.master import CosimulationFailed
     from orchestrator.pacing import RealtimeOptions
-    from tremorsim.run import run_scenario
+    from tremorsim.run import load_scenario, run_scenario
 
-    overrides = dict(parse_override(text) for text in args.set)
     realtime = None
     if args.realtime is not None:
         realtime = RealtimeOptions(args.realtime, args.catch_up, args.pin_cpu, args.rt_priority)
         realtime.validate_or_raise()
     elif args.pin_cpu is not None or args.rt_priority is not None:
         raise ValueError("--pin-cpu and --rt-priority apply to a paced run: add --realtime")
+    scenario = load_scenario(args.scenario, dict(parse_override(text) for text in args.set))
+    for warning in scenario.warnings:
+        print(f"tremorsim run: warning: {warning}", file=sys.stderr)
     try:
-        result = run_scenario(args.scenario, Path(args.out) if args.out else None, args.stop_time,
-                              realtime, progress=not args.quiet, overrides=overrides)
+        result = run_scenario(scenario, Path(args.out) if args.out else None, args.stop_time,
+                              realtime, progress=not args.quiet)
     except CosimulationFailed as exc:
         print(f"tremorsim run: the run stopped: {exc}", file=sys.stderr)
         print(f"kept {exc.result.steps_done} recorded step(s) in {exc.result.out_dir}", file=sys.stderr)

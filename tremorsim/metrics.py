@@ -7,7 +7,9 @@ reference; the zero posture when there is none), ``controller.tau_exo_*`` and
 angle metrics skip the first ``settle`` seconds (default 1 s, as the thesis's tracking
 bound).
 
-Limits and the tremor band come from the run's own parameters (``run.json``): the torque
+A run whose scenario has no ``tremor`` instance has no tremor-band RMS (None): band-passing
+a slow reference's tracking gives a number, but no tremor. Limits and the tremor band come
+from the run's own parameters (``run.json``): the torque
 limits and the range of motion are the ``controller`` instance's (``ControllerSettings``
 fields, its defaults where the scenario sets none), the band is ``ANALYSIS_BAND`` widened
 to hold the ``tremor`` instance's synthetic tremor band (``TremorSourceSettings.band``).
@@ -67,7 +69,7 @@ class RunMetrics:
     duration: float
     tracking_rms: tuple[float, float]
     tracking_max: tuple[float, float]
-    tremor_band_rms: tuple[float, float]
+    tremor_band_rms: tuple[float, float] | None   # None: the run has no tremor source
     torque_rms: tuple[float, float] | None
     torque_peak: tuple[float, float] | None
     samples_outside_rom: int
@@ -94,6 +96,8 @@ def compute_metrics(run: RunData, settle: float = 1.0) -> RunMetrics:
     keep = t >= t[0] + settle
     if np.count_nonzero(keep) < 10:
         raise ValueError(f"{run.path}: the run is too short for metrics after the first {settle:g} s")
+    fmus = run.metadata.get("fmus")
+    has_tremor = fmus is None or "tremor" in fmus
     rom, limits = run_limits(run)
     frequencies = tremor_band(run)
     tracking_rms, tracking_max, band, outside_rom = [], [], [], 0
@@ -121,14 +125,21 @@ def compute_metrics(run: RunData, settle: float = 1.0) -> RunMetrics:
     h = float(np.median(np.diff(t)))
     rtf = run.metadata.get("real_time_factor") or (h / step_time["master"][0] if "master" in step_time else None)
     return RunMetrics(run.path.name, float(t[-1] - t[0] + h), tuple(tracking_rms), tuple(tracking_max),
-                      tuple(band), torque_rms, torque_peak, outside_rom, outside_torque, fallbacks,
+                      tuple(band) if has_tremor else None, torque_rms, torque_peak, outside_rom, outside_torque, fallbacks,
                       step_time, rtf, frequencies)
 
 
+def suppression_ratio(metrics: RunMetrics, baseline: RunMetrics) -> tuple[float, float]:
+    """Tremor-band RMS of ``metrics`` over that of ``baseline`` per axis (< 1: suppressed;
+    NaN where the baseline has none)."""
+    if metrics.tremor_band_rms is None or baseline.tremor_band_rms is None:
+        return (math.nan, math.nan)
+    return tuple(m / b if b > 0 else math.nan for m, b in zip(metrics.tremor_band_rms, baseline.tremor_band_rms))
+
+
 def add_suppression(metrics: RunMetrics, baseline: RunMetrics, label: str) -> None:
-    """Tremor-band RMS of ``metrics`` over that of ``baseline`` per axis (< 1: suppressed)."""
-    metrics.suppression_vs[label] = tuple(
-        m / b if b > 0 else math.nan for m, b in zip(metrics.tremor_band_rms, baseline.tremor_band_rms))
+    """Record ``suppression_ratio(metrics, baseline)`` under ``label``."""
+    metrics.suppression_vs[label] = suppression_ratio(metrics, baseline)
 
 
 def format_table(rows: list[RunMetrics]) -> str:

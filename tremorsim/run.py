@@ -20,7 +20,7 @@ def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -
     return _scenario.load_scenario(source, overrides, PROJECT)
 
 
-def run_scenario(source: str | Path, out_dir: Path | None = None, stop_time: float | None = None,
+def run_scenario(source: str | Path | Scenario, out_dir: Path | None = None, stop_time: float | None = None,
                  realtime: float | None = None, progress: bool = True,
                  overrides: dict | None = None) -> RunResult:
     """``orchestrator.run.run_scenario`` with the project's FMUs and scenarios."""

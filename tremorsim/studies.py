@@ -9,6 +9,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from tremorsim.metrics import suppression_ratio
+
 SWEEP_BACKENDS = {"hold": "posture_tremor_mpc_hold", "bmflc": "posture_tremor_mpc_bmflc",
                   "network": "posture_tremor_mpc_network"}
 REFERENCE_RUNS = {"gravity FF": "posture_tremor_gravity_ff", "MPC alone": "posture_tremor_mpc",
@@ -48,7 +50,7 @@ def delay_sweep(out_dir: Path, delays=(0.005, 0.01, 0.02, 0.04), overrides: dict
     base = run(REFERENCE_RUNS["gravity FF"], "gravity_ff", {})
 
     def ratio(metrics) -> tuple[float, float]:
-        return tuple(m / b for m, b in zip(metrics.tremor_band_rms, base.tremor_band_rms))
+        return suppression_ratio(metrics, base)
 
     references = {label: ratio(run(scenario, label.split()[0].lower(), {}))
                   for label, scenario in REFERENCE_RUNS.items() if label != "gravity FF"}
@@ -141,9 +143,9 @@ def real_tremor_study(out_dir: Path, subjects=("S1", "S4", "S5"), records=(), st
         log(f"subject {name}")
         demo = run_demo(out_dir / name, stop_time=stop_time, progress=progress, log=log, **source)
         metrics = {label: compute_metrics(load_run(path)) for label, path in demo.run_dirs.items()}
-        base = baseline[name] = metrics["gravity_ff"].tremor_band_rms
+        baseline[name] = metrics["gravity_ff"].tremor_band_rms
         band[name] = {label: metrics[label].tremor_band_rms for label in REAL_TREMOR_RUNS}
-        ratios[name] = {label: tuple(m / b for m, b in zip(band[name][label], base)) for label in REAL_TREMOR_RUNS}
+        ratios[name] = {label: suppression_ratio(metrics[label], metrics["gravity_ff"]) for label in REAL_TREMOR_RUNS}
     figure = _plot_real_tremor(ratios, baseline, out_dir / "real_tremor.png")
     header = "| subject | " + " | ".join(f"MPC + {label[4:]}" if label != "mpc" else "MPC alone"
                                          for label in REAL_TREMOR_RUNS) + " |"

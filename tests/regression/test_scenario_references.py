@@ -15,6 +15,8 @@ from tests.data.scenarios.record_reference_metrics import (ANGLE_METRICS, COUNT_
                                                            REFERENCE_FILE, STOP_TIME, TORQUE_METRICS,
                                                            scenario_metrics)
 
+pytestmark = pytest.mark.regression
+
 ANGLE_RTOL, ANGLE_ATOL = 1e-4, 1e-7      # relative, rad
 TORQUE_RTOL, TORQUE_ATOL = 1e-4, 1e-5    # relative, N*m
 
@@ -29,12 +31,11 @@ def test_the_references_cover_every_headline_scenario_at_this_length():
 @pytest.mark.parametrize("name", HEADLINE_SCENARIOS)
 def test_headline_scenario_matches_its_reference(name, tmp_path):
     measured, reference = scenario_metrics(name, tmp_path), REFERENCES["scenarios"][name]
-    for key in ANGLE_METRICS:
-        assert_allclose(measured[key], reference[key], rtol=ANGLE_RTOL, atol=ANGLE_ATOL, err_msg=f"{name}.{key}")
-    for key in TORQUE_METRICS:
-        if reference[key] is None:
-            assert measured[key] is None, f"{name}.{key}"
-        else:
-            assert_allclose(measured[key], reference[key], rtol=TORQUE_RTOL, atol=TORQUE_ATOL, err_msg=f"{name}.{key}")
+    for keys, rtol, atol in ((ANGLE_METRICS, ANGLE_RTOL, ANGLE_ATOL), (TORQUE_METRICS, TORQUE_RTOL, TORQUE_ATOL)):
+        for key in keys:
+            if reference[key] is None:   # no tremor source (tracking), no controller torque
+                assert measured[key] is None, f"{name}.{key}"
+            else:
+                assert_allclose(measured[key], reference[key], rtol=rtol, atol=atol, err_msg=f"{name}.{key}")
     for key in COUNT_METRICS:
         assert measured[key] == reference[key], f"{name}.{key}: {measured[key]} against {reference[key]}"

@@ -9,6 +9,8 @@ from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.evaluation import evaluate, signal_record
 from predictor_fmu.predictor import PredictorSettings
 
+pytestmark = pytest.mark.regression
+
 R2_TOLERANCE = 5e-4  # the stored values are rounded to 1e-4; the computation is deterministic
 
 STORED_R2 = {  # rows k = 1..20 (t + 5 ms .. t + 100 ms); columns RUD, FE

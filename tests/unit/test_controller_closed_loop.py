@@ -2,51 +2,21 @@
 (5 ms steps, the authors' quasi-periodic reference, thesis weights, no tremor): the
 thesis's tracking bound (0.05 rad) tightened to 5 mrad RMS, the torque limits, and a recorded reference run.
 
-Record the reference run again with
-``python -m tests.data.controller.record_qp_instances`` (it also writes
-closed_loop_tracking.npz).
+The loop itself and the recorded reference run (a snapshot of our own output, so those
+tests carry the ``regression`` marker) are in ``tests/data/controller/record_qp_instances.py``;
+record the run again with ``python -m tests.data.controller.record_qp_instances``.
 """
-from pathlib import Path
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from controller_fmu import ControllerSettings, QpStatus, make_controller
-
-H, N = 0.005, 20
-REFERENCE_RUN = Path(__file__).resolve().parents[1] / "data" / "controller" / "closed_loop_tracking.npz"
+from controller_fmu import QpStatus
+from tests.data.controller.record_qp_instances import CLOSED_LOOP_OUT as REFERENCE_RUN
+from tests.data.controller.record_qp_instances import run_closed_loop
 TRACKING_RMS_BOUND = 0.005        # rad per axis after the first second
 TRACKING_MAX_BOUND = 0.05         # rad (the thesis's bound)
 CLOSED_LOOP_ANGLE_TOLERANCE = 1e-7    # rad, against the recorded run
 CLOSED_LOOP_TORQUE_TOLERANCE = 1e-5   # N*m, against the recorded run
-
-
-def run_closed_loop(seconds=20.0, seed=1, plant_preset="cad", **controller_options):
-    """Returns times t_k+1, states x_k+1, references r(t_k+1), commands u_k and statuses."""
-    from plant_exudyn import PlantSettings, WristPlantSimulator
-    from tremor_sources.harmonics import quasi_periodic_reference
-
-    settings = ControllerSettings(**{"time_budget": 10.0, **controller_options})
-    controller = make_controller(settings)
-    reference = quasi_periodic_reference(seed)
-    q0 = reference.value(0.0)
-    plant = WristPlantSimulator(PlantSettings(hand_preset=plant_preset, q0_rud=float(q0[0]),
-                                              q0_fe=float(q0[1])))
-    x = plant.state
-    steps = int(round(seconds / H))
-    times = H * np.arange(1, steps + 1)
-    states, commands, statuses = [], [], []
-    for k in range(steps):
-        preview_times = k * H + H * np.arange(1, N + 1)
-        preview = np.hstack([reference.value(preview_times), reference.rate(preview_times)])
-        step = controller.make_step(plant.time, x, preview)
-        x = plant.make_step(plant.time + H, step.u)
-        states.append(x)
-        commands.append(step.u)
-        statuses.append(int(step.status))
-    refs = np.hstack([reference.value(times), reference.rate(times)])
-    return times, np.array(states), refs, np.array(commands), np.array(statuses), settings
 
 
 def tracking_metrics(times, states, refs):
@@ -74,6 +44,7 @@ def test_no_command_outside_the_torque_limits(piqp_run):
     assert outside == 0
 
 
+@pytest.mark.regression
 def test_closed_loop_reproduces_the_recorded_run(piqp_run):
     _, states, _, commands, _, _ = piqp_run
     recorded = np.load(REFERENCE_RUN)
@@ -81,16 +52,27 @@ def test_closed_loop_reproduces_the_recorded_run(piqp_run):
     assert_allclose(commands, recorded["commands"], rtol=0, atol=CLOSED_LOOP_TORQUE_TOLERANCE)
 
 
-def test_daqp_path_tracks_as_well_over_the_whole_run():
+@pytest.fixture(scope="module")
+def daqp_run():
+    return run_closed_loop(solver="daqp")
+
+
+def test_daqp_path_tracks_as_well_over_the_whole_run(daqp_run):
     """20 s on the condensed DAQP path: the tracking bounds, no fallback, no command outside
-    the limits, and the recorded PIQP-direct run up to the QP accuracy (measured: 1.1e-7 rad
-    and 1.3e-5 N*m, PIQP's ~4e-6 N*m per step carried through the loop)."""
-    times, states, refs, commands, statuses, settings = run_closed_loop(solver="daqp")
+    the limits."""
+    times, states, refs, commands, statuses, settings = daqp_run
     rms, worst = tracking_metrics(times, states, refs)
     assert np.all(rms <= TRACKING_RMS_BOUND) and np.all(worst <= TRACKING_MAX_BOUND), (rms, worst)
     assert np.all(statuses == QpStatus.SOLVED)
     lower, upper = settings.torque_bounds
     assert not np.any((commands < lower) | (commands > upper))
+
+
+@pytest.mark.regression
+def test_daqp_path_reproduces_the_recorded_piqp_run(daqp_run):
+    """Up to the QP accuracy (measured: 1.1e-7 rad and 1.3e-5 N*m, PIQP's ~4e-6 N*m per step
+    carried through the loop)."""
+    _, states, _, commands, _, _ = daqp_run
     recorded = np.load(REFERENCE_RUN)
     assert_allclose(states[:, :2], recorded["angles"], rtol=0, atol=10 * CLOSED_LOOP_ANGLE_TOLERANCE)
     assert_allclose(commands, recorded["commands"], rtol=0, atol=10 * CLOSED_LOOP_TORQUE_TOLERANCE)

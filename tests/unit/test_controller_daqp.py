@@ -25,6 +25,11 @@ def test_daqp_and_piqp_direct_agree_on_every_recorded_instance(both_replays):
     assert len(u0_daqp) == len(data["x0"]) >= 200
     # measured: 4.3e-6 N*m at most (the tremor_fast scenario), PIQP's own accuracy
     assert_allclose(u0_daqp, u0_piqp, rtol=0, atol=PATHS_U0_TOLERANCE)
+
+
+@pytest.mark.regression
+def test_daqp_reproduces_the_recorded_piqp_solutions(both_replays):
+    data, _, (u0_daqp, _) = both_replays
     assert_allclose(u0_daqp, data["u0"], rtol=0, atol=PATHS_U0_TOLERANCE)
 
 

@@ -112,6 +112,7 @@ def test_recorded_instances_cover_active_state_and_torque_bounds(piqp_replay):
     assert state_active >= 40 and torque_active >= 20, (state_active, torque_active)
 
 
+@pytest.mark.regression
 def test_piqp_direct_reproduces_the_recorded_solutions(piqp_replay):
     data, _, (u0, _) = piqp_replay
     assert_allclose(u0, data["u0"], rtol=0, atol=REGRESSION_U0_TOLERANCE)

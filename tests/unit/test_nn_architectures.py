@@ -108,12 +108,26 @@ def test_flatten_is_time_major_as_keras(architecture, last_rows):
 
 
 def test_y_network_dropout_only_in_training():
+    """In training mode dropout (p = 0.2) makes two passes differ; in evaluation mode the
+    network equals a copy of itself with every dropout layer removed."""
+    import copy
+
     torch.manual_seed(0)
     model = build_network(NetworkSettings("y_cnn_lstm1"), 100, 3, 10)
     assert any(isinstance(m, torch.nn.Dropout) and m.p == 0.2 for m in model.conv.modules())
     x = torch.rand(4, 100, 3)
+    model.train()
+    with torch.no_grad():
+        assert not torch.equal(model(x), model(x))
+    without = copy.deepcopy(model)
+    for parent in without.modules():
+        for name, child in parent.named_children():
+            if isinstance(child, torch.nn.Dropout):
+                setattr(parent, name, torch.nn.Identity())
     model.eval()
-    assert torch.equal(model(x), model(x))
+    without.eval()
+    with torch.no_grad():
+        assert torch.equal(model(x), without(x))
 
 
 def test_too_short_window_is_refused_with_the_reason():

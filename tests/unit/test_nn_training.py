@@ -80,10 +80,20 @@ def test_seeded_training_is_deterministic(dataset, trained):
     assert not torch.equal(other.model.out.weight, trained.model.out.weight)
 
 
-def test_constraint_losses_train(dataset):
-    result = train_network(dataset, NetworkSettings("cnn1"), replace(TINY, max_epochs=2, gamma1=0.1, gamma2=0.1),
+def test_the_validation_loss_with_constraint_terms_is_eq_2_11_recomputed_in_numpy(dataset):
+    """The best epoch's recorded validation loss and MSE equal eq. 2.8-2.11 evaluated in
+    float64 numpy on the returned (best) model's validation forecasts."""
+    gamma1, gamma2 = 0.1, 0.05
+    result = train_network(dataset, NetworkSettings("cnn1"), replace(TINY, max_epochs=2, gamma1=gamma1, gamma2=gamma2),
                            progress=False)
-    assert result.history[-1]["validation_loss"] >= result.history[-1]["validation_mse"]
+    split = dataset.split("validation")
+    error = predict(result.model, split.inputs).astype(float) - split.targets[..., 0]
+    mse = np.mean(error ** 2)
+    expected = mse + gamma1 * np.mean(np.diff(error, 1, axis=1) ** 2) + gamma2 * np.mean(np.diff(error, 2, axis=1) ** 2)
+    best = result.history[result.best_epoch - 1]
+    assert_allclose(best["validation_mse"], mse, rtol=1e-5)
+    assert_allclose(best["validation_loss"], expected, rtol=1e-5)
+    assert expected > mse * (1 + 1e-6)   # the difference terms are not vanishing here
 
 
 def test_test_metrics_are_in_the_checkpoint(trained, dataset):

@@ -99,15 +99,22 @@ def test_time_past_the_record_end_names_the_file(subject_record):
 def test_records_gain_the_replayed_tremor_torque_as_channels(tmp_path):
     from tremor_data import PreprocessSettings, SubjectSettings, write_subject
     from tremor_data.dataset import TremorDataset, WindowSettings
-    from tremor_sources.recorded_tremor import RecordedTremor, with_tremor_torque
+    from tremor_sources.recorded_tremor import with_tremor_torque
+    from wrist_model.hand import hand_preset
 
     path, _ = write_subject(SubjectSettings(subject="S1", duration_s=12.0), tmp_path)
     signals = with_tremor_torque(path, PreprocessSettings(rate_hz=200.0))
-    replay = RecordedTremor(path)
-    t = signals.t - signals.t[0]
-    inside = t <= replay.duration
-    assert_allclose(signals.channels["tau_tremor_fe"][inside], replay.torque(t[inside])[:, 1], rtol=0, atol=1e-15)
-    assert np.max(np.abs(signals.channels["tau_tremor_fe"])) > 0.01
+    # independently: the FE torque of the hand linearised at q = 0, M_fe theta'' + D theta' - G_fe theta,
+    # from the 200 Hz FE angle channel (the replay works on its own 1 kHz grid), away from the ends
+    hand, h, eps = hand_preset("cad"), 1.0 / 200.0, 1e-6
+    theta = signals.channels["angle_fe"]
+    rate = np.gradient(theta, h)
+    stiffness = (hand.gravity_torque(np.array([0.0, eps])) - hand.gravity_torque(np.array([0.0, -eps])))[1] / (2 * eps)
+    expected = hand.mass_matrix(np.zeros(2))[1, 1] * np.gradient(rate, h) + 0.1 * rate - stiffness * theta
+    middle = slice(200, len(theta) - 200)
+    replayed = signals.channels["tau_tremor_fe"][middle]
+    assert np.sqrt(np.mean((replayed - expected[middle]) ** 2)) <= 0.05 * np.sqrt(np.mean(expected[middle] ** 2))
+    assert np.max(np.abs(replayed)) > 0.01
     windows = TremorDataset(signals, WindowSettings(output_s=0.105, inputs=("tau_tremor_fe",),
                                                     targets=("tau_tremor_fe",))).split("train")
     assert windows.targets.shape[1:] == (21, 1)

@@ -64,11 +64,21 @@ def test_a_seed_reproduces_the_tremor_exactly_and_another_seed_differs():
     assert np.max(np.abs(a - c)) > 0.05
 
 
-def test_core_outputs_torque_and_zero_emg():
+def test_the_parkinsonian_torque_is_seven_sinusoids_at_3_to_6_hz_within_the_amplitude():
+    """The authors' tremor: per axis, sine and cosine components at 3, 3.5, .., 6 Hz with
+    amplitudes in +-0.1 N*m. A least-squares fit on those 14 regressors over 2 s (a whole
+    number of periods of each) reproduces what the core outputs step by step, to rounding;
+    the EMG envelopes are zero."""
     core = TremorSourceCore(TremorSourceSettings(seed=9))
-    sample = core.make_step(1.234)
-    assert_allclose(sample.torque, TremorSourceCore(TremorSourceSettings(seed=9)).signal.torque(1.234), atol=0)
-    assert_allclose(sample.emg, 0.0, atol=0)
+    t = 1.234 + H * np.arange(400)
+    samples = [core.make_step(tk) for tk in t]
+    torque = np.array([s.torque for s in samples])
+    frequencies = np.arange(3.0, 6.0 + 1e-9, 0.5)
+    regressors = np.hstack([np.sin(2 * np.pi * np.outer(t, frequencies)), np.cos(2 * np.pi * np.outer(t, frequencies))])
+    amplitudes, *_ = np.linalg.lstsq(regressors, torque, rcond=None)
+    assert_allclose(regressors @ amplitudes, torque, rtol=0, atol=1e-12)
+    assert np.all(np.abs(amplitudes) <= 0.1 + 1e-12) and np.all(np.abs(amplitudes).max(axis=0) > 0.01)
+    assert_allclose([s.emg for s in samples], 0.0, atol=0)
 
 
 @pytest.mark.parametrize("settings,message", [

@@ -1,7 +1,8 @@
 """Record the controller's regression data: ``python -m tests.data.controller.record_qp_instances``.
 
 Writes ``qp_instances.npz`` (below) and ``closed_loop_tracking.npz``, the 20 s closed loop
-of tests/unit/test_controller_closed_loop.py (default settings, PIQP-direct).
+``run_closed_loop`` (default settings, PIQP-direct) that tests/unit/test_controller_closed_loop.py
+also runs. Imports no test.
 
 Each instance is one controller input (state, last command, reference preview, predicted
 tremor preview) taken from closed loops of the controller core with the Exudyn plant core,
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller_fmu import ControllerSettings, MpcCore
+from controller_fmu import ControllerSettings, MpcCore, make_controller
 from plant_exudyn import PlantSettings, WristPlantSimulator
 from tremor_sources.harmonics import HarmonicSignal, quasi_periodic_reference
 
@@ -97,9 +98,33 @@ def record(samples_per_scenario=55, steps=400):
     print(f"{OUT}: {len(rows['x0'])} instances")
 
 
-def record_closed_loop():
-    from tests.unit.test_controller_closed_loop import run_closed_loop
+def run_closed_loop(seconds=20.0, seed=1, plant_preset="cad", **controller_options):
+    """Returns times t_k+1, states x_k+1, references r(t_k+1), commands u_k and statuses."""
+    from plant_exudyn import PlantSettings, WristPlantSimulator
 
+    settings = ControllerSettings(**{"time_budget": 10.0, **controller_options})
+    controller = make_controller(settings)
+    reference = quasi_periodic_reference(seed)
+    q0 = reference.value(0.0)
+    plant = WristPlantSimulator(PlantSettings(hand_preset=plant_preset, q0_rud=float(q0[0]),
+                                              q0_fe=float(q0[1])))
+    x = plant.state
+    steps = int(round(seconds / H))
+    times = H * np.arange(1, steps + 1)
+    states, commands, statuses = [], [], []
+    for k in range(steps):
+        preview_times = k * H + H * np.arange(1, N + 1)
+        preview = np.hstack([reference.value(preview_times), reference.rate(preview_times)])
+        step = controller.make_step(plant.time, x, preview)
+        x = plant.make_step(plant.time + H, step.u)
+        states.append(x)
+        commands.append(step.u)
+        statuses.append(int(step.status))
+    refs = np.hstack([reference.value(times), reference.rate(times)])
+    return times, np.array(states), refs, np.array(commands), np.array(statuses), settings
+
+
+def record_closed_loop():
     times, states, _, commands, _, _ = run_closed_loop(solver="piqp")
     np.savez_compressed(CLOSED_LOOP_OUT, angles=states[:, :2], commands=commands)
     print(f"{CLOSED_LOOP_OUT}: {len(times)} samples")
