@@ -61,3 +61,21 @@ def test_an_upward_import_a_master_reaching_a_component_and_a_cycle_are_each_nam
         "import cycle between packages: app <-> master <-> plant",
     ]
     assert packages["app"] == {"master", "plant"}
+
+
+def test_an_installed_package_on_no_floor_is_named(tmp_path):
+    _write(tmp_path, {
+        "pyproject.toml": """
+            [tool.setuptools]
+            packages = ["common", "common.sub", "extra"]
+            [tool.tremor-cosim.layers]
+            order = ["base"]
+            [tool.tremor-cosim.layers.modules]
+            base = ["common"]
+            """,
+        "common/__init__.py": "",
+        "common/sub/__init__.py": "",
+        "extra/__init__.py": "import common\n",
+    })
+    problems, _ = _checker().check(tmp_path)
+    assert problems == ["extra: installed but on no floor (add it to [tool.tremor-cosim.layers])"]

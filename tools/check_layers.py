@@ -27,16 +27,18 @@ class Import:
     where: str       # path:line
 
 
-def load_floors(root: Path = ROOT) -> tuple[list[str], dict[str, str], set[str]]:
-    """The floor names (lowest first), module prefix -> floor, and the floors that may import
-    only the lowest one."""
-    config = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["tremor-cosim"]["layers"]
+def load_floors(root: Path = ROOT) -> tuple[list[str], dict[str, str], set[str], set[str]]:
+    """The floor names (lowest first), module prefix -> floor, the floors that may import
+    only the lowest one, and the installed top-level packages ([tool.setuptools] packages)."""
+    tool = tomllib.loads((root / "pyproject.toml").read_text())["tool"]
+    config = tool["tremor-cosim"]["layers"]
     order = list(config["order"])
     prefixes = {}
     for floor in order:
         for prefix in config["modules"][floor]:
             prefixes[prefix] = floor
-    return order, prefixes, set(config.get("only_base", ()))
+    installed = {name.split(".")[0] for name in tool.get("setuptools", {}).get("packages", ())}
+    return order, prefixes, set(config.get("only_base", ())), installed
 
 
 def project_modules(root: Path, packages) -> dict[str, Path]:
@@ -128,11 +130,14 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
 
 def check(root: Path = ROOT) -> tuple[list[str], dict[str, set[str]]]:
     """Every problem, and the import arrows between top-level packages."""
-    order, prefixes, only_base = load_floors(root)
+    order, prefixes, only_base, installed = load_floors(root)
     packages = sorted({prefix.split(".")[0] for prefix in prefixes})
     modules = project_modules(root, packages)
-    problems = [f"{m}: on no floor (add it, or a package of it, to [tool.tremor-cosim.layers])"
-                for m in modules if floor_of(m, prefixes) is None]
+    # an installed package on no floor would otherwise escape the check unseen
+    problems = [f"{p}: installed but on no floor (add it to [tool.tremor-cosim.layers])"
+                for p in sorted(installed - set(packages))]
+    problems += [f"{m}: on no floor (add it, or a package of it, to [tool.tremor-cosim.layers])"
+                 for m in modules if floor_of(m, prefixes) is None]
     module_edges: dict[str, set[str]] = {m: set() for m in modules}
     package_edges: dict[str, set[str]] = {p: set() for p in packages}
     rank = {floor: i for i, floor in enumerate(order)}
