@@ -4,7 +4,10 @@ feed-forward (3.2.3), each set up once and then stepped with ``make_step`` (do-m
 Safety rules that hold in every mode and on every path:
 
 * the command is always clipped to the torque limits;
-* a non-finite state holds the last command (status ``INVALID_STATE``, ``fallback_active``);
+* a non-finite state, or one no wrist can be in (``PLAUSIBLE_STATE``: a sensor fault), holds
+  the last command (status ``INVALID_STATE``, ``fallback_active``);
+* a QP that returns a non-finite plan counts as a numerical failure, and the QP is set up
+  afresh (its warm start may hold the bad data), so one bad sample never poisons later steps;
 * MPC: if the QP fails or its solution comes later than ``time_budget``, the previous plan,
   shifted by the number of samples since it was computed, is applied (``fallback_active``);
   with no plan yet, the last command is held.
@@ -19,7 +22,7 @@ linearly from the first two forecasts (``stage_tremor``).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,6 +31,16 @@ from cosim_common.contract import FIRST_ORDER
 from controller_fmu.nominal_model import nominal_model_from_settings
 from controller_fmu.qp import QpSolution, QpStatus, make_qp
 from controller_fmu.settings import ControllerSettings
+
+
+# |q| (rad) and |dq| (rad/s) beyond which a state sample is a fault, not a wrist: a QP on
+# such a state overruns its time budget, reports infeasibility or returns non-finite plans
+PLAUSIBLE_STATE = np.array([np.pi, np.pi, 100.0, 100.0])
+
+
+def state_fault(x0: np.ndarray) -> bool:
+    """True when ``x0`` is not a usable wrist state (wrong shape, non-finite, implausible)."""
+    return x0.shape != (N_STATES,) or not np.isfinite(x0).all() or bool(np.any(np.abs(x0) > PLAUSIBLE_STATE))
 
 
 @dataclass(frozen=True)
@@ -68,8 +81,9 @@ class _SafeCommand:
 
     def hold_for_invalid_state(self, t: float, x0) -> ControlStep:
         return ControlStep(self.last.copy(), QpStatus.INVALID_STATE, fallback_active=True,
-                           warning=f"t={t:g} s: non-finite state {np.asarray(x0).tolist()}: holding the "
-                                   f"last command {self.last.tolist()} N*m")
+                           warning=f"t={t:g} s: state {np.asarray(x0).tolist()} is non-finite or beyond "
+                                   f"|q| <= {PLAUSIBLE_STATE[0]:.4g} rad, |dq| <= {PLAUSIBLE_STATE[2]:g} "
+                                   f"rad/s: holding the last command {self.last.tolist()} N*m")
 
 
 def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
@@ -141,7 +155,7 @@ class MpcCore:
         reference = np.asarray(reference, dtype=float)
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if x0.shape != (N_STATES,) or not np.isfinite(x0).all():
+        if state_fault(x0):
             return self.command.hold_for_invalid_state(t, x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
         disturbance = stage_tremor(tremor, s.tremor_hold)
@@ -149,6 +163,9 @@ class MpcCore:
             disturbance = disturbance + _finite_bias(bias)
         affine = lin.K + disturbance @ lin.E.T
         solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
+        if solution.status is QpStatus.SOLVED and not np.isfinite(solution.u).all():
+            solution = replace(solution, u=None, x=None, slack=None, phi=None, status=QpStatus.NUMERICAL)
+            self.qp = make_qp(s)
         late = solution.solve_time > s.time_budget
         if solution.status is QpStatus.SOLVED and not late:
             self._plan, self._plan_age = solution.u, 0
@@ -193,7 +210,7 @@ class PdCore:
         N = self.settings.horizon
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
+        if state_fault(x0):
             return self.command.hold_for_invalid_state(t, x0)
         target = reference[0]
         u = self.kp * (target[:2] - x0[:2]) + self.kd * (target[2:] - x0[2:])

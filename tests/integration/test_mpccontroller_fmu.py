@@ -110,8 +110,25 @@ def test_nan_state_holds_the_last_command_and_logs_a_warning(controller):
     assert integers(inst, "qp_status")[0] == QpStatus.INVALID_STATE
     assert boolean(inst, "fallback_active")
     warnings = [m for status, m in inst.logs if status == FMI2_WARNING]
-    assert len(warnings) == 1 and "t=0.005 s: non-finite state [0.05, nan, 0.0, 0.0]" in warnings[0]
+    assert len(warnings) == 1 and "t=0.005 s: state [0.05, nan, 0.0, 0.0] is non-finite" in warnings[0]
     fmu_step(inst, 2, x)  # and it recovers with the next finite state
+    assert integers(inst, "qp_status")[0] == QpStatus.SOLVED and not boolean(inst, "fallback_active")
+    inst.slave.freeInstance()
+
+
+@pytest.mark.parametrize("solver", ["daqp", "piqp"])
+def test_an_absurd_state_sample_is_ridden_through_and_the_controller_recovers(controller, solver):
+    """A finite but impossible sample (dq_rud = 1e20 rad/s) once left the DAQP controller
+    returning NaN for ever, with qp_status 0 and fallback_active false."""
+    inst = controller.initialized(f"absurd-{solver}", solver=solver, time_budget=10.0)
+    x = np.array([0.05, -0.2, 0.0, 0.0])
+    held = fmu_step(inst, 0, x)
+    bad = fmu_step(inst, 1, [0.05, -0.2, 1e20, 0.0])
+    assert_allclose(bad, held, rtol=0, atol=0)
+    assert integers(inst, "qp_status")[0] == QpStatus.INVALID_STATE and boolean(inst, "fallback_active")
+    for k in range(2, 6):
+        u = fmu_step(inst, k, x)
+        assert np.isfinite(u).all()
     assert integers(inst, "qp_status")[0] == QpStatus.SOLVED and not boolean(inst, "fallback_active")
     inst.slave.freeInstance()
 
