@@ -53,6 +53,10 @@ CONNECTION_KEYS = {"from", "to"}
 PYTHON_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
 RECORDABLE = ("Real", "Integer", "Boolean")
 
+# a scenario's name becomes a folder name: one path component, nothing hidden or special
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1  # FMI 2.0 fmi2Integer
+
 
 # --- loading ---------------------------------------------------------------------------
 
@@ -152,9 +156,13 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
         elif abs((stop - start) / step - round((stop - start) / step)) > 1e-9 * max(1.0, (stop - start) / step):
             problems.append(f"stop_time - start_time ({stop - start!r} s) must be a whole number of "
                             f"steps of {step!r} s")
+    name = definition.get("name", "scenario")
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+        problems.append(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter "
+                        f"or digit (it names the run folder runs/<name>), got {name!r}")
     seed = definition.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        problems.append(f"seed must be an integer >= 0, got {seed!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= INT32_MAX:
+        problems.append(f"seed must be an integer in [0, {INT32_MAX}], got {seed!r}")
     algorithm = definition.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         problems.append(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
@@ -172,7 +180,7 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
                          + ", ".join(compact_names(free)))
     if problems:
         raise ScenarioError(problems, label)
-    scenario = Scenario(str(definition.get("name", "scenario")), str(definition.get("description", "")),
+    scenario = Scenario(name, str(definition.get("description", "")),
                         float(start), float(stop), float(step), int(seed), algorithm, tuple(instances),
                         tuple(connections), tuple(record), tuple(notes), source_file=source_file,
                         definition=definition)
@@ -297,6 +305,18 @@ def _check_parameters(where: str, interface: FmuInterface, parameters: dict, pro
                             "inputs can be set")
         elif not isinstance(value, PYTHON_TYPES.get(var.type, ())) or (var.type != "Boolean" and isinstance(value, bool)):
             problems.append(f"{where}.parameters: {name} is {var.type}, got {type(value).__name__} {value!r}")
+        elif var.type == "Integer" and not INT32_MIN <= value <= INT32_MAX:
+            problems.append(f"{where}.parameters: {name} is a 32-bit Integer, in [{INT32_MIN}, {INT32_MAX}], "
+                            f"got {value!r}")
+        elif var.type == "Real" and not _finite(value):
+            problems.append(f"{where}.parameters: {name} must be a finite number, got {value!r}")
+
+
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an integer beyond the float range
+        return False
 
 
 def _split(endpoint, where: str, problems: list[str]) -> tuple[str, str] | None:

@@ -97,7 +97,7 @@ def cmd_run(args) -> int:
         print(f"kept {exc.result.steps_done} recorded step(s) in {exc.result.out_dir}", file=sys.stderr)
         if exc.result.realtime:
             print("\n".join(exc.result.realtime.summary()), file=sys.stderr)
-        return 1
+        return 130 if exc.result.status == "interrupted" else 1
     if not args.quiet:
         for line in result.log:
             print(f"note: {line}")
@@ -491,10 +491,17 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (KeyError, FileNotFoundError, ValueError, FmuBuildError, CosimulationError) as exc:
+    except (KeyError, ValueError, FmuBuildError, CosimulationError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"tremorsim {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a missing file, a read-only folder, a full disk
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"tremorsim {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tremorsim {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
