@@ -333,13 +333,13 @@ class CoSimulation:
             pacer.warmup = self.setup_time + time.perf_counter() - warm_start
             pacer.claim_cpu()
         wall_start = pacer.start() if pacer is not None else time.perf_counter()
-        failure, status = "", "completed"
+        failure, status, row_time = "", "completed", self.time
         stop_requested = _SigintStop()
         try:
             for k in range(n_steps):
                 if stop_requested():
                     raise KeyboardInterrupt
-                step_start = time.perf_counter()
+                step_start, row_time = time.perf_counter(), self.time
                 row = self.make_step()
                 row.append(time.perf_counter() - step_start)
                 if recorder is not None:
@@ -355,7 +355,7 @@ class CoSimulation:
         except KeyboardInterrupt:
             failure, status = f"interrupted (SIGINT) at t = {self.time:.6g} s", "interrupted"
         except OSError as exc:  # the recording itself failed: disk full, folder removed
-            failure, status = (f"recording into {self.out_dir} failed at t = {self.time:.6g} s: "
+            failure, status = (f"recording into {self.out_dir} failed at t = {row_time:.6g} s: "
                                f"{exc.strerror or exc}"), "failed"
         finally:
             stop_requested.restore()
