@@ -70,5 +70,6 @@ class DeviceBridgeFacade(CosimFacade):
         self._publish(self.core.make_step(current_time + step_size, [v[name] for name in TORQUE_INPUTS]))
 
     def terminate(self):
+        super().terminate()
         if self.core is not None:
             self.core.close()
