@@ -11,8 +11,8 @@ During a run each row (float64) is appended to ``results.journal`` and flushed, 
 that dies at step k leaves every step before k on disk. ``finalize`` turns the journal into
 ``results.csv`` (header of column names, one row per communication step, values in their
 shortest exact form so they read back bit for bit; numpy and pandas read it directly),
-streaming it in blocks of rows (memory does not grow with the run's length), by writing a
-temporary file and renaming it, and rewrites ``run.json`` beside it.
+streaming it in blocks of rows read from the journal (memory does not grow with the run's
+length), by writing a temporary file and renaming it, and rewrites ``run.json`` beside it.
 ``load_run`` reads a finished run, or the journal of one that never finished.
 """
 from __future__ import annotations
@@ -34,7 +34,7 @@ RESULTS = "results.csv"
 METADATA = "run.json"
 RUN_LOG = "run.log"
 LOCK = ".run.lock"
-FINALIZE_BLOCK = 4096  # rows converted at a time
+FINALIZE_BLOCK = 1024  # rows read and converted at a time
 
 
 class RunFolderError(OSError):
@@ -114,17 +114,14 @@ class Recorder:
         """Write results.csv, streamed from the journal, and run.json, each atomically;
         remove the journal."""
         self._journal.close()
-        journal = _read_journal(self.out_dir, len(self.columns))
         partial = self.out_dir / f".{RESULTS}.partial"
         try:
             with open(partial, "w") as f:
                 f.write(",".join(self.columns) + "\n")
-                for start in range(0, len(journal), FINALIZE_BLOCK):
-                    f.write("".join(",".join(map(repr, row)) + "\n"
-                                    for row in journal[start:start + FINALIZE_BLOCK].tolist()))
+                for block in _journal_blocks(self.out_dir, len(self.columns)):
+                    f.write("".join(",".join(map(repr, row)) + "\n" for row in block.tolist()))
             os.replace(partial, self.out_dir / RESULTS)
         finally:
-            del journal
             partial.unlink(missing_ok=True)
         write_atomically(self.out_dir / METADATA, json.dumps(metadata, indent=1, default=str))
         (self.out_dir / JOURNAL).unlink()
@@ -135,13 +132,24 @@ class Recorder:
         self._journal.close()
 
 
+def _whole_rows(path: Path, n_columns: int) -> int:
+    return path.stat().st_size // (8 * n_columns)  # a row cut by a crash is dropped
+
+
 def _read_journal(out_dir: Path, n_columns: int) -> np.ndarray:
-    """The journal's whole rows, memory-mapped (pages are read as they are used)."""
     path = out_dir / JOURNAL
-    rows = path.stat().st_size // (8 * n_columns)  # a row cut by a crash is dropped
-    if rows == 0:
-        return np.zeros((0, n_columns))
-    return np.memmap(path, dtype=np.float64, mode="r", shape=(rows, n_columns))
+    rows = _whole_rows(path, n_columns)
+    return np.fromfile(path, dtype=np.float64, count=rows * n_columns).reshape(rows, n_columns)
+
+
+def _journal_blocks(out_dir: Path, n_columns: int):
+    """The journal's whole rows, ``FINALIZE_BLOCK`` at a time (read as they are used)."""
+    path = out_dir / JOURNAL
+    rows = _whole_rows(path, n_columns)
+    with open(path, "rb") as f:
+        for start in range(0, rows, FINALIZE_BLOCK):
+            n = min(FINALIZE_BLOCK, rows - start)
+            yield np.fromfile(f, dtype=np.float64, count=n * n_columns).reshape(n, n_columns)
 
 
 def _run_metadata(run_dir: Path) -> dict:
@@ -197,7 +205,7 @@ def load_run(run_dir: Path) -> RunData:
         finished = True
     elif (run_dir / JOURNAL).exists():
         columns = json.loads((run_dir / JOURNAL_COLUMNS).read_text())
-        data = np.array(_read_journal(run_dir, len(columns)))
+        data = _read_journal(run_dir, len(columns))
         metadata, finished = _run_metadata(run_dir), False
     else:
         raise FileNotFoundError(f"{run_dir} holds no recorded run ({RESULTS} or {JOURNAL})")
