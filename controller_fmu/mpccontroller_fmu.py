@@ -1,6 +1,6 @@
 """MPCController FMU facade: the wrist controller as an FMI 2.0 co-simulation slave.
 
-Variables follow ``signals.md``: the plant state and the N = 20 sample previews of the
+Variables follow ``docs/signals.md``: the plant state and the N = 20 sample previews of the
 reference and of the predicted tremor torque in, the exoskeleton torques and the QP
 diagnostics out. With ``output_timing = "feedthrough"`` (default) every output depends
 directly on the inputs: the command read at t_k is computed, on get, from the state and
@@ -13,6 +13,7 @@ The FMU's script is ``tremorcosim_mpccontroller.py``, which only subclasses this
 plant_exudyn/tremorcosim_wristplant.py for why).
 """
 import math
+import operator
 
 import numpy as np
 from pythonfmu.enums import Fmi2Status
@@ -87,15 +88,19 @@ class MPCControllerFacade(CosimFacade):
             raise ValueError(f"horizon must be in [1, {PREVIEW_LENGTH}] samples (the preview "
                              f"length of this FMU), got {settings.horizon!r}")
         n = settings.horizon
-        self.reference_names = [name for row in REFERENCE_INPUTS[:n] for name in row]
-        self.tremor_names = [name for row in TREMOR_INPUTS[:n] for name in row]
-        return make_controller(settings)
+        # the previews read in one C call each (120 values per step)
+        self.read_reference = operator.itemgetter(*(name for row in REFERENCE_INPUTS[:n] for name in row))
+        self.read_tremor = operator.itemgetter(*(name for row in TREMOR_INPUTS[:n] for name in row))
+        self.read_state = operator.itemgetter(*STATE_INPUTS)
+        controller = make_controller(settings)
+        controller.warm_up()  # at initialisation, before any real-time clock starts
+        return controller
 
     def _inputs(self):
         v, n = self.values, self.core.settings.horizon
-        x0 = [v[name] for name in STATE_INPUTS]
-        reference = np.array([v[name] for name in self.reference_names]).reshape(n, 4)
-        tremor = np.array([v[name] for name in self.tremor_names]).reshape(n, 2)
+        x0 = self.read_state(v)
+        reference = np.array(self.read_reference(v)).reshape(n, 4)
+        tremor = np.array(self.read_tremor(v)).reshape(n, 2)
         return x0, reference, tremor
 
     def publish_initial_outputs(self) -> None:
@@ -138,7 +143,7 @@ class MPCControllerFacade(CosimFacade):
 
     def _command(self, t: float, x0, reference, tremor) -> None:
         v = self.values
-        result = self.core.make_step(x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
+        result = self.core.make_step(t, x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
         v["tau_exo_rud"], v["tau_exo_fe"] = float(result.u[0]), float(result.u[1])
         v["solve_time"] = result.solve_time
         v["qp_status"] = int(result.status)

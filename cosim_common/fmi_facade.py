@@ -199,7 +199,7 @@ class CosimFacade(Fmi2Slave):
     def get_real(self, vrs):
         self._refresh(vrs)
         values, names = self.values, self.real_names
-        return [float(values[names[vr]]) for vr in vrs]
+        return [values[names[vr]] for vr in vrs]  # PythonFMU converts each with PyFloat_AsDouble
 
     def get_integer(self, vrs):
         self._refresh(vrs)
@@ -211,6 +211,21 @@ class CosimFacade(Fmi2Slave):
 
     def set_real(self, vrs, values):
         store, names, inputs = self.values, self.settable_reals, self.input_names
+        # the per-step path (the controller's 120 preview values): one sum tells whether every
+        # value is finite (a NaN or an infinity makes it non-finite; an overflow of large finite
+        # values only sends them down the checked path), one list comparison whether any changed
+        # (a changed one makes the feedthrough outputs stale), one dict update stores them
+        if math.isfinite(sum(values)):
+            try:
+                keys = [names[vr] for vr in vrs]
+            except KeyError:
+                keys = None  # an unknown reference: the checked path below names it
+            if keys is not None:
+                state = self.call_state
+                if not state.stale and (state.initializing or list(map(store.get, keys)) != list(values)):
+                    state.stale = True
+                store.update(zip(keys, values))
+                return
         for vr, value in zip(vrs, values):
             name = names.get(vr)
             if name is None:

@@ -10,7 +10,7 @@ FMU's script is ``tremorcosim_sensors.py`` (see ``plant_exudyn/tremorcosim_wrist
 """
 from cosim_common.contract import AXES, AXIS_WORDS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
-from exo_hardware.sensors import Sensors, SensorSettings
+from exo_hardware.sensors import SensorsCore, SensorSettings
 
 ANGLES = tuple(f"q_{axis}" for axis in AXES)
 RATES = tuple(f"dq_{axis}" for axis in AXES)
@@ -35,7 +35,7 @@ class SensorsFacade(CosimFacade):
         *parameters_from_settings(SensorSettings),
     )
     def make_core(self):
-        return Sensors(settings_from_parameters(SensorSettings, self.values), self.start_time)
+        return SensorsCore(settings_from_parameters(SensorSettings, self.values), self.start_time)
 
     def evaluate(self, current_time: float) -> None:
         self.redo_safely(current_time, lambda: self._publish(current_time))

@@ -16,7 +16,10 @@ a feedthrough output then reaches its consumers one step late.
 
 Per FMU and step the master makes one set call for its connected Real inputs and one get
 call for its needed Real outputs, on ctypes arrays prepared once; recorded Integer or
-Boolean outputs (diagnostics such as a QP status) add one get call of their type.
+Boolean outputs (diagnostics such as a QP status) add one get call of their type. Values
+move between those arrays and the master's table of every connected or recorded output
+by numpy index arrays over the ctypes memory (one gather or scatter per array and step,
+not a Python loop over the 40- and 80-value previews).
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.fmi_connections import connect, status_name
+from orchestrator.pacing import Pacer, RealtimeOptions, RealtimeReport
 from orchestrator.recorder import Recorder
 from orchestrator.scenario import FmuInstance, Scenario
 
@@ -54,9 +58,12 @@ class _OutputGroup:
     """Outputs of one FMI type, read with one call per step into a prepared array."""
 
     read: object               # callable filling ``values``
-    values: object
-    slots: list[int]
+    values: object             # the ctypes array
+    slots: np.ndarray          # table slot of each value
     fresh: bool                # direct feedthrough: read before doStep, at t_k
+
+    def __post_init__(self):
+        self.view = np.ctypeslib.as_array(self.values)  # the same memory, as numpy
 
 
 @dataclass
@@ -65,23 +72,15 @@ class _Runtime:
 
     instance: FmuInstance
     fmu: object                # an orchestrator.fmi_connections connection
-    in_values: object = None
+    in_values: object = None   # the ctypes array sent by ``send_inputs``, and its numpy view
+    in_view: np.ndarray | None = None
     send_inputs: object = None
-    in_slots: list[int] = field(default_factory=list)
+    in_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     outputs: list[_OutputGroup] = field(default_factory=list)  # Real first; others only if recorded
 
     @property
     def log(self) -> list[str]:
         return self.fmu.log
-
-
-@dataclass
-class RealtimeReport:
-    factor: float
-    deadline_misses: int
-    lateness_p50: float  # s
-    lateness_p99: float
-    lateness_max: float
 
 
 @dataclass
@@ -163,7 +162,7 @@ class CoSimulation:
         self.h = scenario.step_size
         self.t0 = scenario.start_time
         self.k = 0
-        self.run_log: list[str] = list(scenario.notes)
+        self.run_log: list[str] = list(scenario.notes) + [f"warning: {w}" for w in scenario.warnings]
         self.order = (gauss_seidel_order(scenario) if scenario.algorithm == "gauss-seidel"
                       else [i.name for i in scenario.instances])
         self._unzipped = {}
@@ -174,12 +173,14 @@ class CoSimulation:
                 self._unzipped[key] = extract(key)
         self._slots: dict[tuple[str, str], int] = {}
         self._plan_slots()
-        self.table = [0.0] * len(self._slots)
-        self._pending: list[tuple[int, float]] = []
+        self.table = np.zeros(len(self._slots))
+        self._pending: list[tuple[np.ndarray, np.ndarray]] = []
         self.dostep_times = [0.0] * len(self.order)
         self.recorder: Recorder | None = None
-        self._record_slots = [self._slots[tuple(s.split(".", 1))] for s in scenario.record]
+        self._record_slots = np.array([self._slots[tuple(s.split(".", 1))] for s in scenario.record], dtype=np.intp)
+        setup_start = time.perf_counter()
         self._instantiate_and_initialize()
+        self.setup_time = time.perf_counter() - setup_start  # s: instantiation, initialisation (the FMUs' warm-up)
 
     @property
     def time(self) -> float:
@@ -201,15 +202,13 @@ class CoSimulation:
         for name in self.order:  # upstream FMUs first, so inputs see initialised outputs
             rt = self.runtimes[name]
             self._prepare_transfers(rt)
-            if rt.in_slots:
-                for j, slot in enumerate(rt.in_slots):
-                    rt.in_values[j] = self.table[slot]
+            if rt.in_slots.size:
+                np.take(self.table, rt.in_slots, out=rt.in_view)
                 self._call(rt, "set inputs", rt.send_inputs)
             self._call(rt, "exitInitializationMode", rt.fmu.exit_initialization)
             for group in rt.outputs:
                 self._call(rt, "get outputs", group.read)
-                for j, slot in enumerate(group.slots):
-                    self.table[slot] = float(group.values[j])
+                self.table[group.slots] = group.view
 
     def _instantiate(self, inst: FmuInstance) -> _Runtime:
         interface = inst.interface
@@ -230,9 +229,10 @@ class CoSimulation:
     def _prepare_transfers(self, rt: _Runtime) -> None:
         name, variables = rt.instance.name, rt.instance.interface.variables
         inputs = [c for c in self.scenario.connections if c.target == name]
-        rt.in_slots = [self._slots[(c.source, c.output)] for c in inputs]
+        rt.in_slots = np.array([self._slots[(c.source, c.output)] for c in inputs], dtype=np.intp)
         if inputs:
             rt.in_values, rt.send_inputs = rt.fmu.real_setter([variables[c.input].value_reference for c in inputs])
+            rt.in_view = np.ctypeslib.as_array(rt.in_values)
         jacobi = self.scenario.algorithm == "jacobi"
         rt.outputs = []
         for fmi_type in ("Real", "Integer", "Boolean"):
@@ -241,7 +241,8 @@ class CoSimulation:
                         and bool(variables[key[1]].feedthrough and not jacobi) == fresh]
                 if keys:
                     values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
-                    rt.outputs.append(_OutputGroup(read, values, [self._slots[key] for key in keys], fresh))
+                    rt.outputs.append(_OutputGroup(
+                        read, values, np.array([self._slots[key] for key in keys], dtype=np.intp), fresh))
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -257,45 +258,38 @@ class CoSimulation:
         """Advance every FMU from t_k to t_k+1; return the row recorded for t_k."""
         from fmpy.fmi1 import FMICallException
 
-        t, h, table = self.time, self.h, self.table
-        start = list(table) if self.scenario.algorithm == "jacobi" else table
+        t, h, table, pending = self.time, self.h, self.table, self._pending
+        start = table.copy() if self.scenario.algorithm == "jacobi" else table
         rt, function = None, ""
         try:
             for i, name in enumerate(self.order):
                 rt = self.runtimes[name]
                 t_start = time.perf_counter()
-                if rt.in_slots:
-                    values = rt.in_values
-                    for j, slot in enumerate(rt.in_slots):
-                        values[j] = start[slot]
+                if rt.in_view is not None:
+                    np.take(start, rt.in_slots, out=rt.in_view)
                     function = "set inputs"
                     rt.send_inputs()
                 function = "get outputs"
                 for group in rt.outputs:
                     if group.fresh:  # computed from the inputs just set: values at t_k
                         group.read()
-                        values = group.values
-                        for j, slot in enumerate(group.slots):
-                            table[slot] = values[j]
+                        table[group.slots] = group.view
                 function = "doStep"
                 rt.fmu.do_step(t, h)
                 function = "get outputs"
                 for group in rt.outputs:
-                    if not group.fresh:  # values at t_k+1, passed on after this step
-                        group.read()
-                        values = group.values
-                        pending = self._pending
-                        for j, slot in enumerate(group.slots):
-                            pending.append((slot, values[j]))
+                    if not group.fresh:  # values at t_k+1, passed on after this step (a copy:
+                        group.read()     # the next read refills the view)
+                        pending.append((group.slots, group.view.copy()))
                 self.dostep_times[i] = time.perf_counter() - t_start
         except FMICallException as exc:
             self._pending.clear()
             label = f"fmi{rt.fmu.version}DoStep" if function == "doStep" else function
             raise CosimulationError(rt.instance.name, label, t, exc.status, rt.log, rt.fmu.version) from None
-        row = [t] + [table[s] for s in self._record_slots] + self.dostep_times
-        for slot, value in self._pending:
-            table[slot] = value
-        self._pending.clear()
+        row = [t] + table[self._record_slots].tolist() + self.dostep_times
+        for slots, values in pending:
+            table[slots] = values
+        pending.clear()
         self.k += 1
         return row
 
@@ -303,22 +297,37 @@ class CoSimulation:
         return (["time"] + list(self.scenario.record)
                 + [f"{name}.dostep_time" for name in self.order] + ["master.step_time"])
 
-    def run(self, stop_time: float | None = None, realtime: float | None = None,
+    def run(self, stop_time: float | None = None, realtime: float | RealtimeOptions | None = None,
             progress: bool = True) -> RunResult:
         """Run to ``stop_time`` (default: the scenario's), recording to ``out_dir`` when set.
 
-        ``realtime``: pace steps to the wall clock, ``factor`` times faster than real time.
+        ``realtime``: pace steps to the wall clock, ``factor`` times faster than real time (a
+        number > 0, or ``RealtimeOptions`` with a catch-up policy, CPU pinning, priority);
+        the clock starts after everything is warm (``orchestrator.pacing`` defines the
+        statistics of ``RunResult.realtime``).
         """
         stop = self.scenario.stop_time if stop_time is None else stop_time
         n_steps = int(round((stop - self.time) / self.h))
         if n_steps <= 0 or abs(self.time + n_steps * self.h - stop) > 1e-9 * max(1.0, abs(stop)):
             raise ValueError(f"stop_time must be a whole number of {self.h:g} s steps after "
                              f"t = {self.time:g} s, got {stop!r}")
+        options = None
+        if realtime is not None:
+            options = realtime if isinstance(realtime, RealtimeOptions) else RealtimeOptions(factor=realtime)
+            options.validate_or_raise()
+        warm_start = time.perf_counter()
         recorder = Recorder(self.out_dir, self.columns()) if self.out_dir is not None else None
         rows: list[list[float]] = []
-        lateness: list[float] = []
         bar = _progress_bar(n_steps, progress)
-        wall_start = time.perf_counter()
+        pacer = None
+        if options is not None:
+            # no forced gc.collect() here: with one, 2 of 12 paced runs aborted at exit on a
+            # corrupted heap (PythonFMU's module references are unbalanced, see
+            # plant_exudyn/tremorcosim_wristplant.py)
+            pacer = Pacer(self.h, options)
+            pacer.warmup = self.setup_time + time.perf_counter() - warm_start
+            pacer.claim_cpu()
+        wall_start = pacer.start() if pacer is not None else time.perf_counter()
         failure = ""
         try:
             for k in range(n_steps):
@@ -329,18 +338,22 @@ class CoSimulation:
                     recorder.append(row)
                 else:
                     rows.append(row)
-                if realtime:
-                    lateness.append(_pace(wall_start + (k + 1) * self.h / realtime))
                 if bar is not None and k % 100 == 99:
                     bar.update(100)
+                if pacer is not None:
+                    pacer.finish_step(step_start)
         except CosimulationError as exc:
             failure = str(exc)
             self.run_log.append(failure)
         finally:
+            if pacer is not None:
+                pacer.release_cpu()
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - wall_start
-        report = _realtime_report(realtime, lateness) if realtime else None
+        report = pacer.report() if pacer is not None else None
+        if report is not None:
+            self.run_log += report.setup
         result = RunResult(self.out_dir, self.k, not failure, wall, failure, report, self.run_log,
                            self.columns(), np.array(rows) if recorder is None else None)
         if recorder is not None:
@@ -364,12 +377,12 @@ class CoSimulation:
             "steps_done": result.steps_done, "completed": result.completed, "failure": result.message,
             "wall_time_s": result.wall_time,
             "real_time_factor": (result.steps_done * s.step_size / result.wall_time) if result.wall_time else None,
-            "realtime": result.realtime.__dict__ if result.realtime else None,
+            "realtime": result.realtime.to_dict() if result.realtime else None,
             "fmus": {i.name: {"source": i.source, "path": str(i.interface.path),
                               "sha256": _sha256(i.interface.path), "model": i.interface.model_name,
                               "parameters": i.parameters} for i in s.instances},
             "connections": [str(c) for c in s.connections],
-            "notes": list(s.notes),
+            "notes": list(s.notes), "warnings": list(s.warnings),
             "versions": _versions(),
             "finished_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
@@ -402,25 +415,6 @@ class CosimulationFailed(RuntimeError):
     def __init__(self, result: RunResult):
         self.result = result
         super().__init__(result.message)
-
-
-def _pace(deadline: float) -> float:
-    """Wait for ``deadline`` (perf_counter s); return how late the step finished (s)."""
-    now = time.perf_counter()
-    late = now - deadline
-    if late >= 0:
-        return late
-    if -late > 0.002:
-        time.sleep(-late - 0.001)  # coarse sleep, then spin for the last millisecond
-    while time.perf_counter() < deadline:
-        pass
-    return 0.0
-
-
-def _realtime_report(factor: float, lateness: list[float]) -> RealtimeReport:
-    late = np.asarray(lateness) if lateness else np.zeros(1)
-    return RealtimeReport(factor, int(np.count_nonzero(late > 0)), float(np.percentile(late, 50)),
-                          float(np.percentile(late, 99)), float(late.max()))
 
 
 def _progress_bar(total: int, enabled: bool):

@@ -11,8 +11,8 @@
  * M = J^T K J (K the hand inertia about the joint centre, in E), c the Coriolis torque from
  * dM/dq_fe, tau_g the gravity torque of the hand's centre of mass, D the viscous damping and
  * tau_stop the soft end stops (a spring-damper beyond each stop). tau = tau_exo + tau_user
- * + tau_tremor, the tremor torque held over a step (tremor_hold = "zero") or ramped with
- * dtau_tremor (tremor_hold = "first"; each internal step at its midpoint value). A
+ * + tau_tremor, the tremor torque held over a step (tremor_hold = "zero_order") or ramped with
+ * dtau_tremor (tremor_hold = "first_order"; each internal step at its midpoint value). A
  * communication step is ceil(h / internal_step) RK4 steps of equal length, as the Exudyn
  * plant integrates. The hand presets (mass, centre of mass, inertia, wrist base frame) come
  * from wrist_model.hand through the generated header wrist_plant_c_presets.h.
@@ -154,7 +154,7 @@ static void set_defaults(Plant *p) {
     memcpy(p->r, WRIST_PLANT_C_REAL_STARTS, sizeof p->r);
     p->b[VB_END_STOPS] = WRIST_PLANT_C_END_STOPS_START;
     snprintf(p->s[VS_HAND_PRESET], sizeof p->s[0], "%s", WRIST_PLANT_C_PRESETS[0].name);
-    snprintf(p->s[VS_TREMOR_HOLD], sizeof p->s[0], "zero");
+    snprintf(p->s[VS_TREMOR_HOLD], sizeof p->s[0], "zero_order");
 }
 
 static fmi2Status check_range(Plant *p, const char *name, double value, double low, double high, int low_open) {
@@ -179,8 +179,8 @@ static fmi2Status derive(Plant *p) {
               p->s[VS_HAND_PRESET]);
         status = fmi2Error;
     }
-    if (strcmp(p->s[VS_TREMOR_HOLD], "zero") != 0 && strcmp(p->s[VS_TREMOR_HOLD], "first") != 0) {
-        logf_(p, fmi2Error, "logStatusError", "tremor_hold must be one of zero, first, got '%s'", p->s[VS_TREMOR_HOLD]);
+    if (strcmp(p->s[VS_TREMOR_HOLD], "zero_order") != 0 && strcmp(p->s[VS_TREMOR_HOLD], "first_order") != 0) {
+        logf_(p, fmi2Error, "logStatusError", "tremor_hold must be one of zero_order, first_order, got '%s'", p->s[VS_TREMOR_HOLD]);
         status = fmi2Error;
     }
     struct { const char *name; int vr; double low, high; int low_open; } ranges[] = {
@@ -210,7 +210,7 @@ static fmi2Status derive(Plant *p) {
     double g[3] = {r[VR_GRAVITY_X], r[VR_GRAVITY_Y], r[VR_GRAVITY_Z]};
     for (int i = 0; i < 3; i++)   /* m R_FW^T g */
         p->mg_W[i] = m * (preset->R_FW[0][i] * g[0] + preset->R_FW[1][i] * g[1] + preset->R_FW[2][i] * g[2]);
-    p->first_hold = strcmp(p->s[VS_TREMOR_HOLD], "first") == 0;
+    p->first_hold = strcmp(p->s[VS_TREMOR_HOLD], "first_order") == 0;
     r[VR_Q_RUD] = r[VR_Q0_RUD];
     r[VR_Q_FE] = r[VR_Q0_FE];
     r[VR_DQ_RUD] = r[VR_DQ0_RUD];

@@ -3,12 +3,12 @@
 The predictor keeps the last ``history_length`` observed tremor samples [RUD, FE] (N*m,
 thesis assumption A5) in a ring buffer; at each step t a backend turns that history into
 a forecast for t + h .. t + N h (N = ``PREVIEW_STEPS``) of the loop's clock. The samples
-come from a sensor (TremorSource ``tremor_obs_*``) that delivers them ``tremor_delay`` s
+come from a sensor (TremorSource ``tau_tremor_obs_*``) that delivers them ``tremor_delay`` s
 late: the newest one was measured at t - tremor_delay, and the first
 ``ceil(tremor_delay / h)`` inputs precede the first measurement (the source reports 0
-then), so no backend uses them. The predictor's ``tremor_delay`` must be set to the
-source's (its default 0 keeps the [tremor] meaning, forecasts k h after the newest sample;
-``tests/integration/test_predictor_timing.py`` checks that shipped scenarios agree).
+then), so no backend uses them. The predictor's ``tremor_delay`` must equal the source's
+(both default to ``cosim_common.contract.TREMOR_DELAY``; the scenario loader reports a
+mismatch).
 Backends:
 
 * ``none``: forecasts zero (the MPC without a tremor model);
@@ -23,7 +23,8 @@ Backends:
   from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
   checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N; run by
   ONNX Runtime (``nn_engine``, the default: the faster in ``benchmarks/nn_inference.py``)
-  or frozen TorchScript, one thread either way.
+  or frozen TorchScript, one thread either way; with ``nn_adapt`` its head is fine-tuned
+  online on the observed tremor (``tremor_networks.forecaster``), ``nn_adapt_rate`` per step.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
 and the same outputs; the oracle is handed the true future before each forecast
@@ -36,10 +37,11 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cosim_common.contract import AXES, PREVIEW_STEPS
+from cosim_common.contract import AXES, PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 from tremor_networks.inference import ENGINES as NN_ENGINES   # torch-free at import
+from tremor_networks.inference import WEIGHT_FORMATS as NN_WEIGHT_FORMATS
 
 AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle", "nn")
 UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
@@ -54,17 +56,22 @@ class PredictorSettings:
 
     backend: str = setting("bmflc", "", "forecasting backend: none, hold (newest sample over the horizon), "
                            "bmflc, oracle (the true future: an upper bound only simulations have), nn")
-    sample_time: float = setting(0.005, "s", "spacing of the observed samples = communication step, (0, 1]")
+    sample_time: float = setting(SAMPLE_TIME, "s", "spacing of the observed samples = communication step, (0, 1]")
     history_length: int = setting(400, "", "samples of observed tremor kept for the backends, [1, 100000]")
-    tremor_delay: float = setting(0.0, "s", "age of the observed tremor at the input: set it to the "
-                                  "TremorSource's tremor_delay (default 0.005 s) so bmflc forecasts t + k h from "
-                                  "samples this old (0: forecasts k h after the newest sample); [0, 1]")
+    tremor_delay: float = setting(TREMOR_DELAY, "s", "age of the observed tremor at the input, the "
+                                  "TremorSource's tremor_delay (the same default): forecasts are for t + k h "
+                                  "from samples this old (0: k h after the newest sample); [0, 1]")
     model_file: str = setting("", "", "nn: a tremor_networks checkpoint: a path, or the name of one shipped in "
                               "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for at least "
                               "20 + tremor_delay / sample_time samples ahead")
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
     nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (the faster, default; the "
                              "network is exported to ONNX at initialisation) or torchscript")
+    nn_weights: str = setting("float32", "", "nn: float32 (exact) or int8 (Dense weights quantised: faster, "
+                              "slightly less accurate; onnxruntime only)")
+    nn_adapt: bool = setting(False, "", "nn: fine-tune the network's head online on the observed tremor "
+                             "(window-scaled checkpoints; tremor_networks.forecaster)")
+    nn_adapt_rate: float = setting(0.05, "1", "nn: normalised-LMS step of the online fine-tuning, (0, 1]")
 
     @property
     def unmeasured_samples(self) -> int:
@@ -77,6 +84,10 @@ class PredictorSettings:
         p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
         p.check_choice("nn_axes", self.nn_axes, NN_AXES)
         p.check_choice("nn_engine", self.nn_engine, NN_ENGINES)
+        p.check_choice("nn_weights", self.nn_weights, NN_WEIGHT_FORMATS)
+        if not isinstance(self.nn_adapt, bool):
+            p.append(f"nn_adapt must be true or false, got {self.nn_adapt!r}")
+        p.check_range("nn_adapt_rate", self.nn_adapt_rate, 0.0, 1.0, "(-)", low_open=True)
         if self.backend == "nn" and not self.model_file:
             p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
         sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
@@ -225,7 +236,8 @@ class DelayedNetworkForecast:
                              f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples{lead} "
                              f"need at least {needed}")
         self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
-                                       settings.nn_engine)
+                                       settings.nn_engine, settings.nn_adapt, settings.nn_adapt_rate,
+                                       weights=settings.nn_weights)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")
@@ -239,7 +251,7 @@ class DelayedNetworkForecast:
 
 
 class TremorPredictorCore:
-    """History plus backend. Setup at construction; ``make_step(tremor, future)`` per sample.
+    """History plus backend. Setup at construction; ``make_step(t, tremor, future)`` per sample.
 
     Args:
         settings: common options (validated here, with ``bmflc``).
@@ -248,10 +260,11 @@ class TremorPredictorCore:
         lead_samples: forecast ``lead_samples`` samples further: rows for
             t + (1 + lead) h .. t + (N + lead) h (1: the preview of the step being entered,
             published one step early for a master without feedthrough).
+        start_time: the time of the first sample (s); None: whatever the first step says.
     """
 
     def __init__(self, settings: PredictorSettings, bmflc: BmflcSettings | None = None,
-                 lead_samples: int = 0):
+                 lead_samples: int = 0, start_time: float | None = None):
         bmflc = BmflcSettings() if bmflc is None else bmflc
         ProblemList(settings.validate(bmflc)).raise_if_any("predictor settings")
         self.settings = settings
@@ -268,6 +281,7 @@ class TremorPredictorCore:
             self.backend = DelayedNetworkForecast(settings, unmeasured, lead_samples)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
+        self._next_time = start_time
 
     @property
     def needs_future(self) -> bool:
@@ -279,14 +293,22 @@ class TremorPredictorCore:
         """True once the backend forecasts from data (False: it outputs zeros)."""
         return self.backend.ready(self.history)
 
-    def make_step(self, tremor, future=None, replace: bool = False) -> np.ndarray:
-        """Take the observed tremor sample at t, [RUD, FE] (N*m), and for the oracle the
-        true tremor at t + h .. t + N h, (N, 2); return the forecast for t + h .. t + N h,
-        shape (N, 2) (N*m; a view valid until the next step). ``replace``: the sample
-        replaces the newest one (the same time's input changed)."""
+    def make_step(self, t: float, tremor, future=None, replace: bool = False) -> np.ndarray:
+        """Take the observed tremor sample available at ``t`` (s), [RUD, FE] (N*m), and for
+        the oracle the true tremor at t + h .. t + N h, (N, 2); return the forecast for
+        t + h .. t + N h, shape (N, 2) (N*m; a view valid until the next step). Samples
+        come one ``sample_time`` apart: a jump in ``t`` raises ValueError. ``replace``: the
+        sample replaces the newest one (the same time's input changed)."""
+        h = self.settings.sample_time
+        if self._next_time is not None:
+            expected = self._next_time - h if replace else self._next_time
+            if abs(t - expected) > 1e-9 * max(1.0, abs(t)):
+                raise ValueError(f"t must be {expected:.9g} s (one sample after the last, no jumps), "
+                                 f"got {t:.9g} s")
         if replace:
             self.history.replace_newest(tremor)
         else:
+            self._next_time = t + h
             self.history.push(tremor)
         if self.needs_future:
             self.backend.set_future(future)

@@ -1,7 +1,7 @@
 """TremorPredictor FMU facade: the tremor predictor core as an FMI 2.0 co-simulation slave.
 
 Timing: the inputs set at t are the observed sample available at t (connect the
-TremorSource's ``tremor_obs_*``, measured ``tremor_delay`` s earlier, never its true
+TremorSource's ``tau_tremor_obs_*``, measured ``tremor_delay`` s earlier, never its true
 ``tau_tremor_*``, which the plant integrates over this very step). With
 ``output_timing = "feedthrough"`` (default) ``pred_tremor_*[k]`` read at t is the forecast
 for t + k h (k = 1..20) from the samples up to t, computed on get: ready for the
@@ -22,8 +22,7 @@ from cosim_common.fmi_facade import (CosimFacade, Var, output_timing_parameter, 
 from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.predictor import BMFLC_PREFIX, PredictorSettings, TremorPredictorCore, bmflc_settings_from
 
-TREMOR_INPUTS = tuple(f"tremor_{axis}" for axis in AXES)
-EMG_INPUTS = ("emg_flexor", "emg_extensor")
+TREMOR_INPUTS = tuple(f"tau_tremor_obs_{axis}" for axis in AXES)
 # row k-1, column axis: the true tremor at t + k h (the TremorSource's names, so one
 # wildcard connection "source.tau_tremor_future_*" -> "predictor.tau_tremor_future_*" fits)
 FUTURE_INPUTS = tuple(tuple(f"tau_tremor_future_{axis}[{k}]" for axis in AXES) for k in range(1, PREVIEW_STEPS + 1))
@@ -47,16 +46,14 @@ class TremorPredictorFacade(CosimFacade):
     VARIABLE_STEP = False  # the previews and delays are sampled at sample_time
     VARIABLES = (
         *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} available at t "
-              "(TremorSource tremor_obs_*, measured tremor_delay s earlier)")
+              "(TremorSource tau_tremor_obs_*, measured tremor_delay s earlier)")
           for name, axis in zip(TREMOR_INPUTS, AXES)),
-        *(Var(name, "input", 0.0, "V", f"{name[4:]} EMG envelope available at t (TremorSource emg_obs_*; "
-              "for the nn backend, the others ignore it)") for name in EMG_INPUTS),
         *(Var(name, "input", 0.0, "N.m", f"true tremor torque {AXIS_WORDS[axis]} at t + {k} h (TremorSource "
               "tau_tremor_future_*; oracle backend only: an upper bound only simulations have)")
           for k, row in enumerate(FUTURE_INPUTS, 1) for name, axis in zip(row, AXES)),
         *(Var(_preview_name(axis, k), "output", 0.0, "N.m",
               f"forecast tremor torque {AXIS_WORDS[axis]} at t + {k} h",
-              feedthrough=TREMOR_INPUTS + EMG_INPUTS + tuple(n for row in FUTURE_INPUTS for n in row))
+              feedthrough=TREMOR_INPUTS + tuple(n for row in FUTURE_INPUTS for n in row))
           for axis in AXES for k in range(1, PREVIEW_STEPS + 1)),
         Var("prediction_ready", "output", False, "",
             "True once the backend forecasts from data (bmflc: after bmflc_window samples)",
@@ -72,7 +69,8 @@ class TremorPredictorFacade(CosimFacade):
         self.next_time = self.start_time
         self.evaluated = False  # a sample of the current time is in the history
         return TremorPredictorCore(settings_from_parameters(PredictorSettings, self.values),
-                                   bmflc_settings_from(self.values), lead_samples=int(self.next_step_timing))
+                                   bmflc_settings_from(self.values), lead_samples=int(self.next_step_timing),
+                                   start_time=self.start_time)
 
     def evaluate(self, current_time: float) -> None:
         if not self.next_step_timing:
@@ -95,9 +93,9 @@ class TremorPredictorFacade(CosimFacade):
         core, v = self.core, self.values
         future = (np.array([[v[name] for name in row] for row in FUTURE_INPUTS]) if core.needs_future
                   else None)
-        preview = core.make_step((v["tremor_rud"], v["tremor_fe"]), future, replace=self.evaluated)
+        preview = core.make_step(current_time, tuple(v[name] for name in TREMOR_INPUTS), future,
+                                 replace=self.evaluated)
         self.evaluated = True
         for column, names in enumerate(self.PREVIEW_NAMES):
-            for name, value in zip(names, preview[:, column].tolist()):
-                v[name] = value
+            v.update(zip(names, preview[:, column].tolist()))
         v["prediction_ready"] = core.ready

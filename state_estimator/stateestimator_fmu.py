@@ -66,11 +66,11 @@ class StateEstimatorFacade(CosimFacade):
                              f"discretised at it), got {step_size!r}")
 
     def evaluate(self, current_time: float) -> None:
-        self.redo_safely(current_time, self._estimate)
+        self.redo_safely(current_time, lambda: self._estimate(current_time))
 
-    def _estimate(self) -> None:
+    def _estimate(self, current_time: float) -> None:
         v = self.values
-        est = self.core.make_step([v[n] for n in READINGS[:2]], [v[n] for n in READINGS[2:]],
+        est = self.core.make_step(current_time, [v[n] for n in READINGS[:2]], [v[n] for n in READINGS[2:]],
                                   [v[n] for n in TORQUES])
         for prefix, value, spread in (("q_est", est.x[:2], est.x_std[:2]), ("dq_est", est.x[2:], est.x_std[2:]),
                                       ("tau_tremor_est", est.tau_tremor, est.tau_tremor_std),

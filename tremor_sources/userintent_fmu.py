@@ -11,7 +11,7 @@ master; after initialisation the torque of the initial inputs. The FMU's script 
 from cosim_common.contract import AXES, AXIS_WORDS
 from cosim_common.fmi_facade import (CosimFacade, Var, output_timing_parameter, parameters_from_settings,
                                      settings_from_parameters)
-from tremor_sources.user_intent import UserIntent, UserIntentSettings
+from tremor_sources.user_intent import UserIntentCore, UserIntentSettings
 
 INPUT_GROUPS = (("ref_q", "rad", "reference angle"), ("ref_dq", "rad/s", "reference rate"),
                 ("q", "rad", "wrist angle"), ("dq", "rad/s", "wrist rate"))
@@ -35,21 +35,21 @@ class UserIntentFacade(CosimFacade):
     )
 
     def make_core(self):
-        return UserIntent(settings_from_parameters(UserIntentSettings, self.values))
+        return UserIntentCore(settings_from_parameters(UserIntentSettings, self.values))
 
     def publish_initial_outputs(self) -> None:
         if self.next_step_timing:
-            self._publish()
+            self._publish(self.start_time)
 
     def evaluate(self, current_time: float) -> None:
         if not self.next_step_timing:
-            self._publish()
+            self._publish(current_time)
 
-    def _publish(self) -> None:
+    def _publish(self, t: float) -> None:
         v = self.values
-        torque = self.core.make_step(*([v[name] for name in names] for names in INPUT_NAMES))
+        torque = self.core.make_step(t, *([v[name] for name in names] for names in INPUT_NAMES))
         v["tau_user_rud"], v["tau_user_fe"] = torque.tolist()
 
     def step(self, current_time: float, step_size: float) -> None:
         if self.next_step_timing:
-            self._publish()
+            self._publish(current_time)

@@ -14,7 +14,7 @@ import pytest
 
 from cosim_common.fmu_build import c_host_environment
 from orchestrator.master import CoSimulation
-from orchestrator.scenario import load_scenario
+from tremorsim.run import load_scenario
 from orchestrator.ssp import bound_parameters, export_ssp
 
 ROOT = Path(__file__).resolve().parents[2]

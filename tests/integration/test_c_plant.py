@@ -6,7 +6,8 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from orchestrator.master import CoSimulation
-from orchestrator.scenario import FmuInterface, ScenarioError, load_scenario, same_unit
+from orchestrator.scenario import FmuInterface, ScenarioError, same_unit
+from tremorsim.run import load_scenario
 from tests.fmu_harness import FmuHarness
 
 pytest.importorskip("plant_c.build")
@@ -33,7 +34,7 @@ def test_c_plant_follows_the_exudyn_plant_open_loop(c_plant, wristplant, preset)
     """2 s of torques, a ramped tremor (first-order hold) and a user torque, the hand falling
     through a large range (end stops off: Exudyn switches its stop contact between steps,
     the C plant in every RK4 stage): the same trajectory to 1e-9 rad (measured: ~1e-13)."""
-    params = dict(hand_preset=preset, tremor_hold="first", q0_fe=0.2, q0_rud=-0.1, end_stops=False)
+    params = dict(hand_preset=preset, tremor_hold="first_order", q0_fe=0.2, q0_rud=-0.1, end_stops=False)
     exudyn, c = wristplant.initialized(f"exudyn-{preset}", **params), FmuHarness(c_plant).initialized("c", **params)
     worst = 0.0
     for k in range(400):

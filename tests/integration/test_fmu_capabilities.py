@@ -10,7 +10,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
-from orchestrator.catalog import project_fmus
+from tremorsim.catalog import project_fmus
 from tests.fmu_harness import FMI2_ERROR, FmuHarness
 
 # FMUs whose previews, delays or samples are tied to sample_time (5 ms)

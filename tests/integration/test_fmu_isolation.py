@@ -11,7 +11,7 @@ import zipfile
 
 import pytest
 
-from orchestrator.catalog import project_fmus
+from tremorsim.catalog import project_fmus
 
 # every FMU that runs alone (DeviceBridge needs a device to talk to: test_device_bridge.py)
 NAMES = [spec.name for spec in project_fmus() if spec.name != "DeviceBridge"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from orchestrator.master import CoSimulation
-from orchestrator.scenario import load_scenario
+from tremorsim.run import load_scenario
 from orchestrator.ssp import bound_parameters, export_ssp
 
 pytest.importorskip("libcosimpy")

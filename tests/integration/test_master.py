@@ -54,8 +54,8 @@ def plain_loop(n_steps):
     state = plant.state
     for _ in range(n_steps):
         states.append(state)
-        commands.append(law.make_step(state))
-        state = plant.make_step(H, commands[-1])
+        commands.append(law.make_step(plant.time, state))
+        state = plant.make_step(plant.time + H, commands[-1])
     return np.array(states), np.array(commands)
 
 
@@ -82,7 +82,7 @@ def test_jacobi_feeds_the_previous_step_values(pd_loop):
     states = result.rows[:, [columns.index(f"plant.{n}") for n in ("q_rud", "q_fe", "dq_rud", "dq_fe")]]
     law = PdLaw(PD["kp"], PD["kd"], (0.0, 0.0), (0.0, PD["tau_ff_fe"]))
     # the command applied over step k was computed from the state at t_(k-1)
-    expected = np.array([law.make_step(states[k - 1]) for k in range(1, len(states))])
+    expected = np.array([law.make_step((k - 1) * H, states[k - 1]) for k in range(1, len(states))])
     assert_allclose(u[1:], expected, rtol=0, atol=1e-12)
 
 
@@ -125,11 +125,32 @@ def test_failing_fmu_stops_the_run_and_keeps_every_step_before(tmp_path, wristpl
     assert not meta["completed"] and "breaker" in meta["failure"]
 
 
-def test_realtime_pacing_reports_lateness(tmp_path, pd_loop):
+def test_realtime_pacing_reports_its_statistics_also_with_quiet(tmp_path, pd_loop, capsys):
+    from tremorsim.cli import main
+
     result = run_scenario(pd_loop(stop_time=0.5), tmp_path / "rt", realtime=5.0, progress=False)
     assert result.wall_time >= 0.5 / 5.0 * 0.98
     report = result.realtime
-    assert report.factor == 5.0 and report.lateness_max >= report.lateness_p99 >= report.lateness_p50 >= 0
+    assert report.factor == 5.0 and report.steps == 100 and report.catch_up == "skip"
+    assert report.lateness["max"] >= report.lateness["p99"] >= report.lateness["p50"] >= 0
+    assert report.step_time["p50"] > 0 and report.warmup > 0
+    saved = json.loads((tmp_path / "rt" / "run.json").read_text())["realtime"]
+    assert saved["deadline_misses"] == report.deadline_misses and "lateness" in saved["definitions"]
+
+    assert main(["run", str(pd_loop(stop_time=0.1)), "--out", str(tmp_path / "q"), "--realtime", "4",
+                 "--quiet", "--catch-up", "run-late"]) == 0
+    out = capsys.readouterr().out
+    assert "real time x4 (catch-up: run-late)" in out and "lateness (end of step - its deadline" in out
+    assert "wake-up jitter" in out and "step time" in out
+
+
+@pytest.mark.parametrize("factor", ["0", "-2", "nan"])
+def test_a_realtime_factor_that_is_not_positive_is_refused(factor, capsys):
+    from tremorsim.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["run", "pd_posture", "--realtime", factor])
+    assert f"must be > 0, got {factor}" in capsys.readouterr().err
 
 
 # --- malformed scenarios: each with the message it must print ----------------------------
@@ -146,8 +167,8 @@ MALFORMED = [
      "algorithm must be one of gauss-seidel, jacobi, got 'rk4'"),
     ("missing FMU file", 'stop_time = 1.0\n[fmus.plant]\nfmu = "nowhere/Missing.fmu"\n',
      "no such FMU file"),
-    ("unknown project FMU", 'stop_time = 1.0\n[fmus.plant]\nfmu = "WristPlantt"\n',
-     "unknown FMU 'WristPlantt'"),
+    ("a name without a catalogue", 'stop_time = 1.0\n[fmus.plant]\nfmu = "WristPlant"\n',
+     "'WristPlant' is not a path to an .fmu file (no FMU catalogue resolves names here)"),
     ("unknown parameter", 'stop_time = 1.0\n[fmus.plant]\nfmu = "{plant}"\nparameters = {{ mass_scal = 2.0 }}\n',
      "WristPlant has no variable 'mass_scal' (did you mean mass_scale?)"),
     ("parameter type mismatch", 'stop_time = 1.0\n[fmus.plant]\nfmu = "{plant}"\nparameters = {{ hand_preset = 3 }}\n',
@@ -194,6 +215,14 @@ def test_malformed_scenario_is_rejected_with_its_message(tmp_path, wristplant_fm
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     assert message in str(info.value)
+
+
+def test_the_project_catalogue_names_its_fmus_and_refuses_others(tmp_path):
+    from tremorsim.run import load_scenario as load_project_scenario
+
+    path = write_scenario(tmp_path, 'stop_time = 1.0\n[fmus.plant]\nfmu = "WristPlantt"\n')
+    with pytest.raises(ScenarioError, match="unknown FMU 'WristPlantt'; this project builds: WristPlant, "):
+        load_project_scenario(path)
 
 
 def test_every_problem_is_listed_at_once(tmp_path, wristplant_fmu):

@@ -93,9 +93,9 @@ def test_fmu_reproduces_the_core(controller, options):
     for k in range(100):
         u_fmu = fmu_step(inst, k, x)
         reference, tremor = preview(k)
-        u_core = core.make_step(x, reference, tremor).u
+        u_core = core.make_step(plant.time, x, reference, tremor).u
         assert_allclose(u_fmu, u_core, rtol=0, atol=1e-12)
-        x = plant.make_step(H, u_fmu)
+        x = plant.make_step(plant.time + H, u_fmu)
     expected_status = QpStatus.SOLVED if mode == "mpc" else QpStatus.NO_QP
     assert integers(inst, "qp_status")[0] == expected_status
     assert not boolean(inst, "fallback_active")
@@ -158,7 +158,7 @@ def test_step_size_other_than_the_sample_time_is_an_fmi2_error(controller):
 
 
 def test_closed_loop_with_the_plant_fmu(controller, wristplant):
-    """Both FMUs in one process, stepped Gauss-Seidel as signals.md orders them (a short
+    """Both FMUs in one process, stepped Gauss-Seidel as docs/signals.md orders them (a short
     stand-in for the master's closed loop)."""
     from tremor_sources.harmonics import quasi_periodic_reference
 
@@ -192,7 +192,7 @@ def test_the_command_follows_the_inputs_set_at_the_same_time(controller):
     reference, tremor = preview(0)
     for x in ([0.1, -0.2, 0.0, 0.0], [0.3, 0.1, 0.2, -0.1]):
         inst.set(**dict(zip(STATE_INPUTS, x)), **dict(zip(REFERENCE_NAMES, reference.ravel().tolist())))
-        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(x, reference, tremor).u,
+        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(0.0, x, reference, tremor).u,
                         rtol=0, atol=1e-15)
     inst.slave.freeInstance()
 
@@ -206,7 +206,7 @@ def test_next_step_timing_publishes_the_command_for_the_predicted_state(controll
 
     inst = controller.initialized("ahead", time_budget=10.0, solver="daqp", output_timing="next_step")
     core = make_controller(ControllerSettings(time_budget=10.0, solver="daqp"))
-    u_core = core.make_step(np.zeros(4), np.zeros((N, 4)), np.zeros((N, 2))).u  # from the initial inputs
+    u_core = core.make_step(0.0, np.zeros(4), np.zeros((N, 4)), np.zeros((N, 2))).u  # from the initial inputs
     now, model_now, x = None, None, np.array([0.05, -0.1, 0.3, -0.2])
     for k in range(20):
         reference, tremor = preview(k)
@@ -215,10 +215,10 @@ def test_next_step_timing_publishes_the_command_for_the_predicted_state(controll
                            [*map(float, x), *reference.ravel(), *tremor.ravel()])
         assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), u_core, rtol=0, atol=1e-12)
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-        predicted = predict_state(core.model, x, u_core, tremor, H, "zero", now)
+        predicted = predict_state(core.model, x, u_core, tremor, H, "zero_order", now)
         missed = x - model_now if model_now is not None else 0.0
         now, model_now = tremor[0], predicted
-        u_core = core.make_step(predicted + missed, shift_preview(reference), shift_preview(tremor)).u
+        u_core = core.make_step((k + 1) * H, predicted + missed, shift_preview(reference), shift_preview(tremor)).u
     inst.slave.freeInstance()
 
 
@@ -240,7 +240,7 @@ def test_fifty_instantiate_free_cycles_do_not_grow_memory(controller, solver):
 @pytest.mark.parametrize("preset", ["cad", "p5_female"])
 def test_nominal_model_predicts_one_step_of_the_plant_fmu(wristplant, preset):
     """The controller's nominal dynamics (RK4 at 1 ms, as the plant integrates) against one
-    5 ms doStep of WristPlant.fmu with the same preset: < 1e-6 rad (the issue's bound)."""
+    5 ms doStep of WristPlant.fmu with the same preset: < 1e-6 rad (the bound of a model that drives any plant)."""
     from controller_fmu.nominal_model import nominal_model_from_settings
 
     model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset))
