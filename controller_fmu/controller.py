@@ -4,7 +4,10 @@ feed-forward (3.2.3), each set up once and then stepped with ``make_step`` (do-m
 Safety rules that hold in every mode and on every path:
 
 * the command is always clipped to the torque limits;
-* a non-finite state holds the last command (status ``INVALID_STATE``, ``fallback_active``);
+* a non-finite state, or one no wrist can be in (``PLAUSIBLE_STATE``: a sensor fault), holds
+  the last command (status ``INVALID_STATE``, ``fallback_active``);
+* a QP that returns a non-finite plan counts as a numerical failure, and the QP is set up
+  afresh (its warm start may hold the bad data), so one bad sample never poisons later steps;
 * MPC: if the QP fails or its solution comes later than ``time_budget``, the previous plan,
   shifted by the number of samples since it was computed, is applied (``fallback_active``);
   with no plan yet, the last command is held.
@@ -19,7 +22,7 @@ linearly from the first two forecasts (``stage_tremor``).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,6 +31,16 @@ from cosim_common.contract import FIRST_ORDER
 from controller_fmu.nominal_model import nominal_model_from_settings
 from controller_fmu.qp import QpSolution, QpStatus, make_qp
 from controller_fmu.settings import ControllerSettings
+
+
+# |q| (rad) and |dq| (rad/s) beyond which a state sample is a fault, not a wrist: a QP on
+# such a state overruns its time budget, reports infeasibility or returns non-finite plans
+PLAUSIBLE_STATE = np.array([np.pi, np.pi, 100.0, 100.0])
+
+
+def state_fault(x0: np.ndarray) -> bool:
+    """True when ``x0`` is not a usable wrist state (wrong shape, non-finite, implausible)."""
+    return x0.shape != (N_STATES,) or not np.isfinite(x0).all() or bool(np.any(np.abs(x0) > PLAUSIBLE_STATE))
 
 
 @dataclass(frozen=True)
@@ -68,8 +81,9 @@ class _SafeCommand:
 
     def hold_for_invalid_state(self, t: float, x0) -> ControlStep:
         return ControlStep(self.last.copy(), QpStatus.INVALID_STATE, fallback_active=True,
-                           warning=f"t={t:g} s: non-finite state {np.asarray(x0).tolist()}: holding the "
-                                   f"last command {self.last.tolist()} N*m")
+                           warning=f"t={t:g} s: state {np.asarray(x0).tolist()} is non-finite or beyond "
+                                   f"|q| <= {PLAUSIBLE_STATE[0]:.4g} rad, |dq| <= {PLAUSIBLE_STATE[2]:g} "
+                                   f"rad/s: holding the last command {self.last.tolist()} N*m")
 
 
 def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
@@ -83,27 +97,6 @@ def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
     if hold == FIRST_ORDER:
         return 0.5 * (samples[:-1] + samples[1:])
     return samples[:-1]
-
-
-def predict_state(model, x0, u, tremor: np.ndarray, h: float, hold: str, now=None) -> np.ndarray:
-    """The state at t + h predicted from ``x0`` at t with the nominal ``model`` (RK4, one
-    step): the command ``u`` held, the tremor torque as the plant holds it over the step
-    (``hold``): from ``now`` (the forecast of t made one step earlier, N*m) to the forecast
-    row for t + h; without ``now``, the value at t is extrapolated (see ``stage_tremor``)."""
-    start = now if now is not None else (2.0 * tremor[0] - tremor[1] if len(tremor) > 1 else tremor[0])
-    end = tremor[0] if hold == FIRST_ORDER else start
-    x0 = np.asarray(x0, dtype=float)
-    k1 = model.dynamics(x0, u, start)
-    k2 = model.dynamics(x0 + 0.5 * h * k1, u, 0.5 * (start + end))
-    k3 = model.dynamics(x0 + 0.5 * h * k2, u, 0.5 * (start + end))
-    k4 = model.dynamics(x0 + h * k3, u, end)
-    return x0 + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-def shift_preview(preview: np.ndarray) -> np.ndarray:
-    """A preview for t + h .. t + N h as seen one step later (rows for t + 2h .. t + N h,
-    the last row held for t + (N + 1) h, which is not known yet)."""
-    return np.vstack([preview[1:], preview[-1:]])
 
 
 def _check_previews(reference: np.ndarray, tremor: np.ndarray, horizon: int) -> None:
@@ -137,14 +130,6 @@ class MpcCore:
         self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
         self._plan_age = 0                     # samples since it was computed
 
-    def checkpoint(self):
-        """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
-        return self.command.last.copy(), self._plan, self._plan_age
-
-    def restore(self, checkpoint) -> None:
-        last, self._plan, self._plan_age = checkpoint
-        self.command.last = last.copy()
-
     def warm_up(self) -> float:
         """Import, allocate and run every part of a step once on a throwaway QP of the same
         backend (this controller's QP keeps its first set-up for real data and its warm
@@ -170,7 +155,7 @@ class MpcCore:
         reference = np.asarray(reference, dtype=float)
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if x0.shape != (N_STATES,) or not np.isfinite(x0).all():
+        if state_fault(x0):
             return self.command.hold_for_invalid_state(t, x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
         disturbance = stage_tremor(tremor, s.tremor_hold)
@@ -178,6 +163,9 @@ class MpcCore:
             disturbance = disturbance + _finite_bias(bias)
         affine = lin.K + disturbance @ lin.E.T
         solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
+        if solution.status is QpStatus.SOLVED and not np.isfinite(solution.u).all():
+            solution = replace(solution, u=None, x=None, slack=None, phi=None, status=QpStatus.NUMERICAL)
+            self.qp = make_qp(s)
         late = solution.solve_time > s.time_budget
         if solution.status is QpStatus.SOLVED and not late:
             self._plan, self._plan_age = solution.u, 0
@@ -210,13 +198,6 @@ class PdCore:
         self.kp, self.kd = self.settings.pd_gains
         self.command = _SafeCommand(self.settings)
 
-    def checkpoint(self):
-        """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
-        return self.command.last.copy()
-
-    def restore(self, checkpoint) -> None:
-        self.command.last = checkpoint.copy()
-
     def warm_up(self) -> float:
         """Nothing to warm (no QP): 0 s."""
         return 0.0
@@ -229,7 +210,7 @@ class PdCore:
         N = self.settings.horizon
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if x0.shape != (N_STATES,) or not np.all(np.isfinite(x0)):
+        if state_fault(x0):
             return self.command.hold_for_invalid_state(t, x0)
         target = reference[0]
         u = self.kp * (target[:2] - x0[:2]) + self.kd * (target[2:] - x0[2:])

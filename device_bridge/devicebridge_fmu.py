@@ -21,8 +21,6 @@ class DeviceBridgeFacade(CosimFacade):
     description = ("Hardware-in-the-loop bridge: the WristPlant's torques sent to a device over UDP, its "
                    "joint angles and rates back, one datagram each way per step (sequence numbers, "
                    "timestamps, watchdog). tremor-cosim.")
-    VARIABLE_STEP = False  # the device is told one step size
-    PROVISIONAL_OUTPUTS = False  # building the core connects to the device
     VARIABLES = (
         *(Var(f"tau_exo_{axis}", "input", 0.0, "N.m", f"exoskeleton torque command {AXIS_WORDS[axis]}")
           for axis in AXES),
@@ -72,5 +70,6 @@ class DeviceBridgeFacade(CosimFacade):
         self._publish(self.core.make_step(current_time + step_size, [v[name] for name in TORQUE_INPUTS]))
 
     def terminate(self):
+        super().terminate()
         if self.core is not None:
             self.core.close()

@@ -20,7 +20,10 @@ def fmu_variables(fmu_path: Path) -> tuple[object, list[VariableRow]]:
     parameters (each group in model-description order)."""
     from fmpy import read_model_description
 
-    md = read_model_description(str(fmu_path))
+    try:
+        md = read_model_description(str(fmu_path))
+    except Exception as exc:  # not a zip, no or malformed modelDescription.xml, schema errors
+        raise ValueError(f"{fmu_path} is not a readable FMU: {type(exc).__name__}: {exc}") from None
     order = {"input": 0, "output": 1, "parameter": 2, "calculatedParameter": 3}
     rows = [VariableRow(v.name, v.causality, v.type, v.unit or v.declaredType and v.declaredType.unit or "",
                         "" if v.start is None else str(v.start), v.description or "")

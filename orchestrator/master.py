@@ -2,17 +2,13 @@
 communication points ``t_k = t0 + k*h`` on FMPy's ``FMU2Slave`` / ``FMU3Slave``
 (``orchestrator.fmi_connections``).
 
-Order within a step (Gauss-Seidel, the default), by FMI 2.0's step semantics: outputs read
-at t_k are values at t_k; an output with direct feedthrough (declared in the model
-description) follows the inputs set at t_k. Each FMU in turn gets its inputs, gives its
-feedthrough outputs (computed on get from those inputs), then steps t_k -> t_k+1; an FMU
-whose feedthrough outputs feed others comes before them. Outputs without feedthrough are
-read after doStep: values at t_k+1, for the next step. For the loop of the thesis: sources
-(values at t_k), the predictor (forecast from the sample at t_k), the controller (reads the
-plant state at t_k, gives u_k), the plant (integrates t_k -> t_k+1 with u_k held): no
-extra delay, through standard calls only. With ``algorithm = "jacobi"`` (libcosim's and
-FMPy's SSP runner's order) every FMU steps first, then all outputs are read and passed on:
-a feedthrough output then reaches its consumers one step late.
+Order within a step (Gauss-Seidel, the default): an FMU whose outputs depend directly on
+its inputs (declared in the model description) steps before the FMUs it feeds, and those
+read its fresh outputs; every other output is a value at the communication point t_k, so
+its consumers read it as it was at the start of the step. For the loop of the thesis this
+gives: sources and predictor, then the controller (reads the plant state at t_k, writes
+u_k), then the plant (integrates t_k -> t_k+1 with u_k held): no extra delay. With
+``algorithm = "jacobi"`` every FMU reads the values of the start of the step.
 
 Per FMU and step the master makes one set call for its connected Real inputs and one get
 call for its needed Real outputs, on ctypes arrays prepared once; recorded Integer or
@@ -34,7 +30,7 @@ import numpy as np
 
 from orchestrator.fmi_connections import connect, status_name
 from orchestrator.pacing import Pacer, RealtimeOptions, RealtimeReport
-from orchestrator.recorder import Recorder
+from orchestrator.recorder import RUN_LOG, Recorder, RunFolder
 from orchestrator.scenario import FmuInstance, Scenario
 
 
@@ -60,10 +56,12 @@ class _OutputGroup:
     read: object               # callable filling ``values``
     values: object             # the ctypes array
     slots: np.ndarray          # table slot of each value
-    fresh: bool                # direct feedthrough: read before doStep, at t_k
+    fresh: np.ndarray          # bool: visible within the same step (direct feedthrough)
 
     def __post_init__(self):
         self.view = np.ctypeslib.as_array(self.values)  # the same memory, as numpy
+        self.fresh_index, self.fresh_slots = np.flatnonzero(self.fresh), self.slots[self.fresh]
+        self.held_index, self.held_slots = np.flatnonzero(~self.fresh), self.slots[~self.fresh]
 
 
 @dataclass
@@ -94,6 +92,7 @@ class RunResult:
     log: list[str] = field(default_factory=list)
     columns: list[str] = field(default_factory=list)
     rows: np.ndarray | None = None  # the recorded rows when no out_dir was given
+    status: str = "completed"       # or "failed", "interrupted" (SIGINT)
 
 
 def gauss_seidel_order(scenario: Scenario) -> list[str]:
@@ -167,20 +166,30 @@ class CoSimulation:
                       else [i.name for i in scenario.instances])
         self._unzipped = {}
         self.runtimes: dict[str, _Runtime] = {}
-        for inst in scenario.instances:
-            key = str(inst.interface.path)
-            if key not in self._unzipped:
-                self._unzipped[key] = extract(key)
-        self._slots: dict[tuple[str, str], int] = {}
-        self._plan_slots()
-        self.table = np.zeros(len(self._slots))
-        self._pending: list[tuple[np.ndarray, np.ndarray]] = []
-        self.dostep_times = [0.0] * len(self.order)
+        self._finished = False
         self.recorder: Recorder | None = None
-        self._record_slots = np.array([self._slots[tuple(s.split(".", 1))] for s in scenario.record], dtype=np.intp)
-        setup_start = time.perf_counter()
-        self._instantiate_and_initialize()
-        self.setup_time = time.perf_counter() - setup_start  # s: instantiation, initialisation (the FMUs' warm-up)
+        # the folder first: a busy or unwritable one is refused before any FMU is set up
+        self.folder = RunFolder(self.out_dir).open(self.metadata()) if self.out_dir is not None else None
+        try:
+            if self.folder is not None:
+                (self.out_dir / RUN_LOG).write_text("\n".join(self.run_log) + "\n")
+            for inst in scenario.instances:
+                key = str(inst.interface.path)
+                if key not in self._unzipped:
+                    self._unzipped[key] = extract(key)
+            self._slots: dict[tuple[str, str], int] = {}
+            self._plan_slots()
+            self.table = np.zeros(len(self._slots))
+            self._pending: list[tuple[np.ndarray, np.ndarray]] = []
+            self.dostep_times = [0.0] * len(self.order)
+            self._record_slots = np.array([self._slots[tuple(s.split(".", 1))] for s in scenario.record],
+                                          dtype=np.intp)
+            setup_start = time.perf_counter()
+            self._instantiate_and_initialize()
+            self.setup_time = time.perf_counter() - setup_start  # s: instantiation, initialisation (the FMUs' warm-up)
+        except BaseException as exc:
+            self.__exit__(type(exc), exc, None)
+            raise
 
     @property
     def time(self) -> float:
@@ -236,13 +245,12 @@ class CoSimulation:
         jacobi = self.scenario.algorithm == "jacobi"
         rt.outputs = []
         for fmi_type in ("Real", "Integer", "Boolean"):
-            for fresh in (True, False):
-                keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type
-                        and bool(variables[key[1]].feedthrough and not jacobi) == fresh]
-                if keys:
-                    values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
-                    rt.outputs.append(_OutputGroup(
-                        read, values, np.array([self._slots[key] for key in keys], dtype=np.intp), fresh))
+            keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type]
+            if keys:
+                values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
+                rt.outputs.append(_OutputGroup(
+                    read, values, np.array([self._slots[key] for key in keys], dtype=np.intp),
+                    np.array([bool(variables[v].feedthrough) and not jacobi for _, v in keys], dtype=bool)))
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -264,24 +272,21 @@ class CoSimulation:
         try:
             for i, name in enumerate(self.order):
                 rt = self.runtimes[name]
-                t_start = time.perf_counter()
                 if rt.in_view is not None:
                     np.take(start, rt.in_slots, out=rt.in_view)
                     function = "set inputs"
                     rt.send_inputs()
-                function = "get outputs"
-                for group in rt.outputs:
-                    if group.fresh:  # computed from the inputs just set: values at t_k
-                        group.read()
-                        table[group.slots] = group.view
                 function = "doStep"
+                t_start = time.perf_counter()
                 rt.fmu.do_step(t, h)
+                self.dostep_times[i] = time.perf_counter() - t_start
                 function = "get outputs"
                 for group in rt.outputs:
-                    if not group.fresh:  # values at t_k+1, passed on after this step (a copy:
-                        group.read()     # the next read refills the view)
-                        pending.append((group.slots, group.view.copy()))
-                self.dostep_times[i] = time.perf_counter() - t_start
+                    group.read()
+                    if group.fresh_index.size:
+                        table[group.fresh_slots] = group.view[group.fresh_index]
+                    if group.held_index.size:  # a copy: the next read refills the view
+                        pending.append((group.held_slots, group.view[group.held_index]))
         except FMICallException as exc:
             self._pending.clear()
             label = f"fmi{rt.fmu.version}DoStep" if function == "doStep" else function
@@ -328,10 +333,13 @@ class CoSimulation:
             pacer.warmup = self.setup_time + time.perf_counter() - warm_start
             pacer.claim_cpu()
         wall_start = pacer.start() if pacer is not None else time.perf_counter()
-        failure = ""
+        failure, status, row_time = "", "completed", self.time
+        stop_requested = _SigintStop()
         try:
             for k in range(n_steps):
-                step_start = time.perf_counter()
+                if stop_requested():
+                    raise KeyboardInterrupt
+                step_start, row_time = time.perf_counter(), self.time
                 row = self.make_step()
                 row.append(time.perf_counter() - step_start)
                 if recorder is not None:
@@ -343,37 +351,64 @@ class CoSimulation:
                 if pacer is not None:
                     pacer.finish_step(step_start)
         except CosimulationError as exc:
-            failure = str(exc)
-            self.run_log.append(failure)
+            failure, status = str(exc), "failed"
+        except KeyboardInterrupt:
+            failure, status = f"interrupted (SIGINT) at t = {self.time:.6g} s", "interrupted"
+        except OSError as exc:  # the recording itself failed: disk full, folder removed
+            failure, status = (f"recording into {self.out_dir} failed at t = {row_time:.6g} s: "
+                               f"{exc.strerror or exc}"), "failed"
         finally:
+            stop_requested.restore()
             if pacer is not None:
                 pacer.release_cpu()
             if bar is not None:
                 bar.close()
+        if failure:
+            self.run_log.append(failure)
         wall = time.perf_counter() - wall_start
         report = pacer.report() if pacer is not None else None
         if report is not None:
             self.run_log += report.setup
         result = RunResult(self.out_dir, self.k, not failure, wall, failure, report, self.run_log,
-                           self.columns(), np.array(rows) if recorder is None else None)
+                           self.columns(), np.array(rows) if recorder is None else None, status)
         if recorder is not None:
-            recorder.finalize(self.metadata(result))
-            (self.out_dir / "run.log").write_text("\n".join(self.run_log + self._fmu_logs()) + "\n")
-        if failure:
+            try:
+                recorder.finalize(self.metadata(result))
+                (self.out_dir / RUN_LOG).write_text("\n".join(self.run_log + self._fmu_logs()) + "\n")
+            except OSError as exc:
+                recorder.close()
+                result.message = (f"{failure + '; ' if failure else ''}finalising {self.out_dir} failed: "
+                                  f"{exc.strerror or exc} (the recorded rows stay in its results.journal)")
+                result.completed, result.status = False, "failed"
+                self._write_final_metadata(result)
+        self._finished = True
+        if result.message:
             raise CosimulationFailed(result)
         return result
+
+    def _write_final_metadata(self, result: RunResult) -> None:
+        """run.json for a run that ends without results.csv (best effort: the disk may be full)."""
+        try:
+            self.folder.write_metadata(self.metadata(result))
+        except OSError:
+            pass
 
     def _fmu_logs(self) -> list[str]:
         return [f"{name}: {line}" for name, rt in self.runtimes.items() for line in rt.log]
 
-    def metadata(self, result: RunResult) -> dict:
+    def metadata(self, result: RunResult | None = None) -> dict:
+        """run.json: the scenario, the FMUs and versions, and how the run ended (``result``;
+        None: not yet, ``status: running``)."""
         s = self.scenario
+        if result is None:
+            result = RunResult(self.out_dir, 0, False, 0.0, status="running")
         return {
             "scenario": s.name, "description": s.description,
             "source_file": str(s.source_file) if s.source_file else None,
             "definition": s.definition,
             "start_time": s.start_time, "stop_time": s.stop_time, "step_size": s.step_size,
-            "algorithm": s.algorithm, "seed": s.seed, "order": self.order,
+            "algorithm": s.algorithm, "seed": s.seed, "order": getattr(self, "order", None),
+            "status": result.status,
             "steps_done": result.steps_done, "completed": result.completed, "failure": result.message,
             "wall_time_s": result.wall_time,
             "real_time_factor": (result.steps_done * s.step_size / result.wall_time) if result.wall_time else None,
@@ -401,11 +436,18 @@ class CoSimulation:
         for folder in self._unzipped.values():
             atexit.register(shutil.rmtree, folder, True)
         self._unzipped.clear()
+        if self.folder is not None:
+            self.folder.close()
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, exc, traceback):
+        if self.folder is not None and not self._finished and exc is not None:
+            interrupted = isinstance(exc, KeyboardInterrupt)
+            self._write_final_metadata(RunResult(
+                self.out_dir, self.k, False, 0.0, "interrupted (SIGINT) before the run ended" if interrupted
+                else f"stopped before the run ended: {exc}", status="interrupted" if interrupted else "failed"))
         self.close()
 
 
@@ -415,6 +457,36 @@ class CosimulationFailed(RuntimeError):
     def __init__(self, result: RunResult):
         self.result = result
         super().__init__(result.message)
+
+
+class _SigintStop:
+    """While a run steps, SIGINT (Ctrl-C) asks it to stop between two steps, so that no
+    KeyboardInterrupt is raised inside an FMU's code; a second SIGINT interrupts at once.
+    Installed only in the main thread and where SIGINT has Python's default handler."""
+
+    def __init__(self):
+        import signal
+        import threading
+
+        self._requested, self._previous = False, None
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+
+    def _on_sigint(self, signum, frame):
+        if self._requested:
+            raise KeyboardInterrupt
+        self._requested = True
+
+    def __call__(self) -> bool:
+        return self._requested
+
+    def restore(self) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def _progress_bar(total: int, enabled: bool):

@@ -34,12 +34,11 @@ import difflib
 import math
 import re
 import tomllib
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
 from orchestrator.scenario_types import (Connection, FmuInstance, FmuInterface, ScenarioError, Scenario, Variable,
-                                         read_interface, same_unit)
+                                         read_interface)
 from orchestrator.ssp import read_ssp_definition
 
 __all__ = ["Catalogue", "Connection", "FmuInstance", "FmuInterface", "Scenario", "ScenarioError", "Variable",
@@ -53,6 +52,10 @@ FMU_KEYS = {"fmu", "parameters"}
 CONNECTION_KEYS = {"from", "to"}
 PYTHON_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
 RECORDABLE = ("Real", "Integer", "Boolean")
+
+# a scenario's name becomes a folder name: one path component, nothing hidden or special
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1  # FMI 2.0 fmi2Integer
 
 
 # --- loading ---------------------------------------------------------------------------
@@ -75,18 +78,14 @@ class Catalogue(Protocol):
 
 
 def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
-                  catalogue: Catalogue | None = None, swaps: dict[str, str] | None = None,
-                  drop_missing: bool = False) -> Scenario:
+                  catalogue: Catalogue | None = None) -> Scenario:
     """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or,
     with a ``catalogue``, a scenario it names.
 
     ``overrides`` set values before validation: ``{"stop_time": 5.0}`` for a top-level key,
     ``{"plant.hand_preset": "p95_male"}`` for an FMU instance's parameter. An instance's
     ``fmu`` is a path to an .fmu file (relative to the scenario's folder) or a name the
-    ``catalogue`` resolves. ``swaps`` replace instances' FMUs: ``{"plant": "WristPlantC.fmu"}``
-    (a path, or a name the ``catalogue`` resolves). The parameters the new FMU lacks, and the
-    connections and recorded signals of variables it lacks, are a ScenarioError listing them,
-    or with ``drop_missing`` dropped and listed in the notes.
+    ``catalogue`` resolves.
     """
     path = resolve_scenario_path(source, catalogue)
     if path.suffix in (".ssp", ".ssd"):
@@ -99,63 +98,7 @@ def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
         definition.setdefault("name", path.stem)
         base = path.parent
     apply_overrides(definition, overrides or {}, str(path))
-    notes = apply_swaps(definition, swaps or {}, drop_missing, str(path), catalogue)
-    scenario = scenario_from_definition(definition, base, path, catalogue)
-    return replace(scenario, notes=tuple(notes) + scenario.notes) if notes else scenario
-
-
-def apply_swaps(definition: dict, swaps: dict[str, str], drop_missing: bool, source: str,
-                catalogue: Catalogue | None = None) -> list[str]:
-    """Put each swapped FMU in its instance; return the notes of what was dropped."""
-    import fnmatch
-
-    problems, notes = [], []
-    fmus = definition.get("fmus", {})
-    for instance, fmu in swaps.items():
-        entry = fmus.get(instance)
-        if not isinstance(entry, dict):
-            problems.append(f"swap {instance}={fmu}: no FMU instance {instance!r}{_suggest(instance, fmus)}")
-            continue
-        try:
-            interface = read_interface(resolve_fmu_source(str(fmu), Path.cwd(), catalogue))
-        except (FileNotFoundError, KeyError, OSError) as exc:
-            problems.append(f"swap {instance}={fmu}: {exc.args[0] if exc.args else exc}")
-            continue
-        entry["fmu"] = str(interface.path.resolve())
-        lacking = [name for name in entry.get("parameters", {}) if name not in interface.variables]
-        dead = []
-        for connection in definition.get("connections", []):
-            for side in ("from", "to"):
-                endpoint = connection.get(side) if isinstance(connection, dict) else None
-                if isinstance(endpoint, str) and endpoint.split(".", 1)[0] == instance and "." in endpoint:
-                    pattern = endpoint.split(".", 1)[1]
-                    if not fnmatch.filter(interface.variables, pattern):
-                        dead.append(connection)
-        record = definition.get("record")
-        unrecorded = [r for r in record if isinstance(r, str) and r.split(".", 1)[0] == instance and "." in r
-                      and not fnmatch.filter(interface.variables, r.split(".", 1)[1])] if isinstance(record, list) else []
-        what = [f"parameter(s) {', '.join(lacking)}"] if lacking else []
-        if unrecorded:
-            what.append(f"recorded signal(s) {', '.join(unrecorded)}")
-        if dead:
-            what.append("connection(s) " + ", ".join(f"{c['from']} -> {c['to']}" for c in dead))
-        if not what:
-            continue
-        if not drop_missing:
-            problems.append(f"swap {instance}={fmu}: {interface.model_name} has no variable for the "
-                            f"{' and the '.join(what)}; drop them with --drop-missing (check that the "
-                            "scenario still means what it says without them)")
-            continue
-        for name in lacking:
-            del entry["parameters"][name]
-        definition["connections"] = [c for c in definition.get("connections", []) if c not in dead]
-        if unrecorded:
-            definition["record"] = [r for r in record if r not in unrecorded]
-        notes.append(f"{instance}: swapped to {interface.path.name}, which lacks them: dropped the "
-                     + " and the ".join(what))
-    if problems:
-        raise ScenarioError(problems, source)
-    return notes
+    return scenario_from_definition(definition, base, path, catalogue)
 
 
 def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) -> None:
@@ -213,9 +156,13 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
         elif abs((stop - start) / step - round((stop - start) / step)) > 1e-9 * max(1.0, (stop - start) / step):
             problems.append(f"stop_time - start_time ({stop - start!r} s) must be a whole number of "
                             f"steps of {step!r} s")
+    name = definition.get("name", "scenario")
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+        problems.append(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter "
+                        f"or digit (it names the run folder runs/<name>), got {name!r}")
     seed = definition.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        problems.append(f"seed must be an integer >= 0, got {seed!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= INT32_MAX:
+        problems.append(f"seed must be an integer in [0, {INT32_MAX}], got {seed!r}")
     algorithm = definition.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         problems.append(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
@@ -233,7 +180,7 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
                          + ", ".join(compact_names(free)))
     if problems:
         raise ScenarioError(problems, label)
-    scenario = Scenario(str(definition.get("name", "scenario")), str(definition.get("description", "")),
+    scenario = Scenario(name, str(definition.get("description", "")),
                         float(start), float(stop), float(step), int(seed), algorithm, tuple(instances),
                         tuple(connections), tuple(record), tuple(notes), source_file=source_file,
                         definition=definition)
@@ -358,6 +305,18 @@ def _check_parameters(where: str, interface: FmuInterface, parameters: dict, pro
                             "inputs can be set")
         elif not isinstance(value, PYTHON_TYPES.get(var.type, ())) or (var.type != "Boolean" and isinstance(value, bool)):
             problems.append(f"{where}.parameters: {name} is {var.type}, got {type(value).__name__} {value!r}")
+        elif var.type == "Integer" and not INT32_MIN <= value <= INT32_MAX:
+            problems.append(f"{where}.parameters: {name} is a 32-bit Integer, in [{INT32_MIN}, {INT32_MAX}], "
+                            f"got {value!r}")
+        elif var.type == "Real" and not _finite(value):
+            problems.append(f"{where}.parameters: {name} must be a finite number, got {value!r}")
+
+
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an integer beyond the float range
+        return False
 
 
 def _split(endpoint, where: str, problems: list[str]) -> tuple[str, str] | None:
@@ -440,9 +399,8 @@ def _check_pair(src: FmuInstance, output: str, dst: FmuInstance, input_: str, wh
         problems.append(f"{where}: type mismatch, {out_var.type} output into {in_var.type} input")
     elif out_var.type != "Real":
         problems.append(f"{where}: only Real variables can be connected, got {out_var.type}")
-    if out_var.unit and in_var.unit and not same_unit(src.interface, out_var.unit, dst.interface, in_var.unit):
-        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input "
-                        "(not the same base units)")
+    if out_var.unit and in_var.unit and out_var.unit != in_var.unit:
+        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input")
 
 
 def _check_inputs_fed_once(connections: list[Connection], instances, problems) -> None:

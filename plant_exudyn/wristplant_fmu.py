@@ -33,6 +33,8 @@ class WristPlantFacade(CosimFacade):
         *parameters_from_settings(PlantSettings),
     )
     OUTPUT_NAMES = STATE_NAMES
+    # a wrist never turns at 1000 rad/s: past it the integration has diverged
+    OUTPUT_BOUNDS = {"dq_rud": 1e3, "dq_fe": 1e3}
     EXO_NAMES = tuple(f"q_exo_{i}" for i in range(1, 7))
 
     def make_core(self):

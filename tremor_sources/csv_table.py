@@ -6,14 +6,26 @@ Layout: one header row of column names (units in the names, e.g. ``time_s``,
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
+
+# what a column name looks like; anything else in a header is not echoed (the file may be
+# something else entirely, and its contents are not ours to print)
+_COLUMN_NAME = re.compile(r"[A-Za-z0-9_]{1,64}")
 
 
 class TableFileError(ValueError):
     """A CSV file cannot be used; the message names the file and, where one is at fault,
     the column."""
+
+
+def _describe_header(header: list[str]) -> str:
+    names = [name for name in header if _COLUMN_NAME.fullmatch(name)]
+    others = len(header) - len(names)
+    found = f"columns found: {', '.join(names)}" if names else "no column names found in the first line"
+    return found + (f"; {others} other field(s) not shown" if others and names else "")
 
 
 def read_columns(path, required: tuple[str, ...], optional: tuple[str, ...] = (),
@@ -29,7 +41,7 @@ def read_columns(path, required: tuple[str, ...], optional: tuple[str, ...] = ()
         header = [name.strip() for name in handle.readline().split(",")]
     for column in ("time_s", *required):
         if column not in header:
-            raise TableFileError(f"{where}: missing column {column!r} (columns found: {', '.join(header)})")
+            raise TableFileError(f"{where}: missing column {column!r} ({_describe_header(header)})")
     present = [c in header for c in optional]
     if any(present) and not all(present):
         missing = optional[present.index(False)]
@@ -38,7 +50,9 @@ def read_columns(path, required: tuple[str, ...], optional: tuple[str, ...] = ()
     try:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, usecols=[header.index(c) for c in wanted])
     except ValueError as exc:
-        raise TableFileError(f"{where}: not numeric: {exc}") from exc
+        at = re.search(r"row (\d+), column (\d+)", str(exc))  # numpy: 0-based row, 1-based column
+        place = f" of column {wanted[int(at.group(2)) - 1]!r} on line {int(at.group(1)) + 2}" if at else ""
+        raise TableFileError(f"{where}: a value{place} is not a number") from None
     for i, column in enumerate(wanted):
         bad = np.flatnonzero(~np.isfinite(data[:, i]))
         if bad.size:

@@ -74,6 +74,9 @@ EXIT_SEQUENCE = textwrap.dedent("""
         slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=f"i{k}")
         slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
         slaves.append(slave)
     for slave in slaves:
         slave.terminate()

@@ -192,6 +192,8 @@ class ScriptedQp:
             return replace(solution, solve_time=1.0)
         if action == "wild":
             return replace(solution, u=np.tile([100.0, -100.0], (N, 1)))
+        if action == "nan":
+            return replace(solution, u=np.full((N, 2), np.nan))
         return solution
 
 
@@ -237,9 +239,33 @@ def test_nan_state_holds_the_last_safe_command(controller_class, mode):
     bad = controller.make_step(0.0, [np.nan, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
     assert bad.status is QpStatus.INVALID_STATE and bad.fallback_active
     assert_allclose(bad.u, good.u)
-    assert "non-finite state" in bad.warning and "holding the last command" in bad.warning
+    assert "t=0 s: state" in bad.warning and "is non-finite" in bad.warning
+    assert "holding the last command" in bad.warning
     again = controller.make_step(0.0, [0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
     assert not again.fallback_active
+
+
+def test_a_non_finite_plan_is_a_numerical_failure_and_the_qp_is_set_up_afresh():
+    controller = MpcCore(ControllerSettings(time_budget=10.0))
+    scripted = ScriptedQp(controller.qp, ["ok", "nan"])
+    controller.qp = scripted
+    x, reference = np.array([0.0, 0.2, 0.0, 0.0]), hold_reference(0.1, -0.3)
+    plan = controller.make_step(0.0, x, reference).plan.u
+    bad = controller.make_step(0.0, x, reference)
+    assert bad.status is QpStatus.NUMERICAL and bad.fallback_active
+    assert_allclose(bad.u, plan[1])
+    assert controller.qp is not scripted  # a fresh QP: no warm start from the bad data
+    again = controller.make_step(0.0, x, reference)
+    assert again.status is QpStatus.SOLVED and np.isfinite(again.u).all()
+
+
+@pytest.mark.parametrize("state", [[4.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1e20, 0.0], [0.0, 0.0, 0.0, -101.0]])
+def test_a_state_no_wrist_can_be_in_is_held_like_a_non_finite_one(state):
+    controller = MpcCore(ControllerSettings(time_budget=10.0))
+    good = controller.make_step(0.0, [0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
+    bad = controller.make_step(0.005, state, hold_reference(0.1, 0.2))
+    assert bad.status is QpStatus.INVALID_STATE and bad.fallback_active and bad.iterations == 0
+    assert_allclose(bad.u, good.u)
 
 
 def test_non_finite_previews_are_rejected():
