@@ -38,6 +38,8 @@ class NominalWristModel(NominalModel):
     """
 
     def __init__(self, hand: HandModel, damping=(0.1, 0.1), gravity=DEFAULT_GRAVITY):
+        if hand.kinematics != "serial":
+            raise ValueError(f"NominalWristModel is the serial wrist's model, got a {hand.kinematics!r} hand")
         self.hand = hand
         c = np.asarray(hand.com_E, dtype=float)
         # inertia about the joint centre, in E (parallel-axis theorem)
@@ -123,7 +125,7 @@ def nominal_model_from_settings(settings) -> NominalModel:
     if settings.with_exoskeleton:
         return _tawe_model(settings.nominal_preset, settings.nominal_mass_scale, settings.damping,
                            settings.gravity, settings.nominal_exo_damping)
-    hand = hand_preset(settings.nominal_preset).scaled(settings.nominal_mass_scale)
+    hand = hand_preset(settings.nominal_preset, "serial").scaled(settings.nominal_mass_scale)
     return NominalWristModel(hand, settings.damping, settings.gravity)
 
 
@@ -133,4 +135,4 @@ def _tawe_model(preset: str, mass_scale: float, damping, gravity, exo_damping: f
     same nominal model share it (it is never modified after construction)."""
     from controller_fmu.tawe_model import TaweNominalModel
 
-    return TaweNominalModel(hand_preset(preset).scaled(mass_scale), damping, gravity, exo_damping)
+    return TaweNominalModel(hand_preset(preset, "serial").scaled(mass_scale), damping, gravity, exo_damping)

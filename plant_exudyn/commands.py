@@ -87,7 +87,7 @@ def cmd_tawe_map(args) -> int:
     stops = PlantSettings()
     rud = np.linspace(stops.stop_rud_lower, stops.stop_rud_upper, args.points)
     fe = np.linspace(stops.stop_fe_lower, stops.stop_fe_upper, args.points)
-    sigma = singularity_map(hand_preset(args.hand), rud, fe)
+    sigma = singularity_map(hand_preset(args.hand, "serial"), rud, fe)
     out = plot_singularity_map(rud, fe, sigma, args.hand, Path(args.out))
     i, j = np.unravel_index(np.argmin(sigma), sigma.shape)
     print(f"smallest singular value {sigma[i, j]:.4f} at q_rud = {rud[i]:+.3f} rad, q_fe = {fe[j]:+.3f} rad "

@@ -158,7 +158,7 @@ class WristPlantSimulator:
     def __init__(self, settings: PlantSettings | None = None, start_time: float = 0.0):
         self.settings = settings if settings is not None else PlantSettings()
         self.settings.validate_or_raise()
-        self.hand = hand_preset(self.settings.hand_preset).scaled(self.settings.mass_scale)
+        self.hand = hand_preset(self.settings.hand_preset, "serial").scaled(self.settings.mass_scale)
         self._t_base = float(start_time)
         self._k = 0
         self._h = None

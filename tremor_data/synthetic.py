@@ -363,7 +363,7 @@ def synthesize(settings: SubjectSettings, progress: bool = False) -> tuple[Tremo
 
     rec = t >= -1e-9  # the recorded span
     frequency, act_flex, act_ext, unit_torque = muscle_drive(s, rng, fs, n, rec)
-    hand = hand_preset(s.hand_preset)
+    hand = hand_preset(s.hand_preset, "serial")  # a tremor generator: its hand need not be the plant's wrist
     gain = _fe_response_gain(s, hand, unit_torque)
     tau_muscle = gain * np.column_stack([s.rud_torque_ratio * unit_torque, unit_torque])
     # 4. hand under muscle torque and postural holding

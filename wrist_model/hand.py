@@ -11,17 +11,26 @@ Frames and conventions (the authors' model, reference document section 1):
 * FE joint (distal): rotation about x of the RUD-rotated frame by ``q_fe``. Positive =
   extension (the back of the hand rises when the palm faces down), negative = flexion.
   So gravity pulls a palm-down hand towards flexion (negative ``q_fe``).
-* Distal frame E: ``R_FE(q) = R_FW Rz(q_rud) Rx(q_fe)``, origin ``p_W``. The hand's centre
-  of mass ``com_E`` and its inertia about the centre of mass ``inertia_E`` are given in E.
-* Joint torques are positive in the positive joint directions above (N*m).
+* Distal frame E: ``R_FE(q) = R_FW R_WE(q)``, origin ``p_W``; ``R_WE`` follows the wrist's
+  kinematics (``wrist_model.wrist_kinematics``): ``Rz(q_rud) Ry(sup) Rx(q_fe)`` with the
+  induced supination ``sup`` of the authors' split wrist (``kinematics = "split"``, the
+  default: the rotation divided evenly between radiocarpal and midcarpal z-x pairs), or
+  ``sup = 0`` for the serial RUD-then-FE joint pair (``kinematics = "serial"``). The hand's
+  centre of mass ``com_E`` and its inertia about the centre of mass ``inertia_E`` are given in E.
+* Torques on the hand are body torques (N*m): RUD about the base z axis, FE about the hand's
+  x axis, positive in the positive angle directions above; for the serial wrist these are
+  its joint torques.
 
-Pronation-supination is fixed (thesis assumption A3). All values in SI units.
+Pronation-supination is not actuated (thesis assumption A3); the split wrist's is induced
+by its kinematics. All values in SI units.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
 import numpy as np
+
+from wrist_model.wrist_kinematics import WRIST_KINEMATICS, WristKinematics, check_kinematics
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 DEFAULT_GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY)  # m/s^2 in the forearm frame (palm down)
@@ -61,6 +70,7 @@ class HandModel:
         dorsum_p_E, dorsum_R_E: the frame on the back of the hand (the authors' IMU2, where
             the TAWE exoskeleton attaches), as origin and rotation in E.
         description: where the numbers come from.
+        kinematics: ``split`` (the authors' wrist) or ``serial`` (``wrist_model.wrist_kinematics``).
     """
 
     name: str
@@ -72,20 +82,45 @@ class HandModel:
     dorsum_p_E: np.ndarray
     dorsum_R_E: np.ndarray
     description: str = ""
+    kinematics: str = "split"
+
+    def __post_init__(self):
+        check_kinematics(self.kinematics)
+
+    @property
+    def wrist(self) -> WristKinematics:
+        """The kinematics of the wrist's rotation."""
+        return _WRISTS[self.kinematics]
+
+    def with_kinematics(self, kinematics: str) -> "HandModel":
+        """Same hand on the ``split`` or the ``serial`` wrist."""
+        return replace(self, kinematics=kinematics)
 
     def scaled(self, mass_scale: float) -> "HandModel":
         """Same geometry, mass and inertia multiplied by ``mass_scale`` (-)."""
         return replace(self, mass=self.mass * mass_scale, inertia_E=self.inertia_E * mass_scale)
 
     def R_FE(self, q: np.ndarray) -> np.ndarray:
-        """Rotation of the distal frame E in F for joint angles ``q = [q_rud, q_fe]`` (rad)."""
-        return self.R_FW @ rot_z(q[0]) @ rot_x(q[1])
+        """Rotation of the distal frame E in F for wrist angles ``q = [q_rud, q_fe]`` (rad)."""
+        return self.R_FW @ self.wrist.rotation(q)
 
     def axes(self, q: np.ndarray) -> np.ndarray:
-        """Unit joint axes in F as columns ``[a_rud, a_fe]``."""
-        a_rud = self.R_FW[:, 2]
-        a_fe = (self.R_FW @ rot_z(q[0]))[:, 0]
-        return np.column_stack([a_rud, a_fe])
+        """The hand's angular velocity in F per unit ``q'`` (3x2); for the serial wrist the
+        unit joint axes ``[a_rud, a_fe]``."""
+        return self.R_FW @ self.wrist.angular_jacobian(q)
+
+    def supination(self, q) -> float:
+        """The induced supination (rad); 0 on the serial wrist."""
+        return self.wrist.supination(q)
+
+    def input_map(self, q) -> np.ndarray:
+        """Generalized forces per body torque ``[tau_rud, tau_fe]`` (2x2, see the module docstring)."""
+        return self.wrist.input_map(q)
+
+    def damping_matrix(self, q, damping) -> np.ndarray:
+        """``D(q)`` (2x2, N*m*s/rad) for viscous damping ``(d_rud, d_fe, d_sup)`` on the
+        Euler rates (``d_sup`` acts on the split wrist's induced supination only)."""
+        return self.wrist.damping_matrix(q, damping)
 
     def dorsum_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Origin (m) and rotation of the back-of-hand frame in F."""
@@ -114,6 +149,49 @@ class HandModel:
         """Joint torques that gravity exerts on the hand (N*m); holding needs the negative."""
         _, J_v = self.jacobians(q)
         return J_v.T @ (self.mass * np.asarray(gravity, dtype=float))
+
+    def inertia_about_joint(self) -> np.ndarray:
+        """Inertia about the wrist joint centre, in E (kg*m^2, parallel-axis theorem)."""
+        c = np.asarray(self.com_E, dtype=float)
+        return self.inertia_E + self.mass * (c @ c * np.eye(3) - np.outer(c, c))
+
+    def mass_matrix_derivatives(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """``(M 2x2, dM 2x2x2)`` with ``dM[:, :, k] = dM/dq_k`` (kg*m^2 per rad), analytic:
+        ``M = J_b^T K J_b`` with the body angular-velocity Jacobian ``J_b = R_WE^T J_w`` and
+        ``K`` the inertia about the joint centre."""
+        wrist = self.wrist
+        derivatives = wrist.supination_derivatives(q)
+        J, dJ = wrist.angular_jacobian_derivatives(q, derivatives)
+        R = wrist.rotation(q, derivatives[0])
+        K = self.inertia_about_joint()
+        J_b = R.T @ J
+        M = J_b.T @ K @ J_b
+        dM = np.empty((2, 2, 2))
+        for k in range(2):
+            # d(R^T)/dq_k = -R^T [J_k]x
+            wx, wy, wz = J[:, k]
+            dJ_b = R.T @ (dJ[:, :, k] - np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]]) @ J)
+            dM[:, :, k] = dJ_b.T @ K @ J_b + J_b.T @ K @ dJ_b
+        return M, dM
+
+    def velocity_terms(self, q, dq, dM=None) -> np.ndarray:
+        """Coriolis and centripetal torques ``c(q, q')`` (N*m): Christoffel symbols of M
+        (``dM``: ``mass_matrix_derivatives(q)[1]`` if known)."""
+        dM = self.mass_matrix_derivatives(q)[1] if dM is None else dM
+        dq = np.asarray(dq, dtype=float)
+        christoffel = 0.5 * (dM + dM.transpose(0, 2, 1) - dM.transpose(2, 0, 1))
+        return np.einsum("ijk,j,k->i", christoffel, dq, dq)
+
+    def accelerations(self, q, dq, tau=(0.0, 0.0), damping=(0.0, 0.0, 0.0),
+                      gravity=DEFAULT_GRAVITY) -> np.ndarray:
+        """Wrist accelerations ``q''`` (rad/s^2) under body torques ``tau`` (N*m), viscous
+        ``damping`` (d_rud, d_fe, d_sup) on the Euler rates and gravity (m/s^2):
+        ``M q'' = B tau - D q' - c + tau_g``."""
+        dq = np.asarray(dq, dtype=float)
+        M, dM = self.mass_matrix_derivatives(q)
+        rhs = (self.input_map(q) @ np.asarray(tau, dtype=float) - self.damping_matrix(q, damping) @ dq
+               - self.velocity_terms(q, dq, dM) + self.gravity_torque(q, gravity))
+        return np.linalg.solve(M, rhs)
 
     def energy(self, q: np.ndarray, dq: np.ndarray, gravity=DEFAULT_GRAVITY) -> float:
         """Kinetic plus gravitational potential energy (J), zero potential at the joint centre."""
@@ -190,12 +268,15 @@ def _cuboid_preset(name: str) -> HandModel:
 
 
 HAND_PRESETS = ("cad", "mannequin", "p5_female", "p95_male")
+_WRISTS = {name: WristKinematics(name) for name in WRIST_KINEMATICS}
 
 
-def hand_preset(name: str) -> HandModel:
-    """Return the named hand preset (one of ``HAND_PRESETS``)."""
+def hand_preset(name: str, kinematics: str = "split") -> HandModel:
+    """Return the named hand preset (one of ``HAND_PRESETS``) on the ``split`` (default) or
+    ``serial`` wrist."""
+    check_kinematics(kinematics)
     if name == "cad":
-        return _cad_hand()
+        return _cad_hand().with_kinematics(kinematics)
     if name in ("mannequin", *PERCENTILE_DIMENSIONS):
-        return _cuboid_preset(name)
+        return _cuboid_preset(name).with_kinematics(kinematics)
     raise ValueError(f"hand_preset must be one of {', '.join(HAND_PRESETS)}, got {name!r}")

@@ -23,7 +23,7 @@ def random_points(seed, n=8):
 @pytest.mark.parametrize("preset", HAND_PRESETS)
 def test_mass_matrix_and_gravity_equal_wrist_model(preset):
     gravity = (1.5, -2.0, -9.0)
-    hand = hand_preset(preset).scaled(1.3)
+    hand = hand_preset(preset, "serial").scaled(1.3)
     model = NominalWristModel(hand, gravity=gravity)
     for x in random_points(1)[0]:
         assert_allclose(model.mass_matrix(x[:2]), hand.mass_matrix(x[:2]), rtol=1e-12, atol=1e-15)
@@ -34,7 +34,7 @@ def test_mass_matrix_and_gravity_equal_wrist_model(preset):
 def test_dynamics_conserve_energy_without_damping():
     """A check of the Coriolis term independent of the Jacobians: with zero damping and
     torque, RK4 of the nominal dynamics keeps the hand's energy (wrist_model) constant."""
-    hand = hand_preset("cad")
+    hand = hand_preset("cad", "serial")
     model = NominalWristModel(hand, damping=(0.0, 0.0))
     x = np.array([0.1, -0.3, 3.0, -2.0])
     energy0 = hand.energy(x[:2], x[2:])
@@ -44,7 +44,7 @@ def test_dynamics_conserve_energy_without_damping():
 
 @pytest.mark.parametrize("preset", HAND_PRESETS)
 def test_linearisation_matches_central_differences(preset):
-    model = NominalWristModel(hand_preset(preset), damping=(0.1, 0.2), gravity=(0.5, 1.0, -9.80665))
+    model = NominalWristModel(hand_preset(preset, "serial"), damping=(0.1, 0.2), gravity=(0.5, 1.0, -9.80665))
     eps = 1e-6
     xs, us, tremors = random_points(2)
     for x, u, tremor in zip(xs, us, tremors):

@@ -81,7 +81,7 @@ def test_written_layout_is_the_datasets(subject):
 
 
 def test_sensor_kinematics_agree_with_the_hand_model():
-    hand = hand_preset("cad")
+    hand = hand_preset("cad", "serial")
     rng = np.random.default_rng(3)
     q, dq = rng.uniform(-0.6, 0.6, (5, 2)), rng.uniform(-2, 2, (5, 2))
     gyro, _ = _sensor_kinematics(hand, q, dq, 1000.0, hand.com_E)

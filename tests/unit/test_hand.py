@@ -36,7 +36,7 @@ def test_mass_matrix_is_symmetric_positive_definite(name):
 
 def test_mannequin_gravity_torque_closed_form():
     # palm down, cuboid COM at L/2 on the hand axis: tau_rud = 0, tau_fe = -m g L/2 cos(q_fe)
-    hand = hand_preset("mannequin")
+    hand = hand_preset("mannequin", "serial")
     half_length = MANNEQUIN_DIMENSIONS[0] * 1e-3 / 2
     for q in POSES:
         expected = [0.0, -hand.mass * STANDARD_GRAVITY * half_length * np.cos(q[1])]

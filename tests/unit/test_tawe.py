@@ -14,14 +14,14 @@ H = 0.005
 
 def test_published_geometry_closes_at_the_zero_pose():
     # the reference numbers close the loop at w = 0, q = 0 to about 9 um and 0.003 deg
-    residual = closure_residual(hand_preset("cad"), np.zeros(2), np.zeros(6))
+    residual = closure_residual(hand_preset("cad", "serial"), np.zeros(2), np.zeros(6))
     assert np.max(np.abs(residual[:3])) < 1e-5
     assert np.max(np.abs(residual[3:])) < 1e-4
 
 
 @pytest.mark.parametrize("preset", ["cad", "mannequin", "p95_male"])
 def test_assembly_closes_the_loop_over_the_range_of_motion(preset):
-    hand = hand_preset(preset)
+    hand = hand_preset(preset, "serial")
     for q in [(0.0, 0.0), (0.44, 1.31), (-0.79, -1.31), (-0.79, 1.31), (0.44, -1.31), (0.2, -0.4)]:
         w = assemble(hand, q)
         assert np.max(np.abs(closure_residual(hand, np.array(q), w))) < 1e-12
@@ -29,7 +29,7 @@ def test_assembly_closes_the_loop_over_the_range_of_motion(preset):
 
 
 def test_unreachable_closure_is_refused_naming_the_angles():
-    hand = dataclasses.replace(hand_preset("cad"), dorsum_p_E=np.array([0.0, 1.0, 0.0]))  # 1 m away
+    hand = dataclasses.replace(hand_preset("cad", "serial"), dorsum_p_E=np.array([0.0, 1.0, 0.0]))  # 1 m away
     with pytest.raises(ClosureError, match=r"does not close at q_rud = 0.1 rad, q_fe = 0.2 rad"):
         assemble(hand, (0.1, 0.2))
 

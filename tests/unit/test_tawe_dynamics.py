@@ -59,7 +59,7 @@ def test_close_loop_converges_from_a_nearby_pose_and_refuses_an_open_one():
     from wrist_model import hand_preset
     from wrist_model.tawe import ClosureError, assemble, closure_residual
 
-    hand = hand_preset("cad")
+    hand = hand_preset("cad", "serial")
     model = TaweReducedModel(hand)
     q0, q = np.array([0.1, 0.4]), np.array([0.15, 0.55])
     w0 = assemble(hand, q0)

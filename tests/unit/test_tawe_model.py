@@ -94,7 +94,7 @@ def test_velocity_terms_conserve_the_kinetic_energy():
     """With no gravity, damping or torque the surrogate's Christoffel terms keep
     1/2 q'^T M_r q' constant (a check of the Coriolis terms independent of the exact model;
     a coarse table suffices, the identity holds for any tabulated M_r)."""
-    model = TaweNominalModel(hand_preset("cad"), damping=(0.0, 0.0), gravity=(0.0, 0.0, 0.0),
+    model = TaweNominalModel(hand_preset("cad", "serial"), damping=(0.0, 0.0), gravity=(0.0, 0.0, 0.0),
                              exo_damping=0.0, points=5, edges_deg=((-52.0, 32.0), (-82.0, 77.0)))
     x = np.array([0.05, -0.1, 1.5, -2.0])
     energy = lambda x: 0.5 * x[2:] @ model.mass_matrix(x[:2]) @ x[2:]  # noqa: E731

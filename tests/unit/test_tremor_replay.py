@@ -38,7 +38,7 @@ def test_replayed_torque_drives_the_plant_along_the_recorded_tremor(subject_reco
     angle = np.interp(t, tremor.time, tremor.angles[:, 1])
     rate0 = np.interp(0.0, tremor.time, np.gradient(tremor.angles[:, 1], tremor.time))
     plant = WristPlantSimulator(PlantSettings(hand_preset="cad", q0_fe=float(angle[0]), dq0_fe=float(rate0)))
-    hold = -hand_preset("cad").gravity_torque(np.zeros(2))
+    hold = -hand_preset("cad", "serial").gravity_torque(np.zeros(2))
     q = np.array([plant.make_step(tk + h, hold, tremor.torque(tk + h / 2))[:2] for tk in t[:-1]])
     amplitude = np.max(np.abs(angle))
     assert amplitude > np.radians(2.0)
@@ -51,7 +51,7 @@ def test_linearised_inverse_dynamics_are_within_2_percent_of_the_nonlinear_ones(
     - (g(q) - g(0)), evaluated along the recorded 4 deg tremor by finite differences."""
     from wrist_model.hand import hand_preset
 
-    hand = hand_preset("cad")
+    hand = hand_preset("cad", "serial")
     tremor = replay(subject_record, replay_start=START, replay_axes="both")
     h = 1e-3
     q, torque = tremor.angles, tremor.torques
