@@ -121,18 +121,29 @@ class NominalWristModel(NominalModel):
 
 def nominal_model_from_settings(settings) -> NominalModel:
     """The nominal model of ``controller_fmu.settings.ControllerSettings``: the forearm
-    model, or with ``with_exoskeleton`` the TAWE's (``controller_fmu.tawe_model``)."""
+    model (serial: ``NominalWristModel``; split: ``SplitWristNominalModel``), or with
+    ``with_exoskeleton`` the TAWE's (``controller_fmu.tawe_model``)."""
+    kinematics = settings.nominal_wrist_kinematics
     if settings.with_exoskeleton:
-        return _tawe_model(settings.nominal_preset, settings.nominal_mass_scale, settings.damping,
-                           settings.gravity, settings.nominal_exo_damping)
+        return _tabulated_model("tawe", settings.nominal_preset, kinematics, settings.nominal_mass_scale,
+                                settings.wrist_damping, settings.gravity, settings.nominal_exo_damping)
+    if kinematics == "split":
+        return _tabulated_model("split", settings.nominal_preset, kinematics, settings.nominal_mass_scale,
+                                settings.wrist_damping, settings.gravity, 0.0)
     hand = hand_preset(settings.nominal_preset, "serial").scaled(settings.nominal_mass_scale)
     return NominalWristModel(hand, settings.damping, settings.gravity)
 
 
 @functools.lru_cache(maxsize=8)
-def _tawe_model(preset: str, mass_scale: float, damping, gravity, exo_damping: float):
-    """The TAWE model's table takes about 2 s to build; controllers of one process with the
+def _tabulated_model(kind: str, preset: str, kinematics: str, mass_scale: float, damping, gravity,
+                     exo_damping: float):
+    """The tabulated models take up to 2 s to build; controllers of one process with the
     same nominal model share it (it is never modified after construction)."""
-    from controller_fmu.tawe_model import TaweNominalModel
+    hand = hand_preset(preset, kinematics).scaled(mass_scale)
+    if kind == "tawe":
+        from controller_fmu.tawe_model import TaweNominalModel
 
-    return TaweNominalModel(hand_preset(preset, "serial").scaled(mass_scale), damping, gravity, exo_damping)
+        return TaweNominalModel(hand, damping, gravity, exo_damping)
+    from controller_fmu.tabulated_model import SplitWristNominalModel
+
+    return SplitWristNominalModel(hand, damping, gravity)

@@ -23,6 +23,7 @@ import numpy as np
 from cosim_common.contract import SAMPLE_TIME, TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 
 MODES = ("mpc", "pd")
 SOLVERS = ("piqp", "cvxpy", "daqp")
@@ -52,8 +53,12 @@ class ControllerSettings:
                                    "at most 20 in the FMU (its preview length)")
     nominal_preset: str = setting("cad", "", "hand preset of the nominal model: " + ", ".join(HAND_PRESETS))
     nominal_mass_scale: float = setting(1.0, "1", "factor on the nominal preset's mass and inertia, (0, 10]")
+    nominal_wrist_kinematics: str = setting("split", "", "wrist of the nominal model: split (the authors': "
+                                            "Euler angles of the hand's rotation, body torques) or serial")
     nominal_damping_rud: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about RUD, [0, 10]")
     nominal_damping_fe: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about FE, [0, 10]")
+    nominal_damping_sup: float = setting(0.1, "N.m.s/rad", "split wrist: nominal viscous damping of the "
+                                         "induced supination rate, [0, 10]")
     with_exoskeleton: bool = setting(False, "", "nominal model with the TAWE closed chain (its reduced "
                                      "model); the commands and torque limits are then the actuator "
                                      "torques at w1 (tau_exo_rud), w2 (tau_exo_fe)")
@@ -123,6 +128,11 @@ class ControllerSettings:
     def damping(self) -> tuple[float, float]:
         """Nominal wrist viscous damping [RUD, FE] (N*m*s/rad)."""
         return (self.nominal_damping_rud, self.nominal_damping_fe)
+
+    @property
+    def wrist_damping(self) -> tuple[float, float, float]:
+        """Nominal viscous damping of the RUD, FE and induced supination rates (N*m*s/rad)."""
+        return (self.nominal_damping_rud, self.nominal_damping_fe, self.nominal_damping_sup)
 
     @property
     def state_weights(self) -> np.ndarray:
@@ -207,6 +217,8 @@ class ControllerSettings:
         p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
         p.check_range("nominal_damping_rud", self.nominal_damping_rud, 0.0, 10.0, "N*m*s/rad")
         p.check_range("nominal_damping_fe", self.nominal_damping_fe, 0.0, 10.0, "N*m*s/rad")
+        p.check_range("nominal_damping_sup", self.nominal_damping_sup, 0.0, 10.0, "N*m*s/rad")
+        p.check_choice("nominal_wrist_kinematics", self.nominal_wrist_kinematics, WRIST_KINEMATICS)
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
         p.check_range("nominal_exo_damping", self.nominal_exo_damping, 0.0, 10.0, "N*m*s/rad")
         if self.with_exoskeleton is True and self.tremor_model == "bmflc_naive":

@@ -8,33 +8,22 @@ Jacobians would cost ten of those. But on the closed loop the exo angles are a f
 the wrist angles, ``w = w(q)`` (the assembly branch of the zero pose), so every term that
 depends on the configuration is a smooth function of the two wrist angles alone:
 
-    M_r(q) = J_c^T M J_c,   g_r(q) = J_c^T tau_g,   D_r(q) = J_c^T diag(d) J_c,   J_u^T(q)
+    M_r(q) = J_c^T M J_c,   g_r(q) = J_c^T tau_g,   D_r(q) = J_c^T D J_c,   J_u^T(q),   B(q)
 
 and, because the constraint forces do no work, the reduced system is Lagrangian in q with
-kinetic energy ``1/2 q'^T M_r(q) q'``: its velocity terms are the Christoffel symbols of
-M_r, ``c_i = sum_jk Gamma_ijk q'_j q'_k``, ``Gamma_ijk = (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) / 2``.
-So the dynamics are
-
-    M_r(q) q'' = g_r(q) - D_r(q) q' - c(q, q') + J_u^T(q) u + tau_tremor
-
-with u the actuator torques at w1, w2 and tau_tremor acting at the wrist joints.
-
-The twelve functions of q are sampled once at setup (``TaweNominalModel(...)``, 1-2 s)
-at Chebyshev nodes on patches of the range of motion and kept as tensor-product Chebyshev
-series: analytic in q, with exact derivatives, so the Coriolis terms and the
-linearisation's Jacobians come from the series' first and second derivatives (one small
-tensor contraction per step, about 0.1 ms for dynamics and Jacobians). Chebyshev
-interpolation of analytic functions converges geometrically, where a bicubic spline
-converges as h^4 and its second derivatives, which the Coriolis Jacobian needs, as h^2;
-the patches keep the linkage's nearby singularity (beyond full extension) from slowing
-the convergence. Outside the box the angles are clamped. Accuracy against the exact
-reduced model: ``tests/unit/test_tawe_model.py``.
+kinetic energy ``1/2 q'^T M_r(q) q'``: ``controller_fmu.tabulated_model`` tabulates these
+terms as Chebyshev series and takes the velocity terms from the Christoffel symbols of M_r.
+u are the actuator torques at w1, w2, the tremor acts on the hand as body torques (``B``,
+the identity on the serial wrist). The sixteen functions of q are sampled once at setup
+(``TaweNominalModel(...)``, 1-2 s); the patches keep the linkage's nearby singularity
+(beyond full extension) from slowing the convergence. Accuracy against the exact reduced
+model: ``tests/unit/test_tawe_model.py``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from controller_fmu.model import NominalModel
+from controller_fmu.tabulated_model import PatchedSurface, TabulatedModel, pack_terms
 from wrist_model.hand import DEFAULT_GRAVITY, HandModel
 from wrist_model.tawe import EXO_DAMPING, assemble
 from wrist_model.tawe_dynamics import TaweReducedModel
@@ -49,91 +38,10 @@ from wrist_model.tawe_dynamics import TaweReducedModel
 # |q_fe| <= 1 rad): see tests/unit/test_tawe_model.py.
 TABLE_EDGES_DEG = ((-52.0, -15.0, 10.0, 32.0), (-82.0, -20.0, 30.0, 55.0, 68.0, 77.0))
 TABLE_POINTS = 7  # Chebyshev nodes per axis and patch
-# the twelve tabulated functions, in this order
-M_ENTRIES = [[0, 1], [1, 2]]          # M_r = [[m00, m01], [m01, m11]]
-GRAVITY = slice(3, 5)                  # g_r
-D_ENTRIES = [[5, 6], [6, 7]]           # D_r (symmetric)
-J_ENTRIES = [[8, 9], [10, 11]]         # J_u^T, row-major
-
-
-class ChebyshevSurface:
-    """Vector-valued functions of (x, y) on a box as tensor-product Chebyshev series, with
-    their derivatives up to second order.
-
-    Args:
-        lower, upper: the box (x, y).
-        coefficients: (n, n, k), the series' coefficients of T_a(s_x) T_b(s_y).
-    """
-
-    def __init__(self, lower, upper, coefficients: np.ndarray):
-        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        self.coefficients = np.asarray(coefficients, float)
-        self._scale = 2.0 / (self.upper - self.lower)   # ds/dx, ds/dy
-
-    @classmethod
-    def interpolate(cls, function, lower, upper, points: int) -> "ChebyshevSurface":
-        """The series through ``function(x, y) -> (k,)`` at ``points x points`` Chebyshev
-        nodes (first kind) of the box; ``function`` is called row by row (y inner), nodes
-        in increasing order, so it can walk from its last result."""
-        lower, upper = np.asarray(lower, float), np.asarray(upper, float)
-        s = np.cos(np.pi * (np.arange(points)[::-1] + 0.5) / points)   # increasing
-        x = lower[0] + 0.5 * (s + 1.0) * (upper[0] - lower[0])
-        y = lower[1] + 0.5 * (s + 1.0) * (upper[1] - lower[1])
-        values = np.array([[function(xi, yj) for yj in y] for xi in x])   # (n, n, k)
-        inverse = np.linalg.inv(np.polynomial.chebyshev.chebvander(s, points - 1))
-        return cls(lower, upper, np.einsum("ai,ijq,bj->abq", inverse, values, inverse))
-
-    def derivatives(self, x: float, y: float) -> np.ndarray:
-        """(3, 3, k): entry [a, b] is d^(a+b) f / dx^a dy^b at (x, y) (the model uses
-        a + b <= 2). Points outside the box are clamped to it."""
-        bx = self._basis(x, 0)
-        by = self._basis(y, 1)
-        n, _, k = self.coefficients.shape
-        partial = (bx @ self.coefficients.reshape(n, -1)).reshape(3, n, k)
-        return np.einsum("ajq,bj->abq", partial, by)
-
-    def _basis(self, value: float, axis: int) -> np.ndarray:
-        """(3, n): T_k, dT_k/dx, d2T_k/dx2 at ``value`` (clamped), by the recurrences
-        T_{k+1} = 2 s T_k - T_{k-1} and their derivatives."""
-        scale = self._scale[axis]
-        s = min(1.0, max(-1.0, (value - self.lower[axis]) * scale - 1.0))
-        n = self.coefficients.shape[axis]
-        t, dt, ddt = [1.0, s], [0.0, 1.0], [0.0, 0.0]
-        for k in range(1, n - 1):
-            t.append(2.0 * s * t[k] - t[k - 1])
-            dt.append(2.0 * t[k] + 2.0 * s * dt[k] - dt[k - 1])
-            ddt.append(4.0 * dt[k] + 2.0 * s * ddt[k] - ddt[k - 1])
-        return np.array([t[:n], dt[:n], ddt[:n]]) * np.array([[1.0], [scale], [scale * scale]])
-
-
-class PatchedSurface:
-    """A box split into patches at ``edges`` (per axis, increasing), a ``ChebyshevSurface``
-    on each: the series converge faster on smaller patches, which matters near full
-    extension, where the linkage's nearest singularity would slow a single series."""
-
-    def __init__(self, edges, surfaces):
-        self.edges = [np.asarray(e, float) for e in edges]
-        self.surfaces = surfaces   # [i][j]: patch i along x, j along y
-
-    @classmethod
-    def interpolate(cls, function, edges, points: int) -> "PatchedSurface":
-        """The series through ``function`` (see ``ChebyshevSurface.interpolate``) on every
-        patch, ``points x points`` nodes each."""
-        ex, ey = (np.asarray(e, float) for e in edges)
-        return cls((ex, ey), [[ChebyshevSurface.interpolate(function, (ex[i], ey[j]), (ex[i + 1], ey[j + 1]),
-                                                            points)
-                               for j in range(len(ey) - 1)] for i in range(len(ex) - 1)])
-
-    def derivatives(self, x: float, y: float) -> np.ndarray:
-        """As ``ChebyshevSurface.derivatives``, from the patch that holds (x, y) (clamped)."""
-        ex, ey = self.edges
-        i = min(max(int(np.searchsorted(ex, x)) - 1, 0), len(ex) - 2)
-        j = min(max(int(np.searchsorted(ey, y)) - 1, 0), len(ey) - 2)
-        return self.surfaces[i][j].derivatives(x, y)
 
 
 def closed_loop_terms(model: TaweReducedModel):
-    """``f(q_rud, q_fe) -> (12,)``: M_r, g_r, D_r, J_u^T of ``model`` at the closed pose,
+    """``f(q_rud, q_fe) -> (16,)``: M_r, g_r, D_r, J_u^T, B of ``model`` at the closed pose,
     in the table's order. Each pose is assembled from the nearest one assembled before (a
     Newton solve of a few iterations), the first by walking from the zero pose."""
     poses: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (q, w, dw/dq)
@@ -146,20 +54,19 @@ def closed_loop_terms(model: TaweReducedModel):
         else:
             w = assemble(model.hand, q)
         poses.append((q, w, model.constraint_map(q, w)[2:]))
-        M, g, D, J = model.configuration_terms(q, w)
-        return np.array([M[0, 0], M[0, 1], M[1, 1], *g, D[0, 0], D[0, 1], D[1, 1], *J.ravel()])
+        return pack_terms(*model.configuration_terms(q, w))
 
     return terms
 
 
-class TaweNominalModel(NominalModel):
+class TaweNominalModel(TabulatedModel):
     """Forearm + wrist + TAWE for the controller (SI units, axis order RUD, FE): the
-    commands are the actuator torques at w1 (``u[0]``) and w2 (``u[1]``), the tremor acts at
-    the wrist joints.
+    commands are the actuator torques at w1 (``u[0]``) and w2 (``u[1]``), the tremor acts on
+    the hand (body torques; at the wrist joints of the serial wrist).
 
     Args:
         hand: hand mass properties and wrist placement (the loop closes at its back).
-        damping: wrist viscous damping [RUD, FE] (N*m*s/rad).
+        damping: wrist viscous damping of the RUD, FE and (split) induced supination rates (N*m*s/rad).
         gravity: gravity in the forearm frame (m/s^2).
         exo_damping: viscous damping of each TAWE joint (N*m*s/rad).
         points: Chebyshev nodes per axis and patch of the table.
@@ -167,10 +74,10 @@ class TaweNominalModel(NominalModel):
 
     Attributes:
         exact: the exact reduced model the table samples (``wrist_model.tawe_dynamics``).
-        table: the ``PatchedSurface`` of the twelve configuration terms.
+        table: the ``PatchedSurface`` of the sixteen configuration terms.
     """
 
-    def __init__(self, hand: HandModel, damping=(0.1, 0.1), gravity=DEFAULT_GRAVITY,
+    def __init__(self, hand: HandModel, damping=(0.1, 0.1, 0.1), gravity=DEFAULT_GRAVITY,
                  exo_damping: float = EXO_DAMPING, points: int = TABLE_POINTS,
                  edges_deg=TABLE_EDGES_DEG):
         self.hand = hand
@@ -178,51 +85,3 @@ class TaweNominalModel(NominalModel):
                                       tuple(float(d) for d in damping), float(exo_damping))
         edges = [np.radians(e) for e in edges_deg]
         self.table = PatchedSurface.interpolate(closed_loop_terms(self.exact), edges, points)
-
-    def terms(self, q):
-        """(M_r 2x2, g_r 2, D_r 2x2, J_u^T 2x2) from the table at wrist angles q (rad)."""
-        f = self.table.derivatives(float(q[0]), float(q[1]))[0, 0]
-        return f[M_ENTRIES], f[GRAVITY], f[D_ENTRIES], f[J_ENTRIES]
-
-    def mass_matrix(self, q) -> np.ndarray:
-        """Reduced mass matrix M_r(q) (kg*m^2), linkage included."""
-        return self.terms(q)[0]
-
-    def gravity_torque(self, q) -> np.ndarray:
-        """Actuator torques at w1, w2 whose effect equals gravity's (N*m): solves
-        ``J_u^T u = g_r``; holding needs the negative."""
-        _, g, _, J = self.terms(q)
-        return np.linalg.solve(J, g)
-
-    def _evaluate(self, x, u, tau_tremor, jacobians: bool):
-        q_rud, q_fe = float(x[0]), float(x[1])
-        v = np.array([float(x[2]), float(x[3])])
-        u = np.array([float(u[0]), float(u[1])])
-        tau = np.array([float(tau_tremor[0]), float(tau_tremor[1])])
-        d = self.table.derivatives(q_rud, q_fe)
-        f, first = d[0, 0], np.stack([d[1, 0], d[0, 1]], axis=-1)          # first[:, k] = d/dq_k
-        M, g, D, J = f[M_ENTRIES], f[GRAVITY], f[D_ENTRIES], f[J_ENTRIES]
-        dM = first[M_ENTRIES]                                              # dM[i, j, k] = dM_ij/dq_k
-        christoffel = 0.5 * (dM + dM.transpose(0, 2, 1) - dM.transpose(2, 0, 1))
-        c = np.einsum("ijk,j,k->i", christoffel, v, v)
-        det = M[0, 0] * M[1, 1] - M[0, 1] * M[0, 1]
-        M_inv = np.array([[M[1, 1], -M[0, 1]], [-M[0, 1], M[0, 0]]]) / det
-        acc = M_inv @ (g - D @ v - c + J @ u + tau)
-        if not jacobians:
-            return np.array([v[0], v[1], acc[0], acc[1]])
-        second = np.array([[d[2, 0], d[1, 1]], [d[1, 1], d[0, 2]]]).transpose(2, 0, 1)  # [q, k, l]
-        ddM = second[M_ENTRIES]                                            # [i, j, k, l]
-        d_christoffel = 0.5 * (ddM + ddM.transpose(0, 2, 1, 3) - ddM.transpose(2, 0, 1, 3))
-        # d b / d q_l with b = g - D q' - c + J u + tau, minus dM/dq_l q'' (d(M^-1) = -M^-1 dM M^-1)
-        db_dq = (first[GRAVITY] - np.einsum("ijl,j->il", first[D_ENTRIES], v)
-                 - np.einsum("ijkl,j,k->il", d_christoffel, v, v)
-                 + np.einsum("ijl,j->il", first[J_ENTRIES], u) - np.einsum("ijl,j->il", dM, acc))
-        db_dv = -D - 2.0 * np.einsum("imk,k->im", christoffel, v)
-        lower = M_inv @ np.hstack([db_dq, db_dv])                          # rows q'' of A
-        B_lower = M_inv @ J
-        K_lower = acc - lower @ np.asarray(x, float) - B_lower @ u - M_inv @ tau
-        A = np.zeros((4, 4))
-        A[0, 2] = A[1, 3] = 1.0
-        A[2:] = lower
-        return np.concatenate([A.ravel(), np.zeros(4), B_lower.ravel(), np.zeros(4), M_inv.ravel(),
-                               np.zeros(2), K_lower])

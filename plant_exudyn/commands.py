@@ -1,5 +1,6 @@
 """Plant commands: ``tremorsim tawe-map`` (where the TAWE linkage is singular) and
-``tremorsim device-emulator`` (the plant as a device on the loopback interface)."""
+``tremorsim device-emulator`` (the plant as a device on the loopback interface) and
+``tremorsim validate-authors`` (the authors' saved runs replayed through the plant)."""
 from __future__ import annotations
 
 import argparse
@@ -15,6 +16,19 @@ def register_commands(subparsers) -> None:
     p.add_argument("--points", type=int, default=21, help="grid points per axis (default 21)")
     p.add_argument("--out", default="runs/tawe_map.png", help="PNG path (default runs/tawe_map.png)")
     p.set_defaults(func=cmd_tawe_map)
+    p = subparsers.add_parser(
+        "validate-authors", help="replay the thesis authors' saved runs (their repository's Data/) through "
+                                 "the plant: open-loop errors and inverse-dynamics residuals, split and serial wrist",
+        epilog="examples:\n  tremorsim validate-authors ../Tremor-Suppressing-Exoskeleton\n"
+               "  tremorsim validate-authors CHECKOUT --runs arm_no_trem --kinematics split --windows 5",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("path", help="a checkout of github.com/SubhamSS/Tremor-Suppressing-Exoskeleton")
+    p.add_argument("--runs", nargs="+", default=None, help="run names (default: arm_no_trem and the four TAWE runs)")
+    p.add_argument("--kinematics", nargs="+", default=["split", "serial"], choices=["split", "serial"],
+                   help="wrist kinematics to replay with (default both)")
+    p.add_argument("--windows", type=int, default=20, help="open-loop windows per run (default 20)")
+    p.add_argument("--stride", type=int, default=10, help="inverse dynamics on every n-th interval (default 10)")
+    p.set_defaults(func=cmd_validate_authors)
 
     from plant_exudyn.device_emulator import EmulatorSettings
 
@@ -87,7 +101,7 @@ def cmd_tawe_map(args) -> int:
     stops = PlantSettings()
     rud = np.linspace(stops.stop_rud_lower, stops.stop_rud_upper, args.points)
     fe = np.linspace(stops.stop_fe_lower, stops.stop_fe_upper, args.points)
-    sigma = singularity_map(hand_preset(args.hand, "serial"), rud, fe)
+    sigma = singularity_map(hand_preset(args.hand), rud, fe)
     out = plot_singularity_map(rud, fe, sigma, args.hand, Path(args.out))
     i, j = np.unravel_index(np.argmin(sigma), sigma.shape)
     print(f"smallest singular value {sigma[i, j]:.4f} at q_rud = {rud[i]:+.3f} rad, q_fe = {fe[j]:+.3f} rad "
@@ -116,3 +130,13 @@ def plot_singularity_map(rud, fe, sigma, hand: str, out: Path) -> Path:
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+def cmd_validate_authors(args) -> int:
+    from plant_exudyn.authors_replay import FOREARM_RUNS, TAWE_RUNS, format_results, validate_authors
+
+    runs = tuple(args.runs) if args.runs else FOREARM_RUNS + TAWE_RUNS
+    results = validate_authors(Path(args.path), runs, tuple(args.kinematics), args.windows, args.stride,
+                               progress=lambda r: print(f"done: {r.run} ({r.kinematics})", flush=True))
+    print(format_results(results))
+    return 0

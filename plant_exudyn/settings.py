@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from cosim_common.contract import TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 
 MAX_INTERNAL_STEP = 1e-3  # s: the plant integrates at 1 ms or finer
 MAX_EXO_INTERNAL_STEP = 5e-3  # s: with the TAWE (implicit, consistent accelerations at every load change)
@@ -26,9 +27,14 @@ class PlantSettings:
     """
 
     hand_preset: str = setting("cad", "", "hand preset: cad, mannequin, p5_female, p95_male")
+    wrist_kinematics: str = setting("split", "", "split (the authors' wrist: rotation divided between two "
+                                    "z-x joint pairs, q_* its Euler angles, body torques) or serial "
+                                    "(one RUD then one FE joint, joint torques)")
     mass_scale: float = setting(1.0, "1", "factor on the preset's mass and inertia, (0, 10]")
     damping_rud: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about RUD, [0, 10]")
     damping_fe: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about FE, [0, 10]")
+    damping_sup: float = setting(0.1, "N.m.s/rad", "split wrist: viscous damping of the induced "
+                                 "supination rate, [0, 10]")
     with_exoskeleton: bool = setting(False, "", "add the TAWE closed chain; tau_exo_* then act at w1, w2")
     exo_damping: float = setting(0.05, "N.m.s/rad", "viscous damping of each TAWE joint, [0, 10]")
     q0_rud: float = setting(0.0, "rad", "initial RUD angle (+ radial), inside the end stops")
@@ -39,8 +45,8 @@ class PlantSettings:
                                "(ramped with dtau_tremor_*, each internal step at its midpoint value)")
     internal_step: float = setting(MAX_INTERNAL_STEP, "s",
                               "largest RK4 step inside a macro step, (0, 1e-3] and <= macro step")
-    exo_internal_step: float = setting(2.5e-3, "s", "with_exoskeleton: largest generalized-alpha step "
-                                       "inside a macro step, (0, 5e-3] and <= macro step")
+    exo_internal_step: float = setting(2.5e-3, "s", "split wrist or with_exoskeleton: largest "
+                                       "generalized-alpha step inside a macro step, (0, 5e-3] and <= macro step")
     gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "gravity along forearm x (across), [-100, 100]")
     gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "gravity along forearm y (distal), [-100, 100]")
     gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "gravity along forearm z (up), [-100, 100]")
@@ -53,6 +59,11 @@ class PlantSettings:
     stop_damping: float = setting(0.5, "N.m.s/rad", "end stop contact damping, [0, 100]")
 
     @property
+    def wrist_damping(self) -> tuple[float, float, float]:
+        """Viscous damping of the Euler rates (RUD, FE, induced supination) (N*m*s/rad)."""
+        return (self.damping_rud, self.damping_fe, self.damping_sup)
+
+    @property
     def gravity(self) -> tuple[float, float, float]:
         """Gravity vector in the forearm frame (m/s^2)."""
         return (self.gravity_x, self.gravity_y, self.gravity_z)
@@ -61,10 +72,12 @@ class PlantSettings:
         """Return every problem found (empty when the settings are valid)."""
         p = ProblemList()
         p.check_choice("hand_preset", self.hand_preset, HAND_PRESETS)
+        p.check_choice("wrist_kinematics", self.wrist_kinematics, WRIST_KINEMATICS)
         p.check_range("mass_scale", self.mass_scale, 0.0, 10.0, "(-)", low_open=True)
         p.check_choice("tremor_hold", self.tremor_hold, TREMOR_HOLDS)
         p.check_range("damping_rud", self.damping_rud, 0.0, 10.0, "N*m*s/rad")
         p.check_range("damping_fe", self.damping_fe, 0.0, 10.0, "N*m*s/rad")
+        p.check_range("damping_sup", self.damping_sup, 0.0, 10.0, "N*m*s/rad")
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
         p.check_range("exo_damping", self.exo_damping, 0.0, 10.0, "N*m*s/rad")
         p.check_range("internal_step", self.internal_step, 0.0, MAX_INTERNAL_STEP, "s",

@@ -1,26 +1,43 @@
 """The forearm-wrist plant in Exudyn, stepped one communication (macro) step at a time.
 
-Model: the forearm is the fixed base; an ``ObjectKinematicTree`` in minimal coordinates
-``[q_rud, q_fe]`` holds two revolute joints (RUD about z of the wrist base frame, then FE
-about the rotated x axis, see ``wrist_model.hand``) and the hand. A massless intermediate
-link carries the FE axis. Wrist viscous damping is the tree's joint D-term with zero
-velocity offset; the soft end stops are ``CoordinateSpringDamperExt`` limit stops, so all
-forces are evaluated in C++ inside every integrator stage (no Python callbacks).
+Model: the forearm is the fixed base; an ``ObjectKinematicTree`` holds the wrist joints
+and the hand (``wrist_model.hand``, ``wrist_model.wrist_kinematics``).
+
+* ``wrist_kinematics = "split"`` (the authors' wrist): four revolute joints z, x, z, x
+  (radiocarpal and midcarpal pairs, massless links between them) with coordinates
+  ``[a, b, a', b']`` and two ``CoordinateConstraint`` s ``a' = a``, ``b' = b``, so the hand
+  turns by ``(Rz(a) Rx(b))^2``. The outputs are the Euler angles dev, flex of that rotation
+  and their rates, plus the induced supination. The wrist torques are body torques on the
+  hand (``LoadTorqueVector``: RUD about the base z axis, FE body-fixed about the hand's x
+  axis). Damping acts on the three Euler rates: ``D_p = Phi^T D(q) Phi`` in the joint
+  coordinates (``Phi = dq/dp``), an ``ObjectGenericODE2`` damping matrix set at each macro
+  step from the configuration predicted at its midpoint (what that leaves out is of third
+  order in h per step: against the exact model 4e-6 rad/s over one 5 ms step at 1 rad/s
+  and 100 rad/s^2, up to 1e-3 rad/s under 3 N*m on the light mannequin). The soft end stops act on a, b at half the
+  stop angles (exact where the other angle is zero, dev ~ 2a and flex ~ 2b), with four
+  times the stop stiffness and damping (the same torque per Euler angle near there).
+  Constrained, so integrated by generalized-alpha (below) like the TAWE.
+* ``serial``: two revolute joints in minimal coordinates ``[q_rud, q_fe]`` (RUD about z of
+  the wrist base frame, then FE about the rotated x axis); joint torques; damping is the
+  tree's joint D-term; soft end stops are ``CoordinateSpringDamperExt`` limit stops, so all
+  forces are evaluated in C++ inside every integrator stage (no Python callbacks).
 
 With the TAWE exoskeleton (``with_exoskeleton``) six more joints w1..w6 branch from the
 forearm in the same tree and a ``JointGeneric`` closes the loop at the back of the hand
 (``wrist_model.tawe``); the initial exo angles are assembled from the wrist angles, with
-consistent rates.
+consistent rates; the exoskeleton torques act at w1, w2 as joint torques.
 
 Integration: a fixed internal step ``h / ceil(h / internal_step)``, inputs held constant
 over the macro step (zero-order hold, as the FMI co-simulation step delivers them).
-Forearm only: explicit RK4, chosen over the implicit generalized-alpha solver because the
-wrist is not stiff at 1 ms (end stops included: omega*dt < 0.5 for every preset), it needs
-no Newton iterations and its energy error is of 4th order. With the closed chain: implicit
-generalized-alpha on the index-3 constraints (see ``exudyn_simulation_settings``) at
+Serial forearm only: explicit RK4, chosen over the implicit generalized-alpha solver
+because the wrist is not stiff at 1 ms (end stops included: omega*dt < 0.5 for every
+preset), it needs no Newton iterations and its energy error is of 4th order. With
+constraints (the split wrist's coupled angles, the closed chain): implicit generalized-alpha
+on the index-3 constraints (see ``exudyn_simulation_settings``) at
 ``h / ceil(h / exo_internal_step)`` (default 2.5 ms), restarted with consistent
 accelerations whenever the held torques change, which keeps it second order across the
-torque jumps between macro steps (see ``_restart_with_consistent_accelerations``).
+torque jumps between macro steps (see ``_restart_with_consistent_accelerations``). Exudyn's
+explicit solvers accept only constraints to the ground, not the split's coupled angles.
 """
 from __future__ import annotations
 
@@ -43,42 +60,64 @@ class _ExudynHandles:
     simulation_settings: object
     node: int
     tree: int
+    damper: int = -1           # split wrist: the ObjectGenericODE2 carrying the Euler-rate damping
+    torque_loads: tuple = ()   # split wrist: (about the base z axis, about the hand's x axis)
 
 
-def build_exudyn_model(settings: PlantSettings, hand: HandModel, w0=None, dw0=None):
+def wrist_joint_count(settings: PlantSettings) -> int:
+    """Tree coordinates of the wrist: 4 for the split wrist (a, b, a', b'), 2 for the serial."""
+    return 4 if settings.wrist_kinematics == "split" else 2
+
+
+def build_exudyn_model(settings: PlantSettings, hand: HandModel, w0=None, dw0=None, p0=None, dp0=None):
     """Create the Exudyn system for ``settings`` (not yet assembled into a solver).
 
-    Without the exoskeleton the tree holds the two wrist joints; with it, six more joints
-    w1..w6 branch from the forearm (``wrist_model.tawe``) and a ``JointGeneric`` closes the
-    loop at the back of the hand. ``w0``, ``dw0``: a consistent initial exoskeleton
-    configuration (rad, rad/s). Returns ``(system_container, mbs, node, tree)``; exposed so
-    tests can run the very same model through ``mbs.SolveDynamic`` in one continuous run.
+    The tree holds the wrist's joints (split: z, x, z, x with the second pair's angles
+    constrained to the first's; serial: z, x) and the hand; with the exoskeleton, six more
+    joints w1..w6 branch from the forearm (``wrist_model.tawe``) and a ``JointGeneric``
+    closes the loop at the back of the hand. ``p0``, ``dp0``: initial wrist joint angles and
+    rates (rad, rad/s; default from the settings' q0, dq0); ``w0``, ``dw0``: a consistent
+    initial exoskeleton configuration (rad, rad/s). Returns ``(system_container, mbs, node,
+    tree, damper, torque_loads)``; exposed so tests can run the very same model through
+    ``mbs.SolveDynamic`` in one continuous run.
     """
     import exudyn as exu
     import exudyn.itemInterface as eii
     from exudyn.rigidBodyUtilities import HomogeneousTransformation
 
+    split = settings.wrist_kinematics == "split"
+    if p0 is None:
+        q0, dq0 = (settings.q0_rud, settings.q0_fe), (settings.dq0_rud, settings.dq0_fe)
+        p0, dp0 = hand.wrist.half_angles(q0), hand.wrist.half_angle_rates(q0, dq0)
+    wrist_p0, wrist_dp0 = [float(v) for v in p0], [float(v) for v in dp0]
+    if split:
+        wrist_p0, wrist_dp0 = wrist_p0 * 2, wrist_dp0 * 2
     exo = TAWE_JOINTS if settings.with_exoskeleton else ()
-    n = 2 + len(exo)
-    joint_types = [exu.JointType.RevoluteZ, exu.JointType.RevoluteX]
+    nw = len(wrist_p0)
+    n = nw + len(exo)
+    hand_link = nw - 1
+    joint_types = [exu.JointType.RevoluteZ, exu.JointType.RevoluteX] * (nw // 2)
     joint_types += [getattr(exu.JointType, f"Revolute{j.axis.upper()}") for j in exo]
     system_container = exu.SystemContainer()
     mbs = system_container.AddSystem()
     node = mbs.AddNode(eii.NodeGenericODE2(
         numberOfODE2Coordinates=n,
         referenceCoordinates=[0.0] * n,
-        initialCoordinates=[settings.q0_rud, settings.q0_fe, *(w0 if exo else ())],
-        initialCoordinates_t=[settings.dq0_rud, settings.dq0_fe, *(dw0 if exo else ())]))
-    damping = [settings.damping_rud, settings.damping_fe] + [settings.exo_damping] * len(exo)
+        initialCoordinates=[*wrist_p0, *(w0 if exo else ())],
+        initialCoordinates_t=[*wrist_dp0, *(dw0 if exo else ())]))
+    # split: the Euler-rate damping is the generic damper's (set per step), not the joints'
+    damping = ([0.0] * nw if split else [settings.damping_rud, settings.damping_fe])
+    damping += [settings.exo_damping] * len(exo)
     tree = mbs.AddObject(eii.ObjectKinematicTree(
         nodeNumber=node,
         jointTypes=joint_types,
-        linkParents=[-1, 0] + [2 + j.parent if j.parent >= 0 else -1 for j in exo],
-        jointTransformations=exu.Matrix3DList([hand.R_FW, np.eye(3)] + [j.R_offset for j in exo]),
-        jointOffsets=exu.Vector3DList([hand.p_W, [0.0, 0.0, 0.0]] + [j.offset for j in exo]),
-        linkInertiasCOM=exu.Matrix3DList([np.zeros((3, 3)), hand.inertia_E] + [j.inertia for j in exo]),
-        linkCOMs=exu.Vector3DList([[0.0, 0.0, 0.0], hand.com_E] + [j.com for j in exo]),
-        linkMasses=[0.0, hand.mass] + [j.mass for j in exo],
+        linkParents=list(range(-1, nw - 1)) + [nw + j.parent if j.parent >= 0 else -1 for j in exo],
+        jointTransformations=exu.Matrix3DList([hand.R_FW] + [np.eye(3)] * (nw - 1) + [j.R_offset for j in exo]),
+        jointOffsets=exu.Vector3DList([hand.p_W] + [[0.0, 0.0, 0.0]] * (nw - 1) + [j.offset for j in exo]),
+        linkInertiasCOM=exu.Matrix3DList([np.zeros((3, 3))] * (nw - 1) + [hand.inertia_E]
+                                         + [j.inertia for j in exo]),
+        linkCOMs=exu.Vector3DList([[0.0, 0.0, 0.0]] * (nw - 1) + [hand.com_E] + [j.com for j in exo]),
+        linkMasses=[0.0] * (nw - 1) + [hand.mass] + [j.mass for j in exo],
         baseOffset=[0.0, 0.0, 0.0],
         gravity=list(settings.gravity),
         jointForceVector=[0.0] * n,
@@ -86,16 +125,33 @@ def build_exudyn_model(settings: PlantSettings, hand: HandModel, w0=None, dw0=No
         jointDControlVector=damping,
         jointPositionOffsetVector=[0.0] * n,
         jointVelocityOffsetVector=[0.0] * n))
+    damper, torque_loads = -1, ()
+    if split:
+        coordinate = [mbs.AddMarker(eii.MarkerNodeCoordinate(nodeNumber=node, coordinate=i)) for i in range(4)]
+        for i in range(2):   # the midcarpal pair turns by the radiocarpal pair's angles
+            mbs.AddObject(eii.ObjectConnectorCoordinate(markerNumbers=[coordinate[i], coordinate[i + 2]]))
+        damper = mbs.AddObject(eii.ObjectGenericODE2(
+            nodeNumbers=[node], massMatrix=np.zeros((n, n)), stiffnessMatrix=np.zeros((n, n)),
+            dampingMatrix=np.zeros((n, n)), forceVector=[0.0] * n))
+        hand_marker = mbs.AddMarker(eii.MarkerKinematicTreeRigid(objectNumber=tree, linkNumber=hand_link,
+                                                                 localPosition=[0.0, 0.0, 0.0]))
+        torque_loads = (mbs.AddLoad(eii.LoadTorqueVector(markerNumber=hand_marker, loadVector=[0.0] * 3,
+                                                         bodyFixed=False)),
+                        mbs.AddLoad(eii.LoadTorqueVector(markerNumber=hand_marker, loadVector=[0.0] * 3,
+                                                         bodyFixed=True)))
     if exo:
         attach = mbs.AddMarker(eii.MarkerKinematicTreeRigid(objectNumber=tree, linkNumber=n - 1,
                                                            localPosition=ATTACH_POINT))
         dorsum = mbs.AddMarker(eii.MarkerKinematicTreeRigid(
-            objectNumber=tree, linkNumber=1,
+            objectNumber=tree, linkNumber=hand_link,
             localHT=HomogeneousTransformation(hand.dorsum_R_E, hand.dorsum_p_E)))
         mbs.AddObject(eii.ObjectJointGeneric(markerNumbers=[attach, dorsum], constrainedAxes=[1] * 6))
     if settings.end_stops:
         ground = mbs.AddNode(eii.NodePointGround())
         ground_marker = mbs.AddMarker(eii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
+        # split: on the half angles (see the module docstring)
+        scale = 0.5 if split else 1.0
+        gain = 1.0 / scale ** 2
         limits = [(settings.stop_rud_lower, settings.stop_rud_upper),
                   (settings.stop_fe_lower, settings.stop_fe_upper)]
         for coordinate, (lower, upper) in enumerate(limits):
@@ -106,10 +162,10 @@ def build_exudyn_model(settings: PlantSettings, hand: HandModel, w0=None, dw0=No
             mbs.AddObject(eii.ObjectConnectorCoordinateSpringDamperExt(
                 markerNumbers=[ground_marker, joint_marker], nodeNumber=contact_state,
                 stiffness=0.0, damping=0.0, useLimitStops=True,
-                limitStopsLower=lower, limitStopsUpper=upper,
-                limitStopsStiffness=settings.stop_stiffness,
-                limitStopsDamping=settings.stop_damping))
-    return system_container, mbs, node, tree
+                limitStopsLower=scale * lower, limitStopsUpper=scale * upper,
+                limitStopsStiffness=gain * settings.stop_stiffness,
+                limitStopsDamping=gain * settings.stop_damping))
+    return system_container, mbs, node, tree, damper, torque_loads
 
 
 def exudyn_simulation_settings(end_time: float, number_of_steps: int, constrained: bool = False):
@@ -158,11 +214,16 @@ class WristPlantSimulator:
     def __init__(self, settings: PlantSettings | None = None, start_time: float = 0.0):
         self.settings = settings if settings is not None else PlantSettings()
         self.settings.validate_or_raise()
-        self.hand = hand_preset(self.settings.hand_preset, "serial").scaled(self.settings.mass_scale)
+        self.hand = hand_preset(self.settings.hand_preset, self.settings.wrist_kinematics).scaled(
+            self.settings.mass_scale)
+        self.split = self.settings.wrist_kinematics == "split"
         self._t_base = float(start_time)
         self._k = 0
         self._h = None
         self.with_exoskeleton = self.settings.with_exoskeleton
+        self._implicit = self.with_exoskeleton or self.split
+        self._nw = wrist_joint_count(self.settings)
+        self._state_cache = None   # (coordinates, rates) -> wrist state, for repeated reads
         self._handles = self._setup()
 
     def _setup(self) -> _ExudynHandles:
@@ -173,34 +234,53 @@ class WristPlantSimulator:
             q0 = np.array([self.settings.q0_rud, self.settings.q0_fe])
             w0 = assemble(self.hand, q0)  # raises ClosureError naming the angles
             dw0 = consistent_rates(self.hand, q0, w0, [self.settings.dq0_rud, self.settings.dq0_fe])
-        sc, mbs, node, tree = build_exudyn_model(self.settings, self.hand, w0, dw0)
+        sc, mbs, node, tree, damper, loads = build_exudyn_model(self.settings, self.hand, w0, dw0)
         mbs.Assemble()
-        ss = exudyn_simulation_settings(end_time=1.0, number_of_steps=1, constrained=self.with_exoskeleton)
-        solver = exu.MainSolverImplicitSecondOrder() if self.with_exoskeleton else exu.MainSolverExplicit()
+        ss = exudyn_simulation_settings(end_time=1.0, number_of_steps=1, constrained=self._implicit)
+        solver = exu.MainSolverImplicitSecondOrder() if self._implicit else exu.MainSolverExplicit()
         solver.InitializeSolver(mbs, ss)
-        return _ExudynHandles(sc, mbs, solver, ss, node, tree)
+        return _ExudynHandles(sc, mbs, solver, ss, node, tree, damper, loads)
 
     @property
     def time(self) -> float:
         """Current simulation time (s)."""
         return self._t_base + self._k * (self._h or 0.0)
 
+    def _wrist(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(q, dq, sup)``: the wrist's Euler angles, rates and induced supination now."""
+        data = self._handles.mbs.systemData
+        p = tuple(data.GetODE2Coordinates()[:2])
+        dp = tuple(data.GetODE2Coordinates_t()[:2])
+        cache = self._state_cache
+        if cache is not None and cache[0] == (p, dp):
+            return cache[1]
+        if self.split:
+            q, dq, sup = self.hand.wrist.from_half_angles(p, dp)
+        else:
+            q, dq, sup = np.array(p), np.array(dp), 0.0
+        self._state_cache = ((p, dp), (q, dq, sup))
+        return q, dq, sup
+
     @property
     def state(self) -> np.ndarray:
-        """``[q_rud, q_fe, dq_rud, dq_fe]`` (rad, rad/s)."""
-        data = self._handles.mbs.systemData
-        return np.concatenate([data.GetODE2Coordinates()[:2], data.GetODE2Coordinates_t()[:2]])
+        """``[q_rud, q_fe, dq_rud, dq_fe]`` (rad, rad/s): with the split wrist the Euler angles
+        dev, flex of the hand's rotation and their rates."""
+        q, dq, _ = self._wrist()
+        return np.concatenate([q, dq])
+
+    @property
+    def supination(self) -> float:
+        """The split wrist's induced supination (rad); 0 for the serial wrist."""
+        return self._wrist()[2]
 
     @property
     def exo_angles(self) -> np.ndarray:
         """Exoskeleton joint angles w1..w6 (rad); empty without the exoskeleton."""
-        return np.asarray(self._handles.mbs.systemData.GetODE2Coordinates()[2:])
+        return np.asarray(self._handles.mbs.systemData.GetODE2Coordinates()[self._nw:])
 
     def closure_residual(self) -> np.ndarray:
         """Loop-closure error now: position (m, 3) and orientation (rad, 3)."""
-        data = self._handles.mbs.systemData
-        coordinates = np.asarray(data.GetODE2Coordinates())
-        return closure_residual(self.hand, coordinates[:2], coordinates[2:])
+        return closure_residual(self.hand, self._wrist()[0], self.exo_angles)
 
     def closure_error(self) -> float:
         """Largest loop-closure error now (m or rad): the closing joint's algebraic
@@ -215,8 +295,8 @@ class WristPlantSimulator:
     @property
     def step_setting(self) -> str:
         """The setting that bounds the integrator's step: ``internal_step`` (RK4) or, with
-        the exoskeleton, ``exo_internal_step`` (generalized-alpha)."""
-        return "exo_internal_step" if self.with_exoskeleton else "internal_step"
+        the split wrist or the exoskeleton, ``exo_internal_step`` (generalized-alpha)."""
+        return "exo_internal_step" if self._implicit else "internal_step"
 
     def internal_steps(self, h: float) -> int:
         """Number of integrator steps used for a macro step ``h`` (s)."""
@@ -228,8 +308,10 @@ class WristPlantSimulator:
         return the state at ``t``, ``[q_rud, q_fe, dq_rud, dq_fe]`` (the cores' step protocol,
         ``cosim_common.core``).
 
-        Forearm model: the exoskeleton, tremor and user torques all act at the wrist joints.
-        With the exoskeleton, ``tau_exo`` acts at its actuated joints w1 and w2 instead.
+        Forearm model: the exoskeleton, tremor and user torques all act on the hand (split
+        wrist: body torques, RUD about the base z axis and FE about the hand's x axis; serial:
+        at its joints). With the exoskeleton, ``tau_exo`` acts at its actuated joints w1 and
+        w2 instead.
         With ``tremor_hold = "first_order"`` the tremor torque ramps as ``tau_tremor + s *
         dtau_tremor`` (N*m/s) over the step: each internal step gets the ramp's value at its
         midpoint (its mean over that step). A step ``t - time`` equal to the previous one
@@ -263,16 +345,22 @@ class WristPlantSimulator:
         return self.state
 
     def _solve(self, wrist, tau_exo, t_start: float, t_end: float, n: int, dt: float) -> None:
-        """Integrate from t_start to t_end (s) in n steps of dt (s) with the joint torques held
-        (new torques: the closed chain restarts with consistent accelerations, also at each
-        step of a tremor ramp, whose increments would otherwise add a first-order error)."""
-        if self.with_exoskeleton:
+        """Integrate from t_start to t_end (s) in n steps of dt (s) with the torques held
+        (new torques: the implicit solver restarts with consistent accelerations, also at
+        each step of a tremor ramp, whose increments would otherwise add a first-order error)."""
+        hd = self._handles
+        if self.split:
+            if self.with_exoskeleton:
+                torque = [0.0] * self._nw + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
+            else:
+                wrist, torque = [wrist[i] + float(tau_exo[i]) for i in range(2)], [0.0] * self._nw
+            self._set_split_loads(wrist, t_end - t_start)
+        elif self.with_exoskeleton:
             torque = wrist + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
         else:
             torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
-        hd = self._handles
         hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
-        if self.with_exoskeleton:
+        if self._implicit:
             self._restart_with_consistent_accelerations(t_start)
         it = hd.solver.it
         # the solvers start from their own current time, which only SolveSteps advances
@@ -282,6 +370,22 @@ class WristPlantSimulator:
         # the solvers take steps of maxStepSize (clipped to endTime), so set both
         it.initialStepSize = it.maxStepSize = dt
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
+        self._state_cache = None
+
+    def _set_split_loads(self, wrist, span: float) -> None:
+        """The split wrist's body torques ``wrist`` (N*m, [rud, fe]) and its Euler-rate damping
+        in the joint coordinates, ``Phi^T D(q) Phi`` at the configuration predicted for the
+        middle of the next ``span`` (s)."""
+        hd, kin = self._handles, self.hand.wrist
+        data = hd.mbs.systemData
+        p, dp = np.asarray(data.GetODE2Coordinates()[:2]), np.asarray(data.GetODE2Coordinates_t()[:2])
+        _, _, Phi = kin.euler_map(p + 0.5 * span * dp)   # Euler rates (dev, sup, flex) per p'
+        d_rud, d_fe, d_sup = self.settings.wrist_damping
+        damping = np.zeros((len(data.GetODE2Coordinates()),) * 2)
+        damping[:2, :2] = Phi.T @ (np.array([d_rud, d_sup, d_fe])[:, None] * Phi)
+        hd.mbs.SetObjectParameter(hd.damper, "dampingMatrix", damping)
+        hd.mbs.SetLoadParameter(hd.torque_loads[0], "loadVector", list(self.hand.R_FW[:, 2] * float(wrist[0])))
+        hd.mbs.SetLoadParameter(hd.torque_loads[1], "loadVector", [float(wrist[1]), 0.0, 0.0])
 
     def _restart_with_consistent_accelerations(self, t_start: float) -> None:
         """Restart generalized-alpha from the current state with accelerations consistent
@@ -302,6 +406,10 @@ class WristPlantSimulator:
         hd.solver.InitializeSolverInitialConditions(hd.mbs, hd.simulation_settings)
 
     def energy(self) -> float:
-        """Mechanical energy of the hand (J): kinetic plus gravity potential."""
-        x = self.state
-        return self.hand.energy(x[:2], x[2:], self.settings.gravity)
+        """Mechanical energy of the hand (J): kinetic plus gravity potential (from the joint
+        coordinates, so also where the Euler angles are singular)."""
+        data = self._handles.mbs.systemData
+        p, dp = data.GetODE2Coordinates()[:2], data.GetODE2Coordinates_t()[:2]
+        wrist = self.hand.wrist
+        return self.hand.energy_of_motion(wrist.half_angle_rotation(p), wrist.half_angle_jacobian(p) @ dp,
+                                          self.settings.gravity)

@@ -8,17 +8,22 @@ from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, 
 from plant_exudyn.settings import PlantSettings
 
 TORQUE_CHANNELS = {
-    "exo": "exoskeleton torque (at the wrist joint; with the TAWE about its joint w1 / w2)",
-    "tremor": "involuntary (tremor) torque at the wrist joint",
-    "user": "voluntary torque at the wrist joint",
+    "exo": "exoskeleton torque (on the hand; with the TAWE about its joint w1 / w2)",
+    "tremor": "involuntary (tremor) torque on the hand",
+    "user": "voluntary torque on the hand",
 }
 
 
 class WristPlantFacade(CosimFacade):
-    """Forearm-wrist plant (Exudyn, RK4 at <= 1 ms); inputs held over each step."""
+    """Forearm-wrist plant (Exudyn); inputs held over each step.
 
-    description = ("Fixed forearm and 2-DOF wrist (RUD, FE) in Exudyn, optionally with the TAWE "
-                   "exoskeleton (closed chain); torques in, joint angles and rates out. tremor-cosim.")
+    Torques on the hand are body torques (split wrist: RUD about the wrist base's z axis, FE
+    about the hand's x axis; serial: its joint torques); the angles are the Euler angles of
+    the hand's rotation (split) or the joint angles (serial)."""
+
+    description = ("Fixed forearm and 2-DOF wrist (RUD, FE; split radiocarpal/midcarpal or serial) in "
+                   "Exudyn, optionally with the TAWE exoskeleton (closed chain); torques in, wrist "
+                   "angles and rates out. tremor-cosim.")
     VARIABLES = (
         *(Var(f"tau_{channel}_{axis}", "input", 0.0, "N.m", f"{text} {AXIS_WORDS[axis]}")
           for channel, text in TORQUE_CHANNELS.items() for axis in AXES),
@@ -26,6 +31,7 @@ class WristPlantFacade(CosimFacade):
               "over the step (used with tremor_hold = first_order)") for axis in AXES),
         *(Var(f"q_{axis}", "output", 0.0, "rad", f"wrist angle {AXIS_WORDS[axis]}") for axis in AXES),
         *(Var(f"dq_{axis}", "output", 0.0, "rad/s", f"wrist rate {AXIS_WORDS[axis]}") for axis in AXES),
+        Var("q_sup", "output", 0.0, "rad", "induced supination of the split wrist (0 for the serial)"),
         *(Var(f"q_exo_{i}", "output", 0.0, "rad", f"TAWE joint w{i} angle (0 without the exoskeleton)")
           for i in range(1, 7)),
         Var("closure_residual", "output", 0.0, "m", "largest TAWE loop-closure error, position (m) or "
@@ -50,6 +56,7 @@ class WristPlantFacade(CosimFacade):
         values = self.values
         for name, value in zip(self.OUTPUT_NAMES, state):
             values[name] = float(value)
+        values["q_sup"] = float(self.core.supination)
         if self.core.with_exoskeleton:
             for name, value in zip(self.EXO_NAMES, self.core.exo_angles):
                 values[name] = float(value)

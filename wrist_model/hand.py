@@ -200,6 +200,14 @@ class HandModel:
         potential = -self.mass * np.dot(np.asarray(gravity, dtype=float), self.com_offset(q))
         return float(kinetic + potential)
 
+    def energy_of_motion(self, R_WE, omega_W, gravity=DEFAULT_GRAVITY) -> float:
+        """The same energy (J) from the hand's rotation in W and its angular velocity in W
+        (rad/s): valid at any pose, also where the Euler angles are singular."""
+        omega_E = np.asarray(R_WE).T @ np.asarray(omega_W, dtype=float)
+        kinetic = 0.5 * omega_E @ self.inertia_about_joint() @ omega_E
+        potential = -self.mass * np.dot(np.asarray(gravity, dtype=float), self.R_FW @ np.asarray(R_WE) @ self.com_E)
+        return float(kinetic + potential)
+
 
 # --- presets ---------------------------------------------------------------------------
 

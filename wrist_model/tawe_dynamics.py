@@ -10,8 +10,9 @@ and projecting the open-tree dynamics ``M theta'' + c = Q + J^T lambda`` with ``
 
     (J_c^T M J_c) q'' = J_c^T (Q - c - M b)
 
-Q holds gravity, joint damping, the wrist torques (tremor, user) and the actuator torques
-about w1, w2. The open tree's mass matrix is analytic; in its velocity terms and in the closure's
+Q holds gravity, damping (the wrist's on its Euler rates, ``D(q)`` of
+``wrist_model.wrist_kinematics``, the exo joints' on theirs), the wrist torques (tremor,
+user: body torques on the hand, ``B(q) tau``) and the actuator torques about w1, w2. The open tree's mass matrix is analytic; in its velocity terms and in the closure's
 dJ/dt theta' only the Jacobians' time derivatives are central differences of analytic
 Jacobians along the motion (errors far below 1e-6 relative). This is the model a TAWE-aware controller linearises.
 """
@@ -41,13 +42,14 @@ class TaweReducedModel:
     Attributes:
         hand: the hand (its back-of-hand frame is where the linkage closes).
         gravity: in the forearm frame (m/s^2).
-        wrist_damping: viscous damping of RUD and FE (N*m*s/rad).
+        wrist_damping: viscous damping of the RUD, FE and (split wrist) induced supination
+            rates (N*m*s/rad).
         exo_damping: viscous damping of each exo joint (N*m*s/rad).
     """
 
     hand: HandModel
     gravity: tuple[float, float, float] = DEFAULT_GRAVITY
-    wrist_damping: tuple[float, float] = (0.1, 0.1)
+    wrist_damping: tuple[float, float, float] = (0.1, 0.1, 0.1)
     exo_damping: float = EXO_DAMPING
 
     # --- the loop ------------------------------------------------------------------------
@@ -122,16 +124,21 @@ class TaweReducedModel:
         J_q, J_w = self.closure_jacobian(q, w)
         return np.vstack([np.eye(2), -np.linalg.solve(J_w, J_q)])
 
-    def configuration_terms(self, q, w) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def damping_matrix(self, q) -> np.ndarray:
+        """Open-tree damping (8x8, N*m*s/rad): the wrist's ``D(q)``, the exo joints' own."""
+        D = np.diag(np.concatenate([np.zeros(2), np.full(6, self.exo_damping)]))
+        D[:2, :2] = self.hand.damping_matrix(q, self.wrist_damping)
+        return D
+
+    def configuration_terms(self, q, w) -> tuple[np.ndarray, ...]:
         """The reduced model's terms that depend on the configuration only, at a closed
-        pose: ``(M_r 2x2 kg*m^2, gravity torque 2 N*m, D_r 2x2 N*m*s/rad, J_u^T 2x2)``,
-        with ``M_r q'' = gravity - D_r q' - (velocity terms) + tau_wrist + J_u^T u_exo``."""
+        pose: ``(M_r 2x2 kg*m^2, gravity torque 2 N*m, D_r 2x2 N*m*s/rad, J_u^T 2x2, B_r 2x2)``,
+        with ``M_r q'' = gravity - D_r q' - (velocity terms) + B_r tau_wrist + J_u^T u_exo``."""
         theta = np.concatenate([np.asarray(q, float), np.asarray(w, float)])
         bodies = self.bodies(theta)
         J_c = self.constraint_map(q, w)
-        damping = np.concatenate([self.wrist_damping, np.full(6, self.exo_damping)])
         return (J_c.T @ self.mass_matrix(theta, bodies) @ J_c, J_c.T @ self.gravity_forces(theta, bodies),
-                J_c.T @ (damping[:, None] * J_c), J_c[2:4, :].T)
+                J_c.T @ self.damping_matrix(q) @ J_c, J_c[2:4, :].T, self.hand.input_map(q))
 
     def close_loop(self, q, w_guess, tolerance: float = 1e-13, iterations: int = 20) -> np.ndarray:
         """Exo angles w (rad) that close the loop at wrist angles q, by Newton's method from
@@ -153,7 +160,7 @@ class TaweReducedModel:
 
     def reduced(self, q, dq, w, tau_wrist=(0.0, 0.0), u_exo=(0.0, 0.0), eps: float = 1e-6):
         """(M_r 2x2, f_r 2, J_u^T 2x2) with M_r q'' = f_r + J_u^T u_exo; f_r includes
-        gravity, damping, Coriolis and the wrist torques ``tau_wrist`` (N*m)."""
+        gravity, damping, Coriolis and the wrist (body) torques ``tau_wrist`` (N*m)."""
         q, dq, w = np.asarray(q, float), np.asarray(dq, float), np.asarray(w, float)
         J_c = self.constraint_map(q, w)
         J_w = self.closure_jacobian(q, w)[1]
@@ -165,9 +172,8 @@ class TaweReducedModel:
         J_dot_theta = ((np.hstack(plus) - np.hstack(minus)) / (2 * eps)) @ dtheta
         b = np.concatenate([np.zeros(2), -np.linalg.solve(J_w, J_dot_theta)])
         M = self.mass_matrix(theta)
-        damping = np.concatenate([self.wrist_damping, np.full(6, self.exo_damping)])
-        Q = self.gravity_forces(theta) - damping * dtheta
-        Q[:2] += np.asarray(tau_wrist, dtype=float)
+        Q = self.gravity_forces(theta) - self.damping_matrix(q) @ dtheta
+        Q[:2] += self.hand.input_map(q) @ np.asarray(tau_wrist, dtype=float)
         M_r = J_c.T @ M @ J_c
         f_r = J_c.T @ (Q - self.coriolis(theta, dtheta) - M @ b)
         J_uT = J_c[2:4, :].T  # the actuators act about w1, w2 (theta indices 2, 3)

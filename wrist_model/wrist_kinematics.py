@@ -259,21 +259,37 @@ class WristKinematics:
         S = _rz(a) @ _rx(b)
         return (np.eye(3) + S) @ np.column_stack([E_Z, _rz(a) @ E_X])
 
+    def half_angle_rotation(self, p) -> np.ndarray:
+        """``R_WE`` for the joint angles p: ``(Rz(a) Rx(b))^2`` (serial: ``Rz(a) Rx(b)``)."""
+        S = _rz(float(p[0])) @ _rx(float(p[1]))
+        return S @ S if self.split else S
+
+    def euler_map(self, p):
+        """``(q, sup, Phi)`` at joint angles p: the Euler angles dev, flex, the induced
+        supination (rad) and ``Phi`` (3x2), the Euler rates ``(dev', sup', flex')`` per unit
+        ``p'`` (from the chain's angular velocity through the inverse of the ZYX rate map;
+        no root finding)."""
+        R = self.half_angle_rotation(p)
+        dev, flex = math.atan2(R[1, 0], R[0, 0]), math.atan2(R[2, 1], R[2, 2])
+        sup = math.asin(max(-1.0, min(1.0, -R[2, 0]))) if self.split else 0.0
+        # omega = dev' e_z + sup' Rz e_y + flex' Rz Ry e_x; in Rz's frame:
+        # (flex' cos sup, sup', dev' - flex' sin sup)
+        cd, sd = math.cos(dev), math.sin(dev)
+        W = self.half_angle_jacobian(p)
+        local = np.array([[cd, sd, 0.0], [-sd, cd, 0.0], [0.0, 0.0, 1.0]]) @ W
+        flex_rate = local[0] / math.cos(sup)
+        Phi = np.array([local[2] + flex_rate * math.sin(sup), local[1], flex_rate])
+        return np.array([dev, flex]), sup, Phi
+
     def from_half_angles(self, p, dp=None):
         """Euler angles ``q`` (and rates ``q'`` when ``dp`` is given) of the split wrist's
         joint angles p (rad, rad/s); also returns ``sup``: ``(q, dq, sup)``."""
-        a, b = float(p[0]), float(p[1])
-        S = _rz(a) @ _rx(b)
-        R = S @ S if self.split else S
-        q = np.array([math.atan2(R[1, 0], R[0, 0]), math.atan2(R[2, 1], R[2, 2])])
-        sup = math.asin(max(-1.0, min(1.0, -R[2, 0]))) if self.split else 0.0
+        q, sup, Phi = self.euler_map(p)
         if dp is None:
             return q, None, sup
-        omega = self.half_angle_jacobian(p) @ np.asarray(dp, dtype=float)
-        J = self.angular_jacobian(q, self.supination_derivatives(q, sup))
-        return q, np.linalg.lstsq(J, omega, rcond=None)[0], sup
+        return q, Phi[[0, 2]] @ np.asarray(dp, dtype=float), sup
 
     def half_angle_rates(self, q, dq) -> np.ndarray:
         """``p'`` (rad/s) for Euler angles q and rates ``q'`` (rad, rad/s)."""
-        omega = self.angular_jacobian(q) @ np.asarray(dq, dtype=float)
-        return np.linalg.lstsq(self.half_angle_jacobian(self.half_angles(q)), omega, rcond=None)[0]
+        Phi = self.euler_map(self.half_angles(q))[2]
+        return np.linalg.solve(Phi[[0, 2]], np.asarray(dq, dtype=float))

@@ -47,9 +47,10 @@ def test_model_description_declares_units_and_no_feedthrough(wristplant):
     assert variables["dq_rud"].unit == "rad/s"
     assert variables["internal_step"].unit == "s"
     outputs = wristplant.md.outputs
-    assert [u.variable.name for u in outputs] == OUTPUTS + EXO_OUTPUTS + [CLOSURE_OUTPUT]
+    assert [u.variable.name for u in outputs] == OUTPUTS + ["q_sup"] + EXO_OUTPUTS + [CLOSURE_OUTPUT]
     assert all(u.dependencies == [] for u in outputs)  # state outputs: no direct feedthrough
-    assert sorted(u.variable.name for u in wristplant.md.initialUnknowns) == sorted(OUTPUTS + EXO_OUTPUTS + [CLOSURE_OUTPUT])
+    assert sorted(u.variable.name for u in wristplant.md.initialUnknowns) == sorted(
+        OUTPUTS + ["q_sup"] + EXO_OUTPUTS + [CLOSURE_OUTPUT])
 
 
 def test_fmu_reproduces_the_core_trajectory(wristplant):

@@ -106,21 +106,28 @@ def rk4(model, x, u, h, steps, tremor=(0.0, 0.0)):
     return x
 
 
+@pytest.mark.parametrize("kinematics", ["split", "serial"])
 @pytest.mark.parametrize("preset", ["cad", "mannequin", "p95_male"])
-def test_one_predicted_step_matches_the_plant(preset):
+def test_one_predicted_step_matches_the_plant(preset, kinematics):
     """The nominal dynamics, integrated as the plant does (RK4 at 1 ms), predict one 5 ms
-    plant step within 1e-6 rad (measured: about 1e-15 rad). The linearised
+    plant step within 1e-6 rad (measured: about 1e-15 rad on the serial wrist;
+    the split wrist's plant, generalized-alpha here at 0.1 ms, holds its Euler-rate damping
+    at the step's predicted midpoint configuration: 1e-6 rad, 1e-3 rad/s at these
+    accelerations of up to 2000 rad/s^2). The linearised
     prediction is not held to that bound: it misses the bilinear term u dM^-1/dq dq, up to
     1e-4 rad over 5 ms for 3 N*m on the light mannequin."""
     from plant_exudyn import PlantSettings, WristPlantSimulator
 
-    model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset))
+    model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset,
+                                                           nominal_wrist_kinematics=kinematics))
     xs, us, tremors = random_points(3, n=4)
     for x, u, tremor in zip(xs, us, tremors):
         x = np.clip(x, [-0.7, -1.2, -1.0, -1.0], [0.4, 1.2, 1.0, 1.0])
-        plant = WristPlantSimulator(PlantSettings(hand_preset=preset, q0_rud=x[0], q0_fe=x[1],
-                                                  dq0_rud=x[2], dq0_fe=x[3]))
+        plant = WristPlantSimulator(PlantSettings(hand_preset=preset, wrist_kinematics=kinematics,
+                                                  q0_rud=x[0], q0_fe=x[1], dq0_rud=x[2], dq0_fe=x[3],
+                                                  exo_internal_step=1e-4))
         measured = plant.make_step(plant.time + H, u, tremor)
         predicted = rk4(model, x, u, H, 5, tremor)
-        assert np.abs(predicted[:2] - measured[:2]).max() < ONE_STEP_TOLERANCE
-        assert_allclose(predicted[2:], measured[2:], rtol=0, atol=1e-6)
+        serial = kinematics == "serial"
+        assert np.abs(predicted[:2] - measured[:2]).max() < (ONE_STEP_TOLERANCE if serial else 3e-6)
+        assert_allclose(predicted[2:], measured[2:], rtol=0, atol=1e-6 if serial else 2e-3)

@@ -9,6 +9,7 @@ from cosim_common.settings import SettingsError
 from plant_exudyn import PlantSettings, WristPlantSimulator
 from wrist_model import HAND_PRESETS
 from wrist_model.hand import MANNEQUIN_DIMENSIONS, STANDARD_GRAVITY
+from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 from plant_exudyn.simulator import build_exudyn_model, exudyn_simulation_settings
 
 H = 0.005  # s, the communication step
@@ -16,14 +17,16 @@ HANGING = (0.0, STANDARD_GRAVITY, 0.0)  # forearm pointing down: the hand hangs 
 POSES = [(0.0, 0.0), (0.3, -0.6), (-0.6, 1.1), (0.4, 0.9)]
 
 
+@pytest.mark.parametrize("kinematics", WRIST_KINEMATICS)
 @pytest.mark.parametrize("preset", HAND_PRESETS)
-def test_static_gravity_torque_is_analytical(preset):
+def test_static_gravity_torque_is_analytical(preset, kinematics):
     """The analytical holding torque keeps the Exudyn hand at rest (|dq| after one step
-    below 1e-12 rad/s means the torques agree to about 2e-13 N*m)."""
+    below 1e-12 rad/s means the torques agree to about 2e-13 N*m); the inputs are body
+    torques, so the holding ones solve ``B(q) tau = -tau_g``."""
     for q in POSES:
-        settings = PlantSettings(hand_preset=preset, q0_rud=q[0], q0_fe=q[1])
+        settings = PlantSettings(hand_preset=preset, wrist_kinematics=kinematics, q0_rud=q[0], q0_fe=q[1])
         plant = WristPlantSimulator(settings)
-        holding = -plant.hand.gravity_torque(np.array(q), settings.gravity)
+        holding = -np.linalg.solve(plant.hand.input_map(q), plant.hand.gravity_torque(np.array(q), settings.gravity))
         state = plant.make_step(plant.time + H, holding)
         assert_allclose(state[:2], q, atol=1e-14)
         assert_allclose(state[2:], 0.0, atol=1e-12)
@@ -34,7 +37,8 @@ def test_mannequin_gravity_torque_closed_form_in_exudyn():
     # palm down: tau_fe = -m g L/2 cos(q_fe); hold it with exactly that torque
     half_length = MANNEQUIN_DIMENSIONS[0] * 1e-3 / 2
     for q in POSES:
-        plant = WristPlantSimulator(PlantSettings(hand_preset="mannequin", q0_rud=q[0], q0_fe=q[1]))
+        plant = WristPlantSimulator(PlantSettings(hand_preset="mannequin", wrist_kinematics="serial",
+                                                  q0_rud=q[0], q0_fe=q[1]))
         tau_fe = 0.400 * STANDARD_GRAVITY * half_length * math.cos(q[1])
         assert_allclose(plant.make_step(plant.time + H, (0.0, tau_fe))[2:], 0.0, atol=1e-12)
 
@@ -45,8 +49,9 @@ def _zero_crossing_period(t, x):
     return np.mean(np.diff(crossings))
 
 
+@pytest.mark.parametrize("kinematics", WRIST_KINEMATICS)
 @pytest.mark.parametrize("axis", [0, 1])
-def test_small_oscillation_period_of_the_mannequin(axis):
+def test_small_oscillation_period_of_the_mannequin(axis, kinematics):
     """Undamped hanging mannequin: T = 2 pi sqrt(I_pivot / (m g L/2)) within 0.5 %."""
     L, B, D = (d * 1e-3 for d in MANNEQUIN_DIMENSIONS)
     m = 0.400
@@ -56,7 +61,8 @@ def test_small_oscillation_period_of_the_mannequin(axis):
     q0 = [0.0, 0.0]
     q0[axis] = 0.01
     plant = WristPlantSimulator(PlantSettings(
-        hand_preset="mannequin", damping_rud=0.0, damping_fe=0.0, gravity_x=HANGING[0],
+        hand_preset="mannequin", wrist_kinematics=kinematics, damping_rud=0.0, damping_fe=0.0,
+        damping_sup=0.0, gravity_x=HANGING[0],
         gravity_y=HANGING[1], gravity_z=HANGING[2], q0_rud=q0[0], q0_fe=q0[1]))
     steps = int(10.0 / H)
     trajectory = np.array([plant.make_step(plant.time + H, (0.0, 0.0))[axis] for _ in range(steps)])
@@ -64,16 +70,20 @@ def test_small_oscillation_period_of_the_mannequin(axis):
     assert_allclose(_zero_crossing_period(t, trajectory), expected, rtol=5e-3)
 
 
+@pytest.mark.parametrize("kinematics", WRIST_KINEMATICS)
 @pytest.mark.parametrize("preset,gravity,q0,dq0", [
     ("mannequin", HANGING, (0.4, -0.5), (1.0, 0.5)),
     ("cad", HANGING, (0.3, 0.6), (-0.5, 1.0)),
     ("cad", (0.0, 0.0, -STANDARD_GRAVITY), (0.2, 0.4), (0.0, 0.0)),  # palm down, no stops
 ])
-def test_energy_is_conserved_without_damping(preset, gravity, q0, dq0):
+def test_energy_is_conserved_without_damping(preset, gravity, q0, dq0, kinematics):
     """Zero damping, no end stops: mechanical energy drift over 10 s below 1e-4 of the
-    energy above the hanging rest position."""
+    energy above the hanging rest position on the serial wrist (RK4). The split wrist's
+    constraints take generalized-alpha (spectral radius 0.9), whose numerical dissipation
+    at 1 ms is measured 4.5e-4 and 2.7e-4 hanging, 1.0e-2 on the large palm-down swing."""
     plant = WristPlantSimulator(PlantSettings(
-        hand_preset=preset, damping_rud=0.0, damping_fe=0.0, end_stops=False,
+        hand_preset=preset, wrist_kinematics=kinematics, damping_rud=0.0, damping_fe=0.0, damping_sup=0.0,
+        end_stops=False, exo_internal_step=1e-3,
         gravity_x=gravity[0], gravity_y=gravity[1], gravity_z=gravity[2],
         q0_rud=q0[0], q0_fe=q0[1], dq0_rud=dq0[0], dq0_fe=dq0[1]))
     rest = -plant.hand.mass * STANDARD_GRAVITY * np.linalg.norm(plant.hand.com_E)
@@ -82,7 +92,8 @@ def test_energy_is_conserved_without_damping(preset, gravity, q0, dq0):
     for _ in range(int(10.0 / H)):
         plant.make_step(plant.time + H, (0.0, 0.0))
         drift.append(plant.energy() - e0)
-    assert np.max(np.abs(drift)) / (e0 - rest) < 1e-4
+    tolerance = 1e-4 if kinematics == "serial" else 1e-3 if gravity == HANGING else 2e-2
+    assert np.max(np.abs(drift)) / (e0 - rest) < tolerance
 
 
 def test_macro_steps_equal_one_continuous_exudyn_run():
@@ -93,11 +104,11 @@ def test_macro_steps_equal_one_continuous_exudyn_run():
     rng = np.random.default_rng(7)
     n_macro = 400
     profile = rng.uniform(-0.6, 0.6, size=(n_macro, 2))
-    settings = PlantSettings(hand_preset="cad", q0_rud=0.1, q0_fe=-0.2)
+    settings = PlantSettings(hand_preset="cad", wrist_kinematics="serial", q0_rud=0.1, q0_fe=-0.2)
     plant = WristPlantSimulator(settings)
     stepped = np.array([plant.make_step(plant.time + H, profile[k]) for k in range(n_macro)])
 
-    sc, mbs, node, tree = build_exudyn_model(settings, plant.hand)
+    sc, mbs, node, tree, _, _ = build_exudyn_model(settings, plant.hand)
     recorded = {}
     steps_per_macro = plant.internal_steps(H)
     dt = H / steps_per_macro
@@ -123,21 +134,34 @@ def test_macro_steps_equal_one_continuous_exudyn_run():
 
 def test_end_stops_catch_a_hand_pushed_past_the_range_of_motion():
     push = (-3.0, -5.0)  # N*m, towards ulnar and flexion
-    settings = PlantSettings(hand_preset="mannequin")
+    settings = PlantSettings(hand_preset="mannequin", wrist_kinematics="serial")
     plant = WristPlantSimulator(settings)
     for _ in range(400):
         state = plant.make_step(plant.time + H, push)
     # static penetration ~ torque / stiffness (3 / 100 and 5 / 100 rad) plus gravity
     assert settings.stop_rud_lower - 0.05 < state[0] < settings.stop_rud_lower
     assert settings.stop_fe_lower - 0.07 < state[1] < settings.stop_fe_lower
-    free = WristPlantSimulator(PlantSettings(hand_preset="mannequin", end_stops=False))
+    free = WristPlantSimulator(PlantSettings(hand_preset="mannequin", wrist_kinematics="serial", end_stops=False))
     for _ in range(400):
         free_state = free.make_step(free.time + H, push)
     assert free_state[1] < settings.stop_fe_lower - 0.5
 
 
+def test_split_end_stops_act_on_the_half_angles():
+    """Split wrist: the stops hold its joint angles a, b at half the stop angles (plus a
+    quarter of the serial penetration: four times the stiffness on half the angle)."""
+    push = (-3.0, -5.0)
+    settings = PlantSettings(hand_preset="mannequin")
+    plant = WristPlantSimulator(settings)
+    for _ in range(400):
+        state = plant.make_step(plant.time + H, push)
+    a, b = plant.hand.wrist.half_angles(state[:2])
+    assert settings.stop_rud_lower / 2 - 0.03 < a < settings.stop_rud_lower / 2
+    assert settings.stop_fe_lower / 2 - 0.03 < b < settings.stop_fe_lower / 2
+
+
 def test_time_follows_an_integer_step_counter():
-    plant = WristPlantSimulator(PlantSettings(), start_time=1.0)
+    plant = WristPlantSimulator(PlantSettings(wrist_kinematics="serial"), start_time=1.0)
     for _ in range(2000):
         plant.make_step(plant.time + H, (0.0, 0.0))
     assert plant.time == 1.0 + 2000 * H  # exact: t = t0 + k*h, no accumulated sum
@@ -151,7 +175,7 @@ def test_trajectory_does_not_depend_on_the_start_time(with_exoskeleton):
     from_zero, from_later = WristPlantSimulator(settings), WristPlantSimulator(settings, start_time=-3.25)
     for k in range(100):
         torque = (0.2 * np.sin(0.1 * k), 0.4)
-        assert_allclose(from_later.make_step(from_later.time + H, torque), from_zero.make_step(from_zero.time + H, torque), rtol=0, atol=1e-12)
+        assert_allclose(from_later.make_step(from_later.time + H, torque), from_zero.make_step(from_zero.time + H, torque), rtol=0, atol=1e-11)
     assert_allclose(from_later.time, -3.25 + 100 * H, atol=1e-12)
 
 
@@ -169,7 +193,7 @@ def test_settings_report_every_problem_at_once():
 
 
 def test_internal_step_longer_than_the_macro_step_is_rejected():
-    plant = WristPlantSimulator(PlantSettings(internal_step=1e-3))
+    plant = WristPlantSimulator(PlantSettings(wrist_kinematics="serial", internal_step=1e-3))
     with pytest.raises(ValueError, match=r"internal_step must be in \(0, 0.0005\] s"):
         plant.make_step(plant.time + 0.0005, (0.0, 0.0))
 
@@ -182,6 +206,7 @@ def test_first_order_hold_ramps_the_tremor_inside_the_step():
 
     tremor = HarmonicSignal.random(np.arange(3.0, 6.01, 0.5), 0.1, seed=0).value(H * np.arange(401))
     hanging = dict(hand_preset="mannequin", gravity_x=0.0, gravity_y=STANDARD_GRAVITY, gravity_z=0.0)
+    hanging["wrist_kinematics"] = "serial"
     ramped = WristPlantSimulator(PlantSettings(tremor_hold="first_order", **hanging))
     held = WristPlantSimulator(PlantSettings(**hanging))
     fine = WristPlantSimulator(PlantSettings(internal_step=1e-4, **hanging))

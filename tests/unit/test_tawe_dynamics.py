@@ -32,9 +32,11 @@ def test_reduced_model_accelerations_match_the_exudyn_plant(seed):
     rng = np.random.default_rng(seed)
     q0, dq0 = rng.uniform([-0.7, -1.2], [0.4, 1.2]), rng.uniform(-2.0, 2.0, 2)
     tau_wrist, u_exo = rng.uniform(-0.3, 0.3, 2), rng.uniform(-1.0, 1.0, 2)
-    plant = WristPlantSimulator(PlantSettings(with_exoskeleton=True, q0_rud=q0[0], q0_fe=q0[1],
-                                              dq0_rud=dq0[0], dq0_fe=dq0[1]))
-    model = TaweReducedModel(plant.hand)
+    # the serial wrist's tree is the reduced model's open tree coordinate for coordinate; the
+    # split wrist's closed chain is checked against it over whole steps in test_tawe.py
+    plant = WristPlantSimulator(PlantSettings(with_exoskeleton=True, wrist_kinematics="serial", q0_rud=q0[0],
+                                              q0_fe=q0[1], dq0_rud=dq0[0], dq0_fe=dq0[1]))
+    model = TaweReducedModel(plant.hand, wrist_damping=(0.1, 0.1, 0.1))
     expected, M_exudyn, x, v = exudyn_accelerations(plant, model, tau_wrist, u_exo)
     assert_allclose(model.mass_matrix(x), M_exudyn, rtol=0, atol=1e-12 * np.abs(M_exudyn).max())
     accelerations = model.accelerations(x[:2], v[:2], x[2:], tau_wrist, u_exo)

@@ -78,7 +78,9 @@ def test_actuators_act_through_the_linkage(model):
     q = np.array([0.2, -0.5])
     lin = model.linearize(np.array([*q, 0.0, 0.0]), np.zeros(2))
     _, _, J_uT = model.exact.reduced(q, np.zeros(2), assemble(model.hand, q))
-    assert_allclose(lin.B, lin.E @ J_uT, rtol=0, atol=1e-4 * np.abs(lin.B).max())   # measured 4e-6
+    # E maps the tremor's body torques: E = M_r^-1 B, B = M_r^-1 J_u^T, so B = E B^-1 J_u^T
+    B_wrist = model.hand.input_map(q)
+    assert_allclose(lin.B, lin.E @ np.linalg.solve(B_wrist, J_uT), rtol=0, atol=1e-4 * np.abs(lin.B).max())
     assert np.abs(lin.B - lin.E).max() > 0.1 * np.abs(lin.E).max()   # not the forearm's map
 
 
@@ -94,7 +96,7 @@ def test_velocity_terms_conserve_the_kinetic_energy():
     """With no gravity, damping or torque the surrogate's Christoffel terms keep
     1/2 q'^T M_r q' constant (a check of the Coriolis terms independent of the exact model;
     a coarse table suffices, the identity holds for any tabulated M_r)."""
-    model = TaweNominalModel(hand_preset("cad", "serial"), damping=(0.0, 0.0), gravity=(0.0, 0.0, 0.0),
+    model = TaweNominalModel(hand_preset("cad", "serial"), damping=(0.0, 0.0, 0.0), gravity=(0.0, 0.0, 0.0),
                              exo_damping=0.0, points=5, edges_deg=((-52.0, 32.0), (-82.0, 77.0)))
     x = np.array([0.05, -0.1, 1.5, -2.0])
     energy = lambda x: 0.5 * x[2:] @ model.mass_matrix(x[:2]) @ x[2:]  # noqa: E731
