@@ -9,6 +9,10 @@ With --exoskeleton the plant carries the TAWE closed chain (implicit integration
 index-3 loop); goal: FMU doStep median <= 300 us. The forearm-only FMU is then
 measured in the same run too, its doStep interleaved with the TAWE's, and the TAWE doStep
 is also reported as a ratio to it.
+
+The split wrist (the default, generalized-alpha on its coupled angles) and the serial wrist
+(RK4) are measured in the same run, taking turns in blocks: core make_step and FMU doStep
+of each, and their ratio. The raw-Exudyn baseline is the serial wrist's RK4 loop.
 """
 from __future__ import annotations
 
@@ -75,6 +79,7 @@ def bench_fmu(fmu_path: Path, settings, profile) -> tuple[np.ndarray, np.ndarray
     slave.instantiate()
     slave.setString([vr["hand_preset"]], [settings.hand_preset])
     slave.setBoolean([vr["with_exoskeleton"]], [settings.with_exoskeleton])
+    slave.setString([vr["wrist_kinematics"]], [settings.wrist_kinematics])
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
@@ -107,11 +112,19 @@ def main(argv=None) -> int:
 
     fmu = build_fmu(fmu_spec("WristPlant"), default_fmu_dir()).path
     settings = PlantSettings(hand_preset=args.hand, with_exoskeleton=args.exoskeleton)
+    serial = PlantSettings(hand_preset=args.hand, with_exoskeleton=args.exoskeleton, wrist_kinematics="serial")
     profile = torques(args.steps)
     warm = profile[:200]
-    bench_exudyn(settings, warm), bench_core(settings, warm), bench_fmu(fmu, settings, warm)
-    baseline = bench_exudyn(settings, profile)
+    bench_exudyn(serial, warm), bench_core(settings, warm), bench_fmu(fmu, settings, warm)
+    baseline = bench_exudyn(serial, profile)
     core = bench_core(settings, profile)
+    # split against serial, taking turns in blocks so that both see the same machine load
+    blocks = np.array_split(np.arange(len(profile)), 10)
+    turns = [(bench_core(settings, profile[b]), bench_core(serial, profile[b]),
+              bench_fmu(fmu, settings, profile[b])[0], bench_fmu(fmu, serial, profile[b])[0]) for b in blocks]
+    kinematics_rows = [(f"{label} ({kind})", np.concatenate([t[i] for t in turns]))
+                       for i, (label, kind) in enumerate([("core make_step", "split"), ("core make_step", "serial"),
+                                                          ("FMU doStep", "split"), ("FMU doStep", "serial")])]
     if args.exoskeleton:  # the forearm-only FMU in the same run, the two taking turns in blocks
         forearm = PlantSettings(hand_preset=args.hand)
         blocks = np.array_split(np.arange(len(profile)), 10)
@@ -137,6 +150,15 @@ def main(argv=None) -> int:
         ratio = results["FMU doStep under FMPy"]["median_us"] / med
         results["forearm-only FMU doStep"] = {"median_us": med, "p99_us": p99, "tawe_ratio": ratio}
         print(f"{'forearm-only FMU doStep':<30} {med:>10.1f} {p99:>9.1f}   TAWE doStep / forearm-only: {ratio:.2f}")
+    print(f"\nsplit against serial wrist, in the same run (blocks taking turns):")
+    for name, times in kinematics_rows:
+        med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
+        results[name] = {"median_us": med, "p99_us": p99}
+        print(f"{name:<30} {med:>10.1f} {p99:>9.1f}")
+    for label in ("core make_step", "FMU doStep"):
+        ratio = results[f"{label} (split)"]["median_us"] / results[f"{label} (serial)"]["median_us"]
+        results[f"{label} split / serial"] = ratio
+        print(f"{label + ' split / serial':<30} {ratio:>10.2f}")
     goal = GOAL_US[args.exoskeleton]
     goal_met = bool(results["FMU doStep under FMPy"]["median_us"] <= goal)
     print(f"\ngoal: FMU doStep median <= {goal:g} us: {'met' if goal_met else 'NOT met'}; "

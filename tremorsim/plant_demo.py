@@ -29,7 +29,7 @@ def run_plant_demo(fmu_path: Path, out_dir: Path, hand_preset: str = "cad",
     from wrist_model.hand import hand_preset as make_hand
 
     hand = make_hand(hand_preset)
-    holding = -hand.gravity_torque(np.array(HOLD_POSE))
+    holding = hand.holding_torque(np.array(HOLD_POSE))
     inputs = [f"tau_{channel}_{axis}" for channel in ("exo", "tremor", "user") for axis in ("rud", "fe")]
     signal = np.zeros(4, dtype=[("time", float)] + [(name, float) for name in inputs])
     signal["time"] = (0.0, release_time, release_time, stop_time)

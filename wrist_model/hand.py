@@ -150,6 +150,11 @@ class HandModel:
         _, J_v = self.jacobians(q)
         return J_v.T @ (self.mass * np.asarray(gravity, dtype=float))
 
+    def holding_torque(self, q, gravity=DEFAULT_GRAVITY) -> np.ndarray:
+        """Body torques ``[tau_rud, tau_fe]`` (N*m) that hold the hand at rest at q against
+        gravity: ``B(q) tau = -tau_g(q)``."""
+        return -np.linalg.solve(self.input_map(q), self.gravity_torque(q, gravity))
+
     def inertia_about_joint(self) -> np.ndarray:
         """Inertia about the wrist joint centre, in E (kg*m^2, parallel-axis theorem)."""
         c = np.asarray(self.com_E, dtype=float)

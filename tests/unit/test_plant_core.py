@@ -26,7 +26,7 @@ def test_static_gravity_torque_is_analytical(preset, kinematics):
     for q in POSES:
         settings = PlantSettings(hand_preset=preset, wrist_kinematics=kinematics, q0_rud=q[0], q0_fe=q[1])
         plant = WristPlantSimulator(settings)
-        holding = -np.linalg.solve(plant.hand.input_map(q), plant.hand.gravity_torque(np.array(q), settings.gravity))
+        holding = plant.hand.holding_torque(np.array(q), settings.gravity)
         state = plant.make_step(plant.time + H, holding)
         assert_allclose(state[:2], q, atol=1e-14)
         assert_allclose(state[2:], 0.0, atol=1e-12)
