@@ -137,6 +137,6 @@ def cmd_validate_authors(args) -> int:
 
     runs = tuple(args.runs) if args.runs else FOREARM_RUNS + TAWE_RUNS
     results = validate_authors(Path(args.path), runs, tuple(args.kinematics), args.windows, args.stride,
-                               progress=lambda r: print(f"done: {r.run} ({r.kinematics})", flush=True))
+                               progress=lambda r: print(format_results([r]).splitlines()[-1], flush=True))
     print(format_results(results))
     return 0

@@ -272,8 +272,9 @@ def _integrate_hand(s: SubjectSettings, t: np.ndarray, tau_muscle: np.ndarray,
     from tqdm import tqdm
     from plant_exudyn import PlantSettings, WristPlantSimulator
 
-    plant = WristPlantSimulator(PlantSettings(hand_preset=s.hand_preset, q0_rud=q_ref[0, 0],
-                                              q0_fe=q_ref[0, 1], internal_step=SIM_STEP))
+    # the serial wrist, as for the response gain: the subjects' records stay what they were
+    plant = WristPlantSimulator(PlantSettings(hand_preset=s.hand_preset, wrist_kinematics="serial",
+                                              q0_rud=q_ref[0, 0], q0_fe=q_ref[0, 1], internal_step=SIM_STEP))
     # gravity feed-forward along the posture, which sways slowly: 20 Hz is plenty
     coarse = slice(None, None, 50)
     feedforward = -np.array([plant.hand.gravity_torque(q, DEFAULT_GRAVITY) for q in q_ref[coarse]])
@@ -363,7 +364,7 @@ def synthesize(settings: SubjectSettings, progress: bool = False) -> tuple[Tremo
 
     rec = t >= -1e-9  # the recorded span
     frequency, act_flex, act_ext, unit_torque = muscle_drive(s, rng, fs, n, rec)
-    hand = hand_preset(s.hand_preset, "serial")  # a tremor generator: its hand need not be the plant's wrist
+    hand = hand_preset(s.hand_preset, "serial")  # the generator's own hand model (see _integrate_hand)
     gain = _fe_response_gain(s, hand, unit_torque)
     tau_muscle = gain * np.column_stack([s.rud_torque_ratio * unit_torque, unit_torque])
     # 4. hand under muscle torque and postural holding

@@ -201,7 +201,7 @@ MALFORMED = [
     ("interface lacks what a wildcard needs",
      'stop_time = 1.0\n[fmus.plant]\nfmu = "{plant}"\n[fmus.gain]\nfmu = "{gain}"\n'
      '[[connections]]\nfrom = "plant.*"\nto = "gain.*"\n',
-     "the pattern connects nothing (outputs matched: 11, none has a matching input in gain)"),
+     "the pattern connects nothing (outputs matched: 12, none has a matching input in gain)"),
     ("record matches nothing",
      'stop_time = 1.0\nrecord = ["plant.angle*"]\n[fmus.plant]\nfmu = "{plant}"\n',
      "record: 'plant.angle*' matches no Real, Integer or Boolean output"),

@@ -211,15 +211,21 @@ def test_fifty_instantiate_free_cycles_do_not_grow_memory(controller, solver):
     assert growth < 1024 * 1024, f"RSS grew by {growth / 1024:.0f} KiB over 50 cycles"
 
 
+@pytest.mark.parametrize("kinematics", ["split", "serial"])
 @pytest.mark.parametrize("preset", ["cad", "p5_female"])
-def test_nominal_model_predicts_one_step_of_the_plant_fmu(wristplant, preset):
+def test_nominal_model_predicts_one_step_of_the_plant_fmu(wristplant, preset, kinematics):
     """The controller's nominal dynamics (RK4 at 1 ms, as the plant integrates) against one
-    5 ms doStep of WristPlant.fmu with the same preset: < 1e-6 rad (the bound of a model that drives any plant)."""
+    5 ms doStep of WristPlant.fmu with the same preset and wrist: < 1e-6 rad (the bound of
+    a model that drives any plant) on the serial wrist; the split wrist's plant
+    (generalized-alpha, here at 0.1 ms, its Euler-rate damping held at the step's predicted
+    midpoint) within 3e-6 rad and 2e-3 rad/s (tests/unit/test_controller_model.py)."""
     from controller_fmu.nominal_model import nominal_model_from_settings
 
-    model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset))
+    model = nominal_model_from_settings(ControllerSettings(nominal_preset=preset,
+                                                           nominal_wrist_kinematics=kinematics))
     x0, torque = np.array([-0.3, 0.6, 1.2, -2.0]), np.array([0.7, -1.1])
-    plant = wristplant.initialized(f"one-step-{preset}", hand_preset=preset, q0_rud=x0[0],
+    plant = wristplant.initialized(f"one-step-{preset}-{kinematics}", hand_preset=preset,
+                                   wrist_kinematics=kinematics, exo_internal_step=1e-4, q0_rud=x0[0],
                                    q0_fe=x0[1], dq0_rud=x0[2], dq0_fe=x0[3])
     plant.set(tau_exo_rud=torque[0], tau_exo_fe=torque[1])
     plant.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
@@ -231,6 +237,7 @@ def test_nominal_model_predicts_one_step_of_the_plant_fmu(wristplant, preset):
         k3 = model.dynamics(x + dt / 2 * k2, torque)
         k4 = model.dynamics(x + dt * k3, torque)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    assert np.abs(x[:2] - measured[:2]).max() < 1e-6
-    assert_allclose(x[2:], measured[2:], rtol=0, atol=1e-6)
+    serial = kinematics == "serial"
+    assert np.abs(x[:2] - measured[:2]).max() < (1e-6 if serial else 3e-6)
+    assert_allclose(x[2:], measured[2:], rtol=0, atol=1e-6 if serial else 2e-3)
     plant.slave.freeInstance()

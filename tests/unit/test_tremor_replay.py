@@ -37,7 +37,8 @@ def test_replayed_torque_drives_the_plant_along_the_recorded_tremor(subject_reco
     t = h * np.arange(501)
     angle = np.interp(t, tremor.time, tremor.angles[:, 1])
     rate0 = np.interp(0.0, tremor.time, np.gradient(tremor.angles[:, 1], tremor.time))
-    plant = WristPlantSimulator(PlantSettings(hand_preset="cad", q0_fe=float(angle[0]), dq0_fe=float(rate0)))
+    plant = WristPlantSimulator(PlantSettings(hand_preset="cad", q0_fe=float(angle[0]), dq0_fe=float(rate0),
+                                              exo_internal_step=h))
     hold = -hand_preset("cad", "serial").gravity_torque(np.zeros(2))
     q = np.array([plant.make_step(tk + h, hold, tremor.torque(tk + h / 2))[:2] for tk in t[:-1]])
     amplitude = np.max(np.abs(angle))

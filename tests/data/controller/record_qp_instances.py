@@ -32,8 +32,12 @@ from tremor_sources.harmonics import HarmonicSignal, quasi_periodic_reference
 H, N = 0.005, 20
 OUT = Path(__file__).with_name("qp_instances.npz")
 CLOSED_LOOP_OUT = Path(__file__).with_name("closed_loop_tracking.npz")
-SCENARIO_SETTINGS = {"torque_limits": {"tau_rud_min": -0.6, "tau_rud_max": 0.6,
-                                       "tau_fe_min": -1.0, "tau_fe_max": 1.0}}
+# the instances are recorded on the serial wrist (plant and nominal model): they are inputs for
+# comparing the QP paths, whose answers do not depend on which wrist produced them
+SERIAL = {"nominal_wrist_kinematics": "serial"}
+SCENARIO_SETTINGS = {"tracking": SERIAL, "range_of_motion": SERIAL, "tremor_fast": SERIAL,
+                     "torque_limits": {"tau_rud_min": -0.6, "tau_rud_max": 0.6,
+                                       "tau_fe_min": -1.0, "tau_fe_max": 1.0, **SERIAL}}
 
 
 def sine(amplitude, frequency, offset=0.0):
@@ -71,7 +75,8 @@ def record(samples_per_scenario=55, steps=400):
         controller = MpcCore(ControllerSettings(solver="piqp", time_budget=10.0,
                                                       **SCENARIO_SETTINGS.get(name, {})))
         q0 = value(0.0)
-        plant = WristPlantSimulator(PlantSettings(q0_rud=float(q0[0]), q0_fe=float(q0[1])))
+        plant = WristPlantSimulator(PlantSettings(wrist_kinematics="serial", q0_rud=float(q0[0]),
+                                                  q0_fe=float(q0[1])))
         picked = set(rng.choice(steps, samples_per_scenario, replace=False).tolist())
         x = plant.state
         for k in range(steps):
