@@ -150,7 +150,7 @@ def main(argv=None) -> int:
         ratio = results["FMU doStep under FMPy"]["median_us"] / med
         results["forearm-only FMU doStep"] = {"median_us": med, "p99_us": p99, "tawe_ratio": ratio}
         print(f"{'forearm-only FMU doStep':<30} {med:>10.1f} {p99:>9.1f}   TAWE doStep / forearm-only: {ratio:.2f}")
-    print(f"\nsplit against serial wrist, in the same run (blocks taking turns):")
+    print("\nsplit against serial wrist, in the same run (blocks taking turns):")
     for name, times in kinematics_rows:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[name] = {"median_us": med, "p99_us": p99}
