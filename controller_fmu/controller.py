@@ -99,6 +99,27 @@ def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
     return samples[:-1]
 
 
+def predict_state(model, x0, u, tremor: np.ndarray, h: float, hold: str, now=None) -> np.ndarray:
+    """The state at t + h predicted from ``x0`` at t with the nominal ``model`` (RK4, one
+    step): the command ``u`` held, the tremor torque as the plant holds it over the step
+    (``hold``): from ``now`` (the forecast of t made one step earlier, N*m) to the forecast
+    row for t + h; without ``now``, the value at t is extrapolated (see ``stage_tremor``)."""
+    start = now if now is not None else (2.0 * tremor[0] - tremor[1] if len(tremor) > 1 else tremor[0])
+    end = tremor[0] if hold == FIRST_ORDER else start
+    x0 = np.asarray(x0, dtype=float)
+    k1 = model.dynamics(x0, u, start)
+    k2 = model.dynamics(x0 + 0.5 * h * k1, u, 0.5 * (start + end))
+    k3 = model.dynamics(x0 + 0.5 * h * k2, u, 0.5 * (start + end))
+    k4 = model.dynamics(x0 + h * k3, u, end)
+    return x0 + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def shift_preview(preview: np.ndarray) -> np.ndarray:
+    """A preview for t + h .. t + N h as seen one step later (rows for t + 2h .. t + N h,
+    the last row held for t + (N + 1) h, which is not known yet)."""
+    return np.vstack([preview[1:], preview[-1:]])
+
+
 def _check_previews(reference: np.ndarray, tremor: np.ndarray, horizon: int) -> None:
     if reference.shape != (horizon, N_STATES):
         raise ValueError(f"reference preview must have shape ({horizon}, {N_STATES}), got {reference.shape}")
@@ -129,6 +150,14 @@ class MpcCore:
         self.command = _SafeCommand(self.settings)
         self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
         self._plan_age = 0                     # samples since it was computed
+
+    def checkpoint(self):
+        """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
+        return self.command.last.copy(), self._plan, self._plan_age
+
+    def restore(self, checkpoint) -> None:
+        last, self._plan, self._plan_age = checkpoint
+        self.command.last = last.copy()
 
     def warm_up(self) -> float:
         """Import, allocate and run every part of a step once on a throwaway QP of the same
@@ -197,6 +226,13 @@ class PdCore:
         self.model = nominal_model_from_settings(self.settings)
         self.kp, self.kd = self.settings.pd_gains
         self.command = _SafeCommand(self.settings)
+
+    def checkpoint(self):
+        """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
+        return self.command.last.copy()
+
+    def restore(self, checkpoint) -> None:
+        self.command.last = checkpoint.copy()
 
     def warm_up(self) -> float:
         """Nothing to warm (no QP): 0 s."""

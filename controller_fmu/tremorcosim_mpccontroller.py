@@ -4,7 +4,13 @@ PythonFMU re-executes this file at every instantiation, keeps what it defines an
 over-releases the module namespace unless a function is defined here; see
 plant_exudyn/tremorcosim_wristplant.py for the details.
 """
-from controller_fmu.mpccontroller_fmu import MPCControllerFacade
+from cosim_common.requirements import missing_requirement, unavailable_facade
+
+_problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
+if _problem:
+    MPCControllerFacade = unavailable_facade(_problem)
+else:
+    from controller_fmu.mpccontroller_fmu import MPCControllerFacade
 
 
 class MPCController(MPCControllerFacade):

@@ -66,6 +66,7 @@ struct Shim {
     fmi2CallbackFunctions host;   /* the importer's callbacks */
     fmi2CallbackFunctions mine;   /* handed to the inner binary; must outlive the instance */
     char *instance_name;
+    char *resource_location;      /* the location handed to the inner binary (kept while it lives) */
     int host_debug_logging;
     int worst_logged;             /* worst status logged during the current call */
 };
@@ -169,6 +170,62 @@ static fmi2Status merged(Shim *s, fmi2Status status) {
     return logged > status ? logged : status;
 }
 
+/* The resource URI as the stock binary reads it. The FMI standard hands a file URI whose path
+   is percent-encoded (RFC 3986: '#' as %23, UTF-8 bytes such as "\xc3\xbc" as %C3%BC); the stock
+   binary decodes only %20 and crashes on anything else. Decode the whole path, then write it
+   back with only the space encoded, which is all the stock binary undoes. Returns a malloc'd
+   string (the caller frees it), or NULL to pass the location on unchanged (not a file URI). */
+static int hex_value(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+static char *stock_resource_uri(const char *uri) {
+    if (uri == NULL || strncmp(uri, "file:", 5) != 0) return NULL;
+    const char *path = uri + 5;
+    if (strncmp(path, "//", 2) == 0) {            /* file://authority/path */
+        path += 2;
+        if (strncmp(path, "localhost/", 10) == 0) path += 9;
+        else if (*path != '/') return NULL;       /* another host: not ours to rewrite */
+    }
+    size_t n = strlen(path);
+    char *decoded = (char *)malloc(n + 1);
+    if (decoded == NULL) return NULL;
+    size_t j = 0;
+    for (size_t i = 0; i < n; i++) {
+        int hi, lo;
+        if (path[i] == '%' && i + 2 < n && (hi = hex_value(path[i + 1])) >= 0 &&
+            (lo = hex_value(path[i + 2])) >= 0) {
+            decoded[j++] = (char)(hi * 16 + lo);
+            i += 2;
+        } else {
+            decoded[j++] = path[i];
+        }
+    }
+    decoded[j] = '\0';
+    size_t spaces = 0;
+    for (size_t i = 0; i < j; i++) spaces += decoded[i] == ' ';
+    char *out = (char *)malloc(strlen("file://") + j + 2 * spaces + 1);
+    if (out == NULL) {
+        free(decoded);
+        return NULL;
+    }
+    char *w = out + sprintf(out, "file://");
+    for (size_t i = 0; i < j; i++) {
+        if (decoded[i] == ' ') {
+            memcpy(w, "%20", 3);
+            w += 3;
+        } else {
+            *w++ = decoded[i];
+        }
+    }
+    *w = '\0';
+    free(decoded);
+    return out;
+}
+
 #define INNER(name) ((name##_t)inner_symbol(#name))
 #define BEGIN(c)                          \
     if (!is_live((c), 0)) return fmi2Error; \
@@ -206,9 +263,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->host_debug_logging = loggingOn;
     s->instance_name = strdup(instanceName ? instanceName : "");
     /* the inner logger stays on: it is how errors are detected and reported */
-    s->inner = instantiate(instanceName, fmuType, guid, resourceLocation, &s->mine, visible, 1);
+    s->resource_location = stock_resource_uri(resourceLocation);
+    s->inner = instantiate(instanceName, fmuType, guid,
+                           s->resource_location ? s->resource_location : resourceLocation, &s->mine, visible, 1);
     if (s->inner == NULL) {
         free(s->instance_name);
+        free(s->resource_location);
         free(s);
         return NULL;
     }
@@ -229,6 +289,7 @@ void fmi2FreeInstance(fmi2Component c) {
     fmi2FreeInstance_t free_instance = INNER(fmi2FreeInstance);
     if (free_instance != NULL) free_instance(s->inner);
     free(s->instance_name);
+    free(s->resource_location);
     free(s);
 }
 
@@ -274,22 +335,40 @@ FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t 
         (s->inner, vr, nvr, value))
 FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]),
         (s->inner, vr, nvr, value))
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *state), (s->inner, state))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate state), (s->inner, state))
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), (s->inner, state))
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size),
-        (s->inner, state, size))
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte serialized[], size_t size),
-        (s->inner, state, serialized, size))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte serialized[], size_t size, fmi2FMUstate *state),
-        (s->inner, serialized, size, state))
-FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
-        const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]),
-        (s->inner, vUnknown, nUnknown, vKnown, nKnown, dvKnown, dvUnknown))
-FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-        const fmi2Integer order[], const fmi2Real value[]), (s->inner, vr, nvr, order, value))
-FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-        const fmi2Integer order[], fmi2Real value[]), (s->inner, vr, nvr, order, value))
+/* What the model description declares unsupported (canGetAndSetFMUstate, canSerializeFMUstate,
+   providesDirectionalDerivative, canInterpolateInputs and maxOutputDerivativeOrder: false or
+   0) returns fmi2Error with a message; the stock binary would return fmi2OK for a state that
+   holds only the variables, not the Python core behind them. */
+static fmi2Status unsupported(fmi2Component c, const char *function, const char *capability) {
+    Shim *s = (Shim *)c;
+    char text[256]; /* formatted here: hosts such as FMPy read no variadic arguments */
+    snprintf(text, sizeof text, "%s is not supported by this FMU (%s)", function, capability);
+    if (s != NULL && s->host.logger != NULL)
+        s->host.logger(s->host.componentEnvironment, s->instance_name, fmi2Error, "logStatusError", text);
+    return fmi2Error;
+}
+
+#define UNSUPPORTED(name, capability, params)                          \
+    fmi2Status name params { return unsupported(c, #name, capability); }
+
+UNSUPPORTED(fmi2GetFMUstate, "canGetAndSetFMUstate=false", (fmi2Component c, fmi2FMUstate *state))
+UNSUPPORTED(fmi2SetFMUstate, "canGetAndSetFMUstate=false", (fmi2Component c, fmi2FMUstate state))
+UNSUPPORTED(fmi2FreeFMUstate, "canGetAndSetFMUstate=false", (fmi2Component c, fmi2FMUstate *state))
+UNSUPPORTED(fmi2SerializedFMUstateSize, "canSerializeFMUstate=false",
+            (fmi2Component c, fmi2FMUstate state, size_t *size))
+UNSUPPORTED(fmi2SerializeFMUstate, "canSerializeFMUstate=false",
+            (fmi2Component c, fmi2FMUstate state, fmi2Byte serialized[], size_t size))
+UNSUPPORTED(fmi2DeSerializeFMUstate, "canSerializeFMUstate=false",
+            (fmi2Component c, const fmi2Byte serialized[], size_t size, fmi2FMUstate *state))
+UNSUPPORTED(fmi2GetDirectionalDerivative, "providesDirectionalDerivative=false",
+            (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
+             const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]))
+UNSUPPORTED(fmi2SetRealInputDerivatives, "canInterpolateInputs=false",
+            (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+             const fmi2Real value[]))
+UNSUPPORTED(fmi2GetRealOutputDerivatives, "maxOutputDerivativeOrder=0",
+            (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+             fmi2Real value[]))
 FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
         fmi2Boolean noSetFMUStatePriorToCurrentPoint),
         (s->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))

@@ -6,7 +6,23 @@ units and a correct ``ModelStructure`` into ``modelDescription.xml``. The facade
 raises into PythonFMU (whose binary would turn any exception into fmi2Fatal and drop the
 instance): problems are logged with status fmi2Error and the call returns False, which the
 status shim turns into fmi2Error. Subclasses implement ``make_core`` (parameters to core,
-at exitInitializationMode) and ``step`` (inputs -> core -> outputs).
+at exitInitializationMode), ``evaluate`` and ``step``.
+
+Step semantics (FMI 2.0, 4.2.4): the outputs read at a communication point t are values at
+t. An output with direct feedthrough follows the inputs set at t: ``evaluate`` computes
+those outputs from the inputs and the state at t, on the first get after an input changed
+(and before ``doStep`` if nobody read them); ``step(t, h)`` then advances the state to
+t + h. A master that orders feedthrough (Gauss-Seidel: set inputs, get, doStep) thus closes
+a loop without delay through standard calls only; a Jacobi master (libcosim, FMPy's SSP
+runner: doStep all, then get and set) reads those outputs after doStep with the inputs
+of t still set, one step late. For such masters an FMU with feedthrough may offer
+``output_timing = "next_step"`` (``OUTPUT_TIMING``): doStep(t, h) publishes, from the
+inputs at t, the values for the step being entered at t + h, and no output follows the
+inputs within a step, so every master gives the same answer.
+
+In Initialization Mode a get computes the outputs at the start time from the values set so
+far, on a provisional core (masters such as libcosim pass initial values along in that
+mode); exitInitializationMode builds the core afresh from the final values.
 
 The base also keeps the FMI 2.0 co-simulation state machine (instantiated, initialization
 mode, step mode, terminated): a call out of order, an unknown value reference or one of
@@ -70,6 +86,19 @@ class Var:
         return "continuous" if isinstance(self.start, float) else "discrete"
 
 
+OUTPUT_TIMINGS = ("feedthrough", "next_step")
+
+
+def output_timing_parameter(next_step: str) -> Var:
+    """The ``output_timing`` parameter of an FMU with direct feedthrough; ``next_step`` says
+    what that FMU does in that timing."""
+    return Var("output_timing", "parameter", "feedthrough", "",
+               "feedthrough: outputs at t follow the inputs set at t (zero delay under a master "
+               "that orders feedthrough, e.g. tremorsim's Gauss-Seidel; one step late under a "
+               f"Jacobi master such as libcosim); next_step: {next_step} (the same answer under "
+               "every master)")
+
+
 class CosimFacade(Fmi2Slave):
     """Base class of every tremor-cosim FMU script (one thin subclass per FMU)."""
 
@@ -79,18 +108,26 @@ class CosimFacade(Fmi2Slave):
     NON_FINITE_INPUTS: frozenset[str] = frozenset()
     # |output| above its bound means the core diverged (units of the variable)
     OUTPUT_BOUNDS: dict[str, float] = {}
+    # canHandleVariableCommunicationStepSize: True only if every step size > 0 works
+    VARIABLE_STEP: bool = True
+    # answer gets in Initialization Mode from a provisional core (False for a core whose
+    # construction has side effects, such as connecting to a device)
+    PROVISIONAL_OUTPUTS: bool = True
     author = "tremor-cosim"
     license = "MIT"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        if self.resources:
+            follow_resources(type(self).__module__, self.resources)
         self.values: dict[str, Any] = {v.name: v.start for v in self.VARIABLES}
         self.spec = {v.name: v for v in self.VARIABLES}
         self.failed = False
         self.core = None
         self.start_time = 0.0
         self.fmi_state = INSTANTIATED
-        self._next_step_time: float | None = None
+        self.time = 0.0             # the current communication point (s)
+        self.stale = False          # an input changed since the feedthrough outputs were computed
         for var in self.VARIABLES:
             self._register(var)
         # value reference -> name, for the per-step getReal/setReal paths (no lambdas there)
@@ -101,6 +138,14 @@ class CosimFacade(Fmi2Slave):
                             if self.spec[name].causality == "input"}
         self.real_outputs = tuple(v.name for v in self.VARIABLES
                                   if v.causality == "output" and isinstance(v.start, float))
+        self.feedthrough_vrs = frozenset(
+            vr for vr, var in self.vars.items()
+            if self.spec[var.name].causality == "output" and self.spec[var.name].feedthrough != ())
+
+    @property
+    def next_step_timing(self) -> bool:
+        """True with ``output_timing = "next_step"`` (no output follows the inputs within a step)."""
+        return self.values.get("output_timing") == "next_step"
 
     def _register(self, var: Var) -> None:
         fmi_class = _TYPES[type(var.start)]
@@ -110,6 +155,8 @@ class CosimFacade(Fmi2Slave):
             variability=getattr(Fmi2Variability, var.fmi_variability),
             description=var.description or None,
             getter=lambda: values[name],
+            # the set_* entry points below bypass this setter (they check state, type and
+            # value); it refers to no instance, so a freed instance leaves no reference cycle
             setter=None if var.causality == "output" else lambda value: values.__setitem__(name, value)))
 
     # --- error reporting --------------------------------------------------------------
@@ -127,6 +174,10 @@ class CosimFacade(Fmi2Slave):
                 self.fail(problem)
         except ValueError as exc:
             self.fail(str(exc))
+        except ImportError as exc:  # a third-party package this feature needs is missing
+            from cosim_common.requirements import missing_module_message
+
+            self.fail(f"{where}: {missing_module_message(exc.name)}")
         except Exception as exc:  # a bug, not bad input: report it with its origin
             origin = traceback.extract_tb(exc.__traceback__)[-1]
             self.fail(f"{where}: {type(exc).__name__}: {exc} "
@@ -185,11 +236,30 @@ class CosimFacade(Fmi2Slave):
             problem = check(name, value)
             if problem:
                 self.fail(problem)
-            else:
-                self.values[name] = value
+                continue
+            if self.fmi_state == INITIALIZATION or (
+                    self.spec[name].causality == "input" and self.values[name] != value):
+                self.stale = True  # (an unchanged input leaves the outputs valid)
+            self.values[name] = value
 
     # --- FMI entry points (never raise: PythonFMU would report fmi2Fatal) ---------------
+    def _refresh(self, vrs) -> None:
+        """Compute the feedthrough outputs from the inputs set at the current time, once
+        per input change, when one of ``vrs`` is such an output."""
+        if not self.stale:
+            return
+        if self.fmi_state == INITIALIZATION:
+            if self.PROVISIONAL_OUTPUTS:
+                self.stale = False
+                self._provisional_outputs()
+            return
+        if self.core is not None and not self.failed and not self.feedthrough_vrs.isdisjoint(vrs):
+            self.stale = False
+            if self._guard(lambda: self.evaluate(self.time), f"get at t={self.time:g} s"):
+                self._outputs_sound(self.time)
+
     def get_real(self, vrs):
+        self._refresh(vrs)
         values, names = self.values, self.real_names
         try:
             return [values[names[vr]] for vr in vrs]  # PythonFMU converts each with PyFloat_AsDouble
@@ -197,12 +267,15 @@ class CosimFacade(Fmi2Slave):
             return self._get("fmi2GetReal", vrs, Real, float, math.nan)
 
     def get_integer(self, vrs):
+        self._refresh(vrs)
         return self._get("fmi2GetInteger", vrs, Integer, int, 0)
 
     def get_boolean(self, vrs):
+        self._refresh(vrs)
         return self._get("fmi2GetBoolean", vrs, Boolean, bool, False)
 
     def get_string(self, vrs):
+        self._refresh(vrs)
         return self._get("fmi2GetString", vrs, String, str, "")
 
     def set_real(self, vrs, values):
@@ -211,13 +284,19 @@ class CosimFacade(Fmi2Slave):
             # the per-step path (the controller's 120 preview values), for inputs only so that
             # no parameter bypasses its state check: one sum tells whether every value is
             # finite (a NaN or an infinity makes it non-finite; an overflow of large finite
-            # values only sends them down the checked path), one dict update stores them
+            # values only sends them down the checked path), one list comparison whether any
+            # changed (a changed one makes the feedthrough outputs stale), one dict update
+            # stores them
             if math.isfinite(sum(values)):
                 try:
-                    store.update(zip([self.input_reals[vr] for vr in vrs], values))
-                    return
+                    keys = [self.input_reals[vr] for vr in vrs]
                 except KeyError:
-                    pass  # a parameter, an output or an unknown reference: the checked path names it
+                    keys = None  # a parameter, an output or an unknown reference: the checked path names it
+                if keys is not None:
+                    if not self.stale and list(map(store.get, keys)) != list(values):
+                        self.stale = True
+                    store.update(zip(keys, values))
+                    return
         else:  # parameters: check state and causality
             return self._set("fmi2SetReal", vrs, values, Real, self._real_problem)
         names = self.settable_reals
@@ -228,6 +307,8 @@ class CosimFacade(Fmi2Slave):
             elif not math.isfinite(value) and name not in self.NON_FINITE_INPUTS:
                 self.fail(self._real_problem(name, value))
             else:
+                if store[name] != value:
+                    self.stale = True  # (an unchanged input leaves the outputs valid)
                 store[name] = value
 
     def _real_problem(self, name: str, value) -> str | None:
@@ -250,17 +331,27 @@ class CosimFacade(Fmi2Slave):
         if not math.isfinite(start_time):
             self.fail(f"fmi2SetupExperiment: startTime must be a finite number (s), got {start_time!r}")
             return
-        self.start_time = float(start_time)
+        self.start_time = self.time = float(start_time)
 
     def enter_initialization_mode(self):
         if self._in_state("fmi2EnterInitializationMode", INSTANTIATED):
             self.fmi_state = INITIALIZATION
+            self.stale = True
+
+    def _provisional_outputs(self) -> None:
+        """The outputs at the start time from the values set so far (Initialization Mode)."""
+        try:
+            self.core = self.make_core()
+            self.time = self.start_time
+            self.publish_initial_outputs()
+            self.evaluate(self.start_time)
+        except Exception:  # values still incomplete: exitInitializationMode reports the problem
+            self.core = None
 
     def exit_initialization_mode(self):
         if not self._in_state("fmi2ExitInitializationMode", INITIALIZATION):
             return
         self.fmi_state = STEPPING
-        self._next_step_time = self.start_time
         if not self.failed:
             self._guard(self._initialize, "exitInitializationMode")
 
@@ -276,8 +367,13 @@ class CosimFacade(Fmi2Slave):
         self.log("fmi2SetFMUstate is not supported by this FMU", Fmi2Status.error, "logStatusError")
 
     def _initialize(self) -> None:
+        if "output_timing" in self.values and self.values["output_timing"] not in OUTPUT_TIMINGS:
+            raise ValueError(f"output_timing must be one of {', '.join(OUTPUT_TIMINGS)}, "
+                             f"got {self.values['output_timing']!r}")
         self.core = self.make_core()
+        self.time = self.start_time
         self.publish_initial_outputs()
+        self.stale = bool(self.feedthrough_vrs)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self._in_state("fmi2DoStep", STEPPING):
@@ -290,17 +386,23 @@ class CosimFacade(Fmi2Slave):
         if problem:
             self.fail(f"fmi2DoStep: {problem}")
             return False
+        if self.stale:  # nobody read the feedthrough outputs since the inputs changed
+            self._refresh(self.feedthrough_vrs)
+            if self.failed:
+                return False
         if not self._guard(lambda: self.step(current_time, step_size), f"doStep at t={current_time:g} s"):
             return False
-        self._next_step_time = current_time + step_size
-        return self._outputs_sound(self._next_step_time)
+        self.time = current_time + step_size
+        # the state moved: outputs with feedthrough are recomputed on the next get
+        self.stale = bool(self.feedthrough_vrs)
+        return self._outputs_sound(self.time)
 
     def _step_problem(self, t: float, h: float) -> str | None:
         if not (math.isfinite(h) and h > 0.0):
             return f"communicationStepSize must be a finite number > 0 s, got {h!r}"
         if not math.isfinite(t):
             return f"currentCommunicationPoint must be a finite number (s), got {t!r}"
-        expected = self._next_step_time
+        expected = self.time
         if abs(t - expected) > 1e-9 * max(1.0, abs(expected)):
             return (f"currentCommunicationPoint must continue from the last step at {expected:.9g} s "
                     f"(no jumps), got {t:.9g} s")
@@ -330,11 +432,51 @@ class CosimFacade(Fmi2Slave):
         raise NotImplementedError
 
     def publish_initial_outputs(self) -> None:
-        """Write the outputs that hold after initialisation (default: keep start values)."""
+        """Write the outputs without feedthrough that hold after initialisation (default:
+        keep start values)."""
+
+    def evaluate(self, current_time: float) -> None:
+        """Write the outputs with direct feedthrough from the inputs and the state at
+        ``current_time``, without advancing; may run several times at one time (restore
+        what an earlier call at the same time changed). Default: none to compute."""
+
+    def redo_safely(self, current_time: float, compute) -> None:
+        """Run ``compute()``, which takes the inputs of ``current_time`` into a stateful core,
+        once per input change: a repeat at the same time starts again from a copy of the
+        core taken before the first (for cores with no undo of their own)."""
+        import copy
+
+        redo = getattr(self, "_redo", None)
+        if redo is not None and redo[0] == current_time:
+            self.core = copy.deepcopy(redo[1])
+        else:
+            self._redo = (current_time, copy.deepcopy(self.core))
+        compute()
 
     def step(self, current_time: float, step_size: float) -> None:
-        """Read inputs, advance the core from ``current_time`` by ``step_size``, write outputs."""
+        """Advance the core from ``current_time`` by ``step_size`` (after ``evaluate`` at
+        ``current_time``); write the outputs without feedthrough, values at the new time."""
         raise NotImplementedError
+
+
+def follow_resources(script_module: str, resources: str) -> None:
+    """Point this FMU's code package (``<namespace>``, its script ``<namespace>_fmu``) at the
+    resources folder of the instance being created. PythonFMU imports a script once per
+    process: a later instance of the same build, unpacked elsewhere (the first folder
+    perhaps deleted, as FMPy's ``simulate_fmu`` does), would otherwise import the modules
+    it has not loaded yet from the first folder."""
+    import sys
+    from pathlib import Path
+
+    if not script_module.endswith("_fmu"):
+        return
+    namespace = script_module[:-len("_fmu")]
+    root = Path(resources) / namespace
+    if namespace not in sys.modules or not root.is_dir():
+        return
+    for name, module in list(sys.modules.items()):
+        if (name == namespace or name.startswith(namespace + ".")) and hasattr(module, "__path__"):
+            module.__path__[:] = [str(root.joinpath(*name.split(".")[1:]))]
 
 
 def parameters_from_settings(settings_class) -> tuple[Var, ...]:

@@ -21,6 +21,8 @@ class DeviceBridgeFacade(CosimFacade):
     description = ("Hardware-in-the-loop bridge: the WristPlant's torques sent to a device over UDP, its "
                    "joint angles and rates back, one datagram each way per step (sequence numbers, "
                    "timestamps, watchdog). tremor-cosim.")
+    VARIABLE_STEP = False  # the device is told one step size
+    PROVISIONAL_OUTPUTS = False  # building the core connects to the device
     VARIABLES = (
         *(Var(f"tau_exo_{axis}", "input", 0.0, "N.m", f"exoskeleton torque command {AXIS_WORDS[axis]}")
           for axis in AXES),

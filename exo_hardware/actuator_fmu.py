@@ -22,6 +22,7 @@ class ActuatorFacade(CosimFacade):
     description = ("Actuator: commanded to applied exoskeleton torque through a dead time, a "
                    "first-order motor and transmission lag with torque and torque-rate saturation, "
                    "and Coulomb and viscous friction; direct-drive and cable-drive presets. tremor-cosim.")
+    VARIABLE_STEP = False  # the command is held over sample_time
     VARIABLES = (
         *(Var(name, "input", 0.0, "N.m", f"commanded torque {AXIS_WORDS[axis]}") for name, axis in zip(COMMANDS, AXES)),
         *(Var(name, "input", 0.0, "rad/s", f"joint rate {AXIS_WORDS[axis]} (for the friction)")
@@ -35,11 +36,16 @@ class ActuatorFacade(CosimFacade):
     def make_core(self):
         return ActuatorCore(settings_from_parameters(ActuatorSettings, self.values), self.start_time)
 
+    def evaluate(self, current_time: float) -> None:
+        self.redo_safely(current_time, lambda: self._apply(current_time))
+
+    def _apply(self, current_time: float) -> None:
+        v = self.values
+        torque = self.core.make_step(current_time, [v[n] for n in COMMANDS], [v[n] for n in RATES])
+        v["tau_exo_rud"], v["tau_exo_fe"] = torque.tolist()
+
     def step(self, current_time: float, step_size: float) -> None:
         h = self.core.settings.sample_time
         if not math.isclose(step_size, h, rel_tol=1e-9):
             raise ValueError(f"communicationStepSize must equal sample_time = {h:g} s (the "
                              f"command is held over it), got {step_size!r}")
-        v = self.values
-        torque = self.core.make_step(current_time, [v[n] for n in COMMANDS], [v[n] for n in RATES])
-        v["tau_exo_rud"], v["tau_exo_fe"] = torque.tolist()

@@ -34,14 +34,11 @@ class SensorsFacade(CosimFacade):
           for name, axis in zip(RATES, AXES)),
         *parameters_from_settings(SensorSettings),
     )
-    _initial_published = False  # the first step keeps the reading published at initialisation
-
     def make_core(self):
         return SensorsCore(settings_from_parameters(SensorSettings, self.values), self.start_time)
 
-    def publish_initial_outputs(self) -> None:
-        self._publish(self.start_time)
-        self._initial_published = True
+    def evaluate(self, current_time: float) -> None:
+        self.redo_safely(current_time, lambda: self._publish(current_time))
 
     def _publish(self, t: float) -> None:
         v = self.values
@@ -50,8 +47,4 @@ class SensorsFacade(CosimFacade):
             v[f"{prefix}_rud"], v[f"{prefix}_fe"] = row.tolist()
 
     def step(self, current_time: float, step_size: float) -> None:
-        if self._initial_published and current_time <= self.start_time:
-            self._initial_published = False   # the reading at the start time is already out
-            return
-        self._initial_published = False
-        self._publish(current_time)
+        """The reading of ``current_time`` was taken on get (``evaluate``)."""

@@ -2,13 +2,17 @@
 communication points ``t_k = t0 + k*h`` on FMPy's ``FMU2Slave`` / ``FMU3Slave``
 (``orchestrator.fmi_connections``).
 
-Order within a step (Gauss-Seidel, the default): an FMU whose outputs depend directly on
-its inputs (declared in the model description) steps before the FMUs it feeds, and those
-read its fresh outputs; every other output is a value at the communication point t_k, so
-its consumers read it as it was at the start of the step. For the loop of the thesis this
-gives: sources and predictor, then the controller (reads the plant state at t_k, writes
-u_k), then the plant (integrates t_k -> t_k+1 with u_k held): no extra delay. With
-``algorithm = "jacobi"`` every FMU reads the values of the start of the step.
+Order within a step (Gauss-Seidel, the default), by FMI 2.0's step semantics: outputs read
+at t_k are values at t_k; an output with direct feedthrough (declared in the model
+description) follows the inputs set at t_k. Each FMU in turn gets its inputs, gives its
+feedthrough outputs (computed on get from those inputs), then steps t_k -> t_k+1; an FMU
+whose feedthrough outputs feed others comes before them. Outputs without feedthrough are
+read after doStep: values at t_k+1, for the next step. For the loop of the thesis: sources
+(values at t_k), the predictor (forecast from the sample at t_k), the controller (reads the
+plant state at t_k, gives u_k), the plant (integrates t_k -> t_k+1 with u_k held): no
+extra delay, through standard calls only. With ``algorithm = "jacobi"`` (libcosim's and
+FMPy's SSP runner's order) every FMU steps first, then all outputs are read and passed on:
+a feedthrough output then reaches its consumers one step late.
 
 Per FMU and step the master makes one set call for its connected Real inputs and one get
 call for its needed Real outputs, on ctypes arrays prepared once; recorded Integer or
@@ -56,12 +60,10 @@ class _OutputGroup:
     read: object               # callable filling ``values``
     values: object             # the ctypes array
     slots: np.ndarray          # table slot of each value
-    fresh: np.ndarray          # bool: visible within the same step (direct feedthrough)
+    fresh: bool                # direct feedthrough: read before doStep, at t_k
 
     def __post_init__(self):
         self.view = np.ctypeslib.as_array(self.values)  # the same memory, as numpy
-        self.fresh_index, self.fresh_slots = np.flatnonzero(self.fresh), self.slots[self.fresh]
-        self.held_index, self.held_slots = np.flatnonzero(~self.fresh), self.slots[~self.fresh]
 
 
 @dataclass
@@ -245,12 +247,13 @@ class CoSimulation:
         jacobi = self.scenario.algorithm == "jacobi"
         rt.outputs = []
         for fmi_type in ("Real", "Integer", "Boolean"):
-            keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type]
-            if keys:
-                values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
-                rt.outputs.append(_OutputGroup(
-                    read, values, np.array([self._slots[key] for key in keys], dtype=np.intp),
-                    np.array([bool(variables[v].feedthrough) and not jacobi for _, v in keys], dtype=bool)))
+            for fresh in (True, False):
+                keys = [key for key in self._slots if key[0] == name and variables[key[1]].type == fmi_type
+                        and bool(variables[key[1]].feedthrough and not jacobi) == fresh]
+                if keys:
+                    values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
+                    rt.outputs.append(_OutputGroup(
+                        read, values, np.array([self._slots[key] for key in keys], dtype=np.intp), fresh))
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -272,21 +275,24 @@ class CoSimulation:
         try:
             for i, name in enumerate(self.order):
                 rt = self.runtimes[name]
+                t_start = time.perf_counter()
                 if rt.in_view is not None:
                     np.take(start, rt.in_slots, out=rt.in_view)
                     function = "set inputs"
                     rt.send_inputs()
-                function = "doStep"
-                t_start = time.perf_counter()
-                rt.fmu.do_step(t, h)
-                self.dostep_times[i] = time.perf_counter() - t_start
                 function = "get outputs"
                 for group in rt.outputs:
-                    group.read()
-                    if group.fresh_index.size:
-                        table[group.fresh_slots] = group.view[group.fresh_index]
-                    if group.held_index.size:  # a copy: the next read refills the view
-                        pending.append((group.held_slots, group.view[group.held_index]))
+                    if group.fresh:  # computed from the inputs just set: values at t_k
+                        group.read()
+                        table[group.slots] = group.view
+                function = "doStep"
+                rt.fmu.do_step(t, h)
+                function = "get outputs"
+                for group in rt.outputs:
+                    if not group.fresh:  # values at t_k+1, passed on after this step (a copy:
+                        group.read()     # the next read refills the view)
+                        pending.append((group.slots, group.view.copy()))
+                self.dostep_times[i] = time.perf_counter() - t_start
         except FMICallException as exc:
             self._pending.clear()
             label = f"fmi{rt.fmu.version}DoStep" if function == "doStep" else function

@@ -34,11 +34,12 @@ import difflib
 import math
 import re
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
 from orchestrator.scenario_types import (Connection, FmuInstance, FmuInterface, ScenarioError, Scenario, Variable,
-                                         read_interface)
+                                         read_interface, same_unit)
 from orchestrator.ssp import read_ssp_definition
 
 __all__ = ["Catalogue", "Connection", "FmuInstance", "FmuInterface", "Scenario", "ScenarioError", "Variable",
@@ -78,14 +79,18 @@ class Catalogue(Protocol):
 
 
 def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
-                  catalogue: Catalogue | None = None) -> Scenario:
+                  catalogue: Catalogue | None = None, swaps: dict[str, str] | None = None,
+                  drop_missing: bool = False) -> Scenario:
     """Load a scenario from a TOML file, an SSP archive (.ssp) or an SSD file (.ssd), or,
     with a ``catalogue``, a scenario it names.
 
     ``overrides`` set values before validation: ``{"stop_time": 5.0}`` for a top-level key,
     ``{"plant.hand_preset": "p95_male"}`` for an FMU instance's parameter. An instance's
     ``fmu`` is a path to an .fmu file (relative to the scenario's folder) or a name the
-    ``catalogue`` resolves.
+    ``catalogue`` resolves. ``swaps`` replace instances' FMUs: ``{"plant": "WristPlantC.fmu"}``
+    (a path, or a name the ``catalogue`` resolves). The parameters the new FMU lacks, and the
+    connections and recorded signals of variables it lacks, are a ScenarioError listing them,
+    or with ``drop_missing`` dropped and listed in the notes.
     """
     path = resolve_scenario_path(source, catalogue)
     if path.suffix in (".ssp", ".ssd"):
@@ -98,7 +103,63 @@ def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
         definition.setdefault("name", path.stem)
         base = path.parent
     apply_overrides(definition, overrides or {}, str(path))
-    return scenario_from_definition(definition, base, path, catalogue)
+    notes = apply_swaps(definition, swaps or {}, drop_missing, str(path), catalogue)
+    scenario = scenario_from_definition(definition, base, path, catalogue)
+    return replace(scenario, notes=tuple(notes) + scenario.notes) if notes else scenario
+
+
+def apply_swaps(definition: dict, swaps: dict[str, str], drop_missing: bool, source: str,
+                catalogue: Catalogue | None = None) -> list[str]:
+    """Put each swapped FMU in its instance; return the notes of what was dropped."""
+    import fnmatch
+
+    problems, notes = [], []
+    fmus = definition.get("fmus", {})
+    for instance, fmu in swaps.items():
+        entry = fmus.get(instance)
+        if not isinstance(entry, dict):
+            problems.append(f"swap {instance}={fmu}: no FMU instance {instance!r}{_suggest(instance, fmus)}")
+            continue
+        try:
+            interface = read_interface(resolve_fmu_source(str(fmu), Path.cwd(), catalogue))
+        except (FileNotFoundError, KeyError, OSError) as exc:
+            problems.append(f"swap {instance}={fmu}: {exc.args[0] if exc.args else exc}")
+            continue
+        entry["fmu"] = str(interface.path.resolve())
+        lacking = [name for name in entry.get("parameters", {}) if name not in interface.variables]
+        dead = []
+        for connection in definition.get("connections", []):
+            for side in ("from", "to"):
+                endpoint = connection.get(side) if isinstance(connection, dict) else None
+                if isinstance(endpoint, str) and endpoint.split(".", 1)[0] == instance and "." in endpoint:
+                    pattern = endpoint.split(".", 1)[1]
+                    if not fnmatch.filter(interface.variables, pattern):
+                        dead.append(connection)
+        record = definition.get("record")
+        unrecorded = [r for r in record if isinstance(r, str) and r.split(".", 1)[0] == instance and "." in r
+                      and not fnmatch.filter(interface.variables, r.split(".", 1)[1])] if isinstance(record, list) else []
+        what = [f"parameter(s) {', '.join(lacking)}"] if lacking else []
+        if unrecorded:
+            what.append(f"recorded signal(s) {', '.join(unrecorded)}")
+        if dead:
+            what.append("connection(s) " + ", ".join(f"{c['from']} -> {c['to']}" for c in dead))
+        if not what:
+            continue
+        if not drop_missing:
+            problems.append(f"swap {instance}={fmu}: {interface.model_name} has no variable for the "
+                            f"{' and the '.join(what)}; drop them with --drop-missing (check that the "
+                            "scenario still means what it says without them)")
+            continue
+        for name in lacking:
+            del entry["parameters"][name]
+        definition["connections"] = [c for c in definition.get("connections", []) if c not in dead]
+        if unrecorded:
+            definition["record"] = [r for r in record if r not in unrecorded]
+        notes.append(f"{instance}: swapped to {interface.path.name}, which lacks them: dropped the "
+                     + " and the ".join(what))
+    if problems:
+        raise ScenarioError(problems, source)
+    return notes
 
 
 def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) -> None:
@@ -399,8 +460,9 @@ def _check_pair(src: FmuInstance, output: str, dst: FmuInstance, input_: str, wh
         problems.append(f"{where}: type mismatch, {out_var.type} output into {in_var.type} input")
     elif out_var.type != "Real":
         problems.append(f"{where}: only Real variables can be connected, got {out_var.type}")
-    if out_var.unit and in_var.unit and out_var.unit != in_var.unit:
-        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input")
+    if out_var.unit and in_var.unit and not same_unit(src.interface, out_var.unit, dst.interface, in_var.unit):
+        problems.append(f"{where}: unit mismatch, {out_var.unit} output into {in_var.unit} input "
+                        "(not the same base units)")
 
 
 def _check_inputs_fed_once(connections: list[Connection], instances, problems) -> None:

@@ -46,6 +46,9 @@ class FmuInterface:
     guid: str
     model_identifier: str
     variables: dict[str, Variable]
+    # unit name -> (exponents of kg, m, s, A, K, mol, cd, rad; factor, offset), from the
+    # model description's UnitDefinitions
+    unit_bases: dict[str, tuple] = field(default_factory=dict)
 
     def outputs(self) -> list[Variable]:
         return [v for v in self.variables.values() if v.causality == "output"]
@@ -116,4 +119,34 @@ def read_interface(path: Path) -> FmuInterface:
                                      v.unit or (v.declaredType.unit if v.declaredType else "") or "",
                                      v.start, v.name in feedthrough)
     identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
-    return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables)
+    unit_bases = {}
+    for unit in getattr(md, "unitDefinitions", None) or []:
+        base = unit.baseUnit
+        if base is not None:
+            unit_bases[unit.name] = tuple(getattr(base, k, 0) or 0 for k in BASE_UNIT_KEYS) + (
+                float(getattr(base, "factor", 1.0) or 1.0), float(getattr(base, "offset", 0.0) or 0.0))
+    return FmuInterface(Path(path), md.modelName, md.fmiVersion, md.guid, identifier, variables, unit_bases)
+
+
+BASE_UNIT_KEYS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def unit_base(interface: FmuInterface, unit: str) -> tuple | None:
+    """The base units of ``unit`` as ``interface`` defines them, else as this project
+    spells SI units (``N.m``, also written ``N*m``), else None (unknown)."""
+    if unit in interface.unit_bases:
+        return interface.unit_bases[unit]
+    from cosim_common.fmu_build import UNIT_BASE
+
+    known = UNIT_BASE.get(unit) or UNIT_BASE.get(unit.replace("*", "."))
+    if known is None:
+        return None
+    return tuple(known.get(k, 0) for k in BASE_UNIT_KEYS) + (1.0, 0.0)
+
+
+def same_unit(a: FmuInterface, unit_a: str, b: FmuInterface, unit_b: str) -> bool:
+    """Equal names, or the same base units (``N*m`` and ``N.m``: kg m^2 s^-2)."""
+    if unit_a == unit_b:
+        return True
+    base_a, base_b = unit_base(a, unit_a), unit_base(b, unit_b)
+    return base_a is not None and base_a == base_b

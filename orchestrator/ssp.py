@@ -1,11 +1,18 @@
 """SSP 1.0 export and import of scenarios (System Structure and Parameterization).
 
 ``export_ssp`` writes a standard ``.ssp`` archive: ``SystemStructure.ssd`` (one system whose
-components are the scenario's FMU instances, with their connectors, units, inline
-parameter values and connections; start and stop time in ``DefaultExperiment``), and the
-FMUs under ``resources/``. What SSP 1.0 has no element for (communication step size,
-master algorithm, seed, recorded signals) travels in an ``ssc:Annotation`` of type
-``org.tremor-cosim.experiment``; other tools ignore it and use their own master settings.
+components are the scenario's FMU instances, with their connectors, units and
+connections), and the FMUs under ``resources/``. Every value the master would set is an
+inline parameter binding: the scenario's parameters, the scenario seed of every FMU with a
+``seed`` parameter, and ``output_timing = "next_step"`` for every FMU that offers it
+(unless the scenario sets it), so that no output follows the inputs within a step and a
+Jacobi master (libcosim, FMPy's SSP runner) gives the answer ``tremorsim run`` gives for
+the same bindings. Start and stop time are in ``DefaultExperiment``; the communication step
+(which SSP 1.0 has no attribute for, and which every FMU's own ``DefaultExperiment``
+states) is also in libcosim's ``com.opensimulationplatform`` annotation of it
+(``osp:FixedStepAlgorithm baseStepSize``), so ``CosimExecution.from_ssp_file(path)`` runs
+it as is. The master algorithm and the recorded signals travel in an ``ssc:Annotation`` of
+type ``org.tremor-cosim.experiment``; other tools ignore it.
 
 ``read_ssp_definition`` reads an ``.ssp`` archive or a plain ``.ssd`` file (FMU sources
 relative to it) back into the same definition a TOML scenario gives, so ``tremorsim run``
@@ -27,9 +34,23 @@ SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV}
 ANNOTATION = "org.tremor-cosim.experiment"
+OSP_ANNOTATION = "com.opensimulationplatform"
+OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 FMU_MIME = "application/x-fmu-sharedlibrary"
-for _prefix, _uri in NS.items():
+for _prefix, _uri in {**NS, "osp": OSP}.items():
     ET.register_namespace(_prefix, _uri)
+
+
+def bound_parameters(scenario: Scenario, inst) -> dict:
+    """Every parameter value the master sets on ``inst``: the scenario's, the seed, and
+    the timing that gives the same answer under every master (see the module doc)."""
+    parameters = dict(inst.parameters)
+    variables = inst.interface.variables
+    if "seed" in variables and "seed" not in parameters:
+        parameters["seed"] = scenario.seed
+    if "output_timing" in variables and "output_timing" not in parameters:
+        parameters["output_timing"] = "next_step"
+    return parameters
 
 
 class SspError(ValueError):
@@ -69,12 +90,13 @@ def export_ssp(scenario: Scenario, out_path: Path) -> Path:
                 if var.type == "Real" and var.unit:
                     type_element.set("unit", var.unit)
                     units.add(var.unit)
-        if inst.parameters:
+        bound = bound_parameters(scenario, inst)
+        if bound:
             bindings = ET.SubElement(component, _q("ssd", "ParameterBindings"))
             values = ET.SubElement(ET.SubElement(bindings, _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues"))
             parameter_set = ET.SubElement(values, _q("ssv", "ParameterSet"), version="1.0", name=inst.name)
             parameters = ET.SubElement(parameter_set, _q("ssv", "Parameters"))
-            for name, value in inst.parameters.items():
+            for name, value in bound.items():
                 var = inst.interface.variables[name]
                 parameter = ET.SubElement(parameters, _q("ssv", "Parameter"), name=name)
                 ET.SubElement(parameter, _q("ssv", var.type), value=_ssv_text(var.type, value))
@@ -87,8 +109,12 @@ def export_ssp(scenario: Scenario, out_path: Path) -> Path:
         for unit in sorted(units):
             unit_element = ET.SubElement(units_element, _q("ssc", "Unit"), name=unit)
             ET.SubElement(unit_element, _q("ssc", "BaseUnit"), {k: str(e) for k, e in UNIT_BASE.get(unit, {}).items()})
-    ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(scenario.start_time),
-                  stopTime=repr(scenario.stop_time))
+    default = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(scenario.start_time),
+                            stopTime=repr(scenario.stop_time))
+    osp = ET.SubElement(ET.SubElement(default, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                        type=OSP_ANNOTATION)
+    ET.SubElement(ET.SubElement(osp, f"{{{OSP}}}Algorithm"), f"{{{OSP}}}FixedStepAlgorithm",
+                  baseStepSize=repr(scenario.step_size))
     annotation = ET.SubElement(ET.SubElement(root, _q("ssd", "Annotations")), _q("ssc", "Annotation"), type=ANNOTATION)
     experiment = ET.SubElement(annotation, "Experiment", stepSize=repr(scenario.step_size),
                                algorithm=scenario.algorithm, seed=str(scenario.seed))
@@ -162,6 +188,10 @@ def read_ssp_definition(path: Path) -> tuple[dict, Path]:
         for key, attribute in (("start_time", "startTime"), ("stop_time", "stopTime")):
             if experiment.get(attribute) is not None:
                 definition[key] = float(experiment.get(attribute))
+    osp = root.find(f"ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/"
+                    "osp:Algorithm/osp:FixedStepAlgorithm", {**NS, "osp": OSP})
+    if osp is not None and osp.get("baseStepSize") is not None:
+        definition["step_size"] = float(osp.get("baseStepSize"))
     ours = root.find(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION}']/Experiment", NS)
     if ours is not None:
         definition["step_size"] = float(ours.get("stepSize"))

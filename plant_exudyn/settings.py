@@ -44,9 +44,10 @@ class PlantSettings:
     tremor_hold: str = setting(ZERO_ORDER, "", "tremor torque inside a step: zero_order (held) or first_order "
                                "(ramped with dtau_tremor_*, each internal step at its midpoint value)")
     internal_step: float = setting(MAX_INTERNAL_STEP, "s",
-                              "largest RK4 step inside a macro step, (0, 1e-3] and <= macro step")
+                              "largest RK4 step inside a macro step, (0, 1e-3] (a shorter macro step is one RK4 step)")
     exo_internal_step: float = setting(2.5e-3, "s", "split wrist or with_exoskeleton: largest "
-                                       "generalized-alpha step inside a macro step, (0, 5e-3] and <= macro step")
+                                       "generalized-alpha step inside a macro step, (0, 5e-3] (a shorter macro "
+                                       "step is one step)")
     gravity_x: float = setting(DEFAULT_GRAVITY[0], "m/s2", "gravity along forearm x (across), [-100, 100]")
     gravity_y: float = setting(DEFAULT_GRAVITY[1], "m/s2", "gravity along forearm y (distal), [-100, 100]")
     gravity_z: float = setting(DEFAULT_GRAVITY[2], "m/s2", "gravity along forearm z (up), [-100, 100]")

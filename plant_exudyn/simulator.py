@@ -299,7 +299,8 @@ class WristPlantSimulator:
         return "exo_internal_step" if self._implicit else "internal_step"
 
     def internal_steps(self, h: float) -> int:
-        """Number of integrator steps used for a macro step ``h`` (s)."""
+        """Number of integrator steps used for a macro step ``h`` (s): the fewest whose
+        length is at most the internal step (one step of h when h is shorter)."""
         return max(1, math.ceil(h / getattr(self.settings, self.step_setting) - 1e-9))
 
     def make_step(self, t: float, tau_exo, tau_tremor=(0.0, 0.0), tau_user=(0.0, 0.0),
@@ -324,10 +325,6 @@ class WristPlantSimulator:
             h = self._h
         else:  # a new step size: the caller's h, free of the subtraction's last-digit rounding
             h = float(f"{h:.12g}")
-        name = self.step_setting
-        if h < getattr(self.settings, name) * (1.0 - 1e-12):
-            raise ValueError(f"{name} must be in (0, {h:g}] s (not longer than the macro "
-                             f"step), got {getattr(self.settings, name)!r}")
         if self._h is None or h != self._h:
             self._t_base, self._k, self._h = self.time, 0, h
         wrist = [float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]

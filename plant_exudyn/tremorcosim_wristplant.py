@@ -9,9 +9,17 @@ Why it looks like this (PythonFMU 0.7):
 * it also releases one reference to this module's namespace per instantiation that it
   never took; the method below holds one (via its globals) in the class PythonFMU keeps,
   which balances it. Without any function defined here the module is freed after a few
-  instances and the host crashes.
+  instances and the host crashes;
+* it checks the packages the FMU needs before importing them (``cosim_common.requirements``),
+  so a missing or wrong one is one fmi2Error naming it, not an import traceback.
 """
-from plant_exudyn.wristplant_fmu import WristPlantFacade
+from cosim_common.requirements import missing_requirement, unavailable_facade
+
+_problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
+if _problem:
+    WristPlantFacade = unavailable_facade(_problem)
+else:
+    from plant_exudyn.wristplant_fmu import WristPlantFacade
 
 
 class WristPlant(WristPlantFacade):

@@ -129,6 +129,12 @@ class TremorHistory:
         self._next = i + 1 if i + 1 < self.length else 0
         self.samples_seen += 1
 
+    def replace_newest(self, sample) -> None:
+        """Overwrite the newest sample (its time's input changed)."""
+        i = self._next - 1 if self._next > 0 else self.length - 1
+        self._buffer[i] = sample
+        self._buffer[i + self.length] = sample
+
     def last(self, count: int) -> np.ndarray:
         """The newest ``count`` samples (count, axes), oldest first (a view: copy to keep)."""
         end = self._next + self.length
@@ -187,8 +193,9 @@ class OracleForecast:
     """Backend ``oracle``: the true future tremor as given (an upper bound only
     simulations have: no sensor sees the future)."""
 
-    def __init__(self, horizon: int, axes: int = 2):
+    def __init__(self, horizon: int, axes: int = 2, lead_samples: int = 0):
         self.shape = (horizon, axes)
+        self.lead = lead_samples
         self._future = None
 
     def set_future(self, future) -> None:
@@ -199,6 +206,8 @@ class OracleForecast:
         future = np.asarray(future, dtype=float)
         if future.shape != self.shape:
             raise ValueError(f"the true future tremor must have shape {self.shape}, got {future.shape}")
+        if self.lead:  # t + (1 + lead) h ..: the samples past t + N h are not given, hold the last
+            future = np.vstack([future[self.lead:], np.repeat(future[-1:], self.lead, axis=0)])
         self._future = future
 
     def ready(self, history: TremorHistory) -> bool:
@@ -213,25 +222,26 @@ class DelayedNetworkForecast:
     checkpoint's forecasts d+1 .. d+N past it are t + h .. t + N h, so a checkpoint with a
     horizon of at least N + d serves (one long-horizon model serves several delays)."""
 
-    def __init__(self, settings: PredictorSettings, delay_samples: int):
+    def __init__(self, settings: PredictorSettings, delay_samples: int, lead_samples: int = 0):
         from tremor_networks.checkpoint import load_checkpoint
         from tremor_networks.forecaster import NetworkForecast
         from tremor_networks.models import resolve_model
 
         path = resolve_model(settings.model_file)
         checkpoint = load_checkpoint(path)
-        needed = PREVIEW_STEPS + delay_samples
+        needed = PREVIEW_STEPS + delay_samples + lead_samples
         if checkpoint.horizon < needed:
+            lead = f" and {lead_samples} sample(s) ahead (output_timing next_step)" if lead_samples else ""
             raise ValueError(f"model_file {path.name} forecasts {checkpoint.horizon} samples, but "
-                             f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples need at "
-                             f"least {needed}")
+                             f"{PREVIEW_STEPS} samples behind a tremor_delay of {delay_samples} samples{lead} "
+                             f"need at least {needed}")
         self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
                                        settings.nn_engine, settings.nn_adapt, settings.nn_adapt_rate,
                                        weights=settings.nn_weights)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")
-        self.rows = slice(delay_samples, needed)
+        self.rows = slice(delay_samples + lead_samples, needed)
 
     def ready(self, history) -> bool:
         return self.network.ready(history)
@@ -247,25 +257,28 @@ class TremorPredictorCore:
         settings: common options (validated here, with ``bmflc``).
         bmflc: BMFLC options (used by backend ``bmflc``; validated whatever the backend,
             so a bad value is never silently carried along).
+        lead_samples: forecast ``lead_samples`` samples further: rows for
+            t + (1 + lead) h .. t + (N + lead) h (1: the preview of the step being entered,
+            published one step early for a master without feedthrough).
         start_time: the time of the first sample (s); None: whatever the first step says.
     """
 
     def __init__(self, settings: PredictorSettings, bmflc: BmflcSettings | None = None,
-                 start_time: float | None = None):
+                 lead_samples: int = 0, start_time: float | None = None):
         bmflc = BmflcSettings() if bmflc is None else bmflc
         ProblemList(settings.validate(bmflc)).raise_if_any("predictor settings")
         self.settings = settings
         self.history = TremorHistory(settings.history_length, len(AXES))
         unmeasured = settings.unmeasured_samples
         if settings.backend == "bmflc":
-            self.backend = BmflcForecast(bmflc, settings.sample_time, PREVIEW_STEPS, settings.tremor_delay,
-                                         unmeasured)
+            self.backend = BmflcForecast(bmflc, settings.sample_time, PREVIEW_STEPS,
+                                         settings.tremor_delay + lead_samples * settings.sample_time, unmeasured)
         elif settings.backend == "hold":
             self.backend = HoldForecast(PREVIEW_STEPS, unmeasured)
         elif settings.backend == "oracle":
-            self.backend = OracleForecast(PREVIEW_STEPS)
+            self.backend = OracleForecast(PREVIEW_STEPS, lead_samples=lead_samples)
         elif settings.backend == "nn":
-            self.backend = DelayedNetworkForecast(settings, unmeasured)
+            self.backend = DelayedNetworkForecast(settings, unmeasured, lead_samples)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
         self._next_time = start_time
@@ -280,16 +293,23 @@ class TremorPredictorCore:
         """True once the backend forecasts from data (False: it outputs zeros)."""
         return self.backend.ready(self.history)
 
-    def make_step(self, t: float, tremor, future=None) -> np.ndarray:
+    def make_step(self, t: float, tremor, future=None, replace: bool = False) -> np.ndarray:
         """Take the observed tremor sample available at ``t`` (s), [RUD, FE] (N*m), and for
         the oracle the true tremor at t + h .. t + N h, (N, 2); return the forecast for
         t + h .. t + N h, shape (N, 2) (N*m; a view valid until the next step). Samples
-        come one ``sample_time`` apart: a jump in ``t`` raises ValueError."""
-        if self._next_time is not None and abs(t - self._next_time) > 1e-9 * max(1.0, abs(t)):
-            raise ValueError(f"t must be {self._next_time:.9g} s (one sample after the last, no jumps), "
-                             f"got {t:.9g} s")
-        self._next_time = t + self.settings.sample_time
-        self.history.push(tremor)
+        come one ``sample_time`` apart: a jump in ``t`` raises ValueError. ``replace``: the
+        sample replaces the newest one (the same time's input changed)."""
+        h = self.settings.sample_time
+        if self._next_time is not None:
+            expected = self._next_time - h if replace else self._next_time
+            if abs(t - expected) > 1e-9 * max(1.0, abs(t)):
+                raise ValueError(f"t must be {expected:.9g} s (one sample after the last, no jumps), "
+                                 f"got {t:.9g} s")
+        if replace:
+            self.history.replace_newest(tremor)
+        else:
+            self._next_time = t + h
+            self.history.push(tremor)
         if self.needs_future:
             self.backend.set_future(future)
         return self.backend.forecast(self.history)

@@ -4,7 +4,13 @@ It defines nothing else on purpose; ``plant_exudyn/tremorcosim_wristplant.py`` e
 why (PythonFMU re-executes the script at every instantiation, keeps what it defines, and
 over-releases the module namespace unless a function is defined here).
 """
-from predictor_fmu.tremorpredictor_fmu import TremorPredictorFacade
+from cosim_common.requirements import missing_requirement, unavailable_facade
+
+_problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
+if _problem:
+    TremorPredictorFacade = unavailable_facade(_problem)
+else:
+    from predictor_fmu.tremorpredictor_fmu import TremorPredictorFacade
 
 
 class TremorPredictor(TremorPredictorFacade):

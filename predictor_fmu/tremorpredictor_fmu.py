@@ -1,11 +1,14 @@
 """TremorPredictor FMU facade: the tremor predictor core as an FMI 2.0 co-simulation slave.
 
-Timing: the inputs set before ``doStep(t, h)`` are the observed sample available at t
-(connect the TremorSource's ``tau_tremor_obs_*``, measured ``tremor_delay`` s earlier, never
-its true ``tau_tremor_*``, which the plant integrates over this very step); after that
-step ``pred_tremor_*[k]`` is the forecast for t + k h (k = 1..20), ready for the
-controller's step at t (Gauss-Seidel order of the loop). Hence the outputs are declared
-with direct feedthrough. The ``oracle`` backend reads the true future tremor
+Timing: the inputs set at t are the observed sample available at t (connect the
+TremorSource's ``tau_tremor_obs_*``, measured ``tremor_delay`` s earlier, never its true
+``tau_tremor_*``, which the plant integrates over this very step). With
+``output_timing = "feedthrough"`` (default) ``pred_tremor_*[k]`` read at t is the forecast
+for t + k h (k = 1..20) from the samples up to t, computed on get: ready for the
+controller's command at t under a Gauss-Seidel master; the outputs are declared with
+direct feedthrough. With ``"next_step"`` ``doStep(t, h)`` takes the sample at t and
+publishes the forecast for the step being entered, t + h + k h: what a Jacobi master
+hands the controller at t + h. The ``oracle`` backend reads the true future tremor
 ``tau_tremor_future_*[k]`` (TremorSource with ``oracle_preview``): an upper bound that only
 simulations have; the other backends ignore those inputs. The FMU's script is
 ``tremorcosim_tremorpredictor.py``, which only subclasses this class (see
@@ -14,7 +17,8 @@ simulations have; the other backends ignore those inputs. The FMU's script is
 import numpy as np
 
 from cosim_common.contract import AXES, AXIS_WORDS, PREVIEW_STEPS
-from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
+from cosim_common.fmi_facade import (CosimFacade, Var, output_timing_parameter, parameters_from_settings,
+                                     settings_from_parameters)
 from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.predictor import BMFLC_PREFIX, PredictorSettings, TremorPredictorCore, bmflc_settings_from
 
@@ -39,6 +43,7 @@ class TremorPredictorFacade(CosimFacade):
     description = ("Tremor predictor: observed wrist tremor torque in, forecast over the next "
                    f"{PREVIEW_STEPS} samples out (backend none, hold, BMFLC, or oracle: the true future, "
                    "an upper bound only simulations have). tremor-cosim.")
+    VARIABLE_STEP = False  # the previews and delays are sampled at sample_time
     VARIABLES = (
         *(Var(name, "input", 0.0, "N.m", f"observed tremor torque {AXIS_WORDS[axis]} available at t "
               "(TremorSource tau_tremor_obs_*, measured tremor_delay s earlier)")
@@ -51,25 +56,46 @@ class TremorPredictorFacade(CosimFacade):
               feedthrough=TREMOR_INPUTS + tuple(n for row in FUTURE_INPUTS for n in row))
           for axis in AXES for k in range(1, PREVIEW_STEPS + 1)),
         Var("prediction_ready", "output", False, "",
-            "True once the backend forecasts from data (bmflc: after bmflc_window samples)"),
+            "True once the backend forecasts from data (bmflc: after bmflc_window samples)",
+            feedthrough=TREMOR_INPUTS),
         *parameters_from_settings(PredictorSettings),
         *_bmflc_parameters(),
+        output_timing_parameter("doStep(t, h) takes the sample at t and publishes the forecast for "
+                                "t + h + k h, the preview of the step being entered"),
     )
     PREVIEW_NAMES = tuple(tuple(_preview_name(axis, k) for k in range(1, PREVIEW_STEPS + 1)) for axis in AXES)
 
     def make_core(self):
+        self.next_time = self.start_time
+        self.evaluated = False  # a sample of the current time is in the history
         return TremorPredictorCore(settings_from_parameters(PredictorSettings, self.values),
-                                   bmflc_settings_from(self.values), self.start_time)
+                                   bmflc_settings_from(self.values), lead_samples=int(self.next_step_timing),
+                                   start_time=self.start_time)
+
+    def evaluate(self, current_time: float) -> None:
+        if not self.next_step_timing:
+            self._forecast(current_time)
 
     def step(self, current_time: float, step_size: float) -> None:
-        core, v = self.core, self.values
-        sample_time = core.settings.sample_time
+        sample_time = self.core.settings.sample_time
         if abs(step_size - sample_time) > 1e-9 * sample_time:
             raise ValueError(f"communicationStepSize must equal sample_time ({sample_time:g} s), "
                              f"got {step_size:.9g} s")
+        if abs(current_time - self.next_time) > 1e-9 * max(1.0, abs(current_time)):
+            raise ValueError(f"currentCommunicationPoint must be {self.next_time:.9g} s (one sample "
+                             f"after the last, no jumps), got {current_time:.9g} s")
+        if self.next_step_timing:
+            self._forecast(current_time)
+        self.evaluated = False
+        self.next_time = current_time + step_size
+
+    def _forecast(self, current_time: float) -> None:
+        core, v = self.core, self.values
         future = (np.array([[v[name] for name in row] for row in FUTURE_INPUTS]) if core.needs_future
                   else None)
-        preview = core.make_step(current_time, tuple(v[name] for name in TREMOR_INPUTS), future)
+        preview = core.make_step(current_time, tuple(v[name] for name in TREMOR_INPUTS), future,
+                                 replace=self.evaluated)
+        self.evaluated = True
         for column, names in enumerate(self.PREVIEW_NAMES):
             v.update(zip(names, preview[:, column].tolist()))
         v["prediction_ready"] = core.ready

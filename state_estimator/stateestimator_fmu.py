@@ -39,6 +39,7 @@ class StateEstimatorFacade(CosimFacade):
     description = ("State estimator: extended Kalman filter on the controller's nominal wrist model, "
                    "augmented with a slow disturbance torque (random walk), a tremor-band torque "
                    "(resonator bank) and the gyroscope bias; innovation statistics. tremor-cosim.")
+    VARIABLE_STEP = False  # the model is discretised at sample_time
     VARIABLES = (
         *(Var(name, "input", 0.0, "rad" if name.startswith("q") else "rad/s",
               f"{'encoder angle' if name.startswith('q') else 'gyroscope rate'} {AXIS_WORDS[name[-3:].strip('_')]}")
@@ -63,6 +64,11 @@ class StateEstimatorFacade(CosimFacade):
         if not math.isclose(step_size, h, rel_tol=1e-9):
             raise ValueError(f"communicationStepSize must equal sample_time = {h:g} s (the model is "
                              f"discretised at it), got {step_size!r}")
+
+    def evaluate(self, current_time: float) -> None:
+        self.redo_safely(current_time, lambda: self._estimate(current_time))
+
+    def _estimate(self, current_time: float) -> None:
         v = self.values
         est = self.core.make_step(current_time, [v[n] for n in READINGS[:2]], [v[n] for n in READINGS[2:]],
                                   [v[n] for n in TORQUES])

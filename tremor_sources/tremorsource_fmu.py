@@ -38,6 +38,7 @@ class TremorSourceFacade(CosimFacade):
     description = ("Tremor source: tremor torque at the wrist joints, synthetic (Parkinsonian, "
                    "essential or custom band; seeded) or replayed from a recording, and its "
                    "observation by a delayed, noisy sensor for the predictor. tremor-cosim.")
+    VARIABLE_STEP = False  # the previews and delays are sampled at sample_time
     VARIABLES = (
         *(Var(name, "output", 0.0, "N.m", f"true tremor torque {AXIS_WORDS[axis]} (for the plant)")
           for name, axis in zip(TORQUE_NAMES, AXES)),

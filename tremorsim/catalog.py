@@ -46,6 +46,18 @@ def default_fmu_dir() -> Path:
     return Path.cwd() / "fmus"
 
 
+def build_named_fmu(name: str, dest: Path | None = None) -> Path:
+    """The path of the project FMU ``name`` (built if stale), the C plant included."""
+    dest = default_fmu_dir() if dest is None else dest
+    if name == "WristPlantC":
+        from plant_c.build import build_c_plant
+
+        return build_c_plant(dest)[0]
+    from cosim_common.fmu_build import build_fmu
+
+    return build_fmu(fmu_spec(name), dest).path
+
+
 def fmu_spec(name: str) -> FmuSpec:
     for spec in project_fmus():
         if spec.name == name:
@@ -70,9 +82,7 @@ class ProjectCatalogue:
         self.fmu_dir = fmu_dir
 
     def fmu_path(self, name: str) -> Path:
-        from cosim_common.fmu_build import build_fmu
-
-        return build_fmu(fmu_spec(name), self.fmu_dir or default_fmu_dir()).path
+        return build_named_fmu(name, self.fmu_dir)
 
     def scenario_path(self, name: str) -> Path:
         path = SCENARIO_DIR / f"{name}.toml"

@@ -24,12 +24,20 @@ def cmd_build(args) -> int:
     from cosim_common.fmu_build import build_fmu
 
     dest = Path(args.dest) if args.dest else default_fmu_dir()
-    specs = [fmu_spec(n) for n in args.names] if args.names else list(project_fmus())
+    specs = [fmu_spec(n) for n in args.names if n != "WristPlantC"] if args.names else list(project_fmus())
     for spec in specs:
         result = build_fmu(spec, dest, force=args.force)
         state = "built" if result.rebuilt else "up to date"
         shim = "" if result.status_shim else "  (no status shim: errors reported as PythonFMU does)"
         print(f"{spec.name:<20} {state:<10} {result.path}{shim}")
+    if not args.names or "WristPlantC" in args.names:
+        from plant_c.build import CPlantBuildError, build_c_plant
+
+        try:
+            path, rebuilt = build_c_plant(dest, force=args.force)
+            print(f"{'WristPlantC':<20} {'built' if rebuilt else 'up to date':<10} {path}")
+        except CPlantBuildError as exc:
+            print(f"{'WristPlantC':<20} {'skipped':<10} {exc}")
     return 0
 
 
@@ -80,13 +88,22 @@ def cmd_run(args) -> int:
     from orchestrator.pacing import RealtimeOptions
     from tremorsim.run import load_scenario, run_scenario
 
+    overrides = dict(parse_override(text) for text in args.set)
+    swaps = {}
+    for text in args.swap:
+        instance, sep, fmu = text.partition("=")
+        if not sep or not instance or not fmu:
+            print(f"tremorsim run: --swap takes INSTANCE=FMU (e.g. plant=WristPlantC.fmu), got {text!r}",
+                  file=sys.stderr)
+            return 2
+        swaps[instance] = fmu
     realtime = None
     if args.realtime is not None:
         realtime = RealtimeOptions(args.realtime, args.catch_up, args.pin_cpu, args.rt_priority)
         realtime.validate_or_raise()
     elif args.pin_cpu is not None or args.rt_priority is not None:
         raise ValueError("--pin-cpu and --rt-priority apply to a paced run: add --realtime")
-    scenario = load_scenario(args.scenario, dict(parse_override(text) for text in args.set))
+    scenario = load_scenario(args.scenario, overrides, swaps, args.drop_missing)
     for warning in scenario.warnings:
         print(f"tremorsim run: warning: {warning}", file=sys.stderr)
     try:
@@ -361,6 +378,11 @@ def make_parser() -> argparse.ArgumentParser:
                    "the OS allows (said in the log otherwise)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (plant.hand_preset=p95_male) or a key (seed=3); repeatable")
+    p.add_argument("--swap", action="append", default=[], metavar="INSTANCE=FMU",
+                   help="run another FMU in an instance (a path, or WristPlantC for the C plant); "
+                        "repeatable")
+    p.add_argument("--drop-missing", action="store_true",
+                   help="with --swap: drop (and list) the parameters and connections the new FMU lacks")
     p.add_argument("--quiet", action="store_true", help="no progress bar or notes (the real-time summary stays)")
     p.set_defaults(func=cmd_run)
 

@@ -15,13 +15,16 @@ from orchestrator.scenario import Scenario
 from tremorsim.catalog import PROJECT
 
 
-def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
+                  swaps: dict[str, str] | None = None, drop_missing: bool = False) -> Scenario:
     """``orchestrator.scenario.load_scenario`` with the project's FMUs and scenarios."""
-    return _scenario.load_scenario(source, overrides, PROJECT)
+    return _scenario.load_scenario(source, overrides, PROJECT, swaps, drop_missing)
 
 
 def run_scenario(source: str | Path | Scenario, out_dir: Path | None = None, stop_time: float | None = None,
                  realtime: float | None = None, progress: bool = True,
-                 overrides: dict | None = None) -> RunResult:
+                 overrides: dict | None = None, swaps: dict | None = None,
+                 drop_missing: bool = False) -> RunResult:
     """``orchestrator.run.run_scenario`` with the project's FMUs and scenarios."""
-    return _run.run_scenario(source, out_dir, stop_time, realtime, progress, overrides, PROJECT)
+    return _run.run_scenario(source, out_dir, stop_time, realtime, progress, overrides, PROJECT,
+                             swaps, drop_missing)

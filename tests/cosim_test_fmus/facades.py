@@ -35,9 +35,12 @@ class TestPdControllerFacade(CosimFacade):
         v = self.values
         return PdLaw(v["kp"], v["kd"], (v["q_ref_rud"], v["q_ref_fe"]), (v["tau_ff_rud"], v["tau_ff_fe"]))
 
-    def step(self, current_time, step_size):
+    def evaluate(self, current_time):
         tau = self.core.make_step(current_time, [self.values[n] for n in STATE_NAMES])
         self.values["tau_exo_rud"], self.values["tau_exo_fe"] = tau
+
+    def step(self, current_time, step_size):
+        pass
 
 
 class TestGainFacade(CosimFacade):
@@ -50,11 +53,13 @@ class TestGainFacade(CosimFacade):
     def make_core(self):
         return self.values["k"]
 
-    def step(self, current_time, step_size):
+    def evaluate(self, current_time):
         v = self.values
         v["y"] = self.core * v["u"]
-        v["steps"] += 1
         v["negative"] = v["y"] < 0
+
+    def step(self, current_time, step_size):
+        self.values["steps"] += 1
 
 
 class TestFailingFacade(CosimFacade):

@@ -265,7 +265,7 @@ def test_integer_and_boolean_outputs_are_recorded(tmp_path, test_fmu):
         """)
     run_scenario(path, tmp_path / "out", progress=False)
     run = load_run(tmp_path / "out")
-    assert_allclose(run["gain.y"], [-1.0] * 10)        # feedthrough: computed in step k
+    assert_allclose(run["gain.y"], [-1.0] * 10)        # feedthrough: computed on get at t_k
     assert_allclose(run["gain.steps"], np.arange(10))  # not feedthrough: the value at t_k
     assert_allclose(run["gain.negative"], [1.0] * 10)
 

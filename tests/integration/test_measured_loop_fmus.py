@@ -39,16 +39,14 @@ def test_declared_feedthrough(harness):
 def test_sensors_fmu_reproduces_the_core(harness):
     inst = harness["Sensors"].initialized("sensors", seed=9, gyro_rate=400.0)
     core = SensorsCore(SensorSettings(seed=9, gyro_rate=400.0))
-    core.make_step(0.0, [0.0, 0.0], [0.0, 0.0])   # initialisation's reading (start values), kept by the first step
-    inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
     rng = np.random.default_rng(1)
-    for k in range(1, 60):
+    for k in range(60):  # FMI order at t_k: set the state, get the reading (taken from it), step
         state = rng.normal(0, 0.3, 4)
         inst.set(q_rud=state[0], q_fe=state[1], dq_rud=state[2], dq_fe=state[3])
-        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         reading = core.make_step(k * H, state[:2], state[2:])
         assert_allclose(inst.get("q_meas_rud", "q_meas_fe", "dq_meas_rud", "dq_meas_fe", "gyro_bias_fe"),
                         np.r_[reading.q, reading.dq, reading.gyro_bias[1]], atol=1e-15)
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     inst.slave.freeInstance()
 
 
@@ -58,8 +56,8 @@ def test_actuator_fmu_reproduces_the_core(harness):
     for k in range(40):
         u, dq = [np.sin(0.3 * k), 2.0], [0.1 * np.cos(0.2 * k), -0.05]
         inst.set(tau_cmd_rud=u[0], tau_cmd_fe=u[1], dq_rud=dq[0], dq_fe=dq[1])
-        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(k * H, u, dq), atol=1e-15)
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     inst.slave.freeInstance()
 
 
@@ -71,12 +69,12 @@ def test_estimator_fmu_reproduces_the_core(harness):
         y, u = rng.normal(0, 0.1, 4), rng.normal(0, 0.5, 2)
         inst.set(q_meas_rud=y[0], q_meas_fe=y[1], dq_meas_rud=y[2], dq_meas_fe=y[3], tau_cmd_rud=u[0],
                  tau_cmd_fe=u[1])
-        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         est = core.make_step(k * H, y[:2], y[2:], u)
         assert_allclose(inst.get("q_est_rud", "q_est_fe", "dq_est_rud", "dq_est_fe", "tau_bias_est_fe",
                                  "tau_tremor_est_rud", "tau_tremor_est_std_fe", "nis"),
                         [*est.x, est.tau_bias[1], est.tau_tremor[0], est.tau_tremor_std[1], est.innovation.nis],
                         rtol=1e-12, atol=1e-15)
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     inst.slave.freeInstance()
 
 

@@ -36,11 +36,13 @@ def preview(k):
 
 
 def fmu_step(inst, k, x):
+    """FMI 2.0 order at t_k: set the inputs, get the command (computed from them), step."""
     reference, tremor = preview(k)
     inst.slave.setReal([inst.vr[n] for n in (*STATE_INPUTS, *REFERENCE_NAMES, *TREMOR_NAMES)],
                        [*map(float, x), *reference.ravel(), *tremor.ravel()])
+    u = np.array(inst.get("tau_exo_rud", "tau_exo_fe"))
     inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-    return np.array(inst.get("tau_exo_rud", "tau_exo_fe"))
+    return u
 
 
 def integers(inst, *names):
@@ -107,11 +109,13 @@ def test_nan_state_holds_the_last_command_and_logs_a_warning(controller):
     held = fmu_step(inst, 0, x)
     bad = fmu_step(inst, 1, [0.05, math.nan, 0.0, 0.0])  # no exception: the step succeeds
     assert_allclose(bad, held, rtol=0, atol=0)
+    # read at t = 0.01 s with the NaN state still set: held again, warned again
     assert integers(inst, "qp_status")[0] == QpStatus.INVALID_STATE
     assert boolean(inst, "fallback_active")
     warnings = [m for status, m in inst.logs if status == FMI2_WARNING]
-    assert len(warnings) == 1 and "t=0.005 s: state [0.05, nan, 0.0, 0.0] is non-finite" in warnings[0]
-    fmu_step(inst, 2, x)  # and it recovers with the next finite state
+    assert [w.split(":")[0] for w in warnings] == ["t=0.005 s", "t=0.01 s"]
+    assert "t=0.005 s: state [0.05, nan, 0.0, 0.0] is non-finite" in warnings[0]
+    fmu_step(inst, 2, x)  # and it recovers with the next finite state (the command of t = 0.01 s redone)
     assert integers(inst, "qp_status")[0] == QpStatus.SOLVED and not boolean(inst, "fallback_active")
     inst.slave.freeInstance()
 
@@ -185,8 +189,8 @@ def test_closed_loop_with_the_plant_fmu(controller, wristplant):
         times = k * H + H * np.arange(1, N + 1)
         values = np.hstack([reference.value(times), reference.rate(times)]).ravel()
         ctrl.slave.setReal([ctrl.vr[n] for n in (*STATE_INPUTS, *REFERENCE_NAMES)], [*x, *values])
-        ctrl.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         plant.set(tau_exo_rud=ctrl.get("tau_exo_rud")[0], tau_exo_fe=ctrl.get("tau_exo_fe")[0])
+        ctrl.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         plant.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         x = np.array(plant.get(*outputs))
         errors.append(x[:2] - reference.value((k + 1) * H))
@@ -194,6 +198,45 @@ def test_closed_loop_with_the_plant_fmu(controller, wristplant):
     for inst in (plant, ctrl):
         inst.slave.terminate()
         inst.slave.freeInstance()
+
+
+def test_the_command_follows_the_inputs_set_at_the_same_time(controller):
+    """FMI 2.0 step semantics: a setReal of the state followed by getReal at the same time
+    gives the command of that state; setting another state before doStep redoes it from the
+    controller's state at that time, as the core does from the same state."""
+    inst = controller.initialized("redo", time_budget=10.0, mode="pd")
+    core = make_controller(ControllerSettings(time_budget=10.0, mode="pd"))
+    reference, tremor = preview(0)
+    for x in ([0.1, -0.2, 0.0, 0.0], [0.3, 0.1, 0.2, -0.1]):
+        inst.set(**dict(zip(STATE_INPUTS, x)), **dict(zip(REFERENCE_NAMES, reference.ravel().tolist())))
+        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(0.0, x, reference, tremor).u,
+                        rtol=0, atol=1e-15)
+    inst.slave.freeInstance()
+
+
+def test_next_step_timing_publishes_the_command_for_the_predicted_state(controller):
+    """output_timing = next_step: doStep(t_k) publishes the core's command for the state
+    predicted at t_k+1 (nominal model, the command being applied, the tremor forecast, plus
+    what the model missed over the last step) and the previews shifted by one sample; the
+    command read at t_k does not follow the inputs."""
+    from controller_fmu.controller import predict_state, shift_preview
+
+    inst = controller.initialized("ahead", time_budget=10.0, solver="daqp", output_timing="next_step")
+    core = make_controller(ControllerSettings(time_budget=10.0, solver="daqp"))
+    u_core = core.make_step(0.0, np.zeros(4), np.zeros((N, 4)), np.zeros((N, 2))).u  # from the initial inputs
+    now, model_now, x = None, None, np.array([0.05, -0.1, 0.3, -0.2])
+    for k in range(20):
+        reference, tremor = preview(k)
+        x = x + 0.01 * np.array([1.0, -0.5, 0.2, 0.1])
+        inst.slave.setReal([inst.vr[n] for n in (*STATE_INPUTS, *REFERENCE_NAMES, *TREMOR_NAMES)],
+                           [*map(float, x), *reference.ravel(), *tremor.ravel()])
+        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), u_core, rtol=0, atol=1e-12)
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        predicted = predict_state(core.model, x, u_core, tremor, H, "zero_order", now)
+        missed = x - model_now if model_now is not None else 0.0
+        now, model_now = tremor[0], predicted
+        u_core = core.make_step((k + 1) * H, predicted + missed, shift_preview(reference), shift_preview(tremor)).u
+    inst.slave.freeInstance()
 
 
 @pytest.mark.parametrize("solver", ["piqp", "daqp"])

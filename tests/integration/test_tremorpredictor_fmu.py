@@ -38,9 +38,9 @@ def run_fmu(inst, samples):
     previews, ready = [], []
     for k, row in enumerate(samples):
         inst.slave.setReal([inst.vr[n] for n in INPUTS], [row[0], row[1]])
-        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-        previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
+        previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)  # on get, from the sample at t
         ready.append(inst.slave.getBoolean([inst.vr["prediction_ready"]])[0])
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     return np.array(previews), np.array(ready)
 
 
@@ -58,7 +58,7 @@ def test_model_description_declares_units_and_feedthrough(predictor):
     assert sorted(d.name for d in outputs["pred_tremor_rud[1]"].dependencies) == sorted(INPUTS + FUTURE)
     assert variables["tremor_delay"].unit == "s" and variables["tau_tremor_future_fe[7]"].unit == "N.m"
     assert "upper bound only simulations have" in variables["tau_tremor_future_rud[1]"].description
-    assert outputs["prediction_ready"].dependencies == []
+    assert sorted(d.name for d in outputs["prediction_ready"].dependencies) == ["tau_tremor_obs_fe", "tau_tremor_obs_rud"]
 
 
 def test_backend_none_outputs_zeros(predictor):
@@ -122,8 +122,8 @@ def test_baselines_match_the_core(predictor, backend):
     previews = []
     for k, row in enumerate(samples):
         inst.set(tau_tremor_obs_rud=row[0], tau_tremor_obs_fe=row[1], **dict(zip(FUTURE, future[k].T.reshape(-1).tolist())))
-        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         previews.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     core = TremorPredictorCore(PredictorSettings(backend=backend, tremor_delay=0.01))
     assert_allclose(previews, [core.make_step(k * H, row, f).copy() for k, (row, f) in enumerate(zip(samples, future))], atol=0)
     if backend == "oracle":
@@ -147,9 +147,9 @@ def test_predictor_fmu_fed_by_the_tremor_source_fmu(project_fmu, predictor):
     for k in range(steps):
         observed.append(source.get("tau_tremor_obs_rud", "tau_tremor_obs_fe"))  # the source's reading at t = k h
         inst.set(tau_tremor_obs_rud=observed[-1][0], tau_tremor_obs_fe=observed[-1][1])
+        forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         source.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-        forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
     truth = TremorSourceCore(TremorSourceSettings(seed=4)).signal.torque(H * np.arange(steps + 20))
     assert_allclose(observed[1:], truth[:steps - 1], atol=1e-13)
     core = TremorPredictorCore(PredictorSettings(tremor_delay=H), BmflcSettings(window=400, stride=2, reg=0.01))
@@ -167,9 +167,9 @@ def test_oracle_fed_by_the_source_preview_is_the_true_future(project_fmu, predic
     for k in range(60):
         true.append(source.get("tau_tremor_rud", "tau_tremor_fe"))
         inst.set(**dict(zip(FUTURE, source.get(*FUTURE))))
+        forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         source.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
-        forecasts.append(np.array(inst.get(*PREVIEW)).reshape(2, 20).T)
     forecasts, true = np.array(forecasts), np.array(true)
     for k in (1, 5, 20):  # made at step j for step j + k: what the plant will integrate then
         assert_allclose(forecasts[:60 - k, k - 1], true[k:], atol=1e-15)
@@ -189,4 +189,27 @@ def test_nn_backend_in_the_fmu_matches_the_core(tmp_path, predictor):
     expected = [core.make_step(k * H, row).copy() for k, row in enumerate(samples)]
     assert ready[-1] and not ready[0]
     assert_allclose(previews, expected, rtol=0, atol=1e-12)
+    inst.slave.freeInstance()
+
+
+def test_next_step_timing_publishes_the_forecast_of_the_step_being_entered(predictor):
+    """output_timing = next_step: doStep(t) takes the sample at t and publishes the core's
+    forecast one sample further (t + 2h .., the preview the controller needs at t + h);
+    nothing follows the inputs within a step."""
+    samples = tremor(460)
+    inst = predictor.initialized("ahead", bmflc_window=400, bmflc_stride=2, bmflc_reg=0.01,
+                                 tremor_delay=H, output_timing="next_step")
+    core = TremorPredictorCore(PredictorSettings(tremor_delay=H), BmflcSettings(window=400, stride=2, reg=0.01),
+                               lead_samples=1)
+    expected = np.zeros((20, 2))
+    for k, row in enumerate(samples):
+        inst.slave.setReal([inst.vr[n] for n in INPUTS], [row[0], row[1]])
+        assert_allclose(np.array(inst.get(*PREVIEW)).reshape(2, 20).T, expected, atol=1e-12)
+        inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        expected = core.make_step(k * H, row).copy()
+    assert np.abs(expected).max() > 0.01  # the forecast is running
+    lead0 = TremorPredictorCore(PredictorSettings(tremor_delay=2 * H), BmflcSettings(window=400, stride=2, reg=0.01))
+    for k, row in enumerate(samples):
+        same = lead0.make_step(k * H, row)
+    assert_allclose(same, expected, atol=1e-12)  # one sample of lead = one more sample of delay
     inst.slave.freeInstance()

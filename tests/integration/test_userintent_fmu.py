@@ -31,12 +31,24 @@ def test_each_torque_depends_on_its_axis_inputs(user):
                        "tau_user_fe": ["dq_fe", "q_fe", "ref_dq_fe", "ref_q_fe"]}
 
 
-def test_pd_torque_of_eq_3_28_after_each_step(user):
+def test_pd_torque_of_eq_3_28_follows_the_inputs_set_at_the_same_time(user):
     inst = user.initialized("pd", kp=0.5, kd=0.05)
     inst.set(ref_q_rud=0.1, ref_q_fe=-0.2, ref_dq_fe=1.0, q_fe=0.1, dq_rud=0.4)
+    expected = [0.5 * 0.1 - 0.05 * 0.4, 0.5 * (-0.2 - 0.1) + 0.05 * 1.0]
+    assert_allclose(inst.get("tau_user_rud", "tau_user_fe"), expected, atol=1e-15)  # before doStep
     inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
-    assert_allclose(inst.get("tau_user_rud", "tau_user_fe"),
-                    [0.5 * 0.1 - 0.05 * 0.4, 0.5 * (-0.2 - 0.1) + 0.05 * 1.0], atol=1e-15)
+    inst.set(q_fe=0.3)  # at t = h: the torque follows at once, no doStep needed
+    assert_allclose(inst.get("tau_user_fe"), [0.5 * (-0.2 - 0.3) + 0.05 * 1.0], atol=1e-15)
+    inst.slave.freeInstance()
+
+
+def test_next_step_timing_publishes_the_torque_one_step_later(user):
+    inst = user.initialized("late", kp=0.5, kd=0.05, output_timing="next_step")
+    assert inst.get("tau_user_fe") == [0.0]  # from the initial inputs (all zero)
+    inst.set(ref_q_fe=-0.2, q_fe=0.1)
+    assert inst.get("tau_user_fe") == [0.0]  # no feedthrough
+    inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+    assert_allclose(inst.get("tau_user_fe"), [0.5 * (-0.2 - 0.1)], atol=1e-15)
     inst.slave.freeInstance()
 
 
@@ -69,8 +81,8 @@ def test_reference_user_and_plant_fmus_hold_the_gravity_equilibrium(project_fmu,
         intent.set(**dict(zip(["ref_q_rud", "ref_q_fe", "ref_dq_rud", "ref_dq_fe"],
                               reference.get("ref_q_rud", "ref_q_fe", "ref_dq_rud", "ref_dq_fe"))),
                    **dict(zip(state_names, plant.get(*state_names))))
-        intent.slave.doStep(currentCommunicationPoint=t, communicationStepSize=H)
         plant.set(**dict(zip(["tau_user_rud", "tau_user_fe"], intent.get("tau_user_rud", "tau_user_fe"))))
+        intent.slave.doStep(currentCommunicationPoint=t, communicationStepSize=H)
         plant.slave.doStep(currentCommunicationPoint=t, communicationStepSize=H)
         reference.slave.doStep(currentCommunicationPoint=t, communicationStepSize=H)
     half_length = MANNEQUIN_DIMENSIONS[0] * 1e-3 / 2

@@ -127,12 +127,20 @@ def test_bad_parameter_is_an_fmi2_error_at_initialization(wristplant, parameters
     assert (FMI2_ERROR, message) in wristplant.initialization_error_logs(**parameters)
 
 
-def test_internal_step_longer_than_the_macro_step_is_an_fmi2_error(wristplant):
-    inst = wristplant.initialized("coarse", internal_step=0.001)
-    with pytest.raises(FMICallException) as info:
-        inst.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.0005)
-    assert info.value.status == FMI2_ERROR
-    assert any("internal_step must be in (0, 0.0005] s" in m for _, m in inst.logs)
+def test_any_communication_step_works_as_declared(wristplant):
+    """canHandleVariableCommunicationStepSize="true": steps shorter than internal_step (one
+    RK4 step each) and longer ones, mixed, give the core's result for the same steps."""
+    from plant_exudyn import PlantSettings, WristPlantSimulator
+
+    assert wristplant.md.coSimulation.canHandleVariableCommunicationStepSize
+    inst = wristplant.initialized("variable", internal_step=0.001, q0_fe=0.3)
+    core = WristPlantSimulator(PlantSettings(internal_step=0.001, q0_fe=0.3))
+    t = 0.0
+    for h in (0.0005, 0.005, 0.0002, 0.0123, 0.0005):
+        inst.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        state = core.make_step(core.time + h, (0.0, 0.0))
+        t += h
+    assert_allclose(inst.get("q_rud", "q_fe", "dq_rud", "dq_fe"), state, rtol=0, atol=1e-12)
     inst.slave.freeInstance()
 
 

@@ -192,10 +192,14 @@ def test_settings_report_every_problem_at_once():
         assert text in problems
 
 
-def test_internal_step_longer_than_the_macro_step_is_rejected():
-    plant = WristPlantSimulator(PlantSettings(wrist_kinematics="serial", internal_step=1e-3))
-    with pytest.raises(ValueError, match=r"internal_step must be in \(0, 0.0005\] s"):
-        plant.make_step(plant.time + 0.0005, (0.0, 0.0))
+def test_a_macro_step_shorter_than_the_internal_step_is_one_step_of_its_length():
+    """internal_step bounds the RK4 step: a 0.5 ms macro step with internal_step = 1 ms is
+    one 0.5 ms step, as with internal_step = 0.5 ms (the FMU handles any step size)."""
+    coarse = WristPlantSimulator(PlantSettings(wrist_kinematics="serial", internal_step=1e-3, q0_fe=0.4))
+    fine = WristPlantSimulator(PlantSettings(wrist_kinematics="serial", internal_step=5e-4, q0_fe=0.4))
+    assert coarse.internal_steps(0.0005) == 1
+    np.testing.assert_array_equal(coarse.make_step(coarse.time + 0.0005, (0.1, -0.2)),
+                                  fine.make_step(fine.time + 0.0005, (0.1, -0.2)))
 
 
 def test_first_order_hold_ramps_the_tremor_inside_the_step():

@@ -151,6 +151,5 @@ def test_actuators_drive_the_wrist_through_the_linkage():
 def test_exo_internal_step_is_checked():
     assert PlantSettings(exo_internal_step=0.01).validate() == ["exo_internal_step must be in (0, 0.005] s, got 0.01"]
     plant = _plant(exo_internal_step=5e-3)
-    with pytest.raises(ValueError, match=r"exo_internal_step must be in \(0, 0.0025\] s"):
-        plant.make_step(plant.time + 0.0025, (0.0, 0.0))
+    assert plant.internal_steps(0.0025) == 1  # a shorter macro step: one step of its length
     assert plant.internal_steps(H) == 1 and _plant().internal_steps(H) == 2
