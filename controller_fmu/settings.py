@@ -200,7 +200,7 @@ class ControllerSettings:
         p.check_choice("discretisation", self.discretisation, DISCRETISATIONS)
         p.check_choice("tremor_model", self.tremor_model, TREMOR_MODELS)
         p.check_choice("tremor_hold", self.tremor_hold, TREMOR_HOLDS)
-        _check_integer(p, "bmflc_components", self.bmflc_components, 1, 64, "per axis")
+        p.check_integer("bmflc_components", self.bmflc_components, 1, 64, "per axis")
         p.check_range("bmflc_reg", self.bmflc_reg, 0.0, 1e9, "(-)", low_open=True)
         if p.check_finite("sample_time", self.sample_time, "s") and self.sample_time > 0:
             nyquist = 0.5 / self.sample_time
@@ -212,8 +212,7 @@ class ControllerSettings:
                          f"got {self.bmflc_f_low!r}")
         p.check_choice("nominal_preset", self.nominal_preset, HAND_PRESETS)
         p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
-        _check_integer(p, "horizon", self.horizon, 1, MAX_HORIZON, "samples")
-        _check_integer(p, "max_iterations", self.max_iterations, 1, 10000, "iterations")
+        p.check_integers(self, (("horizon", 1, MAX_HORIZON, "samples"), ("max_iterations", 1, 10000, "iterations")))
         p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
         p.check_range("nominal_damping_rud", self.nominal_damping_rud, 0.0, 10.0, "N*m*s/rad")
         p.check_range("nominal_damping_fe", self.nominal_damping_fe, 0.0, 10.0, "N*m*s/rad")
@@ -247,13 +246,6 @@ class ControllerSettings:
 
     def validate_or_raise(self) -> None:
         ProblemList(self.validate()).raise_if_any("controller settings")
-
-
-def _check_integer(p: ProblemList, name: str, value, low: int, high: int, unit: str) -> None:
-    if not isinstance(value, int) or isinstance(value, bool):
-        p.append(f"{name} must be an integer in [{low}, {high}] {unit}, got {value!r}")
-    elif not low <= value <= high:
-        p.append(f"{name} must be in [{low}, {high}] {unit}, got {value!r}")
 
 
 def _check_interval(p: ProblemList, prefix: str, lower, upper, unit: str) -> None:

@@ -7,8 +7,8 @@ value received. ``SettingsError`` (a ``ValueError``) carries that list.
 from __future__ import annotations
 
 import math
-from dataclasses import field
-from typing import Any, Iterable
+from dataclasses import field, fields, replace
+from typing import Any, Iterable, Mapping
 
 
 class SettingsError(ValueError):
@@ -18,6 +18,15 @@ class SettingsError(ValueError):
         self.problems = list(problems)
         lines = "\n".join(f"  - {p}" for p in self.problems)
         super().__init__(f"invalid {context} ({len(self.problems)} problem(s)):\n{lines}")
+
+
+def integer_problem(name: str, value: Any, low: int, high: int | None = None, unit: str = "") -> str | None:
+    """The problem with ``value`` unless it is an integer (not a bool) in ``[low, high]``
+    (``high`` ``None``: no upper bound), else ``None``."""
+    if isinstance(value, int) and not isinstance(value, bool) and low <= value and (high is None or value <= high):
+        return None
+    allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
+    return f"{name} must be an integer {allowed}{_unit(unit)}, got {value!r}"
 
 
 class ProblemList(list):
@@ -39,6 +48,20 @@ class ProblemList(list):
         if too_low or too_high:
             self.append(f"{name} must be in {_interval(low, high, low_open, high_open)}{_unit(unit)}, "
                         f"got {value!r}")
+
+    def check_integer(self, name: str, value: Any, low: int, high: int | None = None, unit: str = "") -> bool:
+        """Check ``integer_problem``; returns whether ``value`` passes."""
+        problem = integer_problem(name, value, low, high, unit)
+        if problem:
+            self.append(problem)
+        return problem is None
+
+    def check_integers(self, settings: Any, limits: Iterable[tuple], prefix: str = "") -> bool:
+        """``check_integer`` for each ``(field, low, high[, unit])`` of ``settings`` (the
+        problems name ``prefix + field``); returns whether all of them pass."""
+        results = [self.check_integer(prefix + name, getattr(settings, name), *bounds)
+                   for name, *bounds in limits]
+        return all(results)
 
     def check_choice(self, name: str, value: Any, choices: Iterable[Any]) -> None:
         choices = list(choices)
@@ -65,6 +88,19 @@ def _interval(low, high, low_open, high_open) -> str:
     hi = "inf" if high is None else f"{high:g}"
     return f"{left}{lo}, {hi}{right}"
 
+
+def settings_from_mapping(cls, options: Mapping[str, Any], context: str, base: Any = None):
+    """Settings of dataclass ``cls`` from a mapping (a JSON or TOML table), starting from
+    ``base`` (default: the class's defaults): an unknown key is a ``SettingsError`` naming
+    the known ones, lists become tuples, and the result is validated (every problem at once).
+    ``context`` names the settings in the error."""
+    known = {f.name for f in fields(cls)}
+    ProblemList(f"unknown option {u!r}; options: {', '.join(sorted(known))}"
+                for u in sorted(set(options) - known)).raise_if_any(context)
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
+    settings = cls(**values) if base is None else replace(base, **values)
+    ProblemList(settings.validate()).raise_if_any(context)
+    return settings
 
 
 def setting(default, unit: str, description: str):

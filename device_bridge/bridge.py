@@ -55,24 +55,18 @@ class BridgeSettings:
         else:
             if address.is_unspecified or address.is_multicast:
                 p.append(f"device_host must be a unicast address, got {self.device_host!r}")
-        _check_int(p, "device_port", self.device_port, 1, 65535)
+        p.check_integer("device_port", self.device_port, 1, 65535)
         p.check_range("step_size", self.step_size, 0.0, 1.0, "s", low_open=True)
         p.check_range("watchdog", self.watchdog, 0.0, 60.0, "s", low_open=True)
         watchdog = self.watchdog if isinstance(self.watchdog, float) and math.isfinite(self.watchdog) else 60.0
         p.check_range("timeout", self.timeout, 0.0, watchdog, "s (the watchdog)", low_open=True)
         p.check_range("late_threshold", self.late_threshold, 0.0, watchdog, "s (the watchdog)", low_open=True)
         p.check_range("connect_timeout", self.connect_timeout, 0.0, 60.0, "s", low_open=True)
-        _check_int(p, "reorder_window", self.reorder_window, 0, 1000)
-        _check_int(p, "max_stale", self.max_stale, 0, 1000)
+        p.check_integers(self, (("reorder_window", 0, 1000), ("max_stale", 0, 1000)))
         return p
 
     def validate_or_raise(self) -> None:
         ProblemList(self.validate()).raise_if_any("device bridge settings")
-
-
-def _check_int(p: ProblemList, name: str, value, low: int, high: int) -> None:
-    if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
-        p.append(f"{name} must be an integer in [{low}, {high}], got {value!r}")
 
 
 @dataclass(frozen=True)

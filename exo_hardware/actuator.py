@@ -38,7 +38,6 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from cosim_common.settings import ProblemList, setting
-from tremor_sources.options import check_integer
 
 N_AXES = 2
 PRESET_FIELDS = ("bandwidth", "dead_time", "torque_max", "torque_rate_max", "coulomb_friction", "viscous_friction")
@@ -84,7 +83,7 @@ class ActuatorSettings:
         p.check_range("viscous_friction", self.viscous_friction, 0.0, 10.0, "N*m*s/rad")
         p.check_range("friction_velocity", self.friction_velocity, 0.0, 10.0, "rad/s", low_open=True)
         p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
-        check_integer(p, "substeps", self.substeps, 1, 1000)
+        p.check_integer("substeps", self.substeps, 1, 1000)
         if self.preset != "custom":
             defaults = ActuatorSettings()
             for f in fields(self):

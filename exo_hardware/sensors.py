@@ -39,7 +39,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim_common.settings import ProblemList, setting
-from tremor_sources.options import check_integer
 
 N_AXES = 2
 MAX_LATENCY = 0.1  # s
@@ -75,14 +74,14 @@ class SensorSettings:
 
     def validate(self) -> list[str]:
         p = ProblemList()
-        check_integer(p, "encoder_bits", self.encoder_bits, 4, 32, "bits")
+        p.check_integer("encoder_bits", self.encoder_bits, 4, 32, "bits")
         p.check_range("encoder_noise", self.encoder_noise, 0.0, 0.1, "rad")
         p.check_range("gyro_noise_density", self.gyro_noise_density, 0.0, 0.1, "rad/s/sqrt(Hz)")
         p.check_range("gyro_bias_random_walk", self.gyro_bias_random_walk, 0.0, 0.1, "rad/s^2/sqrt(Hz)")
         p.check_range("gyro_bias_initial", self.gyro_bias_initial, 0.0, 1.0, "rad/s")
         p.check_range("gyro_rate", self.gyro_rate, 1.0, 1e5, "Hz")
         p.check_range("gyro_latency", self.gyro_latency, 0.0, MAX_LATENCY, "s")
-        check_integer(p, "seed", self.seed, 0, 2 ** 31 - 1)
+        p.check_integer("seed", self.seed, 0, 2 ** 31 - 1)
         return p
 
 

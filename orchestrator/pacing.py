@@ -24,6 +24,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from cosim_common.settings import integer_problem
+
 CATCH_UP_POLICIES = ("skip", "run-late")
 SPIN = 0.001  # s: sleep until this long before a deadline, then spin
 
@@ -57,8 +59,9 @@ class RealtimeOptions:
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
         if self.pin_cpu is not None and self.pin_cpu not in cpus:
             problems.append(f"pin_cpu must be one of the CPUs this process may use {cpus}, got {self.pin_cpu!r}")
-        if self.priority is not None and not (isinstance(self.priority, int) and 1 <= self.priority <= 99):
-            problems.append(f"priority must be an integer in [1, 99] (SCHED_FIFO), got {self.priority!r}")
+        if self.priority is not None and (problem := integer_problem("priority", self.priority, 1, 99,
+                                                                     "(SCHED_FIFO)")):
+            problems.append(problem)
         return problems
 
     def validate_or_raise(self) -> None:

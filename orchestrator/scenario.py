@@ -38,6 +38,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
+from cosim_common.settings import integer_problem
 from orchestrator.scenario_types import (Connection, FmuInstance, FmuInterface, ScenarioError, Scenario, Variable,
                                          read_interface, same_unit)
 from orchestrator.ssp import read_ssp_definition
@@ -222,8 +223,8 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
         problems.append(f"name must be 1-100 letters, digits, '_', '-' or '.', starting with a letter "
                         f"or digit (it names the run folder runs/<name>), got {name!r}")
     seed = definition.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= INT32_MAX:
-        problems.append(f"seed must be an integer in [0, {INT32_MAX}], got {seed!r}")
+    if problem := integer_problem("seed", seed, 0, INT32_MAX):
+        problems.append(problem)
     algorithm = definition.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         problems.append(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")

@@ -63,11 +63,8 @@ class EmulatorSettings:
             loopback = False
         if not loopback:
             p.append(f"host must be an IPv4 loopback address (127.0.0.1), got {self.host!r}")
-        for name, low, high in (("port", 0, 65535), ("impair_after", 0, 2**31), ("exit_after", 0, 2**31),
-                                ("sessions", 0, 2**31), ("seed", 0, 2**32 - 1)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
-                p.append(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+        p.check_integers(self, (("port", 0, 65535), ("impair_after", 0, 2**31), ("exit_after", 0, 2**31),
+                                ("sessions", 0, 2**31), ("seed", 0, 2**32 - 1)))
         p.check_range("watchdog", self.watchdog, 0.0, 60.0, "s", low_open=True)
         p.check_range("latency", self.latency, 0.0, 1.0, "s")
         p.check_range("jitter", self.jitter, 0.0, 1.0, "s")

@@ -64,15 +64,8 @@ class BmflcSettings:
         """Every problem (field names carry ``prefix``, e.g. ``bmflc_``), for samples every
         ``sample_time`` s."""
         p = ProblemList()
-        integers_ok = True
-        for name, low, high in (("window", 1, 100_000), ("stride", 1, 10_000), ("components", 1, 200)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool):
-                p.append(f"{prefix}{name} must be an integer, got {value!r}")
-                integers_ok = False
-            else:
-                p.check_range(prefix + name, value, low, high, "samples" if name != "components" else "")
-                integers_ok &= low <= value <= high
+        integers_ok = p.check_integers(self, (("window", 1, 100_000, "samples"), ("stride", 1, 10_000, "samples"),
+                                              ("components", 1, 200)), prefix)
         if integers_ok and self.window < self.stride:
             p.append(f"{prefix}window must be >= {prefix}stride ({self.stride} samples) so that "
                      f"at least one sample is fitted, got {self.window}")

@@ -92,11 +92,7 @@ class PredictorSettings:
             p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
         sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
         p.check_range("sample_time", self.sample_time, 0.0, 1.0, "s", low_open=True)
-        history_ok = isinstance(self.history_length, int) and not isinstance(self.history_length, bool)
-        if not history_ok:
-            p.append(f"history_length must be an integer, got {self.history_length!r}")
-        else:
-            p.check_range("history_length", self.history_length, 1, 100_000, "samples")
+        history_ok = p.check_integer("history_length", self.history_length, 1, 100_000, "samples")
         p.check_range("tremor_delay", self.tremor_delay, 0.0, MAX_DELAY, "s")
         if bmflc is not None and sample_time_ok:
             problems = bmflc.validate(self.sample_time, prefix=BMFLC_PREFIX)

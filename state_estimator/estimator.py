@@ -38,7 +38,6 @@ from controller_fmu.settings import ControllerSettings
 from cosim_common.settings import ProblemList, setting
 from exo_hardware.sensors import SensorSettings
 from state_estimator.kalman import Innovation, KalmanFilter
-from tremor_sources.options import check_integer
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 
 _SENSORS = SensorSettings()
@@ -105,7 +104,7 @@ class EstimatorSettings:
         p.check_range("bias_walk", self.bias_walk, 0.0, 100.0, "N*m/sqrt(s)")
         p.check_range("bias_initial", self.bias_initial, 0.0, 100.0, "N*m")
         p.check_range("tremor_std", self.tremor_std, 0.0, 100.0, "N*m")
-        check_integer(p, "resonators", self.resonators, 0, 32)
+        p.check_integer("resonators", self.resonators, 0, 32)
         p.check_range("resonator_damping", self.resonator_damping, 0.0, 1.0, "(-)", low_open=True)
         p.check_range("actuator_time_constant", self.actuator_time_constant, 0.0, 1.0, "s")
         if p.check_finite("tremor_f_high", self.tremor_f_high, "Hz") and \

@@ -15,11 +15,11 @@ output_samples, n_targets)``, float32.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from cosim_common.settings import ProblemList, SettingsError, setting
+from cosim_common.settings import ProblemList, setting, settings_from_mapping
 from tremor_data.preprocessing import PROCESSED_CHANNELS, ProcessedRecord
 
 # channels a record gains from elsewhere: the tremor torque of the replay's inverse dynamics
@@ -44,23 +44,13 @@ class WindowSettings:
     @classmethod
     def from_mapping(cls, options: dict) -> "WindowSettings":
         """Build from a dict (e.g. a JSON config); unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise SettingsError([f"unknown option {u!r}; options: {', '.join(sorted(known))}"
-                                 for u in unknown], "window settings")
-        values = {k: tuple(v) if k in ("inputs", "targets") and isinstance(v, list) else v
-                  for k, v in options.items()}
-        settings = cls(**values)
-        ProblemList(settings.validate()).raise_if_any("window settings")
-        return settings
+        return settings_from_mapping(cls, options, "window settings")
 
     def validate(self) -> list[str]:
         p = ProblemList()
         p.check_range("input_s", self.input_s, 0.0, 10.0, "s", low_open=True)
         p.check_range("output_s", self.output_s, 0.0, 2.0, "s", low_open=True)
-        if isinstance(self.stride, bool) or not isinstance(self.stride, int) or self.stride < 1:
-            p.append(f"stride must be a whole number of samples >= 1, got {self.stride!r}")
+        p.check_integer("stride", self.stride, 1, None, "samples")
         p.check_range("test_fraction", self.test_fraction, 0.0, 0.5, "(-)", low_open=True)
         p.check_range("validation_fraction", self.validation_fraction, 0.0, 0.5, "(-)")
         for name in ("inputs", "targets"):

@@ -110,8 +110,8 @@ def _sidecar_problems(meta: dict, column_type: type) -> ProblemList:
     for key in ("emg_rate_hz", "imu_rate_hz"):
         if key in meta:
             p.check_range(key, meta[key], 0.0, 1e6, "Hz", low_open=True)
-    if "samples" in meta and not (isinstance(meta["samples"], int) and meta["samples"] > 0):
-        p.append(f"samples must be a whole number > 0, got {meta['samples']!r}")
+    if "samples" in meta:
+        p.check_integer("samples", meta["samples"], 1)
     for key in ("subject", "notes", "variable"):
         if key in meta and not isinstance(meta[key], str):
             p.append(f"{key} must be a string, got {meta[key]!r}")

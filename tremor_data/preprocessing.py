@@ -16,12 +16,12 @@ the train/test split in ``tremor_data.dataset`` can come afterwards without leak
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from cosim_common.settings import ProblemList, SettingsError, setting
+from cosim_common.settings import ProblemList, setting, settings_from_mapping
 from tremor_data.record import TremorRecord
 
 PROCESSED_CHANNELS = ("emg_flexor", "emg_extensor", "angle_fe", "angle_rud")
@@ -46,14 +46,7 @@ class PreprocessSettings:
     @classmethod
     def from_mapping(cls, options: dict) -> "PreprocessSettings":
         """Build from a dict; unknown keys are an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise SettingsError([f"unknown option {u!r}; options: {', '.join(sorted(known))}"
-                                 for u in unknown], "preprocessing settings")
-        settings = cls(**options)
-        ProblemList(settings.validate()).raise_if_any("preprocessing settings")
-        return settings
+        return settings_from_mapping(cls, options, "preprocessing settings")
 
     def validate(self, record: TremorRecord | None = None) -> list[str]:
         """Every problem at once; with ``record``, also the corners against its rates."""
@@ -62,10 +55,7 @@ class PreprocessSettings:
         p.check_range("emg_lowpass_hz", self.emg_lowpass_hz, 0.0, None, "Hz", low_open=True)
         p.check_range("notch_hz", self.notch_hz, 20.0, 500.0, "Hz")
         p.check_range("notch_width_hz", self.notch_width_hz, 0.0, 10.0, "Hz", low_open=True)
-        if isinstance(self.filter_order, bool) or not isinstance(self.filter_order, int):
-            p.append(f"filter_order must be a whole number in [1, 10], got {self.filter_order!r}")
-        else:
-            p.check_range("filter_order", self.filter_order, 1, 10, "")
+        p.check_integer("filter_order", self.filter_order, 1, 10)
         p.check_range("envelope_window_s", self.envelope_window_s, 0.005, 1.0, "s")
         p.check_range("angle_high_hz", self.angle_high_hz, 0.0, None, "Hz", low_open=True)
         if p.check_finite("angle_high_hz", self.angle_high_hz, "Hz"):

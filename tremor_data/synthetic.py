@@ -34,12 +34,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from cosim_common.settings import ProblemList, SettingsError, setting
+from cosim_common.settings import ProblemList, SettingsError, setting, settings_from_mapping
 from tremor_data.record import PINHEIRO_EMG_RATE_HZ, PINHEIRO_IMU_RATE_HZ, TremorRecord
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS, hand_preset
 
@@ -91,13 +91,9 @@ class SubjectSettings:
     def from_mapping(cls, options: dict, base: "SubjectSettings | None" = None) -> "SubjectSettings":
         """Settings from a dict (e.g. one entry of a JSON file), starting from ``base``
         (default: the defaults); unknown keys and invalid values are reported together."""
-        known = {f.name for f in fields(cls)}
-        problems = ProblemList(f"unknown option {u!r}; options: {', '.join(sorted(known))}"
-                               for u in sorted(set(options) - known))
-        problems.raise_if_any("synthetic subject options")
-        settings = replace(base or cls(), **options)
-        ProblemList(settings.validate()).raise_if_any(f"synthetic subject {settings.subject!r}")
-        return settings
+        base = base or cls()
+        return settings_from_mapping(cls, options, f"synthetic subject {options.get('subject', base.subject)!r}",
+                                     base)
 
     def validate(self) -> list[str]:
         p = ProblemList()
@@ -105,8 +101,7 @@ class SubjectSettings:
                 all(c.isalnum() or c in "-_" for c in self.subject)):
             p.append(f"subject must be a non-empty name of letters, digits, - and _, got {self.subject!r}")
         p.check_choice("condition", self.condition, FREQUENCY_RANGES)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            p.append(f"seed must be a whole number >= 0, got {self.seed!r}")
+        p.check_integer("seed", self.seed, 0)
         p.check_range("duration_s", self.duration_s, 2.0, 3600.0, "s")
         low, high = FREQUENCY_RANGES.get(self.condition, (3.0, 12.0))
         p.check_range("tremor_frequency_hz", self.tremor_frequency_hz, low, high, f"Hz ({self.condition})")

@@ -232,8 +232,7 @@ def build_network(settings: NetworkSettings, input_samples: int, n_inputs: int, 
     predicting ``horizon`` samples, with Keras's initial weights (seed torch first)."""
     p = ProblemList(settings.validate())
     for name, value in (("input_samples", input_samples), ("n_inputs", n_inputs), ("horizon", horizon)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            p.append(f"{name} must be a whole number >= 1, got {value!r}")
+        p.check_integer(name, value, 1)
     if settings.scaling == "window" and n_inputs != 1:
         p.append(f"scaling 'window' scales one channel, its target; got {n_inputs} input channels")
     p.raise_if_any("network settings")

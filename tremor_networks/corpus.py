@@ -83,14 +83,10 @@ class CorpusSettings:
         p.check_range("rate_hz", self.rate_hz, 50.0, 2000.0, "Hz")
         p.check_range("duration_s", self.duration_s, 5.0, 600.0, "s")
         p.check_range("replay_duration_s", self.replay_duration_s, 5.0, 600.0, "s")
-        for name, low, high in (("train_subjects", 1, 10_000), ("validation_subjects", 1, 10_000),
+        p.check_integers(self, (("train_subjects", 1, 10_000), ("validation_subjects", 1, 10_000),
                                 ("test_subjects", 1, 10_000), ("harmonic_series", 0, 10_000),
-                                ("multi_series", 0, 10_000), ("replay_subjects", 0, 1000), ("seed", 0, 2**32 - 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                p.append(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
-        if not isinstance(self.replay, bool):
-            p.append(f"replay must be true or false, got {self.replay!r}")
+                                ("multi_series", 0, 10_000), ("replay_subjects", 0, 1000), ("seed", 0, 2**32 - 1)))
+        p.check_bool("replay", self.replay)
         p.check_range("rms_high", self.rms_high, 0.0, 10.0, "N.m", low_open=True)
         if p.check_finite("rms_high", self.rms_high, "N.m"):
             p.check_range("rms_low", self.rms_low, 0.0, self.rms_high, "N.m (below rms_high)", low_open=True,

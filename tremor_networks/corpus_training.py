@@ -57,12 +57,9 @@ class CorpusTrainSettings:
 
     def validate(self) -> list[str]:
         p = ProblemList()
-        for name, low, high in (("input_samples", 8, 10_000), ("horizon", 1, 1000), ("batch_size", 1, 65_536),
+        p.check_integers(self, (("input_samples", 8, 10_000), ("horizon", 1, 1000), ("batch_size", 1, 65_536),
                                 ("windows_per_epoch", 64, 10**8), ("max_epochs", 1, 100_000),
-                                ("patience", 1, 1000), ("validation_stride", 1, 1000), ("seed", 0, 2**32 - 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                p.append(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
+                                ("patience", 1, 1000), ("validation_stride", 1, 1000), ("seed", 0, 2**32 - 1)))
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
         p.check_range("linear_learning_rate", self.linear_learning_rate, 0.0, 1.0, "(-)")
         p.check_range("max_minutes", self.max_minutes, 0.0, 10_000.0, "min", low_open=True)

@@ -2,9 +2,9 @@
 checkpoint metadata can be checked without importing torch)."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
-from cosim_common.settings import ProblemList, SettingsError, setting
+from cosim_common.settings import ProblemList, setting, settings_from_mapping
 
 # Command-line names of the appendix-A architectures, in the order of Table 2.1's list.
 ARCHITECTURES = ("mlp", "cnn1", "lstm1", "seq_cnn_lstm1", "y_cnn_lstm1", "cnn2", "seq_cnn_lstm2", "y_cnn_lstm2")
@@ -21,23 +21,6 @@ OUTPUT_ACTIVATIONS = ("same", "linear")
 SCALINGS = ("minmax", "window")
 # "linear": the network adds a correction to a linear predictor of the scaled window
 RESIDUALS = ("none", "linear")
-
-
-def _from_mapping(cls, options: dict, context: str):
-    """``cls(**options)`` after rejecting unknown keys, validated; lists become tuples."""
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(options) - known)
-    if unknown:
-        raise SettingsError([f"unknown option {u!r}; options: {', '.join(sorted(known))}" for u in unknown],
-                            context)
-    settings = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
-    ProblemList(settings.validate()).raise_if_any(context)
-    return settings
-
-
-def _check_count(p: ProblemList, name: str, value, low: int, high: int, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        p.append(f"{name} must be a whole number in [{low}, {high}]{' ' + unit if unit else ''}, got {value!r}")
 
 
 @dataclass
@@ -66,7 +49,7 @@ class NetworkSettings:
 
     @classmethod
     def from_mapping(cls, options: dict) -> "NetworkSettings":
-        return _from_mapping(cls, options, "network settings")
+        return settings_from_mapping(cls, options, "network settings")
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -89,9 +72,8 @@ class NetworkSettings:
             if (not isinstance(value, tuple) or len(value) != count
                     or any(isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100_000 for v in value)):
                 p.append(f"{name} must be {count} whole numbers in [1, 100000], got {value!r}")
-        _check_count(p, "kernel_size", self.kernel_size, 1, 64, "samples")
-        _check_count(p, "pool_size", self.pool_size, 1, 16, "samples")
-        _check_count(p, "lstm_units", self.lstm_units, 1, 1024, "units")
+        p.check_integers(self, (("kernel_size", 1, 64, "samples"), ("pool_size", 1, 16, "samples"),
+                                ("lstm_units", 1, 1024, "units")))
         p.check_range("dropout", self.dropout, 0.0, 1.0, "(-)", high_open=True)
         return p
 
@@ -111,7 +93,7 @@ class TrainSettings:
 
     @classmethod
     def from_mapping(cls, options: dict) -> "TrainSettings":
-        return _from_mapping(cls, options, "training settings")
+        return settings_from_mapping(cls, options, "training settings")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -119,11 +101,9 @@ class TrainSettings:
     def validate(self) -> list[str]:
         p = ProblemList()
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
-        _check_count(p, "max_epochs", self.max_epochs, 1, 100_000, "epochs")
-        _check_count(p, "batch_size", self.batch_size, 1, 65_536, "windows")
-        _check_count(p, "patience", self.patience, 1, 1000, "epochs")
+        p.check_integers(self, (("max_epochs", 1, 100_000, "epochs"), ("batch_size", 1, 65_536, "windows"),
+                                ("patience", 1, 1000, "epochs"), ("seed", 0, 2**32 - 1)))
         p.check_range("gamma1", self.gamma1, 0.0, 1000.0, "(-)")
         p.check_range("gamma2", self.gamma2, 0.0, 1000.0, "(-)")
-        _check_count(p, "seed", self.seed, 0, 2**32 - 1, "")
         p.check_choice("device", self.device, DEVICES)
         return p

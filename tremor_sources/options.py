@@ -17,12 +17,3 @@ def check_unused_fields(problems: ProblemList, settings, used: set[str], reason:
         if value != default:
             problems.append(f"{f.name} is set to {value!r} but is not used: {reason}; "
                             f"leave it at {default!r}")
-
-
-def check_integer(problems: ProblemList, name: str, value, low: int, high: int, unit: str = "") -> bool:
-    """An integer in [low, high]; returns whether it is one."""
-    if not isinstance(value, int) or isinstance(value, bool):
-        problems.append(f"{name} must be an integer, got {value!r}")
-        return False
-    problems.check_range(name, value, low, high, unit)
-    return low <= value <= high

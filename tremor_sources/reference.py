@@ -26,7 +26,7 @@ from cosim_common.contract import PREVIEW_STEPS, SAMPLE_TIME  # N: ref_*[k], k =
 from cosim_common.settings import ProblemList, setting
 from tremor_sources.harmonics import quasi_periodic_reference
 from tremor_sources.csv_table import read_columns
-from tremor_sources.options import check_integer, check_unused_fields
+from tremor_sources.options import check_unused_fields
 
 MODES = ("quasi_periodic", "constant", "file")
 MODE_FIELDS = {
@@ -63,9 +63,9 @@ class ReferenceSettings:
         # every mode accepts a seed: the master gives each FMU that has one the scenario's seed
         check_unused_fields(p, self, MODE_FIELDS[self.mode] | {"mode", "sample_time", "seed"},
                             f"mode {self.mode!r} uses only {', '.join(sorted(MODE_FIELDS[self.mode]))}")
-        check_integer(p, "seed", self.seed, 0, 2**31 - 1)
+        p.check_integer("seed", self.seed, 0, 2**31 - 1)
         if self.mode == "quasi_periodic":
-            check_integer(p, "components", self.components, 1, 100)
+            p.check_integer("components", self.components, 1, 100)
             p.check_range("f_low", self.f_low, 0.0, 5.0, "Hz", low_open=True)
             p.check_range("f_high", self.f_high, self.f_low if p.check_finite("f_low", self.f_low) else 0.0,
                           5.0, "Hz")

@@ -29,7 +29,7 @@ import numpy as np
 from cosim_common.contract import PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from tremor_sources.observation import DelayedSensor
-from tremor_sources.options import check_integer, check_unused_fields
+from tremor_sources.options import check_unused_fields
 from tremor_sources.synthetic_tremor import TREMOR_PRESETS, SyntheticTremor, TremorPreset
 
 MODES = ("synthetic", "replay")
@@ -84,7 +84,7 @@ class TremorSourceSettings:
     def validate(self) -> list[str]:
         p = ProblemList()
         p.check_choice("mode", self.mode, MODES)
-        check_integer(p, "seed", self.seed, 0, 2**31 - 1)
+        p.check_integer("seed", self.seed, 0, 2**31 - 1)
         self._validate_observation(p)
         if self.mode == "replay":
             self._validate_replay(p)
@@ -125,7 +125,7 @@ class TremorSourceSettings:
         p.check_range("f_low", self.f_low, 0.0, 50.0, "Hz", low_open=True, high_open=True)
         p.check_range("f_high", self.f_high, self.f_low if _finite(self.f_low) else 0.0, 50.0, "Hz",
                       high_open=True)
-        check_integer(p, "components", self.components, 1, 200)
+        p.check_integer("components", self.components, 1, 200)
         p.check_range("amplitude", self.amplitude, 0.0, 10.0, "N*m")
         p.check_range("modulation_depth", self.modulation_depth, 0.0, 1.0, "(-)", high_open=True)
         p.check_range("modulation_frequency", self.modulation_frequency, 0.0, 2.0, "Hz")

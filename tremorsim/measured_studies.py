@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.contract import AXES
+from tremorsim.metrics import suppression_ratio
 
 POSTURE_ROWS = {"PD": "posture_tremor_pd", "MPC": "posture_tremor_mpc", "MPC + hold": "posture_tremor_mpc_hold",
                 "MPC + BMFLC": "posture_tremor_mpc_bmflc", "MPC + network": "posture_tremor_mpc_network",
@@ -124,13 +125,10 @@ def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict |
     results = _run_all(runs, jobs, progress, log)
     base = results["base"][0]
 
-    def ratio(m):
-        return tuple(a / b for a, b in zip(m.tremor_band_rms, base.tremor_band_rms))
-
     ideal, measured, tracking, estimation = {}, {}, {}, None
     for label, scenario in rows.items():
         (mi, _), (mm, run) = results[("ideal", label)], results[("measured", label)]
-        ideal[label], measured[label] = ratio(mi), ratio(mm)
+        ideal[label], measured[label] = suppression_ratio(mi, base), suppression_ratio(mm, base)
         tracking[label] = (mi.tracking_rms, mm.tracking_rms)
         if scenario == "posture_tremor_mpc":
             estimation = estimation_quality(run)
@@ -179,8 +177,8 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
                                         {**overrides, **actuator})
     results = _run_all(runs, jobs, progress, log)
     base = results["base"][0]
-    ratios = {label: [tuple(a / b for a, b in zip(results[(label, bw)][0].tremor_band_rms, base.tremor_band_rms))
-                      for bw in (*bandwidths, math.inf)] for label in rows}
+    ratios = {label: [suppression_ratio(results[(label, bw)][0], base) for bw in (*bandwidths, math.inf)]
+              for label in rows}
     figure = _plot_bandwidth(bandwidths, ratios, out_dir / "bandwidth_sweep.png")
     head = "".join(f"{b:>14g}" for b in bandwidths) + f"{'ideal':>14}"
     lines = ["measured loop: tremor-band RMS over the ideal gravity-FF run, RUD / FE, against the actuator "

@@ -100,11 +100,8 @@ class StudySettings:
                 p.check_choice("architectures", name, ARCHITECTURES)
         p.check_range("rate_hz", self.rate_hz, 50.0, 5000.0, "Hz")
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
-        for name, low, high in (("stride", 1, 1000), ("max_epochs", 1, 100_000), ("patience", 1, 1000),
-                                ("batch_size", 1, 65_536), ("seed", 0, 2**32 - 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-                p.append(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
+        p.check_integers(self, (("stride", 1, 1000), ("max_epochs", 1, 100_000), ("patience", 1, 1000),
+                                ("batch_size", 1, 65_536), ("seed", 0, 2**32 - 1)))
         return p
 
 

@@ -83,7 +83,7 @@ def test_bad_parameters_are_fmi2_errors_naming_the_field(harness):
     assert any(status == FMI2_ERROR and "bandwidth is set to 3.0 but preset 'cable_drive'" in message
                for status, message in logs)
     logs = harness["StateEstimator"].initialization_error_logs(resonators=99)
-    assert any("resonators must be in [0, 32]" in message for _, message in logs)
+    assert any("resonators must be an integer in [0, 32]" in message for _, message in logs)
 
 
 def test_measured_loop_orders_the_estimator_first_and_feeds_it_the_last_command(tmp_path):

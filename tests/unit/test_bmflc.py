@@ -113,8 +113,8 @@ def test_thesis_defaults_and_tuned_settings_on_a_clean_three_component_tremor():
     ({"f_low": 0.0}, "f_low must be in (0, 100) Hz (Nyquist at 0.005 s), got 0.0"),
     ({"f_high": 100.0}, "f_high must be in [2, 100) Hz (from f_low to Nyquist), got 100.0"),
     ({"f_low": 8.0}, "f_high must be in [8, 100) Hz (from f_low to Nyquist), got 7.0"),
-    ({"components": 0}, "components must be in [1, 200], got 0"),
-    ({"stride": 2.5}, "stride must be an integer, got 2.5"),
+    ({"components": 0}, "components must be an integer in [1, 200], got 0"),
+    ({"stride": 2.5}, "stride must be an integer in [1, 10000] samples, got 2.5"),
     ({"reg": -1.0}, "reg must be in [0, 1e+06] (-), got -1.0"),
     ({"weight": 0.0}, "weight must be in (0, 1e+06] (-), got 0.0"),
 ])

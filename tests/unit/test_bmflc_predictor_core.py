@@ -68,7 +68,7 @@ def test_bmflc_window_longer_than_the_history_buffer_is_rejected():
      "bmflc_f_high must be in [2, 100) Hz (from f_low to Nyquist), got 120.0"),
     (PredictorSettings(sample_time=0.01), BmflcSettings(f_high=60.0),
      "bmflc_f_high must be in [2, 50) Hz (from f_low to Nyquist), got 60.0"),
-    (PredictorSettings(history_length=0), BmflcSettings(), "history_length must be in [1, 100000] samples, got 0"),
+    (PredictorSettings(history_length=0), BmflcSettings(), "history_length must be an integer in [1, 100000] samples, got 0"),
 ])
 def test_bad_predictor_settings_name_the_parameter(settings, bmflc, message):
     assert message in settings.validate(bmflc)

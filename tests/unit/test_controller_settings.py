@@ -49,7 +49,7 @@ def test_every_problem_is_reported_at_once():
     assert len(problems) == 6
     assert "mode must be one of 'mpc', 'pd', got 'lqr'" in problems
     assert "solver must be one of 'piqp', 'cvxpy', 'daqp', got 'qpoases'" in problems
-    assert "horizon must be in [1, 200] samples, got 0" in problems
+    assert "horizon must be an integer in [1, 200] samples, got 0" in problems
     assert "time_budget must be a finite number s, got nan" in problems
     assert any(p.startswith("nominal_preset must be one of 'cad'") for p in problems)
 
@@ -70,7 +70,7 @@ def test_bmflc_options_are_checked():
                                   bmflc_f_high=120.0, bmflc_reg=0.0).validate()
     assert problems == [
         "tremor_model must be one of 'none', 'bmflc_naive', got 'bmflc'",
-        "bmflc_components must be in [1, 64] per axis, got 0",
+        "bmflc_components must be an integer in [1, 64] per axis, got 0",
         "bmflc_reg must be in (0, 1e+09] (-), got 0.0",
         "bmflc_f_high must be in (0, 100) Hz (below the Nyquist frequency of sample_time), got 120.0",
     ]

@@ -139,7 +139,7 @@ def test_settings_list_every_problem_and_reject_unknown_options():
     problems = NetworkSettings(architecture="transformer", kernel_size=0, lstm_units=2.5, dropout=1.0).validate()
     assert len(problems) == 4
     assert any("architecture" in p and "'transformer'" in p for p in problems)
-    assert any("kernel_size must be a whole number in [1, 64] samples, got 0" == p for p in problems)
+    assert any("kernel_size must be an integer in [1, 64] samples, got 0" == p for p in problems)
     train = TrainSettings(learning_rate=0.0, batch_size=0, gamma1=-1.0, device="tpu").validate()
     assert len(train) == 4
     with pytest.raises(SettingsError, match="unknown option 'lr'"):

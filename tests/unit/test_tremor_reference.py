@@ -76,7 +76,7 @@ def test_bad_files_name_the_file_and_column(tmp_path, header, rows, message):
     (ReferenceSettings(mode="constant", amplitude=0.3),
      "amplitude is set to 0.3 but is not used: mode 'constant' uses only constant_fe, constant_rud; "
      "leave it at 0.2"),
-    (ReferenceSettings(seed=-2), "seed must be in [0, 2.14748e+09], got -2"),
+    (ReferenceSettings(seed=-2), "seed must be an integer in [0, 2147483647], got -2"),
     (ReferenceSettings(mode="file"), "file must name a CSV file in mode 'file', got ''"),
     (ReferenceSettings(mode="sine"), "mode must be one of 'quasi_periodic', 'constant', 'file', got 'sine'"),
     (ReferenceSettings(amplitude=2.0), "amplitude must be in [0, 1] rad, got 2.0"),

@@ -100,7 +100,7 @@ def test_the_parkinsonian_torque_is_seven_sinusoids_at_3_to_6_hz_within_the_ampl
     (TremorSourceSettings(preset="custom", modulation_depth=0.5, modulation_frequency=2.0),
      "modulation_frequency must be <= (f_high - f_low) / 2 = 1.5 Hz so the envelope's sidebands "
      "stay in the band, got 2.0"),
-    (TremorSourceSettings(seed=-1), "seed must be in [0, 2.14748e+09], got -1"),
+    (TremorSourceSettings(seed=-1), "seed must be an integer in [0, 2147483647], got -1"),
 ])
 def test_bad_settings_name_the_field(settings, message):
     assert message in settings.validate()
