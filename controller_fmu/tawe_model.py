@@ -50,7 +50,7 @@ def closed_loop_terms(model: TaweReducedModel):
         q = np.array([q_rud, q_fe])
         if poses:
             q_near, w_near, G = poses[int(np.argmin(np.abs(np.array([p[0] for p in poses]) - q).max(axis=1)))]
-            w = model.close_loop(q, w_near + G @ (q - q_near))
+            w = assemble(model.hand, q, w_near + G @ (q - q_near))
         else:
             w = assemble(model.hand, q)
         poses.append((q, w, model.constraint_map(q, w)[2:]))

@@ -157,7 +157,7 @@ def inverse_dynamics_residual(run: Run, kinematics: str, gravity: float, stride:
         ddq = (run.dq[k + 1] - run.dq[k]) / h
         exo, wrist = _wrist_and_exo_inputs(run, k)
         if run.with_exoskeleton:
-            w = assemble(hand, q) if w is None else model.close_loop(q, w)
+            w = assemble(hand, q, w)
             M_r, f_r, J_uT = model.reduced(q, dq, w, wrist, (0.0, 0.0))
             force = J_uT @ np.asarray(exo, float)
             residual.append(M_r @ ddq - f_r - force)

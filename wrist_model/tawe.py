@@ -20,6 +20,7 @@ from wrist_model.hand import HandModel, rot_x, rot_y, rot_z
 
 MM = 1e-3
 AXIS_ROTATIONS = {"x": rot_x, "y": rot_y, "z": rot_z}
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 EXO_DAMPING = 0.05  # N*m*s/rad at every exoskeleton joint
 
 
@@ -99,53 +100,69 @@ def closure_residual(hand: HandModel, q: np.ndarray, w: np.ndarray) -> np.ndarra
     return np.concatenate([p_attach + R_attach @ ATTACH_POINT - p_dorsum, rotation])
 
 
+def exo_axes(frames) -> tuple[np.ndarray, np.ndarray]:
+    """World axes and origins (6x3 each, a row per exo joint) for the frames of ``exo_frames``."""
+    return (np.array([R[:, AXIS_INDEX[j.axis]] for j, (_, R) in zip(TAWE_JOINTS, frames)]),
+            np.array([p for p, _ in frames]))
+
+
+def closure_jacobian(hand: HandModel, q, w) -> tuple[np.ndarray, np.ndarray]:
+    """(J_q 6x2, J_w 6x6), analytic: the closure frame's velocity (3 rows, m/s) and angular
+    velocity (3 rows, rad/s) in the forearm frame, exo side minus hand side, per unit joint
+    rate. The loop stays closed for ``J_q q' + J_w w' = 0``."""
+    frames = exo_frames(w)
+    p_attach, R_attach = frames[-1]
+    point = p_attach + R_attach @ ATTACH_POINT
+    axes, origins = exo_axes(frames)
+    J_w = np.vstack([np.cross(axes, point - origins).T, axes.T])
+    p_dorsum, _ = hand.dorsum_pose(q)
+    hand_axes = hand.axes(q).T
+    J_q = -np.vstack([np.cross(hand_axes, p_dorsum - hand.p_W).T, hand_axes.T])
+    return J_q, J_w
+
+
+def consistent_rates(hand: HandModel, q, w, dq) -> np.ndarray:
+    """Exoskeleton joint rates w' (rad/s) that keep the loop closed for wrist rates ``dq``."""
+    J_q, J_w = closure_jacobian(hand, q, w)
+    return -np.linalg.solve(J_w, J_q @ np.asarray(dq, dtype=float))
+
+
 def assemble(hand: HandModel, q, w_guess=None, tolerance: float = 1e-13, steps: int = 20) -> np.ndarray:
     """Exoskeleton angles w (rad) that close the loop for wrist angles ``q`` (rad).
 
-    Newton's method with a numerical Jacobian, walking from the zero pose to ``q`` in
-    ``steps`` stages to stay on the assembly branch of the zero pose. Raises ClosureError
-    when the loop does not close (residual above ``tolerance`` in m and rad).
+    Newton's method from ``w_guess`` (a nearby pose's angles on the same assembly branch,
+    ideally moved by ``J_c``); without one, walking from the zero pose to ``q`` in ``steps``
+    stages to stay on the assembly branch of the zero pose. Raises ClosureError when the
+    loop does not close (residual above ``tolerance`` in m and rad).
     """
     q = np.asarray(q, dtype=float)
     w = np.zeros(6) if w_guess is None else np.array(w_guess, dtype=float)
     stages = [q] if w_guess is not None else [q * s / steps for s in range(1, steps + 1)]
     for q_stage in stages:
-        w = _newton(hand, q_stage, w)
-    residual = closure_residual(hand, q, w)
+        w, residual = _newton(hand, q_stage, w, tolerance)
     if not np.all(np.isfinite(residual)) or np.max(np.abs(residual)) > tolerance:
-        raise ClosureError(f"the TAWE loop does not close at q_rud = {q[0]:.4g} rad, q_fe = {q[1]:.4g} rad "
-                           f"(residual {np.max(np.abs(residual)):.2g}); choose wrist angles inside the "
-                           "exoskeleton's workspace")
+        start = "" if w_guess is None else f" from the guess {np.asarray(w_guess).round(4).tolist()} rad"
+        raise ClosureError(f"the TAWE loop does not close at q_rud = {q[0]:.4g} rad, q_fe = {q[1]:.4g} rad"
+                           f"{start} (residual {np.max(np.abs(residual)):.2g}); choose wrist angles inside "
+                           "the exoskeleton's workspace")
     return w
 
 
-def closure_jacobians(hand: HandModel, q, w, eps: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobians of ``closure_residual`` with respect to q (6x2) and w (6x6), by central
-    differences (used for assembly and consistent initial rates, not in the hot loop)."""
-    q, w = np.asarray(q, dtype=float), np.asarray(w, dtype=float)
-
-    def column(f, x, e):
-        return (f(x + eps * e) - f(x - eps * e)) / (2 * eps)
-
-    J_q = np.column_stack([column(lambda x: closure_residual(hand, x, w), q, e) for e in np.eye(2)])
-    J_w = np.column_stack([column(lambda x: closure_residual(hand, q, x), w, e) for e in np.eye(6)])
-    return J_q, J_w
-
-
-def consistent_rates(hand: HandModel, q, w, dq) -> np.ndarray:
-    """Exoskeleton joint rates (rad/s) that keep the loop closed for wrist rates ``dq``."""
-    J_q, J_w = closure_jacobians(hand, q, w)
-    return -np.linalg.solve(J_w, J_q @ np.asarray(dq, dtype=float))
-
-
-def _newton(hand: HandModel, q: np.ndarray, w: np.ndarray, iterations: int = 30) -> np.ndarray:
+def _newton(hand: HandModel, q: np.ndarray, w: np.ndarray, tolerance: float,
+            iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """(w, residual) after Newton's method on the closure with the analytic ``J_w``, its
+    rotation rows in the back-of-hand frame as ``closure_residual``'s orientation error is
+    (exact at convergence, so the iteration converges fast)."""
+    R_dorsum = hand.dorsum_pose(q)[1]
     for _ in range(iterations):
         r = closure_residual(hand, q, w)
-        if np.max(np.abs(r)) < 1e-14:
+        if not np.all(np.isfinite(r)) or np.max(np.abs(r)) <= tolerance:
             break
-        step, *_ = np.linalg.lstsq(closure_jacobians(hand, q, w)[1], -r, rcond=None)
-        w = w + step
-    return w
+        J_w = closure_jacobian(hand, q, w)[1]
+        w = w - np.linalg.lstsq(np.vstack([J_w[:3], R_dorsum.T @ J_w[3:]]), r, rcond=None)[0]
+    else:
+        r = closure_residual(hand, q, w)
+    return w, r
 
 
 def singularity_map(hand: HandModel, rud: np.ndarray, fe: np.ndarray) -> np.ndarray:
@@ -157,5 +174,5 @@ def singularity_map(hand: HandModel, rud: np.ndarray, fe: np.ndarray) -> np.ndar
         w = assemble(hand, (q_rud, fe[0]))
         for j, q_fe in enumerate(fe):
             w = assemble(hand, (q_rud, q_fe), w_guess=w)  # walk along the row from the last pose
-            sigma[i, j] = np.linalg.svd(closure_jacobians(hand, (q_rud, q_fe), w)[1], compute_uv=False)[-1]
+            sigma[i, j] = np.linalg.svd(closure_jacobian(hand, (q_rud, q_fe), w)[1], compute_uv=False)[-1]
     return sigma

@@ -1,8 +1,8 @@
 """The reduced 2-DOF dynamics of forearm, wrist and TAWE (thesis eq. 3.2-3.5), in numpy.
 
 Open-tree coordinates ``theta = [q_rud, q_fe, w1..w6]``; the loop closure
-``J_q q' + J_w w' = 0`` (geometric, analytic Jacobians of the closure frame's velocity and
-angular velocity) leaves the wrist angles q independent:
+``J_q q' + J_w w' = 0`` (``wrist_model.tawe.closure_jacobian``: analytic Jacobians of the
+closure frame's velocity and angular velocity) leaves the wrist angles q independent:
 
     theta' = J_c q',  J_c = [I; -J_w^-1 J_q],   theta'' = J_c q'' + b,   b = [0; -J_w^-1 (dJ/dt) theta']
 
@@ -23,16 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wrist_model.hand import DEFAULT_GRAVITY, HandModel
-from wrist_model.tawe import (ATTACH_POINT, EXO_DAMPING, TAWE_JOINTS, ClosureError, closure_residual,
-                              exo_frames)
-
-AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-
-
-def _exo_axes(frames) -> tuple[np.ndarray, np.ndarray]:
-    """World axes and origins (6x3 each, a row per exo joint) for the frames of ``exo_frames``."""
-    return (np.array([R[:, AXIS_INDEX[j.axis]] for j, (_, R) in zip(TAWE_JOINTS, frames)]),
-            np.array([p for p, _ in frames]))
+from wrist_model.tawe import EXO_DAMPING, TAWE_JOINTS, closure_jacobian, exo_axes, exo_frames
 
 
 @dataclass(frozen=True)
@@ -52,25 +43,6 @@ class TaweReducedModel:
     wrist_damping: tuple[float, float, float] = (0.1, 0.1, 0.1)
     exo_damping: float = EXO_DAMPING
 
-    # --- the loop ------------------------------------------------------------------------
-    def closure_jacobian(self, q, w) -> tuple[np.ndarray, np.ndarray]:
-        """(J_q 6x2, J_w 6x6): closure-frame velocity (3 rows) and angular velocity (3 rows)
-        of the exo side minus the hand side, per unit joint rate."""
-        frames = exo_frames(w)
-        p_attach, R_attach = frames[-1]
-        point = p_attach + R_attach @ ATTACH_POINT
-        axes, origins = _exo_axes(frames)
-        J_w = np.vstack([np.cross(axes, point - origins).T, axes.T])
-        p_dorsum, _ = self.hand.dorsum_pose(q)
-        hand_axes = self.hand.axes(q).T
-        J_q = -np.vstack([np.cross(hand_axes, p_dorsum - self.hand.p_W).T, hand_axes.T])
-        return J_q, J_w
-
-    def exo_rates(self, q, w, dq) -> np.ndarray:
-        """w' (rad/s) that keeps the loop closed for wrist rates dq."""
-        J_q, J_w = self.closure_jacobian(q, w)
-        return -np.linalg.solve(J_w, J_q @ np.asarray(dq, dtype=float))
-
     # --- the open tree -------------------------------------------------------------------
     def bodies(self, theta) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         """Every body of the open tree as (mass, inertia about the COM in F, J_v 3x8,
@@ -83,7 +55,7 @@ class TaweReducedModel:
                    np.hstack([J_v_hand, np.zeros((3, 6))]), np.hstack([J_omega_hand, np.zeros((3, 6))]),
                    self.hand.p_W + self.hand.com_offset(q))]
         frames = exo_frames(w)
-        axes, origins = _exo_axes(frames)
+        axes, origins = exo_axes(frames)
         for k, (joint, (p, R)) in enumerate(zip(TAWE_JOINTS, frames)):
             com = p + R @ joint.com
             J_v, J_omega = np.zeros((3, 8)), np.zeros((3, 8))
@@ -121,7 +93,7 @@ class TaweReducedModel:
     # --- reduced dynamics ----------------------------------------------------------------
     def constraint_map(self, q, w) -> np.ndarray:
         """``J_c`` (8x2, rad/rad): open-tree rates per wrist rate on the closed loop."""
-        J_q, J_w = self.closure_jacobian(q, w)
+        J_q, J_w = closure_jacobian(self.hand, q, w)
         return np.vstack([np.eye(2), -np.linalg.solve(J_w, J_q)])
 
     def damping_matrix(self, q) -> np.ndarray:
@@ -140,35 +112,17 @@ class TaweReducedModel:
         return (J_c.T @ self.mass_matrix(theta, bodies) @ J_c, J_c.T @ self.gravity_forces(theta, bodies),
                 J_c.T @ self.damping_matrix(q) @ J_c, J_c[2:4, :].T, self.hand.input_map(q))
 
-    def close_loop(self, q, w_guess, tolerance: float = 1e-13, iterations: int = 20) -> np.ndarray:
-        """Exo angles w (rad) that close the loop at wrist angles q, by Newton's method from
-        ``w_guess`` on the same assembly branch (a nearby pose's angles, ideally moved by
-        ``J_c``) with the analytic Jacobian: ``J_w``, its rotation rows in the back-of-hand
-        frame as ``closure_residual``'s orientation error is (exact at convergence, so the
-        iteration converges fast). Raises ClosureError when it does not converge."""
-        q, w = np.asarray(q, float), np.array(w_guess, dtype=float)
-        R_dorsum = self.hand.dorsum_pose(q)[1]
-        for _ in range(iterations):
-            r = closure_residual(self.hand, q, w)
-            if np.max(np.abs(r)) <= tolerance:
-                return w
-            J_w = self.closure_jacobian(q, w)[1]
-            w = w - np.linalg.solve(np.vstack([J_w[:3], R_dorsum.T @ J_w[3:]]), r)
-        raise ClosureError(f"the TAWE loop does not close at q_rud = {q[0]:.4g} rad, q_fe = {q[1]:.4g} rad "
-                           f"from the guess {np.asarray(w_guess).round(4).tolist()} rad "
-                           f"(residual {np.max(np.abs(r)):.2g})")
-
     def reduced(self, q, dq, w, tau_wrist=(0.0, 0.0), u_exo=(0.0, 0.0), eps: float = 1e-6):
         """(M_r 2x2, f_r 2, J_u^T 2x2) with M_r q'' = f_r + J_u^T u_exo; f_r includes
         gravity, damping, Coriolis and the wrist (body) torques ``tau_wrist`` (N*m)."""
         q, dq, w = np.asarray(q, float), np.asarray(dq, float), np.asarray(w, float)
         J_c = self.constraint_map(q, w)
-        J_w = self.closure_jacobian(q, w)[1]
+        J_w = closure_jacobian(self.hand, q, w)[1]
         dw = J_c[2:] @ dq
         theta, dtheta = np.concatenate([q, w]), np.concatenate([dq, dw])
         # dJ/dt theta' along the motion, then b = theta'' - J_c q''
-        plus = self.closure_jacobian(q + eps * dq, w + eps * dw)
-        minus = self.closure_jacobian(q - eps * dq, w - eps * dw)
+        plus = closure_jacobian(self.hand, q + eps * dq, w + eps * dw)
+        minus = closure_jacobian(self.hand, q - eps * dq, w - eps * dw)
         J_dot_theta = ((np.hstack(plus) - np.hstack(minus)) / (2 * eps)) @ dtheta
         b = np.concatenate([np.zeros(2), -np.linalg.solve(J_w, J_dot_theta)])
         M = self.mass_matrix(theta)

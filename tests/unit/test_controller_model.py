@@ -15,7 +15,8 @@ ONE_STEP_TOLERANCE = 1e-6                 # rad, against one 5 ms step of the Ex
 
 def random_points(seed, n=8):
     rng = np.random.default_rng(seed)
-    x = np.column_stack([rng.uniform(-0.79, 0.44, n), rng.uniform(-1.31, 1.31, n),
+    lower, upper = ControllerSettings().state_bounds   # the range of motion
+    x = np.column_stack([rng.uniform(lower[0], upper[0], n), rng.uniform(lower[1], upper[1], n),
                          rng.uniform(-4.0, 4.0, (n, 2))])
     return x, rng.uniform(-3.0, 3.0, (n, 2)), rng.uniform(-0.5, 0.5, (n, 2))
 

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from controller_fmu import ControllerSettings
 from plant_exudyn import PlantSettings, WristPlantSimulator
 from wrist_model import hand_preset
-from wrist_model.tawe import TAWE_JOINTS, ClosureError, assemble, closure_residual, exo_frames
+from wrist_model.tawe import TAWE_JOINTS, ClosureError, assemble, closure_residual, consistent_rates, exo_frames
 
 H = 0.005
 
@@ -22,7 +23,9 @@ def test_published_geometry_closes_at_the_zero_pose():
 @pytest.mark.parametrize("preset", ["cad", "mannequin", "p95_male"])
 def test_assembly_closes_the_loop_over_the_range_of_motion(preset):
     hand = hand_preset(preset, "serial")
-    for q in [(0.0, 0.0), (0.44, 1.31), (-0.79, -1.31), (-0.79, 1.31), (0.44, -1.31), (0.2, -0.4)]:
+    lower, upper = ControllerSettings().state_bounds   # the corners of the range of motion
+    corners = [(r, f) for r in (lower[0], upper[0]) for f in (lower[1], upper[1])]
+    for q in [(0.0, 0.0), *corners, (0.2, -0.4)]:
         w = assemble(hand, q)
         assert np.max(np.abs(closure_residual(hand, np.array(q), w))) < 1e-12
     assert np.max(np.abs(assemble(hand, (0.0, 0.0)))) < 1e-3  # the offsets are the zero pose
@@ -110,7 +113,7 @@ def reduced_model_rk4(model, x, w, torques, dt):
     """RK4 of the exact reduced model on (q, dq, w), each torque pair held over one macro step."""
     def rhs(y, u):
         q, dq, w = y[:2], y[2:4], y[4:]
-        return np.concatenate([dq, model.accelerations(q, dq, w, (0.0, 0.0), u), model.exo_rates(q, w, dq)])
+        return np.concatenate([dq, model.accelerations(q, dq, w, (0.0, 0.0), u), consistent_rates(model.hand, q, w, dq)])
 
     y, states = np.concatenate([x, w]), []
     for u in torques:

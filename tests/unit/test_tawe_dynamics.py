@@ -4,6 +4,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from plant_exudyn import PlantSettings, WristPlantSimulator
+from wrist_model.tawe import closure_jacobian, consistent_rates
 from wrist_model.tawe_dynamics import TaweReducedModel
 
 
@@ -18,10 +19,10 @@ def exudyn_accelerations(plant, model, tau_wrist, u_exo):
     f = np.array(hd.solver.GetSystemResidual())[:8]
     data = hd.mbs.systemData
     x, v = np.asarray(data.GetODE2Coordinates()), np.asarray(data.GetODE2Coordinates_t())
-    J = np.hstack(model.closure_jacobian(x[:2], x[2:]))
+    J = np.hstack(closure_jacobian(model.hand, x[:2], x[2:]))
     eps = 1e-6
-    J_dot = (np.hstack(model.closure_jacobian(x[:2] + eps * v[:2], x[2:] + eps * v[2:]))
-             - np.hstack(model.closure_jacobian(x[:2] - eps * v[:2], x[2:] - eps * v[2:]))) / (2 * eps)
+    J_dot = (np.hstack(closure_jacobian(model.hand, x[:2] + eps * v[:2], x[2:] + eps * v[2:]))
+             - np.hstack(closure_jacobian(model.hand, x[:2] - eps * v[:2], x[2:] - eps * v[2:]))) / (2 * eps)
     augmented = np.block([[M, J.T], [J, np.zeros((6, 6))]])
     solution = np.linalg.solve(augmented, np.concatenate([f, -J_dot @ v]))
     return solution[:2], M, x, v
@@ -50,12 +51,12 @@ def test_actuator_jacobian_maps_w1_w2_torques():
     _, _, J_uT = model.reduced(q, np.zeros(2), w)
     # virtual work: u . dw = (J_u^T u) . dq for loop-consistent motion
     dq = np.array([0.3, -0.7])
-    dw = model.exo_rates(q, w, dq)
+    dw = consistent_rates(model.hand, q, w, dq)
     u = np.array([0.8, -0.4])
     assert_allclose(u @ dw[:2], (J_uT @ u) @ dq, rtol=1e-12)
 
 
-def test_close_loop_converges_from_a_nearby_pose_and_refuses_an_open_one():
+def test_assembly_from_a_nearby_pose_converges_and_refuses_an_open_loop():
     import dataclasses
 
     from wrist_model import hand_preset
@@ -65,9 +66,33 @@ def test_close_loop_converges_from_a_nearby_pose_and_refuses_an_open_one():
     model = TaweReducedModel(hand)
     q0, q = np.array([0.1, 0.4]), np.array([0.15, 0.55])
     w0 = assemble(hand, q0)
-    w = model.close_loop(q, w0 + model.constraint_map(q0, w0)[2:] @ (q - q0))
+    w = assemble(hand, q, w0 + model.constraint_map(q0, w0)[2:] @ (q - q0))
     assert np.max(np.abs(closure_residual(hand, q, w))) <= 1e-13
-    assert_allclose(w, assemble(hand, q), rtol=0, atol=1e-10)
-    far = TaweReducedModel(dataclasses.replace(hand, dorsum_p_E=np.array([0.0, 1.0, 0.0])))  # 1 m away
-    with pytest.raises(ClosureError, match="does not close at q_rud = 0.1 rad, q_fe = 0.4 rad"):
-        far.close_loop(q0, w0)
+    assert_allclose(w, assemble(hand, q), rtol=0, atol=1e-10)   # the same branch as walking from zero
+    far = dataclasses.replace(hand, dorsum_p_E=np.array([0.0, 1.0, 0.0]))  # 1 m away
+    with pytest.raises(ClosureError, match="does not close at q_rud = 0.1 rad, q_fe = 0.4 rad from the guess"):
+        assemble(far, q0, w0)
+
+
+@pytest.mark.parametrize("kinematics", ["serial", "split"])
+def test_analytic_closure_jacobian_against_differences_of_the_residual(kinematics):
+    """At a closed pose the residual's position rows change by J's position rows, its
+    orientation rows (the rotation vector in the back-of-hand frame) by R_dorsum^T times
+    J's angular rows; the consistent rates keep the loop closed to second order."""
+    from wrist_model import hand_preset
+    from wrist_model.tawe import assemble, closure_residual
+
+    hand = hand_preset("cad", kinematics)
+    q = np.array([-0.3, 0.7])
+    w = assemble(hand, q)
+    J_q, J_w = closure_jacobian(hand, q, w)
+    R_dorsum = hand.dorsum_pose(q)[1]
+    eps = 1e-6
+    for J, column in [(J_q, lambda e: (closure_residual(hand, q + eps * e, w) - closure_residual(hand, q - eps * e, w))),
+                      (J_w, lambda e: (closure_residual(hand, q, w + eps * e) - closure_residual(hand, q, w - eps * e)))]:
+        numeric = np.column_stack([column(e) / (2 * eps) for e in np.eye(J.shape[1])])
+        assert_allclose(numeric, np.vstack([J[:3], R_dorsum.T @ J[3:]]), rtol=0, atol=1e-8)
+    dq = np.array([0.8, -1.1])
+    dw = consistent_rates(hand, q, w, dq)
+    drift = [np.max(np.abs(closure_residual(hand, q + s * dq, w + s * dw))) for s in (1e-3, 2e-3)]
+    assert drift[1] / drift[0] == pytest.approx(4.0, rel=0.05)   # second order: the first-order term is gone

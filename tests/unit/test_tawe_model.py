@@ -19,7 +19,7 @@ H = 0.005
 SURROGATE_RELATIVE_TOLERANCE = 1e-3
 SURROGATE_MEDIAN_TOLERANCE = 1e-5
 LINEARISATION_RELATIVE_TOLERANCE = 1e-6   # analytic Jacobians against central differences
-ROM_LOWER, ROM_UPPER = np.array([-0.79, -1.31]), np.array([0.44, 1.31])
+ROM_LOWER, ROM_UPPER = (bound[:2] for bound in ControllerSettings().state_bounds)  # the thesis's range of motion
 
 
 @pytest.fixture(scope="module")
