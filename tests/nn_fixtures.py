@@ -25,6 +25,15 @@ def make_checkpoint(rate_hz=200.0, horizon=20, input_samples=200, inputs=("tau_f
                       scaler, model.state_dict())
 
 
+def eager_forecast(checkpoint, window):
+    """The checkpoint's network run by torch itself on ``window`` (N*m, oldest first), scaled
+    in and out by the fixture's min-max constants: the reference the engines must meet."""
+    model = checkpoint.build_model()
+    x = torch.tensor((np.asarray(window) - LOW) / (HIGH - LOW), dtype=torch.float32).reshape(1, -1, 1)
+    with torch.no_grad():
+        return model(x).numpy()[0] * (HIGH - LOW) + LOW
+
+
 def observed_history(n, seed=0):
     history = TremorHistory(400, 2)
     rng = np.random.default_rng(seed)

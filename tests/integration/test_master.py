@@ -1,12 +1,14 @@
 """Integration tests of the co-simulation master with built FMUs."""
 import json
 import textwrap
+import time
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
 from orchestrator.master import CoSimulation, CosimulationFailed, gauss_seidel_order
+from orchestrator.pacing import RealtimeOptions
 from orchestrator.recorder import load_run
 from orchestrator.run import run_scenario
 from orchestrator.scenario import ScenarioError, load_scenario
@@ -125,17 +127,34 @@ def test_failing_fmu_stops_the_run_and_keeps_every_step_before(tmp_path, wristpl
     assert not meta["completed"] and "breaker" in meta["failure"]
 
 
-def test_realtime_pacing_reports_its_statistics_also_with_quiet(tmp_path, pd_loop, capsys):
+def test_realtime_pacing_keeps_the_schedule_and_leaves_the_results_alone(tmp_path, pd_loop, capsys):
+    """Against expectations from outside the pacer: the paced run records the unpaced run's
+    values bit for bit; a clock around the call sees the 100 steps of 5 ms at x5 take at
+    least 100 ms after the warm-up; with a period (50 ns) far below any step's work, every
+    step misses its deadline and no step is later than the whole loop lasted."""
     from tremorsim.cli import main
 
-    result = run_scenario(pd_loop(stop_time=0.5), tmp_path / "rt", realtime=5.0, progress=False)
-    assert result.wall_time >= 0.5 / 5.0 * 0.98
+    scenario = pd_loop(stop_time=0.5)
+    run_scenario(scenario, tmp_path / "free", progress=False)
+    start = time.perf_counter()
+    result = run_scenario(scenario, tmp_path / "rt", realtime=5.0, progress=False)
+    outside = time.perf_counter() - start
+    paced, free = load_run(tmp_path / "rt"), load_run(tmp_path / "free")
+    for name in ("plant.q_rud", "plant.q_fe", "plant.dq_fe", "controller.tau_exo_fe"):
+        assert np.array_equal(paced[name], free[name]), name
     report = result.realtime
-    assert report.factor == 5.0 and report.steps == 100 and report.catch_up == "skip"
-    assert report.lateness["max"] >= report.lateness["p99"] >= report.lateness["p50"] >= 0
-    assert report.step_time["p50"] > 0 and report.warmup > 0
+    assert report.steps == len(free.time) == 100
+    assert outside >= report.warmup + 100 * H / 5.0
     saved = json.loads((tmp_path / "rt" / "run.json").read_text())["realtime"]
     assert saved["deadline_misses"] == report.deadline_misses and "lateness" in saved["definitions"]
+
+    for catch_up in ("skip", "run-late"):
+        start = time.perf_counter()
+        with CoSimulation(load_scenario(pd_loop(stop_time=0.1))) as cosim:
+            overloaded = cosim.run(realtime=RealtimeOptions(1e5, catch_up), progress=False).realtime
+        loop = time.perf_counter() - start - overloaded.warmup
+        assert overloaded.deadline_misses == overloaded.steps == 20, catch_up
+        assert 0 < overloaded.lateness["max"] <= loop, catch_up
 
     assert main(["run", str(pd_loop(stop_time=0.1)), "--out", str(tmp_path / "q"), "--realtime", "4",
                  "--quiet", "--catch-up", "run-late"]) == 0

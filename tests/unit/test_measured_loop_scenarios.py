@@ -48,9 +48,11 @@ def test_a_scenario_without_plant_and_controller_is_refused():
         measured_definition({"name": "x", "fmus": {"a": {"fmu": "TremorSource"}}, "connections": []})
 
 
+@pytest.mark.regression
 @pytest.mark.parametrize("name", MEASURED_SCENARIOS)
 def test_shipped_measured_scenarios_are_the_generators_output(name):
-    """Regression: regenerate them with ``python -m tremorsim.measured_loop``."""
+    """Regression (the shipped files are the generator's own output): regenerate them with
+    ``python -m tremorsim.measured_loop``."""
     shipped = (SCENARIO_DIR / f"measured_{name}.toml").read_text()
     expected = measured_definition(load_definition(name))
     assert tomllib.loads(shipped) == tomllib.loads(to_toml(expected))

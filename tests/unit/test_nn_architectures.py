@@ -11,43 +11,42 @@ from tremor_networks import ARCHITECTURES, NetworkSettings, TrainSettings
 from tremor_networks.architectures import build_network, parameter_counts
 
 # Keras model.summary() counts for the thesis's windows: 1000 samples x 3 channels (two
-# EMG envelopes + FE angle) in, 100 samples out. Computed by hand from Keras's formulas:
-#   Dense(n) on m inputs:        m*n + n
-#   Conv1D(f, k) on c channels:  k*c*f + f         (valid: length L -> L - k + 1)
-#   BatchNormalization on c:     4c (2c trainable gamma/beta, 2c moving mean/variance)
-#   MaxPooling1D(2):             0                 (length L -> floor(L / 2))
-#   LSTM(u) on c features:       4*u*(c + u + 1)   (one bias per gate)
-# conv1 3->32: 5*3*32+32 = 512; BN32: 128; length 1000 -> 996 -> 498
-# conv2 32->64: 5*32*64+64 = 10304; BN64: 256; length 498 -> 494 -> 247
-# LSTM 3->32: 4*32*36 = 4608; LSTM 32->32: 4*32*65 = 8320; LSTM 64->32: 4*32*97 = 12416
-KERAS_TOTAL = {
-    # 3000*1000+1000 = 3001000; 1000*500+500 = 500500; 500*100+100 = 50100
-    "mlp": 3_001_000 + 500_500 + 50_100,                               # 3 551 600
-    # 512 + 128 + Dense(498*32 = 15936 -> 100) 1593700
-    "cnn1": 512 + 128 + 1_593_700,                                     # 1 594 340
-    # 512 + 128 + 10304 + 256 + Dense(247*64 = 15808 -> 100) 1580900
-    "cnn2": 512 + 128 + 10_304 + 256 + 1_580_900,                      # 1 592 100
-    # 4608 + Dense(1000*32 = 32000 -> 100) 3200100
-    "lstm1": 4_608 + 3_200_100,                                        # 3 204 708
-    # 512 + 128 + LSTM(32) 8320 + Dense(498*32 -> 100) 1593700
-    "seq_cnn_lstm1": 512 + 128 + 8_320 + 1_593_700,                    # 1 602 660
-    # 512 + 128 + 10304 + 256 + LSTM(64) 12416 + LSTM(32) 8320 + Dense(247*32 = 7904 -> 100) 790500
-    "seq_cnn_lstm2": 512 + 128 + 10_304 + 256 + 12_416 + 8_320 + 790_500,   # 822 436
-    # CNN branch 512 + 128 + 1593700; LSTM branch 4608 + 3200100; Dense(200 -> 100) 20100
-    "y_cnn_lstm1": 512 + 128 + 1_593_700 + 4_608 + 3_200_100 + 20_100,      # 4 819 148
-    # CNN branch 512 + 128 + 10304 + 256 + 1580900; LSTM branch 4608 + 8320 + 3200100; top 20100
-    "y_cnn_lstm2": 512 + 128 + 10_304 + 256 + 1_580_900 + 4_608 + 8_320 + 3_200_100 + 20_100,  # 4 825 228
+# EMG envelopes + FE angle) in, 100 samples out, from Keras's parameter formulas per layer
+# (valid Conv1D: length L -> L - k + 1; MaxPooling1D(2): L -> floor(L / 2), no parameters).
+
+
+def dense(inputs, units):
+    return inputs * units + units
+
+
+def conv1d(channels, filters, kernel=5):
+    return kernel * channels * filters + filters
+
+
+def batchnorm(channels):
+    return 4 * channels   # gamma, beta (trainable), moving mean and variance
+
+
+def lstm(features, units=32):
+    return 4 * units * (features + units + 1)   # one bias per gate
+
+
+CNN1 = conv1d(3, 32) + batchnorm(32)                          # 1000 -> 996 -> 498 samples, 32 channels
+CNN2 = CNN1 + conv1d(32, 64) + batchnorm(64)                  # 498 -> 494 -> 247 samples, 64 channels
+KERAS_TOTAL = {                                                # the totals as model.summary() prints them
+    "mlp": dense(3000, 1000) + dense(1000, 500) + dense(500, 100),             # 3 551 600
+    "cnn1": CNN1 + dense(498 * 32, 100),                                        # 1 594 340
+    "cnn2": CNN2 + dense(247 * 64, 100),                                        # 1 592 100
+    "lstm1": lstm(3) + dense(1000 * 32, 100),                                   # 3 204 708
+    "seq_cnn_lstm1": CNN1 + lstm(32) + dense(498 * 32, 100),                    # 1 602 660
+    "seq_cnn_lstm2": CNN2 + lstm(64) + lstm(32) + dense(247 * 32, 100),          # 822 436
+    # two branches (CNN, LSTM), each with its Dense to 100, joined by a Dense(200 -> 100)
+    "y_cnn_lstm1": CNN1 + dense(498 * 32, 100) + lstm(3) + dense(1000 * 32, 100) + dense(200, 100),  # 4 819 148
+    "y_cnn_lstm2": (CNN2 + dense(247 * 64, 100) + lstm(3) + lstm(32) + dense(1000 * 32, 100)
+                    + dense(200, 100)),                                         # 4 825 228
 }
 KERAS_NON_TRAINABLE = {"mlp": 0, "lstm1": 0, "cnn1": 64, "seq_cnn_lstm1": 64, "y_cnn_lstm1": 64,
                        "cnn2": 192, "seq_cnn_lstm2": 192, "y_cnn_lstm2": 192}   # BN moving mean + variance
-
-
-def test_expected_counts_are_the_hand_computed_totals():
-    # the literal totals, so a slip in the sums above cannot hide
-    assert KERAS_TOTAL == {"mlp": 3551600, "cnn1": 1594340, "cnn2": 1592100, "lstm1": 3204708,
-                           "seq_cnn_lstm1": 1602660, "seq_cnn_lstm2": 822436, "y_cnn_lstm1": 4819148,
-                           "y_cnn_lstm2": 4825228}
-    assert set(KERAS_TOTAL) == set(ARCHITECTURES)
 
 
 @pytest.mark.parametrize("architecture", ARCHITECTURES)

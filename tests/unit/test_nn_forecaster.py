@@ -9,18 +9,11 @@ import torch
 from numpy.testing import assert_allclose
 
 from cosim_common.settings import SettingsError
-from tests.nn_fixtures import HIGH, LOW
+from tests.nn_fixtures import eager_forecast as _eager
 from tests.nn_fixtures import make_checkpoint as _checkpoint
 from tests.nn_fixtures import observed_history as _history
 from tremor_networks.checkpoint import save_checkpoint
 from tremor_networks.forecaster import NetworkForecast
-
-
-def _eager(checkpoint, window):
-    model = checkpoint.build_model()
-    x = torch.tensor((window - LOW) / (HIGH - LOW), dtype=torch.float32).reshape(1, -1, 1)
-    with torch.no_grad():
-        return model(x).numpy()[0] * (HIGH - LOW) + LOW
 
 
 @pytest.mark.parametrize("via_file, engine", [(False, "onnxruntime"), (True, "onnxruntime"),

@@ -31,20 +31,22 @@ def test_observed_tremor_is_the_true_tremor_whole_steps_earlier(delay):
 
 def test_default_delay_is_one_step_and_a_non_integer_delay_is_interpolated():
     """7.5 ms is not a whole number of 5 ms steps: the sensor reads the continuous tremor
-    at t - 7.5 ms (exact for the synthetic tremor), not rejected and not rounded."""
+    at t - 7.5 ms, not rejected and not rounded: the true tremor the same source gives
+    the plant on a 2.5 ms grid, three of its steps earlier."""
     assert TremorSourceSettings().tremor_delay == H and TremorSourceSettings().emg_delay == H
-    core, samples = run(TremorSourceSettings(seed=1, tremor_delay=0.0075), 100)
-    t = H * np.arange(100)
+    _, samples = run(TremorSourceSettings(seed=1, tremor_delay=0.0075), 100)
+    fine = TremorSourceCore(TremorSourceSettings(seed=1, sample_time=H / 2, tremor_delay=H / 2))
+    true_fine = np.array([fine.make_step(k * H / 2).torque for k in range(200)])
     observed = np.array([s.torque_obs for s in samples])
     assert_allclose(observed[:2], 0.0, atol=0)  # t = 0, 5 ms: nothing measured yet
-    assert_allclose(observed[2:], core.signal.torque(t[2:] - 0.0075), rtol=0, atol=1e-13)
+    assert_allclose(observed[2:], true_fine[2 * np.arange(2, 100) - 3], rtol=0, atol=1e-13)
 
 
 def test_a_later_start_time_delays_the_first_measurement():
-    core, samples = run(TremorSourceSettings(seed=2, tremor_delay=0.01), 6, start_time=3.0)
+    _, samples = run(TremorSourceSettings(seed=2, tremor_delay=0.01), 6, start_time=3.0)
     observed = np.array([s.torque_obs for s in samples])
     assert_allclose(observed[:2], 0.0, atol=0)
-    assert_allclose(observed[2:], core.signal.torque(3.0 + H * np.arange(4)), atol=1e-13)
+    assert_allclose(observed[2:], [s.torque for s in samples[:4]], atol=1e-13)   # the true tremor from t = 3 s
 
 
 def test_noise_is_seeded_white_and_leaves_the_true_tremor_unchanged():
@@ -70,10 +72,10 @@ def test_zero_delay_only_on_purpose_and_then_a_warning():
 
 
 def test_preview_is_the_true_tremor_over_the_horizon_only_when_asked():
-    core, samples = run(TremorSourceSettings(seed=8, oracle_preview=True), 30)
-    for k, sample in enumerate(samples):
-        assert_allclose(sample.future, core.signal.torque(H * (k + np.arange(1, 21))), atol=0)
-    assert_allclose(samples[3].future[0], samples[4].torque, atol=1e-15)  # row 0 is t + h
+    _, samples = run(TremorSourceSettings(seed=8, oracle_preview=True), 30)
+    true = np.array([s.torque for s in samples])
+    for k, sample in enumerate(samples[:10]):   # row j - 1: the true tremor the plant gets at t + j h
+        assert_allclose(sample.future, true[k + 1:k + 21], rtol=0, atol=1e-15)
     _, plain = run(TremorSourceSettings(seed=8), 3)
     assert plain[2].future.shape == (20, 2)
     assert_allclose(plain[2].future, 0.0, atol=0)
@@ -85,12 +87,13 @@ def test_replayed_emg_envelopes_are_observed_with_their_own_delay(tmp_path):
     path, _ = write_subject(SubjectSettings(subject="S3", duration_s=3.0), tmp_path)
     settings = TremorSourceSettings(mode="replay", record_file=str(path), replay_start=0.5, emg_delay=0.05,
                                     tremor_delay=0.01)
-    core, samples = run(settings, 200)
+    _, samples = run(settings, 200)
     emg_obs, torque_obs = np.array([s.emg_obs for s in samples]), np.array([s.torque_obs for s in samples])
-    t = H * np.arange(200)
+    # the true envelopes and torque the source gives out, 10 and 2 steps earlier
+    emg, torque = np.array([s.emg for s in samples]), np.array([s.torque for s in samples])
     assert_allclose(emg_obs[:10], 0.0, atol=0)
-    assert_allclose(emg_obs[10:], core.signal.envelopes(t[10:] - 0.05), rtol=1e-12)
-    assert_allclose(torque_obs[2:], core.signal.torque(t[2:] - 0.01), rtol=1e-12, atol=1e-15)
+    assert_allclose(emg_obs[10:], emg[:-10], rtol=1e-12)
+    assert_allclose(torque_obs[2:], torque[:-2], rtol=1e-12, atol=1e-15)
     assert np.all(emg_obs[10:] > 0)
 
 
@@ -101,7 +104,9 @@ def test_replayed_preview_needs_the_record_to_reach_past_the_horizon(tmp_path):
 
     path, _ = write_subject(SubjectSettings(subject="S4", duration_s=2.0), tmp_path)
     core = TremorSourceCore(TremorSourceSettings(mode="replay", record_file=str(path), oracle_preview=True))
-    assert_allclose(core.make_step(0.5).future, core.signal.torque(0.5 + H * np.arange(1, 21)), atol=0)
+    future = core.make_step(0.5).future
+    true = TremorSourceCore(TremorSourceSettings(mode="replay", record_file=str(path)))
+    assert_allclose(future, [true.make_step(0.5 + j * H).torque for j in range(1, 21)], rtol=0, atol=1e-15)
     with pytest.raises(ReplayRangeError, match="asked for t = "):
         core.make_step(core.signal.duration - 0.05)  # its preview runs 50 ms past the record's end
 

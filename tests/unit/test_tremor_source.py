@@ -116,7 +116,20 @@ def test_presets_table_matches_the_documented_bands():
 def test_torque_rate_is_the_slope_over_the_coming_step():
     from tremor_sources.tremor_source import TremorSourceCore, TremorSourceSettings
 
+    """The ramp to the next sample the plant receives: the true torques of the following step
+    on the loop's clock, and for this tremor of sinusoids the mean of its analytic derivative
+    over the step (from the least-squares amplitudes on the authors' 3-6 Hz grid)."""
     core = TremorSourceCore(TremorSourceSettings(seed=3))
     h = core.settings.sample_time
-    sample = core.make_step(0.4)
-    assert_allclose(sample.torque_rate, (core.signal.torque(0.4 + h) - core.signal.torque(0.4)) / h, rtol=1e-12)
+    t = 0.4 + h * np.arange(400)
+    samples = [core.make_step(tk) for tk in t]
+    torque = np.array([s.torque for s in samples])
+    rates = np.array([s.torque_rate for s in samples])
+    assert_allclose(rates[:-1], np.diff(torque, axis=0) / h, rtol=1e-9, atol=1e-9)
+    omega = 2 * np.pi * np.arange(3.0, 6.0 + 1e-9, 0.5)
+    regressors = np.hstack([np.sin(np.outer(t, omega)), np.cos(np.outer(t, omega))])
+    amplitudes, *_ = np.linalg.lstsq(regressors, torque, rcond=None)
+    # the integral of the derivative over [t, t + h] over h: the secant, analytically
+    secant = np.hstack([np.sin(np.outer(t + h, omega)) - np.sin(np.outer(t, omega)),
+                        np.cos(np.outer(t + h, omega)) - np.cos(np.outer(t, omega))]) / h
+    assert_allclose(rates, secant @ amplitudes, rtol=0, atol=1e-9)
