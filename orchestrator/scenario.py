@@ -44,7 +44,7 @@ from orchestrator.scenario_types import (Connection, FmuInstance, FmuInterface, 
 from orchestrator.ssp import read_ssp_definition
 
 __all__ = ["Catalogue", "Connection", "FmuInstance", "FmuInterface", "Scenario", "ScenarioError", "Variable",
-           "apply_overrides", "compact_names", "glob_regex", "load_scenario", "read_interface",
+           "apply_overrides", "compact_names", "did_you_mean", "glob_regex", "load_scenario", "read_interface",
            "resolve_fmu_source", "resolve_scenario_path", "scenario_from_definition"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -105,7 +105,14 @@ def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
         base = path.parent
     apply_overrides(definition, overrides or {}, str(path))
     notes = apply_swaps(definition, swaps or {}, drop_missing, str(path), catalogue)
-    scenario = scenario_from_definition(definition, base, path, catalogue)
+    try:
+        scenario = scenario_from_definition(definition, base, path, catalogue, set(overrides or ()))
+    except ScenarioError as exc:
+        if not overrides:
+            raise
+        # the file may be fine: say which values came from the caller
+        given = ", ".join(f"{key}={value!r}" for key, value in overrides.items())
+        raise ScenarioError(exc.problems, f"{path} with the override(s) {given}") from None
     return replace(scenario, notes=tuple(notes) + scenario.notes) if notes else scenario
 
 
@@ -119,7 +126,7 @@ def apply_swaps(definition: dict, swaps: dict[str, str], drop_missing: bool, sou
     for instance, fmu in swaps.items():
         entry = fmus.get(instance)
         if not isinstance(entry, dict):
-            problems.append(f"swap {instance}={fmu}: no FMU instance {instance!r}{_suggest(instance, fmus)}")
+            problems.append(f"swap {instance}={fmu}: no FMU instance {instance!r}{did_you_mean(instance, fmus)}")
             continue
         try:
             interface = read_interface(resolve_fmu_source(str(fmu), Path.cwd(), catalogue))
@@ -173,7 +180,7 @@ def apply_overrides(definition: dict, overrides: dict[str, Any], source: str) ->
         entry = definition.get("fmus", {}).get(instance)
         if not isinstance(entry, dict):
             problems.append(f"override {key!r}: no FMU instance {instance!r}"
-                            f"{_suggest(instance, definition.get('fmus', {}))}")
+                            f"{did_you_mean(instance, definition.get('fmus', {}))}")
             continue
         entry.setdefault("parameters", {})[parameter] = value
     if problems:
@@ -198,9 +205,10 @@ def resolve_scenario_path(source: str | Path, catalogue: Catalogue | None = None
 
 
 def scenario_from_definition(definition: dict, base: Path, source_file: Path | None = None,
-                             catalogue: Catalogue | None = None) -> Scenario:
+                             catalogue: Catalogue | None = None, overridden: set[str] = frozenset()) -> Scenario:
     """Validate a parsed scenario and resolve its FMUs (paths, or names through
-    ``catalogue``); every problem is reported at once."""
+    ``catalogue``); every problem is reported at once. ``overridden`` names the
+    ``instance.parameter`` keys the caller set (their problems say so)."""
     label = str(source_file) if source_file else "scenario"
     problems: list[str] = []
     notes: list[str] = []
@@ -229,11 +237,13 @@ def scenario_from_definition(definition: dict, base: Path, source_file: Path | N
     if algorithm not in ALGORITHMS:
         problems.append(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
 
-    instances = _instances(definition.get("fmus"), base, catalogue, problems)
+    instances = _instances(definition.get("fmus"), base, catalogue, problems, overridden)
     by_name = {i.name: i for i in instances}
-    connections = _connections(definition.get("connections", []), by_name, problems, notes)
+    # an instance whose FMU could not be read is reported once, not again by each use of it
+    unreadable = set(definition.get("fmus") or {}) - set(by_name) if isinstance(definition.get("fmus"), dict) else set()
+    connections = _connections(definition.get("connections", []), by_name, problems, notes, unreadable)
     _check_inputs_fed_once(connections, instances, problems)
-    record = _record(definition.get("record"), by_name, problems)
+    record = _record(definition.get("record"), by_name, problems, unreadable)
     for inst in instances:
         fed = {c.input for c in connections if c.target == inst.name} | set(inst.parameters)
         free = [v.name for v in inst.interface.inputs() if v.name not in fed]
@@ -265,7 +275,8 @@ def _number(definition, key, default, problems):
     return float(value)
 
 
-def _instances(fmus, base: Path, catalogue: Catalogue | None, problems: list[str]) -> list[FmuInstance]:
+def _instances(fmus, base: Path, catalogue: Catalogue | None, problems: list[str],
+               overridden: set[str] = frozenset()) -> list[FmuInstance]:
     if not isinstance(fmus, dict) or not fmus:
         problems.append("[fmus] must define at least one FMU instance, e.g. [fmus.plant] fmu = \"WristPlant\"")
         return []
@@ -303,7 +314,8 @@ def _instances(fmus, base: Path, catalogue: Catalogue | None, problems: list[str
         if not isinstance(parameters, dict):
             problems.append(f"{where}.parameters must be a table of name = value")
             parameters = {}
-        _check_parameters(where, interface, parameters, problems)
+        _check_parameters(where, interface, parameters, problems, {k.split(".", 1)[1] for k in overridden
+                                                                   if k.split(".", 1)[0] == name})
         instances.append(FmuInstance(name, source, interface, dict(parameters)))
     return instances
 
@@ -351,27 +363,41 @@ def glob_regex(pattern: str, capture: bool = False) -> re.Pattern:
     return re.compile(re.escape(pattern).replace(r"\*", star) + r"\Z")
 
 
-def _suggest(name: str, candidates) -> str:
-    close = difflib.get_close_matches(name, list(candidates), n=3)
+def did_you_mean(name: str, candidates) -> str:
+    """`` (did you mean ...?)`` with the near names among ``candidates``: close spellings, else
+    the names that contain ``name`` as a part (``kp`` -> ``pd_kp_rud``)."""
+    candidates = list(candidates)
+    close = difflib.get_close_matches(name, candidates, n=3)
+    if not close and len(name) >= 2:
+        parts = re.compile(rf"(^|[_.\[]){re.escape(name)}($|[_.\]])", re.IGNORECASE)
+        close = [c for c in candidates if parts.search(c)][:4]
     return f" (did you mean {', '.join(close)}?)" if close else ""
 
 
-def _check_parameters(where: str, interface: FmuInterface, parameters: dict, problems: list[str]) -> None:
+def _check_parameters(where: str, interface: FmuInterface, parameters: dict, problems: list[str],
+                      overridden: set[str] = frozenset()) -> None:
     for name, value in parameters.items():
-        var = interface.variables.get(name)
-        if var is None:
-            problems.append(f"{where}.parameters: {interface.model_name} has no variable {name!r}"
-                            f"{_suggest(name, interface.variables)}")
-        elif var.causality not in ("parameter", "input"):
-            problems.append(f"{where}.parameters: {name} is an {var.causality}, only parameters and "
-                            "inputs can be set")
-        elif not isinstance(value, PYTHON_TYPES.get(var.type, ())) or (var.type != "Boolean" and isinstance(value, bool)):
-            problems.append(f"{where}.parameters: {name} is {var.type}, got {type(value).__name__} {value!r}")
-        elif var.type == "Integer" and not INT32_MIN <= value <= INT32_MAX:
-            problems.append(f"{where}.parameters: {name} is a 32-bit Integer, in [{INT32_MIN}, {INT32_MAX}], "
-                            f"got {value!r}")
-        elif var.type == "Real" and not _finite(value):
-            problems.append(f"{where}.parameters: {name} must be a finite number, got {value!r}")
+        if name in overridden:
+            where_ = f"override {where.removeprefix('fmus.')}.{name}"
+        else:
+            where_ = f"{where}.parameters"
+        _check_parameter(where_, interface, name, value, problems)
+
+
+def _check_parameter(where: str, interface: FmuInterface, name: str, value, problems: list[str]) -> None:
+    var = interface.variables.get(name)
+    if var is None:
+        problems.append(f"{where}: {interface.model_name} has no variable {name!r}"
+                        f"{did_you_mean(name, interface.variables)}")
+    elif var.causality not in ("parameter", "input"):
+        problems.append(f"{where}: {name} is an {var.causality}, only parameters and inputs can be set")
+    elif not isinstance(value, PYTHON_TYPES.get(var.type, ())) or (var.type != "Boolean" and isinstance(value, bool)):
+        allowed = " (true or false)" if var.type == "Boolean" else ""
+        problems.append(f"{where}: {name} is {var.type}{allowed}, got {type(value).__name__} {value!r}")
+    elif var.type == "Integer" and not INT32_MIN <= value <= INT32_MAX:
+        problems.append(f"{where}: {name} is a 32-bit Integer, in [{INT32_MIN}, {INT32_MAX}], got {value!r}")
+    elif var.type == "Real" and not _finite(value):
+        problems.append(f"{where}: {name} must be a finite number, got {value!r}")
 
 
 def _finite(value) -> bool:
@@ -389,7 +415,8 @@ def _split(endpoint, where: str, problems: list[str]) -> tuple[str, str] | None:
     return instance, variable
 
 
-def _connections(entries, instances: dict[str, FmuInstance], problems, notes) -> list[Connection]:
+def _connections(entries, instances: dict[str, FmuInstance], problems, notes,
+                 unreadable: set[str] = frozenset()) -> list[Connection]:
     if not isinstance(entries, list):
         problems.append("connections must be an array of tables [[connections]] with 'from' and 'to'")
         return []
@@ -407,7 +434,8 @@ def _connections(entries, instances: dict[str, FmuInstance], problems, notes) ->
         (src, out_pattern), (dst, in_pattern) = ends
         missing = [i for i in (src, dst) if i not in instances]
         for inst in missing:
-            problems.append(f"{where}: no FMU instance {inst!r}{_suggest(inst, instances)}")
+            if inst not in unreadable:
+                problems.append(f"{where}: no FMU instance {inst!r}{did_you_mean(inst, instances)}")
         if missing:
             continue
         where = f"{where} ({entry['from']} -> {entry['to']})"
@@ -447,12 +475,12 @@ def _check_pair(src: FmuInstance, output: str, dst: FmuInstance, input_: str, wh
     in_var = dst.interface.variables.get(input_)
     if out_var is None:
         problems.append(f"{where}: {src.name} ({src.interface.model_name}) has no variable {output!r}"
-                        f"{_suggest(output, src.interface.variables)}")
+                        f"{did_you_mean(output, src.interface.variables)}")
     elif out_var.causality != "output":
         problems.append(f"{where}: {src.name}.{output} is an {out_var.causality}, not an output")
     if in_var is None:
         problems.append(f"{where}: {dst.name} ({dst.interface.model_name}) has no variable {input_!r}"
-                        f"{_suggest(input_, dst.interface.variables)}")
+                        f"{did_you_mean(input_, dst.interface.variables)}")
     elif in_var.causality != "input":
         problems.append(f"{where}: {dst.name}.{input_} is an {in_var.causality}, not an input")
     if out_var is None or in_var is None:
@@ -479,7 +507,7 @@ def _check_inputs_fed_once(connections: list[Connection], instances, problems) -
             problems.append(f"input {target}.{input_} is fed twice: by {' and by '.join(sources)}")
 
 
-def _record(patterns, instances: dict[str, FmuInstance], problems) -> list[str]:
+def _record(patterns, instances: dict[str, FmuInstance], problems, unreadable: set[str] = frozenset()) -> list[str]:
     if patterns is None:
         return [f"{i.name}.{v.name}" for i in instances.values() for v in i.interface.outputs()
                 if v.type in RECORDABLE and not v.name.endswith("]")]
@@ -496,7 +524,7 @@ def _record(patterns, instances: dict[str, FmuInstance], problems) -> list[str]:
         hits = [f"{i.name}.{v.name}" for i in instances.values() if inst_regex.match(i.name)
                 for v in i.interface.variables.values()
                 if v.causality == "output" and v.type in RECORDABLE and var_regex.match(v.name)]
-        if not hits:
+        if not hits and not any(inst_regex.match(name) for name in unreadable):
             problems.append(f"record: {pattern!r} matches no Real, Integer or Boolean output")
         chosen += [h for h in hits if h not in chosen]
     return chosen

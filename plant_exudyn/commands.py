@@ -14,7 +14,7 @@ def register_commands(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--hand", default="cad", help="hand preset (default cad)")
     p.add_argument("--points", type=int, default=21, help="grid points per axis (default 21)")
-    p.add_argument("--out", default="runs/tawe_map.png", help="PNG path (default runs/tawe_map.png)")
+    p.add_argument("--out", default="runs/tawe_map.png", help="PNG path (default runs/tawe_map.png; .png is added when missing)")
     p.set_defaults(func=cmd_tawe_map)
     p = subparsers.add_parser(
         "validate-authors", help="replay the thesis authors' saved runs (their repository's Data/) through "
@@ -102,7 +102,10 @@ def cmd_tawe_map(args) -> int:
     rud = np.linspace(stops.stop_rud_lower, stops.stop_rud_upper, args.points)
     fe = np.linspace(stops.stop_fe_lower, stops.stop_fe_upper, args.points)
     sigma = singularity_map(hand_preset(args.hand), rud, fe)
-    out = plot_singularity_map(rud, fe, sigma, args.hand, Path(args.out))
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":  # matplotlib would add the suffix itself: say the file it writes
+        out = out.with_name(out.name + ".png")
+    out = plot_singularity_map(rud, fe, sigma, args.hand, out)
     i, j = np.unravel_index(np.argmin(sigma), sigma.shape)
     print(f"smallest singular value {sigma[i, j]:.4f} at q_rud = {rud[i]:+.3f} rad, q_fe = {fe[j]:+.3f} rad "
           f"(largest {sigma.max():.4f}); wrote {out}")

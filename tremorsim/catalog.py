@@ -85,9 +85,13 @@ class ProjectCatalogue:
         return build_named_fmu(name, self.fmu_dir)
 
     def scenario_path(self, name: str) -> Path:
+        from orchestrator.scenario import did_you_mean
+
         path = SCENARIO_DIR / f"{name}.toml"
         if not path.exists():
-            raise KeyError(f"a shipped scenario ({', '.join(n for n, _ in shipped_scenarios())})")
+            names = [n for n, _ in shipped_scenarios()]
+            raise KeyError(f"a shipped scenario{did_you_mean(name, names)}; `tremorsim scenarios` lists "
+                           f"all {len(names)}")
         return path
 
     def check(self, scenario) -> tuple[list[str], list[str]]:

@@ -8,7 +8,7 @@ from pathlib import Path
 from cosim_common.cli_types import positive
 
 EPILOG = """examples:
-  tremorsim demo                       the main job: runs/demo/report.md
+  tremorsim demo                       the main job: runs/demo/report.md and report.html
   tremorsim scenarios                  list the shipped scenarios
   tremorsim run pd_posture             run one; results in runs/pd_posture/
   tremorsim plot runs/pd_posture 'plant.q_*'
@@ -116,12 +116,32 @@ def cmd_run(args) -> int:
             print("\n".join(exc.result.realtime.summary()), file=sys.stderr)
         return 130 if exc.result.status == "interrupted" else 1
     if not args.quiet:
+        # the scenario's notes (unconnected inputs, partial pattern matches) are in run.log; its
+        # warnings were printed before the run; anything else the run logged matters
+        # (a swap's note on what it dropped always matters)
+        routine = {n for n in scenario.notes if ": swapped to " not in n} | {f"warning: {w}" for w in scenario.warnings}
         for line in result.log:
-            print(f"note: {line}")
-        print(f"{result.steps_done} steps in {result.wall_time:.2f} s wall time; results in {result.out_dir}")
+            if args.verbose or line not in routine:
+                print(f"note: {line}")
+        print(f"{result.steps_done} steps in {result.wall_time:.2f} s wall time; results in {result.out_dir}"
+              + ("" if args.verbose or not routine - {f"warning: {w}" for w in scenario.warnings} else
+                 f" ({len(scenario.notes)} note(s) on the wiring in run.log; --verbose prints them)"))
+        print("\n".join(_run_summary(result.out_dir)))
     if result.realtime:  # also with --quiet: the point of a paced run
         print("\n".join(result.realtime.summary()))
     return 0
+
+
+def _run_summary(out_dir: Path) -> list[str]:
+    """The metrics of a finished run (``tremorsim.metrics.summary_lines``); a line saying why
+    not for a run too short for them."""
+    from orchestrator.recorder import load_run
+    from tremorsim.metrics import compute_metrics, summary_lines
+
+    try:
+        return summary_lines(compute_metrics(load_run(out_dir)))
+    except (KeyError, ValueError) as exc:  # no wrist angles recorded, or under the settling time
+        return [f"(no metrics summary: {exc.args[0] if exc.args else exc})"]
 
 
 def cmd_scenarios(args) -> int:
@@ -161,11 +181,13 @@ def _print_study(result) -> int:
 
 
 def cmd_demo(args) -> int:
-    from tremorsim.demo import run_demo
+    from tremorsim.demo import DEFAULT_STOP_TIME, DemoSettings, run_demo
 
-    result = run_demo(Path(args.out), args.subject, args.stop_time, progress=not args.quiet, log=_study_log(args))
+    settings = DemoSettings(Path(args.out), tuple(args.tremors), tuple(Path(r) for r in args.record),
+                            DEFAULT_STOP_TIME if args.stop_time is None else args.stop_time, args.loop, args.jobs)
+    result = run_demo(settings, progress=not args.quiet, log=_study_log(args))
     print(result.table)
-    print(f"\nreport: {result.report}")
+    print(f"\nreport: {result.report} and {result.html} (one page, figures inside)")
     return 0
 
 
@@ -228,7 +250,8 @@ def cmd_report(args) -> int:
 
     baselines = {"baseline": Path(args.baseline)} if args.baseline else None
     out = Path(args.out) if args.out else Path(args.runs[0])
-    print(f"wrote {write_report([Path(r) for r in args.runs], out, baselines)}")
+    report = write_report([Path(r) for r in args.runs], out, baselines)
+    print(f"wrote {report} and {report.with_suffix('.html')}")
     return 0
 
 
@@ -330,6 +353,7 @@ def _add_run_length_and_quiet(p: argparse.ArgumentParser) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
+    from tremorsim.demo import DEFAULT_TREMORS
     from wrist_model.hand import HAND_PRESETS
 
     parser = argparse.ArgumentParser(
@@ -383,19 +407,35 @@ def make_parser() -> argparse.ArgumentParser:
                         "repeatable")
     p.add_argument("--drop-missing", action="store_true",
                    help="with --swap: drop (and list) the parameters and connections the new FMU lacks")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or notes (the real-time summary stays)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, notes or metrics (the real-time summary "
+                   "stays)")
+    p.add_argument("--verbose", action="store_true", help="also print the scenario's notes on its wiring "
+                   "(unconnected inputs, partial pattern matches; always in RUN/run.log)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios (name first on each line)")
     p.set_defaults(func=cmd_scenarios)
 
-    p = sub.add_parser("demo", help="the main job: PD, MPC, MPC + BMFLC on a synthetic Parkinsonian "
-                       "subject, with a report", epilog="examples:\n  tremorsim demo\n"
-                       "  tremorsim demo --out runs/demo2 --subject S4 --stop-time 10",
+    p = sub.add_parser("demo", help="the main job: gravity FF, PD, MPC, MPC + hold / BMFLC / network / oracle "
+                       "over five synthetic subjects and a harmonic tremor, mean and spread, with a report",
+                       epilog="examples:\n  tremorsim demo                              S1..S5 and the harmonic "
+                       "tremor, 10 s runs\n  tremorsim demo --tremors S1 S4 --stop-time 20 --out runs/demo2\n"
+                       "  tremorsim demo --tremors --record patients/P07.csv   a patient's record only\n"
+                       "  tremorsim demo --loop both --jobs 2           the measured loop too, two runs at a time\n"
+                       "output: OUT/report.md and OUT/report.html (the same content, one page), OUT/TREMOR/RUN/ "
+                       "(each run's results.csv and run.json); OUT is emptied first",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="runs/demo", help="run folder (default runs/demo)")
-    p.add_argument("--subject", default="S1", help="synthetic subject S1..S5 (default S1)")
-    _add_run_length_and_quiet(p)
+    p.add_argument("--out", default="runs/demo", help="folder, emptied first: new, empty or an earlier demo's "
+                   "(default runs/demo)")
+    p.add_argument("--tremors", nargs="*", default=list(DEFAULT_TREMORS), metavar="NAME",
+                   help="synthetic subjects S1..S5 and/or harmonic (default: all six)")
+    p.add_argument("--record", action="append", default=[], metavar="FILE",
+                   help="a tremor record (CSV + JSON sidecar, e.g. a patient's) to replay as well; repeatable")
+    p.add_argument("--loop", choices=("ideal", "measured", "both"), default="ideal",
+                   help="ideal information (default), the measured loop (sensors, estimator, actuator), or both")
+    p.add_argument("--jobs", type=positive(int), default=1, help="runs at a time, each in its own process (default 1)")
+    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 10, at least 3)")
+    p.add_argument("--quiet", action="store_true", help="only the table")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("delay-sweep", help="suppression ratio of MPC + hold / BMFLC / network against the "
@@ -464,7 +504,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_bandwidth_sweep)
 
-    for name, func, text in (("report", cmd_report, "write report.md and figures for runs"),
+    for name, func, text in (("report", cmd_report, "write report.md and a self-contained report.html (figures inside) for runs"),
                              ("compare", cmd_compare, "print the metrics of runs side by side")):
         p = sub.add_parser(name, help=text, epilog=f"example: tremorsim {name} runs/demo/pd runs/demo/mpc "
                            "--baseline runs/demo/gravity_ff")

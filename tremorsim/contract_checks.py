@@ -21,8 +21,16 @@ source, plant or controller is checked too:
 * hold: a controller fed a tremor forecast (``pred_tremor_*``) must assume the
   ``tremor_hold`` of the plant that integrates the true tremor (else its prediction
   carries the tremor half a step early or late).
+* files: a replayed tremor record (``record_file`` in mode ``replay``) must exist (else the
+  run fails at initialisation, after the FMUs are loaded).
+* models: every instance with a ``with_exoskeleton`` parameter (the plant, and the models of
+  the controller and the estimator) should agree with the plant that receives
+  ``tau_exo_*``: a controller without the TAWE in its model holds the hand against the
+  wrong inertia and gravity (a warning: a robustness study may want it).
 """
 from __future__ import annotations
+
+from pathlib import Path
 
 from orchestrator.scenario import FmuInstance, Scenario
 
@@ -122,7 +130,7 @@ def wiring_problems(scenario: Scenario) -> list[str]:
                 problems.append(f"{predictor.name}.{var.name} (backend oracle) is not fed by a tremor source with "
                                 f"oracle_preview = true")
                 break
-    return problems
+    return list(dict.fromkeys(problems))  # one line per pair, not one per axis
 
 
 def hold_problems(scenario: Scenario) -> list[str]:
@@ -137,7 +145,36 @@ def hold_problems(scenario: Scenario) -> list[str]:
             if assumed != applied]
 
 
+def file_problems(scenario: Scenario) -> list[str]:
+    """A tremor record to replay that is not there (relative paths: from the working folder)."""
+    return [f"{inst.name}.record_file = {inst.parameters['record_file']!r}: no such file (a tremor record: a CSV "
+            f"with its JSON sidecar, see tremorsim data --help)"
+            for inst in scenario.instances
+            if parameter(inst, "mode") == "replay" and inst.parameters.get("record_file")
+            and not Path(inst.parameters["record_file"]).exists()]
+
+
+def model_warnings(scenario: Scenario) -> list[str]:
+    """Instances whose ``with_exoskeleton`` differs from the plant's (the one fed ``tau_exo_*``)."""
+    plants = [inst for inst in scenario.instances if parameter(inst, "with_exoskeleton") is not None
+              and any(_feeder(scenario, inst.name, f"tau_exo_{axis}") for axis in ("rud", "fe"))]
+    found = []
+    for plant in plants:
+        carried = parameter(plant, "with_exoskeleton")
+        for inst in scenario.instances:
+            assumed = parameter(inst, "with_exoskeleton")
+            if inst is plant or assumed is None or assumed == carried:
+                continue
+            found.append(f"{plant.name}.with_exoskeleton = {str(carried).lower()} but {inst.name}.with_exoskeleton = "
+                         f"{str(assumed).lower()}: {inst.name}'s model "
+                         + ("lacks the exoskeleton the plant carries" if carried else "carries an exoskeleton the "
+                            "plant lacks") + " (wrong inertia and gravity: the hand drifts); set both alike unless "
+                         "that mismatch is what you study")
+    return found
+
+
 def contract_findings(scenario: Scenario) -> tuple[list[str], list[str]]:
     """(problems, warnings) of ``scenario`` against the signal contract (module docstring)."""
     problems, warnings = timing_findings(scenario)
-    return problems + wiring_problems(scenario) + hold_problems(scenario), warnings
+    return (problems + wiring_problems(scenario) + hold_problems(scenario) + file_problems(scenario),
+            warnings + model_warnings(scenario))

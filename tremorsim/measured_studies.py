@@ -16,6 +16,7 @@ import numpy as np
 
 from cosim_common.contract import AXES
 from tremorsim.metrics import suppression_ratio
+from tremorsim.run import run_many
 
 POSTURE_ROWS = {"PD": "posture_tremor_pd", "MPC": "posture_tremor_mpc", "MPC + hold": "posture_tremor_mpc_hold",
                 "MPC + BMFLC": "posture_tremor_mpc_bmflc", "MPC + network": "posture_tremor_mpc_network",
@@ -66,35 +67,6 @@ def _r2(truth, estimate) -> float:
     return float(1.0 - np.sum((estimate - truth) ** 2) / np.sum((truth - truth.mean()) ** 2))
 
 
-def _run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool = False):
-    from tremorsim.metrics import compute_metrics
-    from orchestrator.recorder import load_run
-    from tremorsim.run import run_scenario
-
-    result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
-    run = load_run(result.out_dir)
-    return compute_metrics(run), run
-
-
-def _run_all(runs: dict, jobs: int, progress: bool, log) -> dict:
-    """``runs``: key -> (scenario, folder, overrides); each run's (metrics, run data),
-    ``jobs`` at a time in worker processes (each FMU instance is its own, so runs are
-    independent; 1: in this process, in order)."""
-    if jobs <= 1:
-        results = {}
-        for key, (scenario, folder, overrides) in runs.items():
-            log(f"running {scenario} -> {folder}")
-            results[key] = _run_metrics(scenario, folder, overrides, progress)
-        return results
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {key: pool.submit(_run_metrics, *spec) for key, spec in runs.items()}
-        for key, (scenario, folder, _) in runs.items():
-            log(f"running {scenario} -> {folder}")
-        return {key: future.result() for key, future in futures.items()}
-
-
 @dataclass(frozen=True)
 class LoopComparison:
     ideal: dict[str, tuple[float, float]]       # row -> tremor-band RMS / ideal gravity FF, [RUD, FE]
@@ -122,7 +94,7 @@ def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict |
         folder = scenario.removeprefix("posture_tremor_")
         runs[("ideal", label)] = (scenario, out_dir / f"ideal_{folder}", overrides)
         runs[("measured", label)] = (f"measured_{scenario}", out_dir / f"measured_{folder}", overrides)
-    results = _run_all(runs, jobs, progress, log)
+    results = run_many(runs, jobs, progress, log)
     base = results["base"][0]
 
     ideal, measured, tracking, estimation = {}, {}, {}, None
@@ -175,7 +147,7 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
                          "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)})
             runs[(label, bandwidth)] = (f"measured_{scenario}", out_dir / f"{folder}_{bandwidth:g}Hz",
                                         {**overrides, **actuator})
-    results = _run_all(runs, jobs, progress, log)
+    results = run_many(runs, jobs, progress, log)
     base = results["base"][0]
     ratios = {label: [suppression_ratio(results[(label, bw)][0], base) for bw in (*bandwidths, math.inf)]
               for label in rows}

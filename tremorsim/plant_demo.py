@@ -30,7 +30,8 @@ def run_plant_demo(fmu_path: Path, out_dir: Path, hand_preset: str = "cad",
 
     hand = make_hand(hand_preset)
     holding = hand.holding_torque(np.array(HOLD_POSE))
-    inputs = [f"tau_{channel}_{axis}" for channel in ("exo", "tremor", "user") for axis in ("rud", "fe")]
+    # every input of the plant, so that FMPy has none to warn about
+    inputs = [f"{channel}_{axis}" for channel in ("tau_exo", "tau_tremor", "dtau_tremor", "tau_user") for axis in ("rud", "fe")]
     signal = np.zeros(4, dtype=[("time", float)] + [(name, float) for name in inputs])
     signal["time"] = (0.0, release_time, release_time, stop_time)
     signal["tau_exo_rud"][2:] = holding[0]

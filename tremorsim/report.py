@@ -1,19 +1,24 @@
-"""Reports of recorded runs: ``report.md`` with the metrics table and PNG figures (angles,
-tracking errors, torques, tremor spectra, step times), for ``tremorsim report`` and the
-demo."""
+"""Reports of recorded runs, for ``tremorsim report`` and the demo: ``report.md`` and a
+self-contained ``report.html`` with the same content (``tremorsim.report_document``). A
+report opens with what was run (every setting that differs from the FMUs' defaults), defines
+every column of its metrics table, states the one window its metrics cover, and shows
+figures that can be read (``tremorsim.report_figures``)."""
 from __future__ import annotations
 
 import datetime
+import math
 from pathlib import Path
 
-import numpy as np
-
 from cosim_common.contract import AXES
-from tremorsim.metrics import add_suppression, compute_metrics, format_table
 from orchestrator.recorder import RunData, load_run
+from tremorsim import report_figures
+from tremorsim.metrics import COLUMNS, RunMetrics, add_suppression, compute_metrics, format_table, table_rows
+from tremorsim.report_document import Bullets, Document, Figure, Heading, Paragraph, Table, write_document
 
-AXIS_LABELS = {"rud": "RUD (deg, + radial)", "fe": "FE (deg, + extension)"}
-DEADLINE = 0.005  # s: one communication step at 200 Hz
+TOP_LEVEL = ("stop_time", "step_size", "seed", "algorithm")
+# files the reports write into their folder (removed before a report is written again)
+REPORT_FILES = ("report.md", "report.html", "angles.png", "angle_grid.png", "counter_torque.png", "spectra.png",
+                "step_times.png", "suppression.png", "errors.png", "torques.png")
 
 
 def metrics_with_baselines(runs: list[RunData], baselines: dict[str, Path] | None = None):
@@ -26,133 +31,177 @@ def metrics_with_baselines(runs: list[RunData], baselines: dict[str, Path] | Non
     return rows
 
 
+# --- what was run ------------------------------------------------------------------------
+
+def _typed_start(var):
+    if var.start is None:
+        return None
+    if var.type == "Boolean":
+        return str(var.start).lower() in ("true", "1")
+    if var.type == "Real":
+        return float(var.start)
+    if var.type == "Integer":
+        return int(var.start)
+    return str(var.start)
+
+
+def _defaults(run: RunData) -> dict[str, dict]:
+    """instance -> {parameter: start value} from the model description of the FMU the run used
+    (empty where that file is gone)."""
+    from orchestrator.scenario_types import read_interface
+
+    found = {}
+    for name, fmu in run.metadata.get("fmus", {}).items():
+        path = Path(fmu.get("path", ""))
+        try:
+            interface = read_interface(path) if path.is_file() else None
+        except Exception:  # an unreadable archive: its settings are listed without defaults
+            interface = None
+        found[name] = {} if interface is None else {n: _typed_start(v) for n, v in interface.variables.items()}
+    return found
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return math.isclose(float(a), float(b), rel_tol=1e-12, abs_tol=1e-15)
+    return a == b
+
+
+def changed_settings(run: RunData) -> dict[str, object]:
+    """``{"instance.parameter": value}`` for every parameter the run set to a value other than
+    its FMU's default, and the run's top-level keys (``stop_time``, ``step_size``, ...)."""
+    meta = run.metadata
+    found = {key: meta[key] for key in TOP_LEVEL if key in meta}
+    defaults = _defaults(run)
+    for instance, fmu in meta.get("fmus", {}).items():
+        for name, value in fmu.get("parameters", {}).items():
+            default = defaults.get(instance, {}).get(name)
+            if default is None or not _same(value, default):
+                found[f"{instance}.{name}"] = value
+    return found
+
+
+def setting_value(run: RunData, instance: str, name: str):
+    """The value ``instance.name`` had in the run: the scenario's, else its FMU's default
+    (None when the run has no such instance or variable)."""
+    fmu = run.metadata.get("fmus", {}).get(instance)
+    if fmu is None:
+        return None
+    if name in fmu.get("parameters", {}):
+        return fmu["parameters"][name]
+    return _defaults(run).get(instance, {}).get(name)
+
+
+def _shown(value) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str) and ("/" in value or "\\" in value):
+        return Path(value).name  # a file: its name (the full path is in run.json)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def settings_blocks(runs: list[RunData], labels: list[str]) -> list:
+    """The settings shared by every run (one table), then each run's own (another)."""
+    changed = [changed_settings(r) for r in runs]
+    shared = {k: v for k, v in changed[0].items() if all(k in c and _same(c[k], v) for c in changed[1:])}
+    blocks = [Table(("setting", "value"), tuple((f"`{k}`", _shown(v)) for k, v in shared.items()),
+                    caption="Settings of every run (those that differ from the FMUs' defaults, and the run length)")]
+    rows = []
+    for run, label, c in zip(runs, labels, changed):
+        own = ", ".join(f"`{k}` = {_shown(v)}" for k, v in c.items() if k not in shared)
+        rows.append((label, run.metadata.get("scenario", ""), run.metadata.get("description", ""), own or "-"))
+    blocks.append(Table(("run", "shipped scenario", "what it is", "its own settings"), tuple(rows),
+                        caption="The runs"))
+    return blocks
+
+
+def columns_block(labels: list[str]) -> Bullets:
+    """What each metrics column means; ``labels``: the baselines of the ratio columns."""
+    items = []
+    for name, text in COLUMNS.items():
+        if "{label}" in name:
+            items += [f"**{name.format(label=lab)}**: {text.format(label=lab)}" for lab in labels]
+        else:
+            items.append(f"**{name}**: {text}")
+    return Bullets(tuple(items))
+
+
+def metrics_table(rows: list[RunMetrics], caption: str = "") -> Table:
+    header, body = table_rows(rows)
+    return Table(tuple(header), tuple(tuple(r) for r in body), caption)
+
+
+def window_sentence(rows: list[RunMetrics]) -> str:
+    windows = sorted({r.window for r in rows})
+    bands = sorted({r.tremor_band for r in rows})
+    quiet = sorted({axis.upper() for r in rows if r.tremor_axes for axis, on in zip(AXES, r.tremor_axes) if not on})
+    text = ("Every metric covers one window, " + ", ".join(f"t = {a:g}-{b:g} s" for a, b in windows)
+            + " (the first second, the settling, is left out); angles in degrees, torques in N.m, each cell "
+            "RUD / FE. Tremor band " + ", ".join(f"{lo:g}-{hi:g} Hz" for lo, hi in bands) + ".")
+    if quiet:
+        text += (f" **{', '.join(quiet)} carries no tremor** in these runs (the tremor source does not drive it: "
+                 "a replayed record moves FE only), so its band RMS is the controller's own motion and "
+                 "it gets no ratio (-).")
+    return text
+
+
+def figure_blocks(runs: list[RunData], labels: list[str], out_dir: Path, band, tremor_axes=AXES,
+                  prefix: str = "") -> list:
+    """The time figures (angle grid, counter-torque), the spectra and the step times."""
+    out_dir = Path(out_dir)
+    axis = "fe" if "fe" in tremor_axes else tremor_axes[0]
+    made = [
+        (report_figures.angle_grid(runs, labels, out_dir / f"{prefix}angle_grid.png", axis), "angle_grid",
+         f"The {axis.upper()} angle of each run: the whole run (left) and a 1 s window (right), same scale."),
+        (report_figures.counter_torque_grid(runs, labels, out_dir / f"{prefix}counter_torque.png", band, axis),
+         "counter_torque", "What the exoskeleton does against the tremor: minus the true tremor torque (grey) and "
+         "the tremor-band part of the exoskeleton command (red). A perfect canceller lies on the grey line."),
+        (report_figures.spectra(runs, labels, out_dir / f"{prefix}spectra.png", band, tuple(tremor_axes)),
+         "spectra", "Spectra of the wrist angles over the metrics window (axes with tremor only)."),
+        (report_figures.step_times(runs, labels, out_dir / f"{prefix}step_times.png"), "step_times",
+         "Wall time per step; below the red line the loop runs faster than real time."),
+    ]
+    return [Figure(path, caption, prefix + anchor) for path, anchor, caption in made if path is not None]
+
+
+def remove_stale(out_dir: Path) -> None:
+    """Remove the files a report wrote into ``out_dir`` before (and nothing else)."""
+    for name in REPORT_FILES:
+        (Path(out_dir) / name).unlink(missing_ok=True)
+
+
 def write_report(run_dirs: list[Path], out_dir: Path, baselines: dict[str, Path] | None = None,
                  title: str = "tremor-cosim report") -> Path:
+    """``out_dir/report.md`` and ``report.html`` for ``run_dirs``; returns the Markdown path."""
     runs = [load_run(d) for d in run_dirs]
+    labels = [r.path.name for r in runs]
     rows = metrics_with_baselines(runs, baselines)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    figures = {"angles": _plot_angles, "errors": _plot_errors, "torques": _plot_torques,
-               "spectra": _plot_spectra, "step_times": _plot_step_times}
-    bands = sorted({row.tremor_band for row in rows})
-    band = (min(b[0] for b in bands), max(b[1] for b in bands))
-    written = {name: plot(runs, out_dir / f"{name}.png", band) if name == "spectra" else plot(runs, out_dir / f"{name}.png")
-               for name, plot in figures.items()}
-    lines = [f"# {title}", "",
-             f"Generated {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC from "
-             f"{len(runs)} run(s). Angles in degrees (RUD / FE), metrics after the first second; "
-             "tremor band " + ", ".join(f"{low:g}-{high:g} Hz" for low, high in bands) + ".", ""]
-    for run in runs:
-        meta = run.metadata
-        lines.append(f"- **{run.path.name}**: {meta.get('description') or meta.get('scenario', '')}"
-                     + ("" if run.finished else " (unfinished run: recorded up to its failure)"))
+    remove_stale(out_dir)
+    band = (min(r.tremor_band[0] for r in rows), max(r.tremor_band[1] for r in rows))
+    driven = [a for i, a in enumerate(AXES) if any(r.tremor_axes is None or r.tremor_axes[i] for r in rows)]
+    doc = Document(title)
+    doc.add(Paragraph(f"Generated {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC from "
+                      f"{len(runs)} run(s)."))
+    unfinished = [r.path.name for r in runs if not r.finished]
+    if unfinished:
+        doc.add(Paragraph(f"Unfinished runs, recorded up to their failure: {', '.join(unfinished)}."))
+    doc.add(Heading("What was run"), *settings_blocks(runs, labels))
+    doc.add(Heading("Metrics"), Paragraph(window_sentence(rows)))
     if baselines:
-        lines += ["", "Ratios are tremor-band RMS over that of the named baseline run (below 1: "
-                  "suppressed): " + ", ".join(f"{k} = {Path(v).name}" for k, v in baselines.items()) + "."]
-    lines += ["", "## Metrics", "", format_table(rows), ""]
-    for name, path in written.items():
-        if path is not None:
-            lines += [f"## {name.replace('_', ' ').capitalize()}", "", f"![{name}]({path.name})", ""]
-    report = out_dir / "report.md"
-    report.write_text("\n".join(lines))
-    return report
-
-
-def _figure(rows: int, title: str):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(rows, 1, figsize=(10, 2.8 * rows), sharex=True, squeeze=False)
-    fig.suptitle(title)
-    return plt, fig, axes[:, 0]
-
-
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def _plot_per_axis(runs, path: Path, title: str, values, ylabel, reference: bool = False):
-    """One panel per axis, every run overlaid: ``values(run, axis)`` in the panel's unit."""
-    plt, fig, axes = _figure(2, title)
-    for ax, axis in zip(axes, AXES):
-        ref = runs[0].signals.get(f"reference.ref_q_{axis}") if reference else None
-        if ref is not None:
-            ax.plot(runs[0].time, np.degrees(ref), "k--", lw=1, label="reference")
-        for run in runs:
-            ax.plot(run.time, values(run, axis), lw=0.8, label=run.path.name)
-        ax.set_ylabel(ylabel(axis))
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("time (s)")
-    return _save(plt, fig, path)
-
-
-def _tracking_error(run, axis):
-    q = run[f"plant.q_{axis}"]
-    return np.degrees(run.signals.get(f"reference.ref_q_{axis}", np.zeros_like(q)) - q)
-
-
-def _plot_angles(runs, path):
-    return _plot_per_axis(runs, path, "Wrist angles", lambda run, axis: np.degrees(run[f"plant.q_{axis}"]),
-                          AXIS_LABELS.get, reference=True)
-
-
-def _plot_errors(runs, path):
-    return _plot_per_axis(runs, path, "Tracking error (reference - angle)", _tracking_error, AXIS_LABELS.get)
-
-
-def _plot_torques(runs, path):
-    with_torque = [r for r in runs if "controller.tau_exo_fe" in r.signals]
-    if not with_torque:
-        return None
-    return _plot_per_axis(with_torque, path, "Exoskeleton torque commands",
-                          lambda run, axis: run[f"controller.tau_exo_{axis}"],
-                          lambda axis: f"tau_exo_{axis} (N·m)")
-
-
-def _plot_spectra(runs, path, band):
-    from scipy.signal import welch
-
-    plt, fig, axes = _figure(2, "Spectra of the wrist angles (after the first second)")
-    for ax, axis in zip(axes, AXES):
-        for run in runs:
-            keep = run.time >= run.time[0] + 1.0
-            rate = 1.0 / np.median(np.diff(run.time))
-            f, p = welch(np.degrees(run[f"plant.q_{axis}"][keep]), fs=rate, nperseg=min(1024, keep.sum()))
-            ax.semilogy(f, p, lw=0.8, label=run.path.name)
-        ax.axvspan(*band, color="orange", alpha=0.15, label="tremor band")
-        ax.set_xlim(0, 20)
-        ax.set_ylabel(f"PSD {axis} (deg²/Hz)")
-        ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("frequency (Hz)")
-    return _save(plt, fig, path)
-
-
-def _plot_step_times(runs, path):
-    timed = [r for r in runs if "master.step_time" in r.signals]
-    if not timed:
-        return None
-    plt, fig, axes = _figure(1, "Wall time of each 5 ms step under the master (thesis Fig. 3.16)")
-    ax = axes[0]
-    for run in timed:
-        ax.plot(run.time, run["master.step_time"] * 1e3, lw=0.6, label=run.path.name)
-    ax.axhline(DEADLINE * 1e3, color="red", ls="--", lw=1, label="5 ms deadline")
-    ax.set_yscale("log")
-    ax.set_ylabel("step wall time (ms)")
-    ax.set_xlabel("time (s)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, loc="upper right")
-    return _save(plt, fig, path)
+        doc.add(Paragraph("Ratios divide by the tremor-band RMS of the baseline run: "
+                          + ", ".join(f"{k} = `{Path(v).name}`" for k, v in baselines.items()) + "."))
+    doc.add(metrics_table(rows), Heading("Columns", 3), columns_block(list(baselines or {})))
+    doc.add(Heading("Figures"), *figure_blocks(runs, labels, out_dir, band, driven or AXES))
+    md, _ = write_document(doc, out_dir)
+    return md
 
 
 def compare_table(run_dirs: list[Path], baselines: dict[str, Path] | None = None) -> str:
     return format_table(metrics_with_baselines([load_run(d) for d in run_dirs], baselines))
 
 
-__all__ = ["compare_table", "metrics_with_baselines", "write_report"]
+__all__ = ["changed_settings", "columns_block", "compare_table", "figure_blocks", "metrics_table",
+           "metrics_with_baselines", "remove_stale", "setting_value", "settings_blocks", "window_sentence",
+           "write_report"]

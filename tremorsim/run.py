@@ -28,3 +28,36 @@ def run_scenario(source: str | Path | Scenario, out_dir: Path | None = None, sto
     """``orchestrator.run.run_scenario`` with the project's FMUs and scenarios."""
     return _run.run_scenario(source, out_dir, stop_time, realtime, progress, overrides, PROJECT,
                              swaps, drop_missing)
+
+
+
+def run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool = False):
+    """Run shipped ``scenario`` into ``run_dir`` with ``overrides``: (RunMetrics, RunData)."""
+    from orchestrator.recorder import load_run
+    from tremorsim.metrics import compute_metrics
+
+    result = run_scenario(scenario, run_dir, progress=progress, overrides=overrides)
+    run = load_run(result.out_dir)
+    return compute_metrics(run), run
+
+
+def run_many(runs: dict, jobs: int = 1, progress: bool = False, log=print) -> dict:
+    """``runs``: key -> (scenario, folder, overrides); each run's (RunMetrics, RunData),
+    ``jobs`` at a time in worker processes (each FMU instance is its own, so runs are
+    independent; 1: in this process, in order). Progress lines go to ``log`` as runs finish."""
+    if jobs <= 1:
+        results = {}
+        for key, (scenario, folder, overrides) in runs.items():
+            log(f"running {scenario} -> {folder}")
+            results[key] = run_metrics(scenario, folder, overrides, progress)
+        return results
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(run_metrics, *spec): key for key, spec in runs.items()}
+        results = {}
+        for done, future in enumerate(as_completed(futures), 1):
+            key = futures[future]
+            results[key] = future.result()
+            log(f"finished {runs[key][0]} -> {runs[key][1]} ({done}/{len(runs)})")
+        return {key: results[key] for key in runs}

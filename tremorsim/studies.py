@@ -127,9 +127,8 @@ def real_tremor_study(out_dir: Path, subjects=("S1", "S4", "S5"), records=(), st
     patient's), each with its own report in ``out_dir/<subject>``; then the tremor-band RMS
     of MPC alone and with hold, BMFLC, the network and the oracle, over gravity feed-forward
     only, side by side (table ``real_tremor.md`` and figure ``real_tremor.png``)."""
-    from tremorsim.demo import check_record, run_demo
-    from tremorsim.metrics import compute_metrics
-    from orchestrator.recorder import load_run
+    from tremorsim.demo import DEMO_RUNS, check_record, replay_overrides, run_comparison, tremor_record
+    from tremorsim.report import write_report
 
     for record in records:
         check_record(record)
@@ -138,11 +137,16 @@ def real_tremor_study(out_dir: Path, subjects=("S1", "S4", "S5"), records=(), st
     cases += [(Path(r).stem, {"record": Path(r)}) for r in records]
     if not cases:
         raise ValueError("real_tremor_study needs at least one subject or record")
+    common = {} if stop_time is None else {"stop_time": stop_time}
     ratios, band, baseline = {}, {}, {}
     for name, source in cases:
         log(f"subject {name}")
-        demo = run_demo(out_dir / name, stop_time=stop_time, progress=progress, log=log, **source)
-        metrics = {label: compute_metrics(load_run(path)) for label, path in demo.run_dirs.items()}
+        record, title = tremor_record(out_dir / name, source.get("subject", name), source.get("record"), log)
+        results = run_comparison(out_dir / name, {**replay_overrides(record), **common}, DEMO_RUNS, progress, log)
+        metrics = {label: m for label, (m, _) in results.items()}
+        write_report([run.path for _, run in results.values()], out_dir / name,
+                     {"gravity FF": results["gravity_ff"][1].path, "PD": results["pd"][1].path},
+                     title=f"tremor-cosim real-tremor study: {title}")
         baseline[name] = metrics["gravity_ff"].tremor_band_rms
         band[name] = {label: metrics[label].tremor_band_rms for label in REAL_TREMOR_RUNS}
         ratios[name] = {label: suppression_ratio(metrics[label], metrics["gravity_ff"]) for label in REAL_TREMOR_RUNS}
