@@ -353,7 +353,7 @@ def _add_run_length_and_quiet(p: argparse.ArgumentParser) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from tremorsim.demo import DEFAULT_TREMORS
+    from tremorsim.demo import DEFAULT_JOBS, DEFAULT_TREMORS
     from wrist_model.hand import HAND_PRESETS
 
     parser = argparse.ArgumentParser(
@@ -421,7 +421,7 @@ def make_parser() -> argparse.ArgumentParser:
                        epilog="examples:\n  tremorsim demo                              S1..S5 and the harmonic "
                        "tremor, 10 s runs\n  tremorsim demo --tremors S1 S4 --stop-time 20 --out runs/demo2\n"
                        "  tremorsim demo --tremors --record patients/P07.csv   a patient's record only\n"
-                       "  tremorsim demo --loop both --jobs 2           the measured loop too, two runs at a time\n"
+                       "  tremorsim demo --loop both --jobs 1           the measured loop too, one run at a time\n"
                        "output: OUT/report.md and OUT/report.html (the same content, one page), OUT/TREMOR/RUN/ "
                        "(each run's results.csv and run.json); OUT is emptied first",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -433,7 +433,8 @@ def make_parser() -> argparse.ArgumentParser:
                    help="a tremor record (CSV + JSON sidecar, e.g. a patient's) to replay as well; repeatable")
     p.add_argument("--loop", choices=("ideal", "measured", "both"), default="ideal",
                    help="ideal information (default), the measured loop (sensors, estimator, actuator), or both")
-    p.add_argument("--jobs", type=positive(int), default=1, help="runs at a time, each in its own process (default 1)")
+    p.add_argument("--jobs", type=positive(int), default=DEFAULT_JOBS,
+                   help=f"runs at a time, each in its own process (default {DEFAULT_JOBS}: up to 2, one per CPU)")
     p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 10, at least 3)")
     p.add_argument("--quiet", action="store_true", help="only the table")
     p.set_defaults(func=cmd_demo)

@@ -17,6 +17,7 @@ be a folder an earlier demo wrote, or empty), so no stale run or figure survives
 from __future__ import annotations
 
 import math
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,7 @@ RECORD_MARGIN = 2.0        # s of record beyond the run (the oracle's preview, t
 LOOPS = ("ideal", "measured", "both")
 MARKER = ".tremorsim-demo"  # in a folder the demo wrote: it may empty that folder again
 STEP = 0.005
+DEFAULT_JOBS = min(2, os.cpu_count() or 1)   # runs at a time: the runs are independent processes
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,7 @@ class DemoSettings:
     records: tuple[Path, ...] = ()                # tremor records (a patient's) replayed as well
     stop_time: float = DEFAULT_STOP_TIME          # s
     loop: str = "ideal"                           # ideal | measured | both
-    jobs: int = 1                                 # runs at a time, each in its own process
+    jobs: int = DEFAULT_JOBS                      # runs at a time, each in its own process
 
     def problems(self) -> list[str]:
         """Every problem at once, before anything runs."""
