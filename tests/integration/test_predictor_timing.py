@@ -85,7 +85,7 @@ def test_a_loop_reading_the_observed_tremor_passes(tmp_path, loop_fmus, options)
       "the same step; connect the observed tremor (TremorSource tau_tremor_obs_*) instead" for a in ("rud", "fe")]),
     ({"source": "tremor_delay = 0.02"},
      ["predictor.tremor_delay = 0.005 s but source.tremor_delay = 0.02 s: the forecasts would be for the wrong "
-      "times; set both alike"] * 2),
+      "times; set both alike"]),  # once for the pair, not once per axis
     ({"predictor": 'backend = "oracle", tremor_delay = 0.005', "extra": ORACLE_CONNECTION},
      ["predictor.tau_tremor_future_rud[1] (backend oracle) is not fed by a tremor source with oracle_preview = "
       "true"]),
