@@ -63,6 +63,29 @@ def test_an_upward_import_a_master_reaching_a_component_and_a_cycle_are_each_nam
     assert packages["app"] == {"master", "plant"}
 
 
+def test_a_forbidden_arrow_between_floors_that_allow_it_is_named(tmp_path):
+    _write(tmp_path, {
+        "pyproject.toml": """
+            [tool.tremor-cosim.layers]
+            order = ["base", "components", "offline tools"]
+            [tool.tremor-cosim.layers.modules]
+            base = ["common"]
+            components = ["plant"]
+            "offline tools" = ["data"]
+            [tool.tremor-cosim.layers.forbidden]
+            data = ["plant"]
+            """,
+        "common/__init__.py": "",
+        "plant/__init__.py": "",
+        "plant/sim.py": "import common\n",
+        "data/__init__.py": "",
+        "data/synthetic.py": "import common\n\ndef hand():\n    from plant.sim import step\n",
+    })
+    problems, _ = _checker().check(tmp_path)
+    assert problems == ["data/synthetic.py:4: data.synthetic imports plant.sim: data may not import plant "
+                        "(pyproject.toml, [tool.tremor-cosim.layers.forbidden])"]
+
+
 def test_an_installed_package_on_no_floor_is_named(tmp_path):
     _write(tmp_path, {
         "pyproject.toml": """

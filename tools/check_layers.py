@@ -4,8 +4,9 @@ The floors, lowest first, and the modules on each are ``[tool.tremor-cosim.layer
 ``pyproject.toml``: a module is on the floor of the longest name listed that is it or one
 of its packages. Every import (at module level or inside a function) must point to the
 importing module's own floor or one below; the floors named in ``only_base`` may import
-nothing but the lowest floor (the generic master knows FMI, not the components). The
-imports must also form no cycle, neither between modules nor between top-level packages.
+nothing but the lowest floor (the generic master knows FMI, not the components), and no
+module may import what ``[tool.tremor-cosim.layers.forbidden]`` names for it (or for a
+package of it). The imports must also form no cycle, neither between modules nor between top-level packages.
 Prints every problem and exits 1 if there is one; stdlib only, so it runs before any
 install.
 """
@@ -87,6 +88,17 @@ def floor_of(module: str, prefixes: dict[str, str]) -> str | None:
     return None
 
 
+def within(module: str, prefix: str) -> bool:
+    """``module`` is ``prefix`` or one of its submodules."""
+    return module == prefix or module.startswith(prefix + ".")
+
+
+def load_forbidden(root: Path = ROOT) -> dict[str, list[str]]:
+    """Module prefix -> the prefixes it may not import ([tool.tremor-cosim.layers.forbidden])."""
+    layers = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["tremor-cosim"]["layers"]
+    return {prefix: list(targets) for prefix, targets in layers.get("forbidden", {}).items()}
+
+
 def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
     """Strongly connected components with more than one node (Tarjan, iterative)."""
     index, low, on_stack, stack, found = {}, {}, set(), [], []
@@ -131,6 +143,7 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
 def check(root: Path = ROOT) -> tuple[list[str], dict[str, set[str]]]:
     """Every problem, and the import arrows between top-level packages."""
     order, prefixes, only_base, installed = load_floors(root)
+    forbidden = load_forbidden(root)
     packages = sorted({prefix.split(".")[0] for prefix in prefixes})
     modules = project_modules(root, packages)
     # an installed package on no floor would otherwise escape the check unseen
@@ -147,6 +160,11 @@ def check(root: Path = ROOT) -> tuple[list[str], dict[str, set[str]]]:
             module_edges[name].add(imp.target)
             if imp.target.split(".")[0] != name.split(".")[0]:
                 package_edges[name.split(".")[0]].add(imp.target.split(".")[0])
+            for prefix, targets in forbidden.items():
+                for target in targets:
+                    if within(name, prefix) and within(imp.target, target):
+                        problems.append(f"{imp.where}: {name} imports {imp.target}: {prefix} may not import "
+                                        f"{target} (pyproject.toml, [tool.tremor-cosim.layers.forbidden])")
             mine, theirs = floor_of(name, prefixes), floor_of(imp.target, prefixes)
             if mine is None or theirs is None:
                 continue

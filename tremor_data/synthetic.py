@@ -14,8 +14,10 @@ simulated but not written, so filters and the hand have settled at t = 0):
    ``electromechanical_delay_s``); ``tau_fe = G (F_ext - F_flex)`` and, since ECRL deviates
    radially and FCU ulnarly, ``tau_rud = rud_torque_ratio tau_fe``. ``G`` is set from the
    linearised wrist so the FE tremor reaches ``fe_amplitude_deg``.
-4. **Hand**: the project's Exudyn forearm-wrist plant (``plant_exudyn``, hand preset, wrist
-   damping) stepped at 1 ms under the muscle torque plus postural holding: gravity
+4. **Hand**: the serial wrist's equations of motion (``wrist_model.serial_dynamics``: hand
+   preset, the wrist's damping, gravity), integrated by classical Runge-Kutta at 1 ms with
+   the torques held over each step (as the plant integrates them; its end stops are far
+   outside these motions), under the muscle torque plus postural holding: gravity
    feed-forward along a slowly swaying posture and a stiffness/damping about it.
 5. **Sensors**: raw sEMG at 1925.93 Hz = EMG gain x activation x band-limited (20-450 Hz)
    noise, plus 60 Hz interference, a DC offset and amplifier noise; an IMU on the back of
@@ -41,7 +43,7 @@ import numpy as np
 
 from cosim_common.settings import ProblemList, SettingsError, setting, settings_from_mapping
 from tremor_data.record import PINHEIRO_EMG_RATE_HZ, PINHEIRO_IMU_RATE_HZ, TremorRecord
-from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS, hand_preset
+from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS, WRIST_DAMPING, hand_preset
 
 SIM_STEP = 1e-3      # s: the plant's communication step for data generation
 WARMUP_S = 2.0       # s simulated before t = 0
@@ -246,14 +248,13 @@ def _fe_response_gain(s: SubjectSettings, hand, unit_torque: np.ndarray) -> floa
     """Torque gain (N*m per unit) that gives the FE amplitude wanted, from the wrist
     linearised at the posture: ``M q'' + c q' + k q = tau``."""
     from scipy.signal import bilinear, lfilter
-    from plant_exudyn.settings import PlantSettings
     from tremor_data.preprocessing import bandpass
 
     q0 = np.array([s.posture_rud, s.posture_fe])
     eps = 1e-6
     dG = (hand.gravity_torque(q0 + [0, eps]) - hand.gravity_torque(q0 - [0, eps]))[1] / (2 * eps)
     inertia = hand.mass_matrix(q0)[1, 1]
-    damping = PlantSettings().damping_fe + s.hold_damping
+    damping = WRIST_DAMPING + s.hold_damping
     stiffness = s.hold_stiffness - dG
     b, a = bilinear([1.0], [inertia, damping, stiffness], fs=1.0 / SIM_STEP)
     response = bandpass(lfilter(b, a, unit_torque), 1.0 / SIM_STEP, 1.0, 20.0, 5)
@@ -262,29 +263,31 @@ def _fe_response_gain(s: SubjectSettings, hand, unit_torque: np.ndarray) -> floa
 
 def _integrate_hand(s: SubjectSettings, t: np.ndarray, tau_muscle: np.ndarray,
                     q_ref: np.ndarray, progress: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Step the Exudyn plant at ``SIM_STEP`` under muscle torque plus postural holding;
-    returns the states ``(n, 4)`` at ``t`` and the holding torques ``(n, 2)``."""
+    """Integrate the hand at ``SIM_STEP`` (RK4, torques held over each step) under muscle
+    torque plus postural holding, from rest at the first posture; returns the states
+    ``(n, 4)`` at ``t`` and the holding torques ``(n, 2)``."""
     from tqdm import tqdm
-    from plant_exudyn import PlantSettings, WristPlantSimulator
+
+    from wrist_model.serial_dynamics import SerialWristDynamics
 
     # the serial wrist, as for the response gain: the subjects' records stay what they were
-    plant = WristPlantSimulator(PlantSettings(hand_preset=s.hand_preset, wrist_kinematics="serial",
-                                              q0_rud=q_ref[0, 0], q0_fe=q_ref[0, 1], internal_step=SIM_STEP))
+    hand = hand_preset(s.hand_preset, "serial")
+    dynamics = SerialWristDynamics(hand, (WRIST_DAMPING, WRIST_DAMPING), DEFAULT_GRAVITY)
     # gravity feed-forward along the posture, which sways slowly: 20 Hz is plenty
     coarse = slice(None, None, 50)
-    feedforward = -np.array([plant.hand.gravity_torque(q, DEFAULT_GRAVITY) for q in q_ref[coarse]])
+    feedforward = -np.array([hand.gravity_torque(q, DEFAULT_GRAVITY) for q in q_ref[coarse]])
     feedforward = np.column_stack([np.interp(t, t[coarse], feedforward[:, i]) for i in range(2)])
     n = t.size
     states, holding = np.empty((n, 4)), np.empty((n, 2))
     k_hold, b_hold = s.hold_stiffness, s.hold_damping
-    x = plant.state
+    x = np.array([q_ref[0, 0], q_ref[0, 1], 0.0, 0.0])
     bar = tqdm(total=n, desc=f"{s.subject} hand", unit="step", unit_scale=True, leave=False,
                disable=not progress, mininterval=0.5)
     for k in range(n):
         states[k] = x
         hold = feedforward[k] - k_hold * (x[:2] - q_ref[k]) - b_hold * x[2:]
         holding[k] = hold
-        x = plant.make_step(plant.time + SIM_STEP, (0.0, 0.0), tau_muscle[k], hold)
+        x = dynamics.rk4_step(x, tau_muscle[k] + hold, SIM_STEP)
         if k % 2000 == 1999:
             bar.update(2000)
     bar.close()

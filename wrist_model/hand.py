@@ -34,6 +34,7 @@ from wrist_model.wrist_kinematics import WRIST_KINEMATICS, WristKinematics, chec
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 DEFAULT_GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY)  # m/s^2 in the forearm frame (palm down)
+WRIST_DAMPING = 0.1  # N*m*s/rad: the wrist's viscous damping about each axis (reference document)
 
 
 def rot_x(a: float) -> np.ndarray:

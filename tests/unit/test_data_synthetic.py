@@ -105,6 +105,27 @@ def test_same_seed_same_subject_other_seed_other_noise():
     assert truth.arrays["t"][0] == 0.0 and truth.arrays["t"].size == 2001
 
 
+def test_the_hand_integration_is_the_plants():
+    """Against another solver: the Exudyn plant (serial wrist, RK4 at 1 ms, inputs held over
+    each step) under the same muscle and holding torques gives the generator's states to
+    rounding, over 3 s of a subject with sway and a posture away from zero."""
+    from plant_exudyn import PlantSettings, WristPlantSimulator
+    from tremor_data.synthetic import SIM_STEP, _integrate_hand
+
+    s = replace(default_subject("S3"), hand_preset="p95_male", posture_rud=0.1, posture_fe=-0.3)
+    t = SIM_STEP * np.arange(3000)
+    tau_muscle = np.column_stack([0.05 * np.sin(2 * np.pi * 5.1 * t), 0.15 * np.sin(2 * np.pi * 5.1 * t + 0.4)])
+    q_ref = np.column_stack([s.posture_rud + 0.02 * np.sin(0.7 * t), s.posture_fe + 0.05 * np.sin(0.4 * t)])
+    states, holding = _integrate_hand(s, t, tau_muscle, q_ref, progress=False)
+    plant = WristPlantSimulator(PlantSettings(hand_preset=s.hand_preset, wrist_kinematics="serial",
+                                              q0_rud=q_ref[0, 0], q0_fe=q_ref[0, 1], internal_step=SIM_STEP))
+    expected = [plant.state]
+    for k in range(len(t) - 1):
+        expected.append(plant.make_step(plant.time + SIM_STEP, (0.0, 0.0), tau_muscle[k], holding[k]))
+    assert np.ptp(states[:, 1]) > 0.01
+    assert_allclose(states, expected, rtol=0, atol=1e-12)
+
+
 def test_default_subjects_follow_the_dataset():
     assert [s.condition for s in DEFAULT_SUBJECTS].count("parkinson") == 4
     assert len({s.seed for s in DEFAULT_SUBJECTS}) == 5
