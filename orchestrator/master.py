@@ -26,6 +26,7 @@ from __future__ import annotations
 import datetime
 import hashlib
 import platform
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,9 @@ from orchestrator.fmi_connections import connect, status_name
 from orchestrator.pacing import Pacer, RealtimeOptions, RealtimeReport
 from orchestrator.recorder import RUN_LOG, Recorder, RunFolder
 from orchestrator.scenario import FmuInstance, Scenario
+
+MASTER_PACKAGES = ("fmpy", "numpy")        # recorded in run.json with the FMUs' own requirements
+REQUIREMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")   # a requirement line's project name
 
 
 class CosimulationError(RuntimeError):
@@ -424,7 +428,7 @@ class CoSimulation:
                               "parameters": i.parameters} for i in s.instances},
             "connections": [str(c) for c in s.connections],
             "notes": list(s.notes), "warnings": list(s.warnings),
-            "versions": _versions(),
+            "versions": _versions(self._unzipped.values()),
             "finished_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
 
@@ -507,11 +511,21 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _versions() -> dict:
+def _versions(unpacked_fmus) -> dict:
+    """The installed versions (None: not installed) of Python, of the master's own packages
+    and of every package an unpacked FMU declares in ``resources/requirements.txt`` (the
+    PythonFMU convention: one requirement a line), in that order."""
     from importlib.metadata import PackageNotFoundError, version
 
+    packages = list(MASTER_PACKAGES)
+    for folder in unpacked_fmus:
+        try:
+            lines = (Path(folder) / "resources" / "requirements.txt").read_text().splitlines()
+        except OSError:
+            continue
+        packages += [m.group(0) for m in (REQUIREMENT_NAME.match(line.strip()) for line in lines) if m]
     found = {"python": platform.python_version()}
-    for package in ("tremor-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "exudyn", "torch", "cvxpy", "piqp"):
+    for package in dict.fromkeys(packages):
         try:
             found[package] = version(package)
         except PackageNotFoundError:

@@ -101,6 +101,9 @@ def test_recorded_run_is_complete_and_described(tmp_path, pd_loop):
     assert meta["completed"] and meta["steps_done"] == 200 and meta["order"] == ["controller", "plant"]
     assert len(meta["fmus"]["plant"]["sha256"]) == 64
     assert meta["versions"]["fmpy"] and meta["seed"] == 0
+    # the versions of what the FMUs declare (resources/requirements.txt), as installed here
+    from importlib.metadata import version
+    assert meta["versions"]["exudyn"] == version("exudyn") and "torch" not in meta["versions"]
     assert any("tau_tremor_rud" in note for note in meta["notes"])  # unconnected inputs listed
     assert "unconnected input(s)" in (out / "run.log").read_text()
     assert not (out / "results.journal").exists()
