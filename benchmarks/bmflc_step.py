@@ -9,13 +9,13 @@ measured in the same run. Goal: predictor step median <= 50 us.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 H = 0.005
 GOAL_US = 50.0
@@ -112,10 +112,9 @@ def bench_fmu(fmu_path: Path, samples, parameters: dict[str, int | float]) -> np
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--steps", type=int, default=4000, help="5 ms steps per case (default 4000)")
     parser.add_argument("--qp-steps", type=int, default=200, help="steps of the cvxpy QP baseline (default 200)")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     from cosim_common.fmu_build import build_fmu
@@ -149,9 +148,7 @@ def main(argv=None) -> int:
         goal_met = goal_met and bool(results[label]["predictor core make_step"]["median_us"] <= GOAL_US)
         print()
     print(f"goal: predictor step median <= {GOAL_US:g} us: {'met' if goal_met else 'NOT met'}")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"steps": args.steps, "results": results, "goal_met": goal_met},
-                                              indent=1))
+    write_json(args.json, {"steps": args.steps, "results": results, "goal_met": goal_met})
     return 0
 
 

@@ -14,13 +14,14 @@ plus the parts of the steps and the FMU's doStep. Goal: step median
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 INSTANCES = ROOT / "tests" / "data" / "controller" / "qp_instances.npz"
@@ -123,9 +124,8 @@ def bench_fmu(data, rounds, solver):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--rounds", type=int, default=5, help="passes over the instances (default 5)")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     data, overrides = load_instances()
@@ -155,9 +155,8 @@ def main(argv=None) -> int:
         print(f"{PATHS[solver]} is {base_median * 1e6 / med:.1f}x faster than cvxpy+PIQP (median); goal "
               f"median <= {GOAL_MEDIAN_US:g} us and p99 <= {GOAL_P99_US:g} us: "
               f"{'met' if goals[solver] else 'NOT met'} ({med:.0f} us, {p99:.0f} us)")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"rounds": args.rounds, "results": results,
-                                               "goal_met": goals}, indent=1))
+    write_json(args.json, {"rounds": args.rounds, "results": results,
+                           "goal_met": goals})
     return 0
 
 

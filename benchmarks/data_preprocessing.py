@@ -9,13 +9,13 @@ subject, all channels to windows, under 2 s.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from benchmark_cli import benchmark_parser, write_json
 
 GOAL_S = 2.0
 
@@ -32,10 +32,9 @@ def timed(function, repeats: int) -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per case (default 5)")
     parser.add_argument("--subject", default="S1", help="default synthetic subject (default S1)")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     from scipy.signal import butter, sosfiltfilt
@@ -74,10 +73,9 @@ def main(argv=None) -> int:
     goal_met = cases["preprocess to windows, 1 kHz"] < GOAL_S
     print(f"\ngoal: one 60 s subject, all channels to windows, under {GOAL_S:g} s: "
           f"{'met' if goal_met else 'NOT met'}")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"subject": settings.subject, "duration_s": record.duration,
-                                               "windows": windows, "results": results,
-                                               "goal_met": goal_met}, indent=1))
+    write_json(args.json, {"subject": settings.subject, "duration_s": record.duration,
+                           "windows": windows, "results": results,
+                           "goal_met": goal_met})
     return 0
 
 

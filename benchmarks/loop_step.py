@@ -13,14 +13,13 @@ per step on a quiet machine, MPC + BMFLC lower.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 SCENARIOS = {
     "baseline: PD, no predictor": "posture_tremor_pd",
@@ -60,10 +59,9 @@ def run_interleaved(seconds: float, chunk: float):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per scenario (default 3)")
     parser.add_argument("--chunk", type=float, default=0.5, help="seconds per turn (default 0.5)")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     wall, cpu, others, dostep, orders = run_interleaved(args.seconds, args.chunk)
@@ -98,8 +96,7 @@ def main(argv=None) -> int:
         met = row["wall_median_ms"] <= GOAL_MEDIAN_MS and row["wall_p99_ms"] <= GOAL_P99_MS
         print(f"{label}: goal median <= {GOAL_MEDIAN_MS} ms, p99 <= {GOAL_P99_MS} ms (wall, quiet machine): "
               f"{'met' if met else 'NOT met'} here")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+    write_json(args.json, results)
     return 0
 
 

@@ -9,14 +9,14 @@ multiplication per FMU). Goal: overhead <= 30 us per step for 5 FMUs.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the test FMUs live in tests/, which is not installed
@@ -50,9 +50,8 @@ def plain_loop(steps: int) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--steps", type=int, default=20000, help="communication steps (default 20000)")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     from orchestrator.master import CoSimulation
@@ -91,10 +90,9 @@ def main(argv=None) -> int:
     print(f"\nmaster overhead / plain loop: {ratio:.0f}x; master total / plain loop: {total_ratio:.0f}x")
     goal_met = np.median(overhead) * 1e6 <= GOAL_US
     print(f"goal: overhead median <= {GOAL_US:g} us for {N_FMUS} FMUs: {'met' if goal_met else 'NOT met'}")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"results": results, "overhead_over_plain": ratio,
-                                               "recorded_mean_step_us": mean_recorded,
-                                               "goal_met": goal_met}, indent=1))
+    write_json(args.json, {"results": results, "overhead_over_plain": ratio,
+                           "recorded_mean_step_us": mean_recorded,
+                           "goal_met": goal_met})
     return 0
 
 

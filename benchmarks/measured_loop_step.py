@@ -11,11 +11,12 @@ to others; CPU time does not), and the ratios measured / ideal in the same run.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 
 def run_once(name: str, seconds: float) -> dict[str, np.ndarray]:
@@ -34,7 +35,7 @@ def run_once(name: str, seconds: float) -> dict[str, np.ndarray]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--scenario", default="posture_tremor_mpc_bmflc", help="the ideal scenario (its measured_ twin is run too)")
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per run (default 2)")
     parser.add_argument("--repeats", type=int, default=2, help="alternated runs of each (default 2)")
@@ -53,6 +54,8 @@ def main(argv=None) -> int:
     for column in ("master.step_time", "process CPU per step"):
         ratio = medians[names[1]][column] / medians[names[0]][column]
         print(f"\nwhole loop, measured / ideal, {column}: {ratio:.2f}x (same run, same machine load)")
+    write_json(args.json, {"scenario": args.scenario, "seconds": args.seconds, "repeats": args.repeats,
+                           "median_ms_per_step": medians})
     return 0
 
 

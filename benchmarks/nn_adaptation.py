@@ -14,13 +14,13 @@ thread (the machine's load is printed: compare runs of the same load only).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, whatever is installed
 
@@ -60,14 +60,13 @@ def main() -> int:
     from predictor_fmu.evaluation import TorqueTrace
     from tremor_networks.corpus import TremorCorpus, build_corpus
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("checkpoint")
     parser.add_argument("--corpus", help="corpus .npz (default: build the default corpus without replay)")
     parser.add_argument("--series", nargs="+", default=["S5-physiological", "TE003-physiological"])
     parser.add_argument("--rate", type=float, default=0.05)
     parser.add_argument("--delay", type=float, default=0.005)
     parser.add_argument("--block", type=float, default=5.0, help="seconds per scoring block (default 5)")
-    parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     from tremor_networks.corpus import CorpusSettings
 
@@ -107,8 +106,7 @@ def main() -> int:
             print(f"  {label}: step median {st['median']:.0f} us, p99 {st['p99']:.0f} us, max {st['max']:.0f} us; "
                   f"largest |forecast| {entry[label]['max_abs_forecast']:.3g} N.m")
     print(f"\nload average while measuring: {results['load_average']}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1) + "\n")
+    write_json(args.json, results)
     return 0
 
 

@@ -27,14 +27,14 @@ cost does not depend on their values.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, whatever is installed
 
@@ -178,11 +178,10 @@ def bench_training(batches: int, repeats: int) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--calls", type=int, default=2000, help="timed calls per latency path (default 2000)")
     parser.add_argument("--batches", type=int, default=12, help="timed training batches of 64 (default 12)")
     parser.add_argument("--repeats", type=int, default=3, help="interleaved training passes per path (default 3)")
-    parser.add_argument("--json", help="also write the numbers to this JSON file")
     args = parser.parse_args(argv)
     import onnxruntime
     import torch
@@ -222,10 +221,9 @@ def main(argv=None) -> int:
     ratio = training["optimised_windows_per_s_per_core"] / training["baseline_windows_per_s_per_core"]
     print(f"  optimised: gather_batch from window views   {training['optimised_windows_per_s_per_core']:8.1f} "
           f"windows/s/core   x{ratio:.2f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"torch": torch.__version__, "onnxruntime": onnxruntime.__version__,
-                                               "seq_cnn_lstm1_1khz": one_khz, "in_loop_200hz": loop,
-                                               "training": training}, indent=2) + "\n")
+    write_json(args.json, {"torch": torch.__version__, "onnxruntime": onnxruntime.__version__,
+                           "seq_cnn_lstm1_1khz": one_khz, "in_loop_200hz": loop,
+                           "training": training})
     return 0
 
 

@@ -16,13 +16,13 @@ of each, and their ratio. The raw-Exudyn baseline is the serial wrist's RK4 loop
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 H = 0.005
 GOAL_US = {False: 50.0, True: 300.0}  # without / with the exoskeleton
@@ -99,11 +99,10 @@ def bench_fmu(fmu_path: Path, settings, profile) -> tuple[np.ndarray, np.ndarray
     return do_step, full
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--steps", type=int, default=4000, help="5 ms steps per case (default 4000)")
     parser.add_argument("--hand", default="cad", help="hand preset (default cad)")
     parser.add_argument("--exoskeleton", action="store_true", help="with the TAWE closed chain")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     from cosim_common.fmu_build import build_fmu
@@ -163,10 +162,9 @@ def main(argv=None) -> int:
     goal_met = bool(results["FMU doStep under FMPy"]["median_us"] <= goal)
     print(f"\ngoal: FMU doStep median <= {goal:g} us: {'met' if goal_met else 'NOT met'}; "
           f"real-time factor of the plant step: {H / np.median(master_step):.0f}x")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"hand": args.hand, "exoskeleton": args.exoskeleton,
-                                               "steps": args.steps,
-                                               "results": results, "goal_met": goal_met}, indent=1))
+    write_json(args.json, {"hand": args.hand, "exoskeleton": args.exoskeleton,
+                           "steps": args.steps,
+                           "results": results, "goal_met": goal_met})
     return 0
 
 if __name__ == "__main__":

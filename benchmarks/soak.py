@@ -10,8 +10,6 @@ that peak (a ratio within the same run; goal: finalise adds < 10 %).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import resource
 import sys
@@ -20,6 +18,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmark_cli import benchmark_parser, write_json
 
 GOAL_FINALISE_RATIO = 0.10
 PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -92,10 +92,9 @@ def soak(stop_time: float, out_dir: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--stop-time", type=float, default=600.0, help="simulated s (default 600)")
     parser.add_argument("--out", default="runs/soak", help="run folder")
-    parser.add_argument("--json", help="write the report here too")
     args = parser.parse_args(argv)
     report = soak(args.stop_time, Path(args.out))
     for key, value in report.items():
@@ -103,8 +102,7 @@ def main(argv=None) -> int:
     verdict = "meets" if report["finalise_adds"] < GOAL_FINALISE_RATIO else "misses"
     print(f"finalise adds {report['finalise_adds']:.1%} to the stepping peak: {verdict} the "
           f"< {GOAL_FINALISE_RATIO:.0%} goal")
-    if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=1))
+    write_json(args.json, report)
     return 0
 
 

@@ -191,14 +191,20 @@ def cmd_demo(args) -> int:
     return 0
 
 
-def cmd_delay_sweep(args) -> int:
+def _sweep_overrides(args) -> dict:
+    """A sweep's scenario overrides: the replayed ``--record`` and ``--stop-time``, where given."""
     from tremorsim.demo import replay_overrides
-    from tremorsim.studies import delay_sweep
 
     overrides = replay_overrides(args.record) if args.record else {}
     if args.stop_time:
         overrides["stop_time"] = args.stop_time
-    return _print_study(delay_sweep(Path(args.out), tuple(d / 1e3 for d in args.delays_ms), overrides,
+    return overrides
+
+
+def cmd_delay_sweep(args) -> int:
+    from tremorsim.studies import delay_sweep
+
+    return _print_study(delay_sweep(Path(args.out), tuple(d / 1e3 for d in args.delays_ms), _sweep_overrides(args),
                                     progress=not args.quiet, log=_study_log(args)))
 
 
@@ -233,13 +239,9 @@ def cmd_measured_loop(args) -> int:
 
 
 def cmd_bandwidth_sweep(args) -> int:
-    from tremorsim.demo import replay_overrides
     from tremorsim.measured_studies import bandwidth_sweep
 
-    overrides = replay_overrides(args.record) if args.record else {}
-    if args.stop_time:
-        overrides["stop_time"] = args.stop_time
-    _, figure, table = bandwidth_sweep(Path(args.out), tuple(args.bandwidths), overrides, progress=False,
+    _, figure, table = bandwidth_sweep(Path(args.out), tuple(args.bandwidths), _sweep_overrides(args), progress=False,
                                        log=_study_log(args), jobs=args.jobs)
     print(f"{table}\n\nfigure: {figure}")
     return 0
