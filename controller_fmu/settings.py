@@ -214,32 +214,26 @@ class ControllerSettings:
         p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
         p.check_integers(self, (("horizon", 1, MAX_HORIZON, "samples"), ("max_iterations", 1, 10000, "iterations")))
         p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
-        p.check_range("nominal_damping_rud", self.nominal_damping_rud, 0.0, 10.0, "N*m*s/rad")
-        p.check_range("nominal_damping_fe", self.nominal_damping_fe, 0.0, 10.0, "N*m*s/rad")
-        p.check_range("nominal_damping_sup", self.nominal_damping_sup, 0.0, 10.0, "N*m*s/rad")
+        p.check_ranges(self, ("nominal_damping_rud", "nominal_damping_fe", "nominal_damping_sup"), 0.0, 10.0,
+                       "N*m*s/rad")
         p.check_choice("nominal_wrist_kinematics", self.nominal_wrist_kinematics, WRIST_KINEMATICS)
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
         p.check_range("nominal_exo_damping", self.nominal_exo_damping, 0.0, 10.0, "N*m*s/rad")
         if self.with_exoskeleton is True and self.tremor_model == "bmflc_naive":
             p.append("tremor_model = 'bmflc_naive' needs with_exoskeleton = false: its amplitudes "
                      "enter through the command map, which with the TAWE is not the wrist's")
-        for axis in "xyz":
-            p.check_range(f"gravity_{axis}", getattr(self, f"gravity_{axis}"), -100.0, 100.0, "m/s^2")
-        for name in ("q_weight_rud", "q_weight_fe", "dq_weight_rud", "dq_weight_fe",
-                     "terminal_q_weight_rud", "terminal_q_weight_fe", "terminal_dq_weight_rud",
-                     "terminal_dq_weight_fe", "r_weight_rud", "r_weight_fe",
-                     "slack_penalty_linear", "slack_penalty_quadratic"):
-            p.check_range(name, getattr(self, name), 0.0, 1e9, "(-)", low_open=True)
-        for name in ("rate_weight_rud", "rate_weight_fe"):
-            p.check_range(name, getattr(self, name), 0.0, 1e9, "(-)")
+        p.check_ranges(self, ("gravity_x", "gravity_y", "gravity_z"), -100.0, 100.0, "m/s^2")
+        p.check_ranges(self, ("q_weight_rud", "q_weight_fe", "dq_weight_rud", "dq_weight_fe",
+                              "terminal_q_weight_rud", "terminal_q_weight_fe", "terminal_dq_weight_rud",
+                              "terminal_dq_weight_fe", "r_weight_rud", "r_weight_fe",
+                              "slack_penalty_linear", "slack_penalty_quadratic"), 0.0, 1e9, "(-)", low_open=True)
+        p.check_ranges(self, ("rate_weight_rud", "rate_weight_fe"), 0.0, 1e9, "(-)")
         for prefix, unit in (("tau_rud", "N*m"), ("tau_fe", "N*m"), ("q_rud", "rad"),
                              ("q_fe", "rad"), ("dq_rud", "rad/s"), ("dq_fe", "rad/s")):
             _check_interval(p, prefix, getattr(self, f"{prefix}_min"), getattr(self, f"{prefix}_max"), unit)
         p.check_range("time_budget", self.time_budget, 0.0, 10.0, "s", low_open=True)
-        p.check_range("pd_kp_rud", self.pd_kp_rud, 0.0, 1e4, "N*m/rad")
-        p.check_range("pd_kp_fe", self.pd_kp_fe, 0.0, 1e4, "N*m/rad")
-        p.check_range("pd_kd_rud", self.pd_kd_rud, 0.0, 1e3, "N*m*s/rad")
-        p.check_range("pd_kd_fe", self.pd_kd_fe, 0.0, 1e3, "N*m*s/rad")
+        p.check_ranges(self, ("pd_kp_rud", "pd_kp_fe"), 0.0, 1e4, "N*m/rad")
+        p.check_ranges(self, ("pd_kd_rud", "pd_kd_fe"), 0.0, 1e3, "N*m*s/rad")
         p.check_bool("pd_gravity_feedforward", self.pd_gravity_feedforward)
         p.check_bool("disturbance_compensation", self.disturbance_compensation)
         return p

@@ -63,6 +63,12 @@ class ProblemList(list):
                    for name, *bounds in limits]
         return all(results)
 
+    def check_ranges(self, settings: Any, names: Iterable[str], low: float | None, high: float | None,
+                     unit: str = "", low_open: bool = False, high_open: bool = False) -> None:
+        """``check_range`` of each field ``names`` of ``settings`` against the same bounds."""
+        for name in names:
+            self.check_range(name, getattr(settings, name), low, high, unit, low_open, high_open)
+
     def check_choice(self, name: str, value: Any, choices: Iterable[Any]) -> None:
         choices = list(choices)
         if value not in choices:

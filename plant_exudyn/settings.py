@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from cosim_common.contract import TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
-from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS, WRIST_DAMPING
 from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 
 MAX_INTERNAL_STEP = 1e-3  # s: the plant integrates at 1 ms or finer
@@ -31,9 +31,9 @@ class PlantSettings:
                                     "z-x joint pairs, q_* its Euler angles, body torques) or serial "
                                     "(one RUD then one FE joint, joint torques)")
     mass_scale: float = setting(1.0, "1", "factor on the preset's mass and inertia, (0, 10]")
-    damping_rud: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about RUD, [0, 10]")
-    damping_fe: float = setting(0.1, "N.m.s/rad", "wrist viscous damping about FE, [0, 10]")
-    damping_sup: float = setting(0.1, "N.m.s/rad", "split wrist: viscous damping of the induced "
+    damping_rud: float = setting(WRIST_DAMPING, "N.m.s/rad", "wrist viscous damping about RUD, [0, 10]")
+    damping_fe: float = setting(WRIST_DAMPING, "N.m.s/rad", "wrist viscous damping about FE, [0, 10]")
+    damping_sup: float = setting(WRIST_DAMPING, "N.m.s/rad", "split wrist: viscous damping of the induced "
                                  "supination rate, [0, 10]")
     with_exoskeleton: bool = setting(False, "", "add the TAWE closed chain; tau_exo_* then act at w1, w2")
     exo_damping: float = setting(0.05, "N.m.s/rad", "viscous damping of each TAWE joint, [0, 10]")
@@ -76,19 +76,15 @@ class PlantSettings:
         p.check_choice("wrist_kinematics", self.wrist_kinematics, WRIST_KINEMATICS)
         p.check_range("mass_scale", self.mass_scale, 0.0, 10.0, "(-)", low_open=True)
         p.check_choice("tremor_hold", self.tremor_hold, TREMOR_HOLDS)
-        p.check_range("damping_rud", self.damping_rud, 0.0, 10.0, "N*m*s/rad")
-        p.check_range("damping_fe", self.damping_fe, 0.0, 10.0, "N*m*s/rad")
-        p.check_range("damping_sup", self.damping_sup, 0.0, 10.0, "N*m*s/rad")
+        p.check_ranges(self, ("damping_rud", "damping_fe", "damping_sup"), 0.0, 10.0, "N*m*s/rad")
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
         p.check_range("exo_damping", self.exo_damping, 0.0, 10.0, "N*m*s/rad")
         p.check_range("internal_step", self.internal_step, 0.0, MAX_INTERNAL_STEP, "s",
                       low_open=True)
         p.check_range("exo_internal_step", self.exo_internal_step, 0.0, MAX_EXO_INTERNAL_STEP, "s",
                       low_open=True)
-        p.check_range("dq0_rud", self.dq0_rud, -50.0, 50.0, "rad/s")
-        p.check_range("dq0_fe", self.dq0_fe, -50.0, 50.0, "rad/s")
-        for axis in "xyz":
-            p.check_range(f"gravity_{axis}", getattr(self, f"gravity_{axis}"), -100.0, 100.0, "m/s^2")
+        p.check_ranges(self, ("dq0_rud", "dq0_fe"), -50.0, 50.0, "rad/s")
+        p.check_ranges(self, ("gravity_x", "gravity_y", "gravity_z"), -100.0, 100.0, "m/s^2")
         p.check_bool("end_stops", self.end_stops)
         for axis in ("rud", "fe"):
             lower = getattr(self, f"stop_{axis}_lower")

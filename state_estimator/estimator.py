@@ -89,11 +89,10 @@ class EstimatorSettings:
         p = ProblemList()
         p.check_choice("nominal_preset", self.nominal_preset, HAND_PRESETS)
         p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
-        for name in ("nominal_damping_rud", "nominal_damping_fe", "nominal_exo_damping"):
-            p.check_range(name, getattr(self, name), 0.0, 10.0, "N*m*s/rad")
+        p.check_ranges(self, ("nominal_damping_rud", "nominal_damping_fe", "nominal_exo_damping"), 0.0, 10.0,
+                       "N*m*s/rad")
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
-        for axis in "xyz":
-            p.check_range(f"gravity_{axis}", getattr(self, f"gravity_{axis}"), -100.0, 100.0, "m/s^2")
+        p.check_ranges(self, ("gravity_x", "gravity_y", "gravity_z"), -100.0, 100.0, "m/s^2")
         p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
         p.check_range("encoder_std", self.encoder_std, 0.0, 1.0, "rad", low_open=True)
         p.check_range("gyro_std", self.gyro_std, 0.0, 10.0, "rad/s", low_open=True)
