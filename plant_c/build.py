@@ -25,12 +25,12 @@ SOURCE = HERE / "wrist_plant_c.c"
 HEADER = "wrist_plant_c_presets.h"
 # value-reference order of the C file's enums
 REALS = ("tau_exo_rud", "tau_exo_fe", "tau_tremor_rud", "tau_tremor_fe", "tau_user_rud", "tau_user_fe",
-         "dtau_tremor_rud", "dtau_tremor_fe", "q_rud", "q_fe", "dq_rud", "dq_fe",
+         "dtau_tremor_rud", "dtau_tremor_fe", "q_rud", "q_fe", "dq_rud", "dq_fe", "q_sup",
          "mass_scale", "damping_rud", "damping_fe", "q0_rud", "q0_fe", "dq0_rud", "dq0_fe", "internal_step",
          "gravity_x", "gravity_y", "gravity_z", "stop_rud_lower", "stop_rud_upper", "stop_fe_lower",
-         "stop_fe_upper", "stop_stiffness", "stop_damping")
+         "stop_fe_upper", "stop_stiffness", "stop_damping", "damping_sup")
 BOOLEANS = ("end_stops",)
-STRINGS = ("hand_preset", "tremor_hold")
+STRINGS = ("hand_preset", "tremor_hold", "wrist_kinematics")
 
 
 class CPlantBuildError(RuntimeError):
@@ -90,8 +90,8 @@ def model_description(guid: str) -> bytes:
 
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": NAME, "guid": guid,
-        "description": "Fixed forearm and 2-DOF wrist (RUD, FE), the serial wrist kinematics of wrist_model, "
-                       "gravity, hand presets, RK4 (C source FMU). tremor-cosim.",
+        "description": "Fixed forearm and 2-DOF wrist (RUD, FE), the split (default) or serial wrist "
+                       "kinematics of wrist_model, gravity, hand presets, RK4 (C source FMU). tremor-cosim.",
         "generationTool": "tremor-cosim plant_c/build.py", "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0"})
     cosim = ET.SubElement(root, "CoSimulation", {
@@ -171,7 +171,7 @@ def build_c_plant(dest_dir: Path, force: bool = False) -> tuple[Path, bool]:
         tmp = Path(tmp)
         (tmp / HEADER).write_text(presets_header(guid))
         binary = tmp / f"{NAME}.so"
-        cmd = [compiler, "-O2", "-std=c99", "-D_DEFAULT_SOURCE", "-shared", "-fPIC", "-I", str(tmp),
+        cmd = [compiler, "-O2", "-std=c99", "-shared", "-fPIC", "-I", str(tmp),
                "-I", str(headers), "-o", str(binary), str(SOURCE), "-lm"]
         result = subprocess.run(cmd, capture_output=True, text=True)
         if result.returncode != 0:

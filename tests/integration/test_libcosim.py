@@ -45,9 +45,10 @@ def run_tremorsim(name, overrides):
         return cosim.run(progress=False)
 
 
-def compare(name, tmp_path, stop_time: float):
+def compare(name, tmp_path, stop_time: float, rows: dict | None = None):
     """Max |angle difference| (rad) of libcosim against tremorsim run with the SSP's
-    bindings, and against tremorsim run's default timing."""
+    bindings, and against tremorsim run's default timing; ``rows``, if given, receives
+    the angles at t_1 .. t_{n-1} of the three runs."""
     scenario = load_scenario(name, {"stop_time": stop_time})
     ssp = export_ssp(scenario, tmp_path / f"{name}.ssp")
     overrides = {"stop_time": stop_time}
@@ -57,6 +58,8 @@ def compare(name, tmp_path, stop_time: float):
     columns = [same.columns.index(f"plant.{n}") for n in ANGLES]
     ours, zero_delay = same.rows[1:, columns], default.rows[1:, columns]
     theirs = run_libcosim(ssp, scenario.n_steps)[:-1]  # t_1 .. t_{n-1}
+    if rows is not None:
+        rows.update(time=same.rows[1:, 0], libcosim=theirs, tremorsim=ours, zero_delay=zero_delay)
     return np.abs(theirs - ours).max(), np.abs(theirs - zero_delay).max()
 
 
@@ -76,8 +79,17 @@ def test_libcosim_runs_the_exported_ssp_as_tremorsim_does(tmp_path, name, stop_t
 @pytest.mark.parametrize("name", ["posture_tremor_pd", "posture_tremor_mpc", "posture_tremor_mpc_bmflc",
                                   "mpc_tracking", "tracking_tremor_user_intent_bmflc"])
 def test_libcosim_full_length(tmp_path, name):
-    scenario = load_scenario(name)
-    same, zero_delay = compare(name, tmp_path, scenario.stop_time)
+    """The whole scenario; the headline metric, the tremor-band RMS of each angle after the
+    first second (tremorsim.metrics.band_rms), printed for the three runs."""
+    from tremorsim.metrics import band_rms
+
+    scenario, rows = load_scenario(name), {}
+    same, zero_delay = compare(name, tmp_path, scenario.stop_time, rows)
+    keep = rows["time"] >= 1.0
+    rms = {run: [band_rms(rows["time"][keep], rows[run][keep, i]) for i in range(2)]
+           for run in ("libcosim", "tremorsim", "zero_delay")}
     print(f"{name} ({scenario.stop_time:g} s): libcosim vs tremorsim run (same bindings) {same:.3g} rad; "
-          f"vs the zero-delay timing {zero_delay:.3g} rad")
+          f"vs the zero-delay timing {zero_delay:.3g} rad; tremor-band RMS q_rud, q_fe (rad): "
+          + "; ".join(f"{run} {a:.6g}, {b:.6g}" for run, (a, b) in rms.items()))
     assert same <= 1e-9
+    assert np.allclose(rms["libcosim"], rms["tremorsim"], rtol=1e-6, atol=1e-12)
