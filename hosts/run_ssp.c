@@ -2,19 +2,23 @@
  * run_ssp: a C host for tremor-cosim's exported SSPs, on OSP libcosim's C API (libcosimc,
  * the library the libcosimpy wheel ships). It runs the whole loop of an .ssp archive (or an
  * unpacked SSP folder) with the step size and parameter bindings the SSP states, and
- * prints one CSV row per step: time and the requested Real variables.
+ * prints one CSV row per step: time and the requested Real variables. Only the CSV goes to
+ * standard output: libcosim's log (warnings and worse) and the FMUs' messages go to
+ * standard error.
  *
  *     run_ssp SSP N_STEPS INSTANCE.VARIABLE [INSTANCE.VARIABLE ...]
  *
  * Build and run: see README ("A C host"). The declarations below are the few libcosimc
  * functions used, as libcosimc's cosim.h declares them (the wheel ships no header).
  */
+#define _POSIX_C_SOURCE 200809L /* dup, dup2, fdopen */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 typedef struct cosim_execution_s cosim_execution;
 typedef struct cosim_observer_s cosim_observer;
@@ -34,6 +38,7 @@ typedef struct {
     int variability;
 } cosim_variable_description;
 
+void cosim_log_set_output_level(int level); /* 0 trace .. 3 warning .. 5 fatal */
 cosim_execution *cosim_ssp_execution_create(const char *ssp_path, bool start_time_defined,
                                             cosim_time_point start_time);
 int cosim_execution_destroy(cosim_execution *execution);
@@ -98,6 +103,15 @@ int main(int argc, char **argv) {
         return 2;
     }
     long n_steps = strtol(argv[2], NULL, 10);
+    /* the CSV on the original standard output; everything else printed there (libcosim's
+     * console log, the FMUs' Python) moves to standard error */
+    int csv_fd = dup(STDOUT_FILENO);
+    FILE *csv = csv_fd < 0 ? NULL : fdopen(csv_fd, "w");
+    if (csv == NULL || dup2(STDERR_FILENO, STDOUT_FILENO) < 0) {
+        perror("run_ssp: standard output");
+        return 1;
+    }
+    cosim_log_set_output_level(3);
     cosim_execution *execution = cosim_ssp_execution_create(argv[1], false, 0);
     if (execution == NULL) return die("cannot load the SSP");
     cosim_observer *observer = cosim_last_value_observer_create();
@@ -106,21 +120,21 @@ int main(int argc, char **argv) {
     Signal *signals = calloc((size_t)n_signals, sizeof *signals);
     for (int i = 0; i < n_signals; i++)
         if (find_signal(execution, argv[3 + i], &signals[i])) return 1;
-    printf("step");
-    for (int i = 0; i < n_signals; i++) printf(",%s", argv[3 + i]);
-    printf("\n");
+    fprintf(csv, "step");
+    for (int i = 0; i < n_signals; i++) fprintf(csv, ",%s", argv[3 + i]);
+    fprintf(csv, "\n");
     for (long k = 1; k <= n_steps; k++) {
         if (cosim_execution_step(execution, 1) != 0) return die("step failed");
-        printf("%ld", k);
+        fprintf(csv, "%ld", k);
         for (int i = 0; i < n_signals; i++) {
             double value;
             cosim_observer_slave_get_real(observer, signals[i].slave, &signals[i].reference, 1, &value);
-            printf(",%.17g", value);
+            fprintf(csv, ",%.17g", value);
         }
-        printf("\n");
+        fprintf(csv, "\n");
     }
     free(signals);
     cosim_observer_destroy(observer);
     cosim_execution_destroy(execution);
-    return 0;
+    return fclose(csv) == 0 ? 0 : 1;
 }

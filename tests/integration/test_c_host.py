@@ -41,8 +41,9 @@ def test_c_host_runs_the_whole_loop_as_tremorsim_does(tmp_path, run_ssp):
     proc = subprocess.run([str(run_ssp), str(ssp), str(steps), "plant.q_rud", "plant.q_fe"],
                           capture_output=True, text=True, timeout=900, env={**os.environ, **c_host_environment()})
     assert proc.returncode == 0, proc.stderr[-3000:]
-    rows = [line for line in proc.stdout.splitlines() if line[:1].isdigit() or line.startswith("step")]
-    theirs = np.array([[float(x) for x in row[1:]] for row in list(csv.reader(io.StringIO("\n".join(rows))))[1:]])
+    header, *rows = list(csv.reader(io.StringIO(proc.stdout)))  # the CSV alone: logs go to stderr
+    assert header == ["step", "plant.q_rud", "plant.q_fe"]
+    theirs = np.array([[float(x) for x in row[1:]] for row in rows])
     overrides = {"stop_time": steps * 0.005}
     for inst in scenario.instances:
         overrides.update({f"{inst.name}.{k}": v for k, v in bound_parameters(scenario, inst).items()})
