@@ -86,14 +86,22 @@ class FmuHarness:
 
 def rss_growth_over_cycles(cycle, warmup: int = 10, cycles: int = 50) -> int:
     """Resident memory growth (bytes) over ``cycles`` calls of ``cycle(i)`` after
-    ``warmup`` calls (imports and allocator pools settle during the warm-up)."""
+    ``warmup`` calls (imports and allocator pools settle during the warm-up). The garbage
+    collector runs after each call: the host's own reference cycles (FMPy's FMU2Slave and
+    its ctypes callbacks) would otherwise wait for a collection whose timing depends on
+    what the process ran before (measured: 3.0 MiB over 50 controller cycles with the
+    collector off, 0.5 MiB with a collection per cycle), and only what the FMU keeps counts."""
+    import gc
+
     def rss() -> int:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * 4096
 
     for i in range(warmup):
         cycle(i)
+        gc.collect()
     before = rss()
     for i in range(warmup, warmup + cycles):
         cycle(i)
+        gc.collect()
     return rss() - before
