@@ -21,13 +21,11 @@ its own inputs (closed-loop runs drift apart when a plant's error feeds back; th
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
+from benchmark_cli import benchmark_parser, write_json
 
 H = 0.005
 ANGLES = ("q_rud", "q_fe")
@@ -92,14 +90,13 @@ def reference_solution(rows, scenario, kinematics: str) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--scenario", default="posture_tremor_mpc_bmflc")
     parser.add_argument("--stop-time", type=float, default=20.0)
     parser.add_argument("--kinematics", nargs="+", default=["split", "serial"], choices=["split", "serial"])
     parser.add_argument("--exudyn-steps", nargs="+", type=float, default=[2.5e-3, 2.5e-4],
                         help="exo_internal_step values of the split Exudyn plant (s)")
     parser.add_argument("--no-reference", action="store_true", help="skip the scipy reference (slow)")
-    parser.add_argument("--json", help="also write the results to this JSON file")
     args = parser.parse_args(argv)
 
     from plant_c.build import build_c_plant
@@ -129,9 +126,7 @@ def main(argv=None) -> int:
             report.append(entry)
             print(" | ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in entry.items()),
                   flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"scenario": args.scenario, "stop_time": args.stop_time,
-                                               "runs": report}, indent=2))
+    write_json(args.json, {"scenario": args.scenario, "stop_time": args.stop_time, "runs": report})
     return 0
 
 
