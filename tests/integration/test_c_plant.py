@@ -143,6 +143,14 @@ def run(name, stop_time, kinematics, **swap):
         return cosim.run(progress=False)
 
 
+def signals(result, *names):
+    """The recorded columns ``names`` of a run (each plant records its own variables)."""
+    return result.rows[:, [result.columns.index(name) for name in names]]
+
+
+ANGLES = ("plant.q_rud", "plant.q_fe")
+
+
 # closed loop: the serial plants agree to round-off; on the split wrist the difference is the
 # Exudyn plant's integration error (see OPEN_LOOP_BOUND; benchmarks/c_plant.py measured, over
 # 20 s, 2.0e-5 rad between the plants, the Exudyn plant 2.75e-5 rad and the C plant 1.2e-11 rad
@@ -154,8 +162,7 @@ CLOSED_LOOP_BOUND = {"serial": 1e-9, "split": 5e-5}
 def test_swapped_into_the_headline_scenario_it_gives_the_exudyn_answer(c_plant, kinematics):
     exudyn = run("posture_tremor_mpc_bmflc", 2.5, kinematics)
     c = run("posture_tremor_mpc_bmflc", 2.5, kinematics, swaps={"plant": str(c_plant)})
-    columns = [exudyn.columns.index(f"plant.{n}") for n in ("q_rud", "q_fe")]
-    assert np.abs(exudyn.rows[:, columns] - c.rows[:, columns]).max() <= CLOSED_LOOP_BOUND[kinematics]
+    assert np.abs(signals(exudyn, *ANGLES) - signals(c, *ANGLES)).max() <= CLOSED_LOOP_BOUND[kinematics]
 
 
 def test_parameters_the_swapped_fmu_lacks_are_listed_and_dropped_only_on_request(c_plant):
@@ -183,9 +190,8 @@ def test_c_plant_in_posture_tremor_mpc_bmflc_over_20_s(c_plant, kinematics):
     Exudyn plant's integration error (see CLOSED_LOOP_BOUND)."""
     exudyn = run("posture_tremor_mpc_bmflc", 20.0, kinematics)
     c = run("posture_tremor_mpc_bmflc", 20.0, kinematics, swaps={"plant": str(c_plant)})
-    columns = [exudyn.columns.index(f"plant.{n}") for n in ("q_rud", "q_fe")]
-    difference = np.abs(exudyn.rows[:, columns] - c.rows[:, columns]).max()
-    step = exudyn.columns.index("plant.dostep_time")
-    print(f"C plant vs Exudyn ({kinematics}) over 20 s: {difference:.3g} rad; plant step median "
-          f"{np.median(exudyn.rows[:, step]) * 1e6:.1f} us (Exudyn) vs {np.median(c.rows[:, step]) * 1e6:.1f} us (C)")
+    difference = np.abs(signals(exudyn, *ANGLES) - signals(c, *ANGLES)).max()
+    turns = [np.median(signals(result, "plant.dostep_time")) * 1e6 for result in (exudyn, c)]
+    print(f"C plant vs Exudyn ({kinematics}) over 20 s: {difference:.3g} rad; plant turn median "
+          f"{turns[0]:.1f} us (Exudyn) vs {turns[1]:.1f} us (C)")
     assert difference <= (1e-6 if kinematics == "serial" else CLOSED_LOOP_BOUND["split"])
