@@ -51,9 +51,12 @@ def run_many(runs: dict, jobs: int = 1, progress: bool = False, log=print) -> di
             log(f"running {scenario} -> {folder}")
             results[key] = run_metrics(scenario, folder, overrides, progress)
         return results
+    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    # fresh interpreters: a forked worker inherits the locks of this process's threads (BLAS,
+    # torch, a loaded FMU) held by no one, and a run in it waited on one for good
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(run_metrics, *spec): key for key, spec in runs.items()}
         results = {}
         for done, future in enumerate(as_completed(futures), 1):
