@@ -421,7 +421,7 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the main job: gravity FF, PD, MPC, MPC + hold / BMFLC / network / oracle "
                        "over five synthetic subjects and a harmonic tremor, mean and spread, with a report",
                        epilog="examples:\n  tremorsim demo                              S1..S5 and the harmonic "
-                       "tremor, 10 s runs\n  tremorsim demo --tremors S1 S4 --stop-time 20 --out runs/demo2\n"
+                       "tremor, 6 s runs\n  tremorsim demo --tremors S1 S4 --stop-time 20 --out runs/demo2\n"
                        "  tremorsim demo --tremors --record patients/P07.csv   a patient's record only\n"
                        "  tremorsim demo --loop both --jobs 1           the measured loop too, one run at a time\n"
                        "output: OUT/report.md and OUT/report.html (the same content, one page), OUT/TREMOR/RUN/ "
@@ -437,7 +437,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="ideal information (default), the measured loop (sensors, estimator, actuator), or both")
     p.add_argument("--jobs", type=positive(int), default=DEFAULT_JOBS,
                    help=f"runs at a time, each in its own process (default {DEFAULT_JOBS}: up to 2, one per CPU)")
-    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 10, at least 3)")
+    p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 6, at least 3)")
     p.add_argument("--quiet", action="store_true", help="only the table")
     p.set_defaults(func=cmd_demo)
 

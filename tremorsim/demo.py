@@ -44,7 +44,9 @@ MEASURED_RUNS = (  # the same comparisons in the measured loop (tremorsim.measur
 HARMONIC = "harmonic"   # the scenarios' own tremor: the authors' generator, Parkinsonian preset, seed 0
 SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
 DEFAULT_TREMORS = (*SUBJECTS, HARMONIC)
-DEFAULT_STOP_TIME = 10.0   # s per run: 1 s settling, then 9 s of metrics (about 40 tremor periods)
+# s per run: 1 s settling, then 5 s of metrics (about 25 periods of a 5 Hz tremor); 42 runs of
+# 6 s cost about 200 s of CPU, under two minutes on two cores
+DEFAULT_STOP_TIME = 6.0
 SETTLE = 1.0               # s left out of every metric
 MIN_METRICS_TIME = 2.0     # s of metrics at least (10 periods of the slowest 5 Hz tremor)
 RECORD_MARGIN = 2.0        # s of record beyond the run (the oracle's preview, the replay's filters)

@@ -169,6 +169,8 @@ def write_demo_report(settings, sources: dict, metrics: dict, data: dict, spread
     doc.add(Heading("Columns"), columns_block(["gravity FF", "PD"]))
     doc.add(Heading("What these numbers do not say"), Bullets((
         "One seed per tremor: the spread is over tremors, not over repetitions.",
+        f"Runs are {settings.stop_time:g} s long (5 s of metrics by default): a predictor that adapts online "
+        "(BMFLC) is still converging; `--stop-time 20` gives the thesis's length.",
         "Synthetic subjects stand in for patients; their records come from a muscle model driving the "
         "simulated hand.",
         "Ideal information flatters every controller: compare with the measured loop (`--loop both`).",
