@@ -75,7 +75,7 @@ def _tremor_rows(sources: dict, metrics: dict) -> tuple:
                         if tremor in TRAIN_DEFAULT_SUBJECTS else
                         "no: in its test split" if tremor in TEST_DEFAULT_SUBJECTS else "unknown")
             else:
-                kind, freq, amplitude, seen = f"tremor record {Path(record).name}, replayed", "-", "-", "no"
+                kind, freq, amplitude, seen = f"tremor record {Path(record).name}, replayed", "-", "-", "unknown"
         rows.append((tremor, kind, freq, amplitude, axes, angle, seen))
     return tuple(rows)
 
@@ -114,14 +114,20 @@ def write_demo_report(settings, sources: dict, metrics: dict, data: dict, spread
     delay = setting_value(data[first].get("mpc_hold", run0), "tremor", "tremor_delay")
     hand = setting_value(run0, "plant", "hand_preset")
     exo = setting_value(run0, "plant", "with_exoskeleton")
-    loop = {"ideal": "ideal information", "measured": "the measured loop (ideal baselines)",
-            "both": "ideal information and the measured loop"}[settings.loop]
+    loop = {"ideal": "ideal information", "measured": "the measured loop (the baselines ideal)",
+            "both": "ideal information and in the measured loop"}[settings.loop]
+    ideal_text = ("Ideal information: the controller reads the plant's state, the predictor the observed tremor "
+                  "torque one sensor delay late, the command acts at once.")
+    measured_text = ("The `measured_` rows close the loop through sensors (encoders, a gyroscope), a state and "
+                     "tremor estimator, an actuator and offset-free MPC.")
+    loop_text = {"ideal": ideal_text, "measured": measured_text + " The gravity FF and PD baselines stay ideal.",
+                 "both": ideal_text + " " + measured_text}[settings.loop]
 
     doc = Document(f"tremor-cosim demo: controllers and tremor predictors over {len(tremors)} tremor(s)")
     doc.add(Paragraph(f"Generated {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC by "
                       "`tremorsim demo`. " + _summary(spread)))
     doc.add(Paragraph(f"{len(labels)} runs for each of {len(tremors)} tremor(s) ({', '.join(tremors)}), "
-                      f"{settings.stop_time:g} s each, {loop} (details under What was run, below)."))
+                      f"{settings.stop_time:g} s each, with {loop} (details under What was run, below)."))
     doc.add(Heading("Suppression over the tremors: mean and spread"),
             Paragraph("Tremor-band RMS of the wrist angle over that of gravity feed-forward only on the same "
                       "tremor (below 1: suppressed). Mean ± sample standard deviation [min-max] over the tremors "
@@ -135,10 +141,8 @@ def write_demo_report(settings, sources: dict, metrics: dict, data: dict, spread
                    "suppression"))
     doc.add(Heading("What was run"),
             Paragraph(f"{len(labels)} runs for each of {len(tremors)} tremor(s) ({', '.join(tremors)}), "
-                      f"{settings.stop_time:g} s each at 200 Hz (5 ms steps), one seed (0), with {loop}: "
-                      "the controller reads the plant's state, the predictor the true tremor torque one sensor "
-                      "delay late, the command acts at once (the `measured_` rows replace these by sensors, a "
-                      f"state and tremor estimator and an actuator). Hand `{hand}`, "
+                      f"{settings.stop_time:g} s each at 200 Hz (5 ms steps), one seed (0). {loop_text} "
+                      f"Hand `{hand}`, "
                       + ("with" if exo else "without") + " the TAWE exoskeleton"
                       + (f"; sensor delay of the observed tremor {delay * 1e3:g} ms" if delay is not None else "")
                       + ". The settings below are the first tremor's; the others differ only in the tremor "

@@ -155,7 +155,8 @@ def figure_blocks(runs: list[RunData], labels: list[str], out_dir: Path, band, t
          f"The {axis.upper()} angle of each run: the whole run (left) and a 1 s window (right), same scale."),
         (report_figures.counter_torque_grid(runs, labels, out_dir / f"{prefix}counter_torque.png", band, axis),
          "counter_torque", "What the exoskeleton does against the tremor: minus the true tremor torque (grey) and "
-         "the tremor-band part of the exoskeleton command (red). A perfect canceller lies on the grey line."),
+         "the tremor-band part of the exoskeleton command (red); blue: their sum in the band, what is left to move the "
+         "wrist (its RMS over the metrics window in each title). A perfect canceller lies on the grey line."),
         (report_figures.spectra(runs, labels, out_dir / f"{prefix}spectra.png", band, tuple(tremor_axes)),
          "spectra", "Spectra of the wrist angles over the metrics window (axes with tremor only)."),
         (report_figures.step_times(runs, labels, out_dir / f"{prefix}step_times.png"), "step_times",

@@ -73,7 +73,8 @@ def angle_grid(runs, labels, path: Path, axis: str = "fe", settle: float = 1.0) 
 def counter_torque_grid(runs, labels, path: Path, band, axis: str = "fe", settle: float = 1.0) -> Path | None:
     """Per run with an exoskeleton torque and a recorded tremor torque, over the zoomed window:
     minus the true tremor torque (what would cancel it) against the exoskeleton command's
-    tremor-band part (band-passed like the metrics)."""
+    tremor-band part (band-passed like the metrics), and their sum (what is left; its RMS over
+    the metrics window in each panel's title)."""
     from scipy.signal import butter, sosfiltfilt
 
     shown = [(r, lab) for r, lab in zip(runs, labels)
@@ -97,12 +98,15 @@ def counter_torque_grid(runs, labels, path: Path, band, axis: str = "fe", settle
         ax.plot(run.time[zoom], -run[f"tremor.tau_tremor_{axis}"][zoom], color="0.35", lw=1.2,
                 label="- true tremor torque")
         ax.plot(run.time[zoom], counter[zoom], color="C3", lw=1.0, label="exoskeleton, tremor band")
-        ax.set_title(label, fontsize=8)
+        left = np.full_like(run.time, np.nan)   # what is left to move the wrist, in the band
+        left[keep] = sosfiltfilt(sos, run[f"tremor.tau_tremor_{axis}"][keep]) + counter[keep]
+        ax.plot(run.time[zoom], left[zoom], color="C0", lw=0.8, label="what is left (their sum, in the band)")
+        ax.set_title(f"{label}: left {np.sqrt(np.nanmean(left[keep] ** 2)):.4f} N.m RMS", fontsize=8)
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=7)
     grid[0, 0].set_ylabel("N.m", fontsize=8)
     handles, names = grid[0, 0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.legend(handles, names, loc="lower center", ncol=3, fontsize=8, frameon=False)
     return _save(plt, fig, path, f"{axis.upper()}: minus the true tremor torque against the exoskeleton's "
                  f"counter-torque ({band[0]:g}-{band[1]:g} Hz part), {ZOOM_S:g} s window", bottom=0.5 / (1.6 * rows + 1.0))
 
