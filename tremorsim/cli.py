@@ -436,7 +436,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop", choices=("ideal", "measured", "both"), default="ideal",
                    help="ideal information (default), the measured loop (sensors, estimator, actuator), or both")
     p.add_argument("--jobs", type=positive(int), default=DEFAULT_JOBS,
-                   help=f"runs at a time, each in its own process (default {DEFAULT_JOBS}: up to 2, one per CPU)")
+                   help=f"runs at a time, each in its own process (default {DEFAULT_JOBS}: one more than the CPUs, "
+                   "at most 3)")
     p.add_argument("--stop-time", type=float, help="simulated seconds per run (default 6, at least 3)")
     p.add_argument("--quiet", action="store_true", help="only the table")
     p.set_defaults(func=cmd_demo)

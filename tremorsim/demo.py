@@ -53,7 +53,10 @@ RECORD_MARGIN = 2.0        # s of record beyond the run (the oracle's preview, t
 LOOPS = ("ideal", "measured", "both")
 MARKER = ".tremorsim-demo"  # in a folder the demo wrote: it may empty that folder again
 STEP = 0.005
-DEFAULT_JOBS = min(2, os.cpu_count() or 1)   # runs at a time: the runs are independent processes
+# runs at a time, each in its own process: one more than the CPUs (at most 3), as a run also
+# waits (unpacking its FMUs, writing its files); on 2 cores the default demo took 136 s with
+# two at a time and 77 s with three (benchmarks/results.md)
+DEFAULT_JOBS = min(3, (os.cpu_count() or 1) + 1)
 
 
 @dataclass(frozen=True)
