@@ -4,8 +4,8 @@ feed-forward (3.2.3), each set up once and then stepped with ``make_step`` (do-m
 Safety rules that hold in every mode and on every path:
 
 * the command is always clipped to the torque limits;
-* a non-finite state, or one no wrist can be in (``PLAUSIBLE_STATE``: a sensor fault), holds
-  the last command (status ``INVALID_STATE``, ``fallback_active``);
+* a non-finite state, or one no wrist can be in (outside the settings'
+  ``plausible_state_box``: a sensor fault), holds the last command (status ``INVALID_STATE``, ``fallback_active``);
 * a QP that returns a non-finite plan counts as a numerical failure, and the QP is set up
   afresh (its warm start may hold the bad data), so one bad sample never poisons later steps;
 * MPC: if the QP fails or its solution comes later than ``time_budget``, the previous plan,
@@ -33,14 +33,6 @@ from controller_fmu.qp import QpSolution, QpStatus, make_qp
 from controller_fmu.settings import ControllerSettings
 
 
-# |q| (rad) and |dq| (rad/s) beyond which a state sample is a fault, not a wrist: a QP on
-# such a state overruns its time budget, reports infeasibility or returns non-finite plans
-PLAUSIBLE_STATE = np.array([np.pi, np.pi, 100.0, 100.0])
-
-
-def state_fault(x0: np.ndarray) -> bool:
-    """True when ``x0`` is not a usable wrist state (wrong shape, non-finite, implausible)."""
-    return x0.shape != (N_STATES,) or not np.isfinite(x0).all() or bool(np.any(np.abs(x0) > PLAUSIBLE_STATE))
 
 
 @dataclass(frozen=True)
@@ -73,7 +65,15 @@ class _SafeCommand:
 
     def __init__(self, settings: ControllerSettings):
         self.lower, self.upper = settings.torque_bounds
+        self.plausible_lower, self.plausible_upper = settings.plausible_state_box
         self.last = np.zeros(N_INPUTS)
+
+    def state_fault(self, x0: np.ndarray) -> bool:
+        """True when ``x0`` is not a usable wrist state (wrong shape, non-finite, implausible):
+        beyond the plausible box the soft-bounded QP needs ever more active-set changes and
+        interior-point solvers report it infeasible."""
+        return (x0.shape != (N_STATES,) or not np.isfinite(x0).all()
+                or bool(np.any(x0 < self.plausible_lower)) or bool(np.any(x0 > self.plausible_upper)))
 
     def apply(self, u) -> np.ndarray:
         self.last = np.minimum(np.maximum(np.asarray(u, dtype=float), self.lower), self.upper)
@@ -81,9 +81,10 @@ class _SafeCommand:
 
     def hold_for_invalid_state(self, t: float, x0) -> ControlStep:
         return ControlStep(self.last.copy(), QpStatus.INVALID_STATE, fallback_active=True,
-                           warning=f"t={t:g} s: state {np.asarray(x0).tolist()} is non-finite or beyond "
-                                   f"|q| <= {PLAUSIBLE_STATE[0]:.4g} rad, |dq| <= {PLAUSIBLE_STATE[2]:g} "
-                                   f"rad/s: holding the last command {self.last.tolist()} N*m")
+                           warning=f"t={t:g} s: state {np.asarray(x0).tolist()} (rad, rad/s) is non-finite "
+                                   f"or outside the plausible box {np.round(self.plausible_lower, 3).tolist()} .. "
+                                   f"{np.round(self.plausible_upper, 3).tolist()}: holding the last command "
+                                   f"{self.last.tolist()} N*m")
 
 
 def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
@@ -184,7 +185,7 @@ class MpcCore:
         reference = np.asarray(reference, dtype=float)
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if state_fault(x0):
+        if self.command.state_fault(x0):
             return self.command.hold_for_invalid_state(t, x0)
         lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
         disturbance = stage_tremor(tremor, s.tremor_hold)
@@ -246,7 +247,7 @@ class PdCore:
         N = self.settings.horizon
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
         _check_previews(reference, tremor, N)
-        if state_fault(x0):
+        if self.command.state_fault(x0):
             return self.command.hold_for_invalid_state(t, x0)
         target = reference[0]
         u = self.kp * (target[:2] - x0[:2]) + self.kd * (target[2:] - x0[2:])

@@ -32,6 +32,11 @@ DISCRETISATIONS = ("euler", "zoh")
 TREMOR_MODELS = ("none", "bmflc_naive")
 MAX_HORIZON = 200
 RATE_LIMIT = 1.5 * math.pi  # rad/s, thesis 3.2.2
+# A state sample beyond the soft state bounds by more than these is a sensor fault, not a
+# wrist (the fastest voluntary wrist motions stay under about 17 rad/s); inside this box the
+# soft-bounded QP is solved by both solvers well within its iteration limit
+PLAUSIBLE_ANGLE_MARGIN = 0.5  # rad beyond the range of motion
+PLAUSIBLE_RATE_FACTOR = 4.0   # times the rate bound
 
 
 @dataclass
@@ -160,6 +165,16 @@ class ControllerSettings:
         """(lower, upper) joint torque limits [RUD, FE] (N*m)."""
         return (np.array([self.tau_rud_min, self.tau_fe_min]),
                 np.array([self.tau_rud_max, self.tau_fe_max]))
+
+    @property
+    def plausible_state_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) on [q_rud, q_fe, dq_rud, dq_fe] (rad, rad/s) of the states a wrist
+        can be in: the range of motion widened by ``PLAUSIBLE_ANGLE_MARGIN`` and the rate
+        bounds scaled by ``PLAUSIBLE_RATE_FACTOR``; a sample outside is a sensor fault."""
+        lower, upper = self.state_bounds
+        centre, half = 0.5 * (lower[2:] + upper[2:]), 0.5 * (upper[2:] - lower[2:])
+        return (np.r_[lower[:2] - PLAUSIBLE_ANGLE_MARGIN, centre - PLAUSIBLE_RATE_FACTOR * half],
+                np.r_[upper[:2] + PLAUSIBLE_ANGLE_MARGIN, centre + PLAUSIBLE_RATE_FACTOR * half])
 
     @property
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:

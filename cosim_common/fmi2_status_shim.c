@@ -24,6 +24,10 @@
  * registers, right after loading the stock binary, an exit handler that calls the binary's
  * finalizePythonInterpreter(): exit handlers run in reverse order of registration, so the
  * state is released once, while the shared_ptr is alive, and both later resets see null.
+ *
+ * GUID: the stock binary ignores the GUID it is handed. The build compiles this FMU's GUID
+ * into the shim (FMU_GUID), and fmi2Instantiate refuses a host whose modelDescription.xml is
+ * of another build (FMI 2.0 section 2.1.5: the GUID ties the binary to its description).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -254,6 +258,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_to_host(functions, instanceName, fmi2Fatal, "logStatusFatal", text);
         return NULL;
     }
+#ifdef FMU_GUID
+    if (guid == NULL || strcmp(guid, FMU_GUID) != 0) {
+        char text[512];
+        snprintf(text, sizeof text, "fmi2Instantiate: GUID %.80s does not match this FMU's %s "
+                 "(the modelDescription.xml read by the host belongs to another build)",
+                 guid ? guid : "(null)", FMU_GUID);
+        log_to_host(functions, instanceName, fmi2Error, "logStatusError", text);
+        return NULL;
+    }
+#endif
     Shim *s = (Shim *)calloc(1, sizeof(Shim));
     if (s == NULL) return NULL;
     s->host = *functions;

@@ -141,7 +141,7 @@ def build_fmu(spec: FmuSpec, dest_dir: Path, force: bool = False) -> BuildResult
             # modules of an instance of this build already running stay)
             for module in [m for m in set(sys.modules) - saved_modules if m.startswith(namespace(spec, digest))]:
                 del sys.modules[module]
-        shim = _compile_status_shim(tmp)
+        shim = _compile_status_shim(tmp, _stock_guid(Path(stock)))
         # a partial file of its own, so concurrent builds never write into each other's
         handle, partial = tempfile.mkstemp(prefix=f".{spec.name}.", suffix=".fmu.partial", dir=dest_dir)
         os.close(handle)
@@ -327,7 +327,16 @@ def _load_facade(spec: FmuSpec):
     return facade
 
 
-def _compile_status_shim(tmp: Path) -> Path | None:
+def _stock_guid(stock: Path) -> str:
+    """The GUID PythonFMU wrote into the FMU's model description."""
+    with zipfile.ZipFile(stock) as archive:
+        guid = ET.fromstring(archive.read("modelDescription.xml")).get("guid", "")
+    if not re.fullmatch(r"[{}\w-]+", guid):
+        raise FmuBuildError(f"PythonFMU wrote an unexpected GUID {guid!r} into {stock.name}")
+    return guid
+
+
+def _compile_status_shim(tmp: Path, guid: str) -> Path | None:
     if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
         warnings.warn("the fmi2Error status shim is built on linux64 only; this FMU reports "
                       "errors as PythonFMU does (fmi2Discard from doStep, fmi2Fatal otherwise)")
@@ -338,7 +347,7 @@ def _compile_status_shim(tmp: Path) -> Path | None:
                       "shim and report errors as fmi2Discard/fmi2Fatal")
         return None
     out = tmp / "shim.so"
-    cmd = [compiler, "-O2", "-shared", "-fPIC", "-o", str(out), str(SHIM_SOURCE), "-ldl"]
+    cmd = [compiler, "-O2", "-shared", "-fPIC", f'-DFMU_GUID="{guid}"', "-o", str(out), str(SHIM_SOURCE), "-ldl"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         raise FmuBuildError(f"compiling the status shim failed ({' '.join(cmd)}):\n{result.stderr}")

@@ -47,8 +47,10 @@ class FmuHarness:
         self.unzipped = extract(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
 
-    def instantiate(self, name: str = "instance") -> Instance:
-        slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,
+    def instantiate(self, name: str = "instance", guid: str | None = None) -> Instance:
+        """A new instance; ``guid`` stands in for the model description's (a host that read
+        another build's modelDescription.xml)."""
+        slave = FMU2Slave(guid=self.md.guid if guid is None else guid, unzipDirectory=self.unzipped,
                           modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         inst = Instance(slave, self.vr)
 
@@ -60,7 +62,11 @@ class FmuHarness:
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         inst.callbacks = callbacks
-        slave.instantiate(loggingOn=False, callbacks=callbacks)
+        try:
+            slave.instantiate(loggingOn=False, callbacks=callbacks)
+        except Exception as exc:  # FMPy says only "Failed to instantiate model": add what the FMU logged
+            slave.freeLibrary()
+            raise RuntimeError(f"{exc}: {'; '.join(message for _, message in inst.logs)}") from exc
         return inst
 
     def initialized(self, name: str = "instance", start_time: float = 0.0, **parameters) -> Instance:

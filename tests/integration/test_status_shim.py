@@ -103,3 +103,16 @@ def test_exit_sequence_exits_cleanly(wristplant_fmu):
     done = subprocess.run([sys.executable, "-c", EXIT_SEQUENCE, str(wristplant_fmu)], capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_a_model_description_of_another_build_is_refused(wristplant):
+    """fmi2Instantiate with a GUID other than the one in the FMU's modelDescription.xml
+    (read here by FMPy) returns NULL with a message naming both; the stock binary alone
+    ignores the GUID."""
+    other = "{00000000-0000-4000-8000-000000000000}"
+    assert wristplant.md.guid != other
+    with pytest.raises(RuntimeError, match="Failed to instantiate model") as refused:
+        wristplant.instantiate("stale", guid=other)
+    assert f"GUID {other} does not match this FMU's {wristplant.md.guid}" in str(refused.value)
+    current = wristplant.instantiate("current")
+    current.slave.freeInstance()

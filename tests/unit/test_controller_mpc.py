@@ -259,13 +259,35 @@ def test_a_non_finite_plan_is_a_numerical_failure_and_the_qp_is_set_up_afresh():
     assert again.status is QpStatus.SOLVED and np.isfinite(again.u).all()
 
 
-@pytest.mark.parametrize("state", [[4.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1e20, 0.0], [0.0, 0.0, 0.0, -101.0]])
+# the thesis's range of motion (RUD -0.79..0.44, FE -1.31..1.31 rad) and rate bound (3 pi / 2
+# rad/s) widened by 0.5 rad and scaled by 4: just outside, the sample is a fault
+@pytest.mark.parametrize("state", [[4.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1e20, 0.0], [0.0, 0.0, 0.0, -101.0],
+                                   [0.0, 1.82, 0.0, 0.0], [-1.30, 0.0, 0.0, 0.0], [0.0, 0.0, 6 * np.pi + 0.01, 0.0]])
 def test_a_state_no_wrist_can_be_in_is_held_like_a_non_finite_one(state):
     controller = MpcCore(ControllerSettings(time_budget=10.0))
     good = controller.make_step(0.0, [0.05, -0.1, 0.0, 0.0], hold_reference(0.1, 0.2))
     bad = controller.make_step(0.005, state, hold_reference(0.1, 0.2))
     assert bad.status is QpStatus.INVALID_STATE and bad.fallback_active and bad.iterations == 0
     assert_allclose(bad.u, good.u)
+
+
+@pytest.mark.parametrize("solver", ["daqp", "piqp"])
+def test_every_plausible_state_gets_a_solved_qp(solver):
+    """The soft state bounds make the QP feasible; inside the plausible box (the range of
+    motion + 0.5 rad, 4 x the rate bound) each solver also finishes within its iteration
+    limit, from a warm start left by an unrelated state, against strong random tremor."""
+    settings = ControllerSettings(solver=solver, time_budget=10.0)
+    controller = MpcCore(settings)
+    lower, upper = settings.plausible_state_box
+    assert_allclose(lower, [-1.29, -1.81, -6 * np.pi, -6 * np.pi])
+    assert_allclose(upper, [0.94, 1.81, 6 * np.pi, 6 * np.pi])
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        x0 = rng.uniform(lower, upper)
+        target = rng.uniform([settings.q_rud_min, settings.q_fe_min], [settings.q_rud_max, settings.q_fe_max])
+        step = controller.make_step(0.0, x0, hold_reference(*target), rng.normal(0.0, 1.0, (settings.horizon, 2)))
+        assert step.status is QpStatus.SOLVED, (x0, step.warning)
+        assert step.iterations < settings.max_iterations
 
 
 def test_non_finite_previews_are_rejected():
