@@ -114,7 +114,7 @@ def test_nan_state_holds_the_last_command_and_logs_a_warning(controller):
     assert boolean(inst, "fallback_active")
     warnings = [m for status, m in inst.logs if status == FMI2_WARNING]
     assert [w.split(":")[0] for w in warnings] == ["t=0.005 s", "t=0.01 s"]
-    assert "t=0.005 s: state [0.05, nan, 0.0, 0.0] is non-finite" in warnings[0]
+    assert "t=0.005 s: state [0.05, nan, 0.0, 0.0] (rad, rad/s) is non-finite" in warnings[0]
     fmu_step(inst, 2, x)  # and it recovers with the next finite state (the command of t = 0.01 s redone)
     assert integers(inst, "qp_status")[0] == QpStatus.SOLVED and not boolean(inst, "fallback_active")
     inst.slave.freeInstance()
