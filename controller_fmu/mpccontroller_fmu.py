@@ -151,4 +151,4 @@ class MPCControllerFacade(CosimFacade):
         v["slack_max"] = result.slack_max
         v["fallback_active"] = result.fallback_active
         if result.warning:
-            self.log(f"t={t:g} s: {result.warning}", Fmi2Status.warning, "logStatusWarning")
+            self.log(result.warning, Fmi2Status.warning, "logStatusWarning")  # it starts with the time

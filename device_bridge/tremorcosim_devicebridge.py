@@ -1,16 +1,12 @@
-"""PythonFMU script of DeviceBridge.fmu: a one-method subclass of the real facade (see
-plant_exudyn/tremorcosim_wristplant.py for why it looks like this)."""
+"""PythonFMU script of DeviceBridge.fmu: it binds the FMU class and defines nothing else
+(see plant_exudyn/tremorcosim_wristplant.py for why)."""
+from cosim_common.fmu_script import fmu_class
 from cosim_common.requirements import missing_requirement, unavailable_facade
 
 _problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
 if _problem:
-    DeviceBridgeFacade = unavailable_facade(_problem)
-else:
-    from device_bridge.devicebridge_fmu import DeviceBridgeFacade
+    DeviceBridge = fmu_class(globals(), unavailable_facade(_problem), "DeviceBridge")
+else:  # the module, not the class: PythonFMU keeps a list per class bound here
+    from device_bridge import devicebridge_fmu
 
-
-class DeviceBridge(DeviceBridgeFacade):
-    """DeviceBridge.fmu (see device_bridge.devicebridge_fmu.DeviceBridgeFacade)."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    DeviceBridge = fmu_class(globals(), devicebridge_fmu.DeviceBridgeFacade, "DeviceBridge")

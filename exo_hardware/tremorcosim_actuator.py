@@ -1,16 +1,12 @@
-"""PythonFMU script of Actuator.fmu: a one-method subclass of the real facade (see
-``plant_exudyn/tremorcosim_wristplant.py`` for why it defines nothing else)."""
+"""PythonFMU script of Actuator.fmu: it binds the FMU class and defines nothing else
+(see plant_exudyn/tremorcosim_wristplant.py for why)."""
+from cosim_common.fmu_script import fmu_class
 from cosim_common.requirements import missing_requirement, unavailable_facade
 
 _problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
 if _problem:
-    ActuatorFacade = unavailable_facade(_problem)
-else:
-    from exo_hardware.actuator_fmu import ActuatorFacade
+    Actuator = fmu_class(globals(), unavailable_facade(_problem), "Actuator")
+else:  # the module, not the class: PythonFMU keeps a list per class bound here
+    from exo_hardware import actuator_fmu
 
-
-class Actuator(ActuatorFacade):
-    """Actuator.fmu (see exo_hardware.actuator_fmu.ActuatorFacade)."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    Actuator = fmu_class(globals(), actuator_fmu.ActuatorFacade, "Actuator")

@@ -1,16 +1,12 @@
-"""PythonFMU script of Sensors.fmu: a one-method subclass of the real facade (see
-``plant_exudyn/tremorcosim_wristplant.py`` for why it defines nothing else)."""
+"""PythonFMU script of Sensors.fmu: it binds the FMU class and defines nothing else
+(see plant_exudyn/tremorcosim_wristplant.py for why)."""
+from cosim_common.fmu_script import fmu_class
 from cosim_common.requirements import missing_requirement, unavailable_facade
 
 _problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
 if _problem:
-    SensorsFacade = unavailable_facade(_problem)
-else:
-    from exo_hardware.sensors_fmu import SensorsFacade
+    Sensors = fmu_class(globals(), unavailable_facade(_problem), "Sensors")
+else:  # the module, not the class: PythonFMU keeps a list per class bound here
+    from exo_hardware import sensors_fmu
 
-
-class Sensors(SensorsFacade):
-    """Sensors.fmu (see exo_hardware.sensors_fmu.SensorsFacade)."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    Sensors = fmu_class(globals(), sensors_fmu.SensorsFacade, "Sensors")

@@ -1,20 +1,12 @@
-"""PythonFMU script of TremorPredictor.fmu: a one-method subclass of the real facade.
-
-It defines nothing else on purpose; ``plant_exudyn/tremorcosim_wristplant.py`` explains
-why (PythonFMU re-executes the script at every instantiation, keeps what it defines, and
-over-releases the module namespace unless a function is defined here).
-"""
+"""PythonFMU script of TremorPredictor.fmu: it binds the FMU class and defines nothing else
+(see plant_exudyn/tremorcosim_wristplant.py for why)."""
+from cosim_common.fmu_script import fmu_class
 from cosim_common.requirements import missing_requirement, unavailable_facade
 
 _problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
 if _problem:
-    TremorPredictorFacade = unavailable_facade(_problem)
-else:
-    from predictor_fmu.tremorpredictor_fmu import TremorPredictorFacade
+    TremorPredictor = fmu_class(globals(), unavailable_facade(_problem), "TremorPredictor")
+else:  # the module, not the class: PythonFMU keeps a list per class bound here
+    from predictor_fmu import tremorpredictor_fmu
 
-
-class TremorPredictor(TremorPredictorFacade):
-    """TremorPredictor.fmu (see predictor_fmu.tremorpredictor_fmu.TremorPredictorFacade)."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    TremorPredictor = fmu_class(globals(), tremorpredictor_fmu.TremorPredictorFacade, "TremorPredictor")

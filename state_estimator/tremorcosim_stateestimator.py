@@ -1,16 +1,12 @@
-"""PythonFMU script of StateEstimator.fmu: a one-method subclass of the real facade (see
-``plant_exudyn/tremorcosim_wristplant.py`` for why it defines nothing else)."""
+"""PythonFMU script of StateEstimator.fmu: it binds the FMU class and defines nothing else
+(see plant_exudyn/tremorcosim_wristplant.py for why)."""
+from cosim_common.fmu_script import fmu_class
 from cosim_common.requirements import missing_requirement, unavailable_facade
 
 _problem = missing_requirement(__file__)  # a package missing in this Python: fail with its name
 if _problem:
-    StateEstimatorFacade = unavailable_facade(_problem)
-else:
-    from state_estimator.stateestimator_fmu import StateEstimatorFacade
+    StateEstimator = fmu_class(globals(), unavailable_facade(_problem), "StateEstimator")
+else:  # the module, not the class: PythonFMU keeps a list per class bound here
+    from state_estimator import stateestimator_fmu
 
-
-class StateEstimator(StateEstimatorFacade):
-    """StateEstimator.fmu (see state_estimator.stateestimator_fmu.StateEstimatorFacade)."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+    StateEstimator = fmu_class(globals(), stateestimator_fmu.StateEstimatorFacade, "StateEstimator")
