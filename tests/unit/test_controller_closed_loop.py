@@ -101,9 +101,13 @@ def test_reference_beyond_the_range_of_motion_is_the_only_large_error(piqp_run):
 @pytest.mark.parametrize("plant_preset", ["p5_female", "p95_male"])
 def test_nominal_mannequin_model_tracks_other_hands(plant_preset):
     """Model mismatch as in thesis 3.4: the controller keeps the mannequin (58 % and 163 %
-    of its mass in the plant). Measured over 20 s: FE RMS 0.008 / 0.009 rad, so only the
-    thesis's 0.05 rad maximum is asserted."""
-    times, states, refs, *_ = run_closed_loop(plant_preset=plant_preset, nominal_preset="mannequin")
+    of its mass in the plant), with the input-rate weight of the test below: without it the
+    lighter hand's command chatters at the Nyquist rate, and on the split wrist the loop
+    diverges at t = 19.4 s (measured: RUD 0.075, FE 0.88 rad worst error). Measured over 20 s
+    with R_d = 0.1: RMS 2.3e-3 / 5.3e-3 and 1.5e-3 / 9.8e-3 rad (RUD / FE), worst 0.029 and
+    0.016 rad; only the thesis's 0.05 rad maximum is asserted."""
+    times, states, refs, *_ = run_closed_loop(plant_preset=plant_preset, nominal_preset="mannequin",
+                                              rate_weight_rud=0.1, rate_weight_fe=0.1)
     _, worst = tracking_metrics(times, states, refs)
     assert np.all(worst <= TRACKING_MAX_BOUND), worst
 
