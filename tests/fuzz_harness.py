@@ -183,7 +183,8 @@ def _child(spec: dict) -> None:
     callbacks.logger = fmi2CallbackLoggerTYPE(logger)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    slave = FMU2Slave(guid=info["guid"], unzipDirectory=extract(path), modelIdentifier=info["model"],
+    unzipped = extract(path)  # removed at the end: 2,822 cases would leave some 20 GB behind
+    slave = FMU2Slave(guid=info["guid"], unzipDirectory=unzipped, modelIdentifier=info["model"],
                       instanceName="fuzz")
     slave.instantiate(loggingOn=False, callbacks=callbacks)
     calls, silent, freed = [], [], False
@@ -284,6 +285,9 @@ def _child(spec: dict) -> None:
             pass
         slave.fmi2FreeInstance(slave.component)
     print(json.dumps({"report": {"calls": calls, "silent_non_finite": silent}}), flush=True)
+    import shutil
+
+    shutil.rmtree(unzipped, ignore_errors=True)
 
 
 def main(argv=None) -> int:
