@@ -21,8 +21,9 @@ Measurements: the encoder angles (``y = q + noise``, ``encoder_std``) and the gy
 ``gyro_latency`` late (``y = dq(t - L) + g + noise ~ dq - L q'' + g + noise``, ``gyro_std``;
 the latency enters to first order through the model's acceleration). Per sample, ``make_step`` first predicts from the
 previous sample with the torque ``u`` applied over the last step (the model linearised at
-the estimate, discretised over one step: the wrist block to second order, the disturbance
-block exactly, their coupling by the trapezoid rule), then corrects with the readings.
+the estimate, discretised over one step: the disturbance block exactly, the wrist block to
+third order, every torque through the same integral of the wrist's transition, the
+disturbances at their mean over the step), then corrects with the readings.
 
 Outputs: the estimates and their standard deviations, ``tau_tremor_est`` (the bank's sum),
 ``tau_bias_est`` (``b``), and the innovation statistics (``kalman.Innovation``).
@@ -210,6 +211,8 @@ class WristStateEstimator:
             P0[4 + ja:4 + ja + 2] = 1e-4            # nothing commanded before the start
             qc[4 + ja:4 + ja + 2] = 1e-4            # (N*m)^2/s: what the first-order model misses
         self.Fdd, self.Phidd = Fdd, Phidd
+        # the disturbance block's mean over a step (trapezoid): how it drives the wrist meanwhile
+        self.disturbance_step_mean = 0.5 * (np.eye(self.n_disturbance) + Phidd)
         # discrete process noise: the continuous intensities over one step (first order in h)
         self.Q = np.diag(qc) * h
         # the torque columns of z: b and the resonators' c enter the wrist like a joint torque
@@ -241,17 +244,22 @@ class WristStateEstimator:
         lin = self._linearize(u) if lin is None else lin
         A = lin.A
         Ah = A * h
-        Phixx = np.eye(4) + Ah + 0.5 * Ah @ Ah
-        gamma = h * (np.eye(4) + 0.5 * Ah)
+        # gamma ~ the integral of exp(A s) over the step (third order) and Phixx = I + gamma A:
+        # every torque (command, model offset, disturbance) reaches the state through the same
+        # gamma, so a constant disturbance and the torque that balances it cancel over a step
+        # as they do in the continuous model. With mixed rules they did not, and the filter
+        # settled on a rate offset (a wrong rate with a gyroscope bias to match) instead.
+        gamma = h * (np.eye(4) + 0.5 * Ah + Ah @ Ah / 6.0)
+        Phixx = np.eye(4) + gamma @ A
         Exd = self._acceleration_of_disturbance(lin)
-        Phixd = 0.5 * h * (Phixx @ Exd + Exd @ self.Phidd)
+        Phixd = gamma @ Exd @ self.disturbance_step_mean
         Phi = np.zeros((self.n, self.n))
         Phi[:4, :4], Phi[:4, 4:], Phi[4:, 4:] = Phixx, Phixd, self.Phidd
         offset = np.zeros(self.n)
         u = np.asarray(u, dtype=float)
         if self.lag_gain:
             # the lag moves towards the command within the step; the wrist sees half of that (trapezoid)
-            offset[:4] = gamma @ lin.K + 0.5 * h * self.lag_gain * (lin.B @ u)
+            offset[:4] = gamma @ (lin.K + 0.5 * self.lag_gain * (lin.B @ u))
             offset[4:] = self.lag_gain * (self.command_of_disturbance.T @ u)
         else:
             offset[:4] = gamma @ (lin.B @ u + lin.K)

@@ -220,7 +220,7 @@ def cmd_robustness(args) -> int:
 
     return _print_study(robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject,
                                          args.record, args.stop_time, progress=not args.quiet,
-                                         log=_study_log(args), loop=args.loop))
+                                         log=_study_log(args), loop=args.loop, actuator=args.actuator))
 
 
 def cmd_measured_loop(args) -> int:
@@ -480,6 +480,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", help="replay this tremor record (a patient's) instead")
     p.add_argument("--loop", choices=("ideal", "measured"), default="ideal",
                    help="ideal information (default) or the measured loop with offset-free MPC")
+    p.add_argument("--actuator", choices=("direct_drive", "cable_drive", "ideal"), default="direct_drive",
+                   help="--loop measured: the actuator preset (default direct_drive; ideal: the command "
+                   "applied as it is)")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_robustness)
 

@@ -57,6 +57,22 @@ def actuator_time_constant(preset: str, bandwidth: float | None = None) -> float
     return round(1.0 / (2.0 * math.pi * (bandwidth or preset_bandwidth)) + dead_time, 6)
 
 
+def actuator_overrides(preset: str, bandwidth: float | None = None) -> dict:
+    """Scenario overrides that put the Actuator preset ``preset`` (``bandwidth``: a custom
+    drive of this bandwidth, Hz, with the direct drive's other fields) into a measured
+    scenario, with the lag the estimator assumes for it."""
+    from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
+
+    if bandwidth is not None:
+        drive = dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["direct_drive"]))
+        return {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
+                "actuator.bandwidth": bandwidth,
+                "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)}
+    if preset != "ideal" and preset not in ACTUATOR_PRESETS:
+        raise ValueError(f"actuator must be one of {', '.join(['ideal', *ACTUATOR_PRESETS])}, got {preset!r}")
+    return {"actuator.preset": preset, "estimator.actuator_time_constant": actuator_time_constant(preset)}
+
+
 def _instance(definition: dict, fmu: str) -> str | None:
     return next((name for name, entry in definition["fmus"].items() if entry.get("fmu") == fmu), None)
 

@@ -129,22 +129,17 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
     """Suppression ratio (tremor-band RMS over the ideal gravity-FF run) of each MPC row in
     the measured loop with a custom actuator of each bandwidth (Hz; the other actuator
     parameters the direct drive's), and with the ideal actuator. Returns (ratios, figure, table)."""
-    from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
-    from tremorsim.measured_loop import actuator_time_constant
+    from tremorsim.measured_loop import actuator_overrides
 
     out_dir = Path(out_dir)
     overrides = dict(overrides or {})
     rows = {k: v for k, v in POSTURE_ROWS.items() if k != "PD"} if rows is None else rows
-    drive = dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["direct_drive"]))
     runs = {"base": (BASELINE, out_dir / "ideal_gravity_ff", overrides)}
     for label, scenario in rows.items():
         folder = scenario.removeprefix("posture_tremor_")
         for bandwidth in (*bandwidths, math.inf):
-            actuator = ({"actuator.preset": "ideal", "estimator.actuator_time_constant": 0.0}
-                        if bandwidth == math.inf else
-                        {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
-                         "actuator.bandwidth": bandwidth,
-                         "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)})
+            actuator = actuator_overrides("ideal" if bandwidth == math.inf else "custom",
+                                          None if bandwidth == math.inf else bandwidth)
             runs[(label, bandwidth)] = (f"measured_{scenario}", out_dir / f"{folder}_{bandwidth:g}Hz",
                                         {**overrides, **actuator})
     results = run_many(runs, jobs, progress, log)

@@ -203,14 +203,15 @@ class RobustnessStudy:
 
 def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "network", subject: str = "S5",
                      record: Path | None = None, stop_time: float | None = None, progress: bool = True,
-                     log=print, loop: str = "ideal") -> RobustnessStudy:
+                     log=print, loop: str = "ideal", actuator: str = "direct_drive") -> RobustnessStudy:
     """Thesis Fig. 3.14: the plant's hand swapped (``hands``, presets of ``wrist_model.hand``)
     while the MPC keeps the mannequin model; (a) tracking the quasi-periodic reference
     without tremor (the shipped ``robustness_*`` scenarios' setup), (b) the same with the
     tremor of synthetic subject ``subject`` (the thesis: subject 5), or of ``record``,
     replayed, and the MPC fed by ``predictor`` (``network``: the shipped in-loop model, or
     ``bmflc``). ``loop = "measured"``: the same in the measured loop (``measured_*``
-    scenarios: sensors, an estimator that also keeps the mannequin model, offset-free MPC)."""
+    scenarios: sensors, an estimator that also keeps the mannequin model, offset-free MPC)
+    with the Actuator preset ``actuator`` (``ideal``: the command applied as it is)."""
     from tremorsim.demo import replay_overrides, tremor_record
 
     if predictor not in ("network", "bmflc"):
@@ -228,7 +229,9 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     nominal = {"controller.nominal_preset": "mannequin"}
     prefix = "measured_" if loop == "measured" else ""
     if loop == "measured":
-        nominal["estimator.nominal_preset"] = "mannequin"
+        from tremorsim.measured_loop import actuator_overrides
+
+        nominal |= {"estimator.nominal_preset": "mannequin", **actuator_overrides(actuator)}
     tracking, with_tremor = {}, {}
     for hand in hands:
         plant = {"plant.hand_preset": hand}
@@ -236,7 +239,8 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
         with_tremor[hand] = run(f"{prefix}tracking_tremor_mpc_bmflc", f"tremor_{hand}", {**plant, **nominal, **tremor})
     figure = _plot_robustness(tracking, with_tremor, predictor, out_dir / "robustness.png")
     deg = math.degrees
-    lines = [f"{loop} loop: MPC with the mannequin model; tremor runs: {tremor['tremor.record_file']} replayed, MPC + {predictor}. "
+    loop_words = f"measured loop ({actuator} actuator)" if loop == "measured" else f"{loop} loop"
+    lines = [f"{loop_words}: MPC with the mannequin model; tremor runs: {tremor['tremor.record_file']} replayed, MPC + {predictor}. "
              "Degrees, RUD / FE, after the first second", "",
              "| plant hand | tracking RMS | tracking max | with tremor: tracking RMS | with tremor: tremor-band RMS "
              "| torque RMS (N*m), no tremor |", "|---|---|---|---|---|---|"]

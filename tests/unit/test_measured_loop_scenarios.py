@@ -4,7 +4,8 @@ import tomllib
 
 import pytest
 
-from tremorsim.measured_loop import MEASURED_SCENARIOS, load_definition, measured_definition, to_toml
+from tremorsim.measured_loop import (MEASURED_SCENARIOS, actuator_overrides, load_definition, measured_definition,
+                                     to_toml)
 from tremorsim.catalog import SCENARIO_DIR
 
 
@@ -56,3 +57,20 @@ def test_shipped_measured_scenarios_are_the_generators_output(name):
     shipped = (SCENARIO_DIR / f"measured_{name}.toml").read_text()
     expected = measured_definition(load_definition(name))
     assert tomllib.loads(shipped) == tomllib.loads(to_toml(expected))
+
+
+def test_actuator_overrides_give_the_estimator_the_drives_lag():
+    from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
+    import math
+
+    bandwidth, dead_time = (dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["cable_drive"]))[k]
+                            for k in ("bandwidth", "dead_time"))
+    cable = actuator_overrides("cable_drive")
+    assert cable["actuator.preset"] == "cable_drive"
+    assert cable["estimator.actuator_time_constant"] == pytest.approx(1 / (2 * math.pi * bandwidth) + dead_time,
+                                                                      abs=1e-6)
+    assert actuator_overrides("ideal")["estimator.actuator_time_constant"] == 0.0
+    custom = actuator_overrides("custom", 5.0)
+    assert custom["actuator.bandwidth"] == 5.0 and custom["actuator.preset"] == "custom"
+    with pytest.raises(ValueError, match="actuator must be one of ideal, direct_drive"):
+        actuator_overrides("hydraulic")

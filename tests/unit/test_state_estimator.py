@@ -114,7 +114,8 @@ def test_kalman_update_is_the_bayesian_posterior_of_a_scalar():
 def simulate_wrist(disturbance, seconds, settings=None, seed=0, lag=0.0, target=lambda t: (0.0, 0.2)):
     """The nominal wrist (its own model, integrated by RK4 on 1.25 ms) held at ``target(t)``
     by a PD plus gravity command, pushed by ``disturbance(t)``, read by the Sensors; the
-    command reaches the wrist through a first-order lag of time constant ``lag`` (s)."""
+    command reaches the wrist through a first-order lag of time constant ``lag`` (s). Rows:
+    (t, true state, disturbance, estimate, the gyroscope bias in the reading)."""
     est = WristStateEstimator(settings or EstimatorSettings())
     model = est.model
     sensors = SensorsCore(SensorSettings(seed=seed))
@@ -125,7 +126,7 @@ def simulate_wrist(disturbance, seconds, settings=None, seed=0, lag=0.0, target=
         t = k * H
         reading = sensors.make_step(t, x[:2], x[2:])
         estimate = est.make_step(t, reading.q, reading.dq, u)
-        rows.append((t, x.copy(), disturbance(t), estimate))
+        rows.append((t, x.copy(), disturbance(t), estimate, reading.gyro_bias))
         u = 2.0 * (np.array(target(t)) - estimate.x[:2]) - 0.05 * estimate.x[2:] - model.gravity_torque(estimate.x[:2])
         for i in range(4):
             dt = H / 4
@@ -150,6 +151,21 @@ def test_constant_model_error_becomes_the_bias_estimate():
     assert_allclose(bias.mean(axis=0), offset, atol=0.01)
     tremor = np.array([r[3].tau_tremor for r in rows[-200:]])
     assert np.abs(tremor).mean() < 0.01                 # little of it in the tremor band
+
+
+def test_a_held_posture_under_a_constant_error_is_estimated_at_rest():
+    # The wrist is held still against gravity and a constant error: the estimator must find
+    # it at rest (rate 0), the disturbance equal to the error and the gyroscope's bias equal
+    # to the Sensors' draw, not a rate offset with a gyroscope bias to match.
+    offset = np.array([0.3, -0.2])
+    rows = simulate_wrist(lambda t: offset, 6.0, seed=3)[-400:]
+    estimates = [r[3] for r in rows]
+    true_rate = np.array([r[1][2:] for r in rows]).mean(axis=0)
+    rate = np.array([e.x[2:] for e in estimates]).mean(axis=0)
+    assert_allclose(rate, true_rate, atol=1e-3)          # the gyroscope's noise over 400 samples: 4e-4
+    gyro_bias = np.array([r[4] for r in rows]).mean(axis=0)
+    assert_allclose(np.array([e.gyro_bias for e in estimates]).mean(axis=0), gyro_bias, atol=1e-3)
+    assert_allclose(np.array([e.tau_bias for e in estimates]).mean(axis=0), offset, atol=4e-3)
 
 
 def test_tremor_band_torque_is_tracked():
