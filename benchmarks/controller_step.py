@@ -1,5 +1,5 @@
-"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct and DAQP (condensed)
-against cvxpy+PIQP.
+"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct and DAQP (condensed,
+with the numpy and the compiled kernels) against cvxpy+PIQP.
 
 A controller step is ``MpcCore.make_step``: successive linearisation, discretisation,
 QP update and solve, fallback bookkeeping and clipping. All paths run the same recorded
@@ -26,7 +26,11 @@ from benchmark_cli import benchmark_parser, write_json
 ROOT = Path(__file__).resolve().parent.parent
 INSTANCES = ROOT / "tests" / "data" / "controller" / "qp_instances.npz"
 GOAL_MEDIAN_US, GOAL_P99_US = 100.0, 300.0
-PATHS = {"cvxpy": "cvxpy+PIQP (baseline)", "piqp": "PIQP-direct", "daqp": "DAQP condensed"}
+# path -> (label, settings): the baseline first
+PATHS = {"cvxpy": ("cvxpy+PIQP (baseline)", {"solver": "cvxpy"}),
+         "piqp": ("PIQP-direct", {"solver": "piqp"}),
+         "daqp-numpy": ("DAQP condensed, numpy", {"solver": "daqp", "kernels": "numpy"}),
+         "daqp": ("DAQP condensed, compiled", {"solver": "daqp", "kernels": "c"})}
 
 
 def load_instances():
@@ -36,11 +40,11 @@ def load_instances():
     return data, overrides
 
 
-def controllers_for(solver, overrides):
+def controllers_for(path, overrides):
     from controller_fmu import ControllerSettings, MpcCore
 
     # a generous budget: the benchmark measures every solve, it must not fall back
-    return [MpcCore(ControllerSettings(solver=solver, time_budget=10.0, **o)) for o in overrides]
+    return [MpcCore(ControllerSettings(**PATHS[path][1], time_budget=10.0, **o)) for o in overrides]
 
 
 def bench_pass(controllers, data, total, qp):
@@ -60,7 +64,7 @@ def bench_pass(controllers, data, total, qp):
 
 
 def bench_steps(solvers, data, overrides, rounds):
-    """{solver: (step times, QP times)}, the solvers taking turns, after one warm-up pass."""
+    """{path: (step times, QP times)}, the paths taking turns, after one warm-up pass."""
     controllers = {solver: controllers_for(solver, overrides) for solver in solvers}
     times = {solver: ([], []) for solver in solvers}
     for solver in solvers:
@@ -72,7 +76,7 @@ def bench_steps(solvers, data, overrides, rounds):
 
 
 def bench_linearisation(data, overrides, rounds):
-    controller = controllers_for("piqp", overrides[:1])[0]
+    controller = controllers_for("daqp", overrides[:1])[0]
     s = controller.settings
     times = []
     for _ in range(rounds):
@@ -83,9 +87,10 @@ def bench_linearisation(data, overrides, rounds):
     return np.array(times)
 
 
-def bench_fmu(data, rounds, solver):
-    """The MPCController FMU's doStep (default settings but ``solver``) on the instances of
-    the default scenarios, with the inputs set before each call (not timed)."""
+def bench_fmu(data, rounds, case):
+    """The MPCController FMU's doStep (default settings, split nominal wrist included, but the
+    case's) on the instances of the default-weight scenarios, with the inputs set before each
+    call (not timed)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -100,15 +105,19 @@ def bench_fmu(data, rounds, solver):
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
     slave.instantiate()
     slave.setReal([vr["time_budget"]], [10.0])
-    slave.setString([vr["solver"]], [solver])
+    for name, value in PATHS[case][1].items():
+        slave.setString([vr[name]], [value])
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
     names = [*STATE_INPUTS, *(n for row in REFERENCE_INPUTS for n in row),
              *(n for row in TREMOR_INPUTS for n in row)]
     in_vr = [vr[n] for n in names]
+    # the instances of the scenarios with default weights and limits; the FMU runs its default
+    # nominal model (the split wrist), the instances were recorded on the serial one
+    plain = {"nominal_wrist_kinematics"}
     default_scenarios = [i for i, s in enumerate(data["scenario"])
-                         if json.loads(str(data["scenario_settings"][s])) == {}]
+                         if set(json.loads(str(data["scenario_settings"][s]))) <= plain]
     times, k = [], 0
     for _ in range(rounds):
         for i in default_scenarios:
@@ -131,28 +140,28 @@ def main(argv=None) -> int:
     data, overrides = load_instances()
     steps = bench_steps(list(PATHS), data, overrides, args.rounds)
     rows = []  # (printed label, JSON key, times)
-    for solver, name in PATHS.items():
-        rows += [(f"{name} step", f"{name} step", steps[solver][0]),
-                 ("  of which QP update+solve", f"{name} QP update+solve", steps[solver][1])]
+    for path, (name, _) in PATHS.items():
+        rows += [(f"{name} step", f"{name} step", steps[path][0]),
+                 ("  of which QP update+solve", f"{name} QP update+solve", steps[path][1])]
     rows.append(("linearise + discretise", "linearise + discretise",
                  bench_linearisation(data, overrides, args.rounds)))
-    for solver in ("piqp", "daqp"):
-        name = f"FMU doStep ({PATHS[solver]})"
-        rows.append((name, name, bench_fmu(data, args.rounds, solver)))
+    for path in ("piqp", "daqp-numpy", "daqp"):
+        name = f"FMU doStep ({PATHS[path][0]})"
+        rows.append((name, name, bench_fmu(data, args.rounds, path)))
     base_median = np.median(steps["cvxpy"][0])
     print(f"controller cost per step, {len(data['x0'])} recorded instances x {args.rounds} rounds\n")
-    print(f"{'case':<30} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
+    print(f"{'case':<42} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
     results = {}
     for label, key, times in rows:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[key] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
-        print(f"{label:<30} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
+        print(f"{label:<42} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
     print()
     goals = {}
-    for solver in ("piqp", "daqp"):
+    for solver in ("piqp", "daqp-numpy", "daqp"):
         med, p99 = np.median(steps[solver][0]) * 1e6, np.percentile(steps[solver][0], 99) * 1e6
         goals[solver] = bool(med <= GOAL_MEDIAN_US and p99 <= GOAL_P99_US)
-        print(f"{PATHS[solver]} is {base_median * 1e6 / med:.1f}x faster than cvxpy+PIQP (median); goal "
+        print(f"{PATHS[solver][0]} is {base_median * 1e6 / med:.1f}x faster than cvxpy+PIQP (median); goal "
               f"median <= {GOAL_MEDIAN_US:g} us and p99 <= {GOAL_P99_US:g} us: "
               f"{'met' if goals[solver] else 'NOT met'} ({med:.0f} us, {p99:.0f} us)")
     write_json(args.json, {"rounds": args.rounds, "results": results,

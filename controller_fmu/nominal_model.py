@@ -69,24 +69,25 @@ def nominal_model_from_settings(settings) -> NominalModel:
     kinematics = settings.nominal_wrist_kinematics
     if settings.with_exoskeleton:
         return _tabulated_model("tawe", settings.nominal_preset, kinematics, settings.nominal_mass_scale,
-                                settings.wrist_damping, settings.gravity, settings.nominal_exo_damping)
+                                settings.wrist_damping, settings.gravity, settings.nominal_exo_damping,
+                                settings.kernels)
     if kinematics == "split":
         return _tabulated_model("split", settings.nominal_preset, kinematics, settings.nominal_mass_scale,
-                                settings.wrist_damping, settings.gravity, 0.0)
+                                settings.wrist_damping, settings.gravity, 0.0, settings.kernels)
     hand = hand_preset(settings.nominal_preset, "serial").scaled(settings.nominal_mass_scale)
     return NominalWristModel(hand, settings.damping, settings.gravity)
 
 
 @functools.lru_cache(maxsize=8)
 def _tabulated_model(kind: str, preset: str, kinematics: str, mass_scale: float, damping, gravity,
-                     exo_damping: float):
+                     exo_damping: float, kernels: str):
     """The tabulated models take up to 2 s to build; controllers of one process with the
     same nominal model share it (it is never modified after construction)."""
     hand = hand_preset(preset, kinematics).scaled(mass_scale)
     if kind == "tawe":
         from controller_fmu.tawe_model import TaweNominalModel
 
-        return TaweNominalModel(hand, damping, gravity, exo_damping)
+        return TaweNominalModel(hand, damping, gravity, exo_damping, kernels=kernels)
     from controller_fmu.tabulated_model import SplitWristNominalModel
 
-    return SplitWristNominalModel(hand, damping, gravity)
+    return SplitWristNominalModel(hand, damping, gravity, kernels=kernels)

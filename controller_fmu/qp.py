@@ -30,8 +30,8 @@ Backends share ``solve(A, B, x0, affine, reference) -> QpSolution``:
   is banded.
 * ``CvxpyQP``: the same problem in cvxpy, DPP-compliant (A, B, x0, e_k and r_k are
   parameters), compiled once; the reference path and the door to OSQP and Clarabel.
-* ``DaqpCondensedQP``: the states eliminated, ``X = G [U; phi] + c``, and the dense QP in
-  the 2 N inputs (and the amplitudes) solved by DAQP's dual active-set method, with the torque
+* ``DaqpCondensedQP``: the states eliminated, ``X = G [U; phi] + c`` (compiled, or in numpy),
+  and the dense QP in the 2 N inputs (and the amplitudes) solved by DAQP's dual active-set method, with the torque
   bounds as hard box bounds and the state bounds as DAQP soft constraints weighted so that
   their penalty is exactly ``rho s + sigma s^2``; the working set of the previous step is the
   warm start of the next.
@@ -374,11 +374,18 @@ class DaqpCondensedQP:
     update of the least-distance form). DAQP's Hessian is then the identity, set up once with
     every index, weight, bound and flag; each step updates its linear cost, rows and bounds and
     starts from the previous working set.
+
+    With ``kernels`` ``"c"`` (or ``"auto"`` where a C compiler is found) the condensing runs
+    compiled (``controller_fmu.kernels``): the same quantities from forward and backward
+    recursions over the stages instead of the Toeplitz products, ``_condense_numpy`` and
+    ``_recover_numpy`` being the reference they are tested against.
     """
 
-    def __init__(self, weights: QpSetup):
+    def __init__(self, weights: QpSetup, kernels: str = "auto"):
         import daqp
         from scipy.linalg.lapack import dpotrf, dtrtri  # here, not in the first (timed) solve
+
+        from controller_fmu.kernels import CondensingKernel, load as load_kernels
 
         self._dpotrf, self._dtrtri = dpotrf, dtrtri
         self.weights = w = weights
@@ -410,6 +417,11 @@ class DaqpCondensedQP:
         self.solver = daqp.Model()
         self.solver.settings = {"iter_limit": w.max_iterations}
         self._is_setup = False
+        library = load_kernels(kernels)
+        self._kernel = None if library is None else CondensingKernel(
+            library, N, w.tremor_regressors, self._weights, self._cost_inputs, self._rate_hessian,
+            np.zeros(2) if w.input_rate_weights is None else w.input_rate_weights,
+            self._x_lower, self._x_upper, self._rows, self._lower, self._upper)
 
     def _fill_blocks(self, A: np.ndarray, B: np.ndarray) -> None:
         """S_k for k = 0..N-1 by doubling, ceil(log2 N) batched products each filling f more
@@ -427,8 +439,40 @@ class DaqpCondensedQP:
 
     def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
         """Same arguments as ``PiqpSparseQP.solve``."""
-        dpotrf, dtrtri = self._dpotrf, self._dtrtri
         start = time.perf_counter()
+        condense = self._condense_numpy if self._kernel is None else self._kernel.condense
+        if not condense(A, B, x0, affine, reference, previous_input):  # H >= 2 R > 0: only broken data
+            return QpSolution(None, None, None, QpStatus.NUMERICAL, 0, time.perf_counter() - start)
+        linear, lower, upper = self._linear_form()
+        if self._is_setup:
+            # no sense given: DAQP starts from the working set of the previous solve
+            self.solver.update(f=linear, A=self._rows, bupper=upper, blower=lower)
+        else:
+            self.solver.setup(np.eye(self._rows.shape[1]), linear, self._rows, upper, lower, self._sense)
+            self._set_slack_penalty()
+            self._is_setup = True
+        y, _, exitflag, info = self.solver.solve()
+        solve_time = time.perf_counter() - start
+        iterations = int(info["iterations"])
+        if exitflag <= 0:
+            status = _DAQP_STATUS.get(exitflag, QpStatus.NUMERICAL)
+            return QpSolution(None, None, None, status, iterations, solve_time)
+        z, X, slack = self._recover_numpy(y) if self._kernel is None else self._kernel.recover(y)
+        N, nu = self.weights.horizon, self._n_inputs
+        return QpSolution(z[:nu].reshape(N_INPUTS, N).T, X.reshape(N, N_STATES), slack.reshape(N, N_STATES),
+                          QpStatus.SOLVED, iterations, solve_time,
+                          z[nu:] if self.weights.n_amplitudes else None)
+
+    def _linear_form(self):
+        """(linear cost, lower, upper) of the least-distance form just condensed."""
+        linear = self._linear if self._kernel is None else self._kernel.linear
+        return linear, self._lower, self._upper
+
+    def _condense_numpy(self, A, B, x0, affine, reference, previous_input) -> bool:
+        """The numpy reference of the compiled ``condense`` (controller_fmu/mpc_kernels.c):
+        fills the least-distance rows and bounds, ``_linear``, ``_c`` and ``_L_inv``; False
+        when the Hessian is not positive definite."""
+        dpotrf, dtrtri = self._dpotrf, self._dtrtri
         w, nu, n = self.weights, self._n_inputs, N_STATES
         N = w.horizon
         self._fill_blocks(A, B)
@@ -450,34 +494,22 @@ class DaqpCondensedQP:
         L, failed = dpotrf(H, lower=0, clean=1, overwrite_a=1)  # upper: H = L'L
         if not failed:
             L_inv, failed = dtrtri(L, lower=0, overwrite_c=1)
-        if failed:  # H >= 2 R > 0, so only broken data get here
-            return QpSolution(None, None, None, QpStatus.NUMERICAL, 0, time.perf_counter() - start)
+        if failed:
+            return False
         rows = self._rows
         rows[:nu] = L_inv[:nu]
         np.matmul(G, L_inv, out=rows[nu:])
-        linear = L_inv.T @ linear
-        lower, upper = self._lower, self._upper
-        lower[nu:] = self._x_lower - c
-        upper[nu:] = self._x_upper - c
-        if self._is_setup:
-            # no sense given: DAQP starts from the working set of the previous solve
-            self.solver.update(f=linear, A=rows, bupper=upper, blower=lower)
-        else:
-            self.solver.setup(np.eye(H.shape[0]), linear, rows, upper, lower, self._sense)
-            self._set_slack_penalty()
-            self._is_setup = True
-        y, _, exitflag, info = self.solver.solve()
-        solve_time = time.perf_counter() - start
-        iterations = int(info["iterations"])
-        if exitflag <= 0:
-            status = _DAQP_STATUS.get(exitflag, QpStatus.NUMERICAL)
-            return QpSolution(None, None, None, status, iterations, solve_time)
-        z = L_inv @ y
-        X = rows[nu:] @ y + c
+        self._linear, self._c, self._L_inv = L_inv.T @ linear, c, L_inv
+        self._lower[nu:] = self._x_lower - c
+        self._upper[nu:] = self._x_upper - c
+        return True
+
+    def _recover_numpy(self, y):
+        """The numpy reference of the compiled ``recover``: (z, X, slack) from DAQP's ``y``."""
+        z = self._L_inv @ y
+        X = self._rows[self._n_inputs:] @ y + self._c
         slack = np.maximum(np.maximum(X - self._x_upper, self._x_lower - X), 0.0)
-        return QpSolution(z[:nu].reshape(N_INPUTS, N).T, X.reshape(N, n), slack.reshape(N, n),
-                          QpStatus.SOLVED, iterations, solve_time,
-                          z[nu:] if w.n_amplitudes else None)
+        return z, X, slack
 
     def _set_slack_penalty(self) -> None:
         """DAQP penalises a soft row's violation v by ``w v + v^2 / (2 rho)`` in the units of
@@ -510,5 +542,5 @@ def make_qp(settings):
     if settings.solver == "cvxpy":
         return CvxpyQP(weights, settings.cvxpy_solver)
     if settings.solver == "daqp":
-        return DaqpCondensedQP(weights)
+        return DaqpCondensedQP(weights, settings.kernels)
     raise ValueError(f"solver must be one of 'piqp', 'cvxpy', 'daqp', got {settings.solver!r}")

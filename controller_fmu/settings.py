@@ -28,6 +28,7 @@ from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 MODES = ("mpc", "pd")
 SOLVERS = ("piqp", "cvxpy", "daqp")
 CVXPY_SOLVERS = ("PIQP", "OSQP", "CLARABEL")
+KERNELS = ("auto", "c", "numpy")
 DISCRETISATIONS = ("euler", "zoh")
 TREMOR_MODELS = ("none", "bmflc_naive")
 MAX_HORIZON = 200
@@ -52,6 +53,9 @@ class ControllerSettings:
     solver: str = setting("daqp", "", "QP path: daqp (DAQP on the condensed form, the fastest), piqp "
                                       "(PIQP's own sparse API) or cvxpy (DPP reference path)")
     cvxpy_solver: str = setting("PIQP", "", "solver behind the cvxpy path: PIQP, OSQP or CLARABEL")
+    kernels: str = setting("auto", "", "the tabulated models' terms and the daqp path's condensing: c "
+                           "(compiled at first use with the system's C compiler, cached), numpy (the "
+                           "reference implementation) or auto (c where a compiler is found, else numpy)")
     discretisation: str = setting("euler", "", "euler (thesis eq. 3.9b) or zoh (exact zero-order hold)")
     sample_time: float = setting(SAMPLE_TIME, "s", "controller sample time = communication step, (0, 0.1]")
     horizon: int = setting(20, "", f"prediction horizon N (samples), [1, {MAX_HORIZON}]; "
@@ -212,6 +216,7 @@ class ControllerSettings:
         p.check_choice("mode", self.mode, MODES)
         p.check_choice("solver", self.solver, SOLVERS)
         p.check_choice("cvxpy_solver", self.cvxpy_solver, CVXPY_SOLVERS)
+        p.check_choice("kernels", self.kernels, KERNELS)
         p.check_choice("discretisation", self.discretisation, DISCRETISATIONS)
         p.check_choice("tremor_model", self.tremor_model, TREMOR_MODELS)
         p.check_choice("tremor_hold", self.tremor_hold, TREMOR_HOLDS)

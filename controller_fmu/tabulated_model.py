@@ -12,8 +12,8 @@ with u the commands and tau_tremor the tremor's body torques on the hand. The si
 functions of q (M, g, D, J_u^T, B) are sampled once at setup at Chebyshev nodes on patches of
 the range of motion and kept as tensor-product Chebyshev series: analytic in q, with exact
 derivatives, so the Coriolis terms and the linearisation's Jacobians come from the series'
-first and second derivatives (one small tensor contraction per step, about 0.1 ms for
-dynamics and Jacobians). Chebyshev interpolation of analytic functions converges
+first and second derivatives (one small tensor contraction per step: about 0.1 ms for
+dynamics and Jacobians in numpy, a few microseconds compiled, ``controller_fmu.kernels``). Chebyshev interpolation of analytic functions converges
 geometrically, where a bicubic spline converges as h^4 and its second derivatives, which
 the Coriolis Jacobian needs, as h^2. Outside the box the angles are clamped.
 
@@ -118,9 +118,19 @@ class PatchedSurface:
 
 class TabulatedModel(NominalModel):
     """A nominal model from a ``PatchedSurface`` of the sixteen configuration terms (see the
-    module docstring); subclasses build ``self.table`` and define ``gravity_torque``."""
+    module docstring); subclasses build ``self.table``, then call ``use_kernels``, and define
+    ``gravity_torque``."""
 
     table: "PatchedSurface"
+    _compiled = None   # the compiled form of ``_evaluate_numpy`` (controller_fmu.kernels), or None
+
+    def use_kernels(self, kernels: str = "auto") -> None:
+        """Evaluate the dynamics and Jacobians with the compiled kernel (``"c"``), the numpy
+        code (``"numpy"``) or the first where a C compiler is found (``"auto"``)."""
+        from controller_fmu.kernels import TableKernel, load
+
+        library = load(kernels)
+        self._compiled = None if library is None else TableKernel(library, self.table)
 
     def terms(self, q):
         """(M 2x2, g 2, D 2x2, J_u^T 2x2, B 2x2) from the table at wrist angles q (rad)."""
@@ -138,6 +148,11 @@ class TabulatedModel(NominalModel):
         return np.linalg.solve(J, g)
 
     def _evaluate(self, x, u, tau_tremor, jacobians: bool):
+        if self._compiled is not None:
+            return self._compiled(x, u, tau_tremor, jacobians)
+        return self._evaluate_numpy(x, u, tau_tremor, jacobians)
+
+    def _evaluate_numpy(self, x, u, tau_tremor, jacobians: bool):
         q_rud, q_fe = float(x[0]), float(x[1])
         v = np.array([float(x[2]), float(x[3])])
         u = np.array([float(u[0]), float(u[1])])
@@ -188,6 +203,7 @@ class SplitWristNominalModel(TabulatedModel):
         damping: viscous damping of the RUD, FE and induced supination rates (N*m*s/rad).
         gravity: gravity in the forearm frame (m/s^2).
         points, edges_deg: Chebyshev nodes per axis and patch, the patches' edges (deg).
+        kernels: the implementation of the dynamics and Jacobians (``use_kernels``).
 
     Attributes:
         table: the ``PatchedSurface`` of the sixteen configuration terms, sampled from the
@@ -195,7 +211,7 @@ class SplitWristNominalModel(TabulatedModel):
     """
 
     def __init__(self, hand: HandModel, damping=(0.1, 0.1, 0.1), gravity=DEFAULT_GRAVITY,
-                 points: int = SPLIT_TABLE_POINTS, edges_deg=SPLIT_TABLE_EDGES_DEG):
+                 points: int = SPLIT_TABLE_POINTS, edges_deg=SPLIT_TABLE_EDGES_DEG, kernels: str = "auto"):
         if hand.kinematics != "split":
             raise ValueError(f"SplitWristNominalModel needs a hand on the split wrist, got {hand.kinematics!r}")
         self.hand = hand
@@ -209,3 +225,4 @@ class SplitWristNominalModel(TabulatedModel):
                               hand.damping_matrix(q, self.damping), B, B)
 
         self.table = PatchedSurface.interpolate(terms, [np.radians(e) for e in edges_deg], points)
+        self.use_kernels(kernels)

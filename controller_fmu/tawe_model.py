@@ -71,6 +71,7 @@ class TaweNominalModel(TabulatedModel):
         exo_damping: viscous damping of each TAWE joint (N*m*s/rad).
         points: Chebyshev nodes per axis and patch of the table.
         edges_deg: the patches' edges along RUD and FE (deg).
+        kernels: the implementation of the dynamics and Jacobians (``TabulatedModel.use_kernels``).
 
     Attributes:
         exact: the exact reduced model the table samples (``wrist_model.tawe_dynamics``).
@@ -79,9 +80,10 @@ class TaweNominalModel(TabulatedModel):
 
     def __init__(self, hand: HandModel, damping=(0.1, 0.1, 0.1), gravity=DEFAULT_GRAVITY,
                  exo_damping: float = EXO_DAMPING, points: int = TABLE_POINTS,
-                 edges_deg=TABLE_EDGES_DEG):
+                 edges_deg=TABLE_EDGES_DEG, kernels: str = "auto"):
         self.hand = hand
         self.exact = TaweReducedModel(hand, tuple(float(g) for g in gravity),
                                       tuple(float(d) for d in damping), float(exo_damping))
         edges = [np.radians(e) for e in edges_deg]
         self.table = PatchedSurface.interpolate(closed_loop_terms(self.exact), edges, points)
+        self.use_kernels(kernels)

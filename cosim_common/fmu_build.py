@@ -162,7 +162,8 @@ def namespace(spec: FmuSpec, digest: str) -> str:
 def carried_files(spec: FmuSpec) -> dict[Path, Path]:
     """Source file -> path inside the namespace package: the modules the script reaches by
     import (at module level or inside functions), their packages' ``__init__.py``, and the
-    data files beside them (e.g. shipped network checkpoints)."""
+    data files beside them (e.g. shipped network checkpoints, C sources compiled at run time;
+    not the status shim's source, which is built into the FMU's binary)."""
     roots = {Path(p).name: Path(p) for p in spec.packages}
     found: dict[Path, Path] = {}
     todo = [Path(spec.script)]
@@ -179,7 +180,7 @@ def carried_files(spec: FmuSpec) -> dict[Path, Path]:
                         todo.append(candidate)
     for package_init in [p for p in found if p.name == "__init__.py"]:
         for data in package_init.parent.iterdir():
-            if data.is_file() and data.suffix not in (".py", ".pyc", ".c"):
+            if data.is_file() and data.suffix not in (".py", ".pyc") and data != SHIM_SOURCE:
                 found[data] = data.relative_to(roots[found[package_init].parts[0]].parent)
     return found
 

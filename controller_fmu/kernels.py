@@ -1,0 +1,204 @@
+"""The controller's compiled kernels: ``mpc_kernels.c`` built with the system's C compiler at
+first use, cached by the hash of its source, and called through ctypes.
+
+What runs in C (each the form of a numpy reference kept beside it and compared with it by
+tests/unit/test_controller_kernels.py): the tabulated models' terms and Jacobians, and the
+condensing of the DAQP backend. A controller step's own arithmetic is small (about 0.1 M
+multiply-adds with N = 20); in numpy it costs some forty array operations of a few
+microseconds each, mostly the cost of the calls themselves.
+
+``kernels`` (the controller setting of that name) picks the implementation:
+
+* ``"c"``: compiled; an error if that is impossible (no compiler, a failing build);
+* ``"numpy"``: the numpy references;
+* ``"auto"`` (default): compiled when a C compiler is found, else numpy with a warning.
+
+The library is cached in ``$TREMORCOSIM_CACHE`` (default ``$XDG_CACHE_HOME/tremor-cosim``,
+else ``~/.cache/tremor-cosim``, else the temporary directory), under a name with the hash of
+the source and of the compiler command, so a changed source is rebuilt and concurrent
+processes never load a half-written file (each writes its own and renames it into place).
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from controller_fmu.settings import KERNELS
+
+SOURCE = Path(__file__).with_name("mpc_kernels.c")
+_FLAGS = ("-O3", "-std=c99", "-shared", "-fPIC")
+_P = ctypes.c_void_p
+_D = ctypes.c_double
+
+
+class KernelBuildError(RuntimeError):
+    """The compiled kernels could not be built or loaded (``kernels = "c"``)."""
+
+
+def _cache_dir() -> Path:
+    explicit = os.environ.get("TREMORCOSIM_CACHE")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or (Path.home() / ".cache")
+    return Path(base) / "tremor-cosim"
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+
+
+@functools.lru_cache(maxsize=1)
+def _build() -> ctypes.CDLL:
+    """The loaded library, built first if this source has no cached build; raises
+    ``KernelBuildError``."""
+    compiler = _compiler()
+    if compiler is None:
+        raise KernelBuildError("no C compiler found (set CC) to build controller_fmu/mpc_kernels.c")
+    source = SOURCE.read_bytes()
+    key = hashlib.sha256(source + " ".join((compiler, *_FLAGS)).encode()).hexdigest()[:16]
+    for folder in (_cache_dir(), Path(tempfile.gettempdir()) / "tremor-cosim"):
+        target = folder / f"mpc_kernels-{key}.so"
+        if not target.is_file():
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                fd, partial = tempfile.mkstemp(suffix=".so", dir=folder)
+                os.close(fd)
+            except OSError:
+                continue  # not writable: the next folder
+            cmd = [compiler, *_FLAGS, "-o", partial, str(SOURCE), "-lm"]
+            try:
+                result = subprocess.run(cmd, capture_output=True, text=True)
+                failure = result.stderr if result.returncode != 0 else None
+            except OSError as exc:  # no such compiler
+                failure = str(exc)
+            if failure is not None:
+                os.unlink(partial)
+                raise KernelBuildError(f"compiling the controller kernels failed ({' '.join(cmd)}):\n{failure}")
+            os.replace(partial, target)
+        try:
+            library = ctypes.CDLL(str(target))
+        except OSError as exc:
+            raise KernelBuildError(f"loading {target} failed: {exc}") from exc
+        library.tabulated_terms.argtypes = [_P, *([_D] * 8), ctypes.c_int, _P]
+        library.tabulated_terms.restype = ctypes.c_int
+        library.condense.argtypes = [_P, _P]
+        library.condense.restype = ctypes.c_int
+        library.recover.argtypes = [_P, _P]
+        library.recover.restype = None
+        return library
+    raise KernelBuildError(f"no writable folder for the compiled kernels ({_cache_dir()}, the temporary directory)")
+
+
+def load(kernels: str) -> ctypes.CDLL | None:
+    """The compiled library for the setting ``kernels`` (see the module docstring), or None
+    for the numpy references."""
+    if kernels not in KERNELS:
+        raise ValueError(f"kernels must be one of {', '.join(map(repr, KERNELS))}, got {kernels!r}")
+    if kernels == "numpy":
+        return None
+    try:
+        return _build()
+    except KernelBuildError as exc:
+        if kernels == "c":
+            raise
+        warnings.warn(f"the controller runs its numpy kernels (slower): {exc}", RuntimeWarning, stacklevel=2)
+        return None
+
+
+def address(array: np.ndarray) -> int:
+    """The data address of a C-contiguous float64 or int32 buffer (checked: the kernels
+    read it as such for the buffer's lifetime)."""
+    if not array.flags.c_contiguous or array.dtype not in (np.float64, np.int32):
+        raise ValueError("kernel buffers must be C-contiguous float64 or int32 arrays")
+    return array.ctypes.data
+
+
+class TableKernel:
+    """``tabulated_terms`` bound to one ``PatchedSurface`` (packed once; see the C file for
+    the layout)."""
+
+    def __init__(self, library: ctypes.CDLL, table):
+        ex, ey = table.edges
+        points = table.surfaces[0][0].coefficients.shape[0]
+        patches = [surface.coefficients for row in table.surfaces for surface in row]
+        if any(c.shape != (points, points, 16) for c in patches):
+            raise ValueError("the compiled kernel needs sixteen terms and one node count on every patch")
+        self._table = np.concatenate([[len(ex), len(ey), points], ex, ey, *(c.ravel() for c in patches)])
+        self._out = np.zeros(36)
+        self._function = functools.partial(library.tabulated_terms, address(self._table))
+        self._out_address = address(self._out)
+
+    def __call__(self, x, u, tau, jacobians: bool) -> np.ndarray:
+        if self._function(float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(u[0]), float(u[1]),
+                          float(tau[0]), float(tau[1]), int(jacobians), self._out_address):
+            raise ValueError("broken Chebyshev table")
+        return self._out[:36 if jacobians else 4].copy()
+
+
+class CondensingKernel:
+    """``condense`` and ``recover`` of the C file on buffers allocated once for one QP (the
+    DAQP backend's least-distance form, ``controller_fmu.qp.DaqpCondensedQP``).
+
+    Args:
+        library: the compiled kernels (``load``).
+        horizon: N; ``regressors``: the BMFLC regressors (N, 2, p) or None.
+        weights: 2 x the stage weights (N * 4,); ``cost``: the diagonal added to H (N * 2 + p,).
+        rate_hessian: the input-rate term's Hessian on the inputs (N * 2, N * 2) or None,
+            ``rate_weights`` its R_d (2,).
+        state_lower, state_upper: the soft state bounds (N * 4,).
+        rows, lower, upper: the least-distance rows (N * 6, N * 2 + p) and their bounds (N * 6,),
+            which ``condense`` fills (the torque bounds' entries of lower, upper are left as set).
+    """
+
+    def __init__(self, library: ctypes.CDLL, horizon: int, regressors, weights, cost, rate_hessian, rate_weights,
+                 state_lower, state_upper, rows, lower, upper):
+        N, n_phi = horizon, 0 if regressors is None else regressors.shape[2]
+        nz, nx = 2 * N + n_phi, 4 * N
+        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)
+        self.A, self.B, self.x0 = np.zeros((4, 4)), np.zeros((4, 2)), np.zeros(4)
+        self.affine, self.reference, self.previous = np.zeros((N, 4)), np.zeros((N, 4)), np.zeros(2)
+        self.G_transposed, self.c, self.linear = np.zeros((nz, nx)), np.zeros(nx), np.zeros(nz)
+        self.H, self.R, self.R_inverse = np.zeros((nz, nz)), np.zeros((nz, nz)), np.zeros((nz, nz))
+        self.y, self.z, self.X, self.slack = np.zeros(nz), np.zeros(nz), np.zeros(nx), np.zeros(nx)
+        self.rows, self.lower, self.upper = rows, lower, upper
+        scratch = [np.zeros(N * 4 * max(n_phi, 1)), np.zeros(N * 4)]  # B J_k, the backward recursion
+        constants = [f64(weights), f64(cost), f64(np.zeros(1) if rate_hessian is None else rate_hessian),
+                     f64(rate_weights), f64(np.zeros(1) if regressors is None else regressors),
+                     f64(state_lower), f64(state_upper)]
+        if rows.shape != (N * 6, nz) or lower.shape != (N * 6,) or upper.shape != (N * 6,):
+            raise ValueError("least-distance buffers of the wrong shape")
+        buffers = [self.A, self.B, self.x0, self.affine, self.reference, self.previous, *constants,
+                   self.G_transposed, self.c, self.H, self.R, self.R_inverse, rows, self.linear, lower, upper,
+                   self.y, self.z, self.X, self.slack, *scratch]
+        self._keep = buffers  # the C side holds their addresses
+        self._pointers = np.array([address(b) for b in buffers], dtype=np.uintp)
+        self._dims = np.array([N, n_phi, rate_hessian is not None], dtype=np.int32)
+        self._condense = functools.partial(library.condense, self._pointers.ctypes.data, address(self._dims))
+        self._recover = functools.partial(library.recover, self._pointers.ctypes.data, address(self._dims))
+
+    def condense(self, A, B, x0, affine, reference, previous_input) -> bool:
+        """Fill rows, linear, lower, upper (and c, R_inverse) for one step; False when the
+        Hessian is not positive definite."""
+        self.A[...] = A
+        self.B[...] = B
+        self.x0[...] = x0
+        self.affine[...] = affine
+        self.reference[...] = reference
+        self.previous[...] = previous_input
+        return self._condense() == 0
+
+    def recover(self, y):
+        """(z, X, slack) of DAQP's solution ``y``: the decision variables, the planned states
+        (N * 4,) and their bound violations, as new arrays."""
+        self.y[...] = y
+        self._recover()
+        return self.z.copy(), self.X.copy(), self.slack.copy()

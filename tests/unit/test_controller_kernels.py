@@ -1,0 +1,131 @@
+"""The compiled kernels (controller_fmu/mpc_kernels.c) against their numpy references: the
+tabulated models' dynamics and Jacobians, the DAQP backend's condensing (LAPACK Cholesky and
+the explicit Toeplitz products there, forward and backward recursions here) and the plans it
+leads to; the choice of implementation and its errors. The compiled DAQP path is also the
+default that test_controller_daqp.py compares with the sparse PIQP path."""
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from controller_fmu import ControllerSettings, MpcCore
+from controller_fmu import kernels
+from controller_fmu.controller import stage_tremor
+from controller_fmu.nominal_model import nominal_model_from_settings
+from tests.unit.test_controller_mpc import recorded_instances
+
+TERMS_RTOL = 1e-10   # measured: 6e-13 (the same Chebyshev sums in another order)
+PLAN_ATOL = 1e-9     # N*m, rad: measured 9e-12 on the recorded instances
+
+
+def random_states(count, seed=0):
+    rng = np.random.default_rng(seed)
+    # beyond the tables' boxes too (clamped in both forms)
+    x = rng.uniform([-1.3, -1.8, -20.0, -20.0], [0.9, 1.8, 20.0, 20.0], (count, 4))
+    return x, rng.uniform(-10.0, 10.0, (count, 2)), rng.uniform(-2.0, 2.0, (count, 2))
+
+
+@pytest.mark.parametrize("overrides", [{}, {"with_exoskeleton": True}], ids=["split", "tawe"])
+def test_compiled_tabulated_terms_equal_the_numpy_model(overrides):
+    model = nominal_model_from_settings(ControllerSettings(kernels="c", **overrides))
+    assert model._compiled is not None
+    for x, u, tau in zip(*random_states(300)):
+        for jacobians in (True, False):
+            compiled = model._evaluate(x, u, tau, jacobians)
+            reference = model._evaluate_numpy(x, u, tau, jacobians)
+            assert compiled.shape == reference.shape
+            assert_allclose(compiled, reference, rtol=TERMS_RTOL, atol=TERMS_RTOL * np.abs(reference).max())
+
+
+def _condensed(settings, data, i):
+    """The least-distance form and the plan of recorded instance i on one controller."""
+    controller = MpcCore(settings)
+    controller.command.last = data["u_last"][i].copy()
+    step = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
+    qp = controller.qp
+    linear, lower, upper = qp._linear_form()
+    return step.plan, qp._rows.copy(), linear.copy(), lower.copy(), upper.copy()
+
+
+@pytest.mark.parametrize("overrides", [
+    {}, {"rate_weight_rud": 5.0, "rate_weight_fe": 3.0}, {"tremor_model": "bmflc_naive", "bmflc_components": 4},
+    {"horizon": 7, "nominal_wrist_kinematics": "serial"}], ids=["default", "input_rate", "bmflc", "short_serial"])
+def test_compiled_condensing_equals_the_numpy_condensing(overrides):
+    data, scenario_overrides = recorded_instances()
+    horizon = overrides.get("horizon", 20)
+    for i in (3, 100, 150, 219):  # tracking, range of motion, torque limits, fast with tremor
+        data_i = {key: data[key] for key in ("u_last", "x0")}
+        data_i["reference"], data_i["tremor"] = data["reference"][:, :horizon], data["tremor"][:, :horizon]
+        base = {**scenario_overrides[data["scenario"][i]], **overrides, "time_budget": 10.0}
+        compiled = _condensed(ControllerSettings(kernels="c", **base), data_i, i)
+        reference = _condensed(ControllerSettings(kernels="numpy", **base), data_i, i)
+        for got, want in zip(compiled[1:], reference[1:]):   # rows, linear cost, bounds
+            assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+        plan, want = compiled[0], reference[0]
+        assert plan.status is want.status
+        for name in ("u", "x", "slack", "phi"):
+            if getattr(want, name) is None:
+                assert getattr(plan, name) is None
+            else:
+                assert_allclose(getattr(plan, name), getattr(want, name), rtol=0, atol=PLAN_ATOL)
+
+
+def test_compiled_plan_states_are_a_rollout_of_the_linear_model():
+    """An independent check of the compiled recursions: the plan's states against
+    x+ = A x + B u + e stepped in numpy."""
+    data, scenario_overrides = recorded_instances()
+    i = 219
+    controller = MpcCore(ControllerSettings(kernels="c", time_budget=10.0, **scenario_overrides[data["scenario"][i]]))
+    controller.command.last = data["u_last"][i].copy()
+    step = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
+    s = controller.settings
+    lin = controller.model.discretize(data["x0"][i], data["u_last"][i], s.sample_time, s.discretisation)
+    affine = lin.K + stage_tremor(data["tremor"][i], s.tremor_hold) @ lin.E.T
+    x, rollout = data["x0"][i], []
+    for k in range(s.horizon):
+        x = lin.A @ x + lin.B @ step.plan.u[k] + affine[k]
+        rollout.append(x)
+    assert_allclose(step.plan.x, rollout, rtol=0, atol=1e-10)
+
+
+def test_numpy_kernels_are_selectable_and_unknown_ones_refused():
+    assert kernels.load("numpy") is None
+    assert MpcCore(ControllerSettings(kernels="numpy")).qp._kernel is None
+    problems = ControllerSettings(kernels="fortran").validate()
+    assert any("kernels" in p and "fortran" in p for p in problems)
+    with pytest.raises(ValueError, match="kernels must be one of"):
+        kernels.load("fortran")
+
+
+def test_without_a_compiler_c_is_an_error_and_auto_warns(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("TREMORCOSIM_CACHE", str(tmp_path / "cache"))
+    kernels._build.cache_clear()
+    try:
+        with pytest.raises(kernels.KernelBuildError, match="no-such-compiler"):
+            kernels.load("c")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert kernels.load("auto") is None
+        assert any("numpy kernels" in str(w.message) for w in caught)
+        assert not list((tmp_path / "cache").glob("*.so"))   # no half-written library left
+    finally:
+        kernels._build.cache_clear()
+
+
+def test_a_changed_source_builds_its_own_library(monkeypatch, tmp_path):
+    """The cache key is the source's hash: an edited source is compiled, not the old build loaded."""
+    source = tmp_path / "mpc_kernels.c"
+    source.write_text(kernels.SOURCE.read_text())
+    monkeypatch.setattr(kernels, "SOURCE", source)
+    monkeypatch.setenv("TREMORCOSIM_CACHE", str(tmp_path / "cache"))
+    kernels._build.cache_clear()
+    try:
+        kernels.load("c")
+        source.write_text(kernels.SOURCE.read_text() + "\n/* edited */\n")
+        kernels._build.cache_clear()
+        kernels.load("c")
+        assert len(list((tmp_path / "cache").glob("mpc_kernels-*.so"))) == 2
+    finally:
+        kernels._build.cache_clear()
