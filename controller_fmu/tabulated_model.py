@@ -132,6 +132,11 @@ class TabulatedModel(NominalModel):
         library = load(kernels)
         self._compiled = None if library is None else TableKernel(library, self.table)
 
+    def __deepcopy__(self, memo):
+        """The model itself: it is not modified after set-up (controllers and estimators of a
+        process share it), and its compiled kernel holds ctypes pointers, which cannot be copied."""
+        return self
+
     def terms(self, q):
         """(M 2x2, g 2, D 2x2, J_u^T 2x2, B 2x2) from the table at wrist angles q (rad)."""
         f = self.table.derivatives(float(q[0]), float(q[1]))[0, 0]

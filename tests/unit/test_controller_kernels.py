@@ -129,3 +129,15 @@ def test_a_changed_source_builds_its_own_library(monkeypatch, tmp_path):
         assert len(list((tmp_path / "cache").glob("mpc_kernels-*.so"))) == 2
     finally:
         kernels._build.cache_clear()
+
+
+def test_a_deep_copy_of_a_core_shares_the_compiled_model():
+    """Cores with no undo of their own are deep-copied at every input change (the FMU facade's
+    redo_safely): the immutable tabulated model is shared, not copied."""
+    import copy
+
+    model = nominal_model_from_settings(ControllerSettings(kernels="c"))
+    holder = copy.deepcopy({"model": model, "state": np.zeros(4)})
+    assert holder["model"] is model
+    x, u, tau = (a[0] for a in random_states(1))
+    assert_allclose(holder["model"].dynamics(x, u, tau), model._evaluate_numpy(x, u, tau, False), rtol=1e-12)
