@@ -26,8 +26,9 @@ third order, every torque through the same integral of the wrist's transition, t
 disturbances at their mean over the step), then corrects with the readings.
 
 Outputs: the estimates and their standard deviations, ``tau_tremor_est`` (the bank's sum),
-``tau_bias_est`` (``b``), and the innovation statistics (``kalman.Innovation``).
-"""
+``tau_bias_est`` (``b``), the innovation statistics (``kalman.Innovation``), and the
+estimated motion's voluntary part with the tremor separated out (``voluntary``), whose
+preview is the reference of a controller that follows the user's intent."""
 from __future__ import annotations
 
 import math
@@ -39,7 +40,9 @@ from controller_fmu.settings import ControllerSettings
 from cosim_common.settings import ProblemList, setting
 from exo_hardware.sensors import SensorSettings
 from state_estimator.kalman import Innovation, KalmanFilter
+from state_estimator.voluntary import VoluntaryMotion, VoluntaryMotionEstimator
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 
 _SENSORS = SensorSettings()
 
@@ -51,6 +54,8 @@ class EstimatorSettings:
 
     nominal_preset: str = setting("cad", "", "hand preset of the nominal model: " + ", ".join(HAND_PRESETS))
     nominal_mass_scale: float = setting(1.0, "1", "factor on the nominal preset's mass and inertia, (0, 10]")
+    nominal_wrist_kinematics: str = setting("split", "", "wrist of the nominal model: split (the authors': "
+                                            "Euler angles of the hand's rotation, body torques) or serial")
     nominal_damping_rud: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about RUD, [0, 10]")
     nominal_damping_fe: float = setting(0.1, "N.m.s/rad", "nominal wrist viscous damping about FE, [0, 10]")
     with_exoskeleton: bool = setting(False, "", "nominal model with the TAWE closed chain; the torque "
@@ -81,6 +86,11 @@ class EstimatorSettings:
     tremor_f_high: float = setting(8.0, "Hz", "highest resonator frequency, below 1 / (4 sample_time)")
     resonators: int = setting(5, "", "resonators per axis (0: no tremor-band state), [0, 32]")
     resonator_damping: float = setting(0.15, "1", "damping ratio of each resonator, (0, 1]")
+    voluntary_jerk: float = setting(1.0, "rad/s3", "voluntary motion (the intent reference): white-jerk "
+                                    "intensity of its constant-acceleration model (rad/s^3/sqrt(Hz)); "
+                                    "higher follows faster and lets more tremor through, (0, 1e4]")
+    voluntary_tremor_std: float = setting(0.01, "rad", "voluntary motion: RMS of the tremor-band motion "
+                                          "separated from it (over the resonator band), (0, 1]")
     actuator_time_constant: float = setting(0.0, "s", "the torque input is a command that reaches the "
                                             "wrist through a first-order lag of this time constant "
                                             "(an actuator: 1 / (2 pi bandwidth) plus its dead time); 0: "
@@ -90,6 +100,7 @@ class EstimatorSettings:
         p = ProblemList()
         p.check_choice("nominal_preset", self.nominal_preset, HAND_PRESETS)
         p.check_range("nominal_mass_scale", self.nominal_mass_scale, 0.0, 10.0, "(-)", low_open=True)
+        p.check_choice("nominal_wrist_kinematics", self.nominal_wrist_kinematics, WRIST_KINEMATICS)
         p.check_ranges(self, ("nominal_damping_rud", "nominal_damping_fe", "nominal_exo_damping"), 0.0, 10.0,
                        "N*m*s/rad")
         p.check_bool("with_exoskeleton", self.with_exoskeleton)
@@ -107,6 +118,8 @@ class EstimatorSettings:
         p.check_integer("resonators", self.resonators, 0, 32)
         p.check_range("resonator_damping", self.resonator_damping, 0.0, 1.0, "(-)", low_open=True)
         p.check_range("actuator_time_constant", self.actuator_time_constant, 0.0, 1.0, "s")
+        p.check_range("voluntary_jerk", self.voluntary_jerk, 0.0, 1e4, "rad/s^3/sqrt(Hz)", low_open=True)
+        p.check_range("voluntary_tremor_std", self.voluntary_tremor_std, 0.0, 1.0, "rad", low_open=True)
         if p.check_finite("tremor_f_high", self.tremor_f_high, "Hz") and \
                 p.check_finite("tremor_f_low", self.tremor_f_low, "Hz") and \
                 isinstance(self.sample_time, (int, float)) and self.sample_time > 0:
@@ -123,6 +136,7 @@ class EstimatorSettings:
 
         return nominal_model_from_settings(ControllerSettings(
             nominal_preset=self.nominal_preset, nominal_mass_scale=self.nominal_mass_scale,
+            nominal_wrist_kinematics=self.nominal_wrist_kinematics,
             nominal_damping_rud=self.nominal_damping_rud, nominal_damping_fe=self.nominal_damping_fe,
             with_exoskeleton=self.with_exoskeleton, nominal_exo_damping=self.nominal_exo_damping,
             gravity_x=self.gravity_x, gravity_y=self.gravity_y, gravity_z=self.gravity_z))
@@ -146,6 +160,7 @@ class Estimate:
         gyro_bias: estimated gyroscope bias [RUD, FE] (rad/s).
         innovation: the measurement update's statistics, measurement order
             ``[q_rud, q_fe, dq_rud, dq_fe]``.
+        voluntary: the estimated motion's voluntary part (``state_estimator.voluntary``).
     """
 
     x: np.ndarray
@@ -156,6 +171,7 @@ class Estimate:
     tau_bias_std: np.ndarray
     gyro_bias: np.ndarray
     innovation: Innovation
+    voluntary: VoluntaryMotion
 
 
 class WristStateEstimator:
@@ -224,6 +240,9 @@ class WristStateEstimator:
         self.H[2:4, 6:8] = np.eye(2)
         self.R = np.diag([s.encoder_std ** 2] * 2 + [s.gyro_std ** 2] * 2)
         self.filter = KalmanFilter(np.zeros(n), np.diag(P0))
+        self.voluntary = VoluntaryMotionEstimator(h, s.voluntary_jerk, s.voluntary_tremor_std,
+                                                  s.resonator_frequencies if n_res else [], s.resonator_damping,
+                                                  s.encoder_std, s.gyro_std)
         self._started = False
         self._next_time: float | None = None
 
@@ -295,4 +314,4 @@ class WristStateEstimator:
             x=z[:4].copy(), x_std=np.sqrt(np.diag(P)[:4]),
             tau_tremor=T @ z, tau_tremor_std=np.sqrt(np.einsum("ij,jk,ik->i", T, P, T)),
             tau_bias=z[4:6].copy(), tau_bias_std=np.sqrt(np.diag(P)[4:6]),
-            gyro_bias=z[6:8].copy(), innovation=innovation)
+            gyro_bias=z[6:8].copy(), innovation=innovation, voluntary=self.voluntary.make_step(z[:2], z[2:4]))

@@ -7,12 +7,15 @@ estimates at t, after the readings at t (they depend directly on the readings, n
 ``tau_cmd_*``: that input only drives the prediction from t - h). Under this project's
 master an FMU fed by the estimator's outputs that sends ``tau_cmd_*`` back steps after it,
 so the estimator reads the value sent in the previous step, which is the one it needs.
+``ref_q_*``, ``ref_dq_*`` and their preview ``[k]`` (t + k h, k = 1..20, named as the
+controller's reference inputs): the estimated motion's voluntary part, tremor separated
+out, the reference of a controller that follows the user's intent.
 After initialisation the outputs are 0 (no reading processed yet). The FMU's script is
 ``tremorcosim_stateestimator.py`` (see ``plant_exudyn/tremorcosim_wristplant.py``).
 """
 import math
 
-from cosim_common.contract import AXES, AXIS_WORDS
+from cosim_common.contract import AXES, AXIS_WORDS, PREVIEW_STEPS
 from cosim_common.fmi_facade import CosimFacade, Var, parameters_from_settings, settings_from_parameters
 from state_estimator.estimator import EstimatorSettings, WristStateEstimator
 
@@ -31,6 +34,20 @@ def _estimate_vars():
         for axis in AXES:
             yield Var(f"{prefix}_std_{axis}", "output", 0.0, unit, f"standard deviation of {prefix}_{axis}",
                       feedthrough=READINGS)
+
+
+# the voluntary motion as a reference: (quantity, unit, words), now and at t + k h
+INTENT = (("q", "rad", "angle"), ("dq", "rad/s", "rate"))
+
+
+def _intent_vars():
+    for quantity, unit, word in INTENT:
+        for axis in AXES:
+            yield Var(f"ref_{quantity}_{axis}", "output", 0.0, unit, f"voluntary {word} {AXIS_WORDS[axis]} "
+                      "(the estimated motion, tremor separated out)", feedthrough=READINGS)
+            for k in range(1, PREVIEW_STEPS + 1):
+                yield Var(f"ref_{quantity}_{axis}[{k}]", "output", 0.0, unit, f"voluntary {word} "
+                          f"{AXIS_WORDS[axis]} extrapolated to t + {k} h", feedthrough=READINGS)
 
 
 class StateEstimatorFacade(CosimFacade):
@@ -53,6 +70,7 @@ class StateEstimatorFacade(CosimFacade):
             "4 degrees of freedom, when the filter is consistent)", feedthrough=READINGS),
         *(Var(f"innovation_{name}", "output", 0.0, "1", f"innovation of {name}, divided by its predicted "
               "standard deviation (standard normal when consistent)", feedthrough=READINGS) for name in READINGS),
+        *_intent_vars(),
         *parameters_from_settings(EstimatorSettings),
     )
 
@@ -82,3 +100,9 @@ class StateEstimatorFacade(CosimFacade):
         v["nis"] = innovation.nis
         for name, nu, variance in zip(READINGS, innovation.nu, innovation.S.diagonal()):
             v[f"innovation_{name}"] = float(nu / math.sqrt(variance))
+        now = est.voluntary
+        preview = self.core.voluntary.preview(PREVIEW_STEPS)
+        for j, axis in enumerate(AXES):
+            v[f"ref_q_{axis}"], v[f"ref_dq_{axis}"] = float(now.q[j]), float(now.dq[j])
+            for k, (angle, rate) in enumerate(zip(preview[:, j].tolist(), preview[:, 2 + j].tolist()), start=1):
+                v[f"ref_q_{axis}[{k}]"], v[f"ref_dq_{axis}[{k}]"] = angle, rate

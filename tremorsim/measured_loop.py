@@ -14,8 +14,10 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   the actuator as a first-order lag (``actuator_time_constant``) of its nominal data;
 * the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
   reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay;
-* not yet: with a UserIntent, the MPC's reference still comes from the generator, not from
-  the voluntary motion estimated from the measurements (the description says so).
+* with a UserIntent (the user moves towards the generator's reference), the controller's
+  reference is the voluntary part of the estimated motion and its preview (the estimator's
+  ``ref_*`` outputs, ``state_estimator.voluntary``): the generator's trajectory reaches
+  only the user, and the tracking error against it is how well the user's intent is met.
 
 ``measured_definition`` turns a scenario definition (the parsed TOML) into its measured
 counterpart; ``python -m tremorsim.measured_loop`` rewrites the shipped
@@ -41,7 +43,7 @@ MEASURED_SCENARIOS = (
 # the age the predictor is told for the estimated tremor: the estimate is for t, but the
 # filter's phase lag at tremor frequencies is about one step (see the README's numbers)
 ESTIMATE_AGE = 0.005  # s
-NOMINAL_FIELDS = ("nominal_preset", "nominal_mass_scale", "nominal_damping_rud", "nominal_damping_fe",
+NOMINAL_FIELDS = ("nominal_preset", "nominal_mass_scale", "nominal_wrist_kinematics", "nominal_damping_rud", "nominal_damping_fe",
                   "with_exoskeleton", "nominal_exo_damping", "gravity_x", "gravity_y", "gravity_z")
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 
@@ -92,6 +94,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
     for name in ("sensors", "estimator", "actuator"):
         if name in fmus:
             raise ValueError(f"the scenario already has an instance named {name!r}")
+    user = _instance(d, "UserIntent")
     params = fmus[controller].setdefault("parameters", {})
     nominal = {key: params[key] for key in NOMINAL_FIELDS if key in params}
     fmus["sensors"] = {"fmu": "Sensors"}
@@ -113,6 +116,8 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
                             {"from": "actuator.tau_exo_*", "to": c["to"]},
                             {"from": f"{plant}.dq_*", "to": "actuator.dq_*"},
                             {"from": c["from"], "to": "estimator.tau_cmd_*"}]
+        elif user is not None and target == controller and _instance(d, "ReferenceTrajectory") == source:
+            connections.append({"from": "estimator.ref_*", "to": f"{controller}.ref_*"})
         elif target == predictor and c["to"].startswith(f"{predictor}.tau_tremor_obs_"):
             connections.append({"from": "estimator.tau_tremor_est_*", "to": c["to"]})
             fmus[predictor].setdefault("parameters", {})["tremor_delay"] = ESTIMATE_AGE
@@ -126,9 +131,11 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
         d["record"] = list(d["record"]) + ["actuator.tau_exo_*", "estimator.q_est_*", "estimator.dq_est_*",
                                            "estimator.tau_tremor_est_*", "estimator.tau_bias_est_*",
                                            "estimator.nis", "sensors.gyro_bias_*"]
+        if user is not None:
+            d["record"] += ["estimator.ref_q_rud", "estimator.ref_q_fe"]
     d["name"] = f"measured_{ideal['name']}"
-    intent = ("; the MPC's reference still comes from the generator (the user's intent is not yet "
-              "estimated from the measured motion)" if _instance(d, "UserIntent") else "")
+    intent = ("; the controller's reference is the voluntary motion estimated from the measurements "
+              "(the generator's reference drives only the user)" if user is not None else "")
     d["description"] = (f"Measured loop (sensors, state estimator, {actuator} actuator"
                         f"{', offset-free MPC' if params.get('disturbance_compensation') else ''}): "
                         f"{ideal.get('description', ideal['name'])}{intent}")

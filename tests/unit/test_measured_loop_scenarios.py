@@ -74,3 +74,23 @@ def test_actuator_overrides_give_the_estimator_the_drives_lag():
     assert custom["actuator.bandwidth"] == 5.0 and custom["actuator.preset"] == "custom"
     with pytest.raises(ValueError, match="actuator must be one of ideal, direct_drive"):
         actuator_overrides("hydraulic")
+
+
+def test_a_serial_controller_gets_a_serial_estimator():
+    ideal = load_definition("posture_tremor_mpc")
+    ideal["fmus"]["controller"]["parameters"]["nominal_wrist_kinematics"] = "serial"
+    measured = measured_definition(ideal)
+    assert measured["fmus"]["estimator"]["parameters"]["nominal_wrist_kinematics"] == "serial"
+    assert "nominal_wrist_kinematics" not in measured_definition(load_definition("posture_tremor_mpc"))[
+        "fmus"]["estimator"]["parameters"]     # the default: split, as the controller's
+
+
+def test_with_a_user_the_controller_follows_the_estimated_voluntary_motion():
+    measured = measured_definition(load_definition("tracking_user_intent"))
+    links = pairs(measured)
+    assert ("estimator.ref_*", "controller.ref_*") in links
+    assert ("reference.*", "controller.*") not in links       # the generator reaches only the user
+    assert ("reference.*", "user.*") in links
+    assert "estimator.ref_q_fe" in measured["record"] and "reference.ref_q_fe" in measured["record"]
+    # without a user the generator's reference stays the controller's
+    assert ("reference.*", "controller.*") in pairs(measured_definition(load_definition("mpc_tracking")))

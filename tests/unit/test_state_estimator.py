@@ -203,3 +203,21 @@ def test_bad_settings_are_listed():
     assert {p.split()[0].rstrip(",") for p in problems} == {"encoder_std", "resonators", "tremor_f_low"}
     with pytest.raises(SettingsError):
         WristStateEstimator(EstimatorSettings(nominal_preset="giant"))
+
+
+def test_the_wrist_of_the_nominal_model_is_the_estimators_own_setting():
+    from controller_fmu.nominal_model import NominalWristModel, nominal_model_from_settings
+    from controller_fmu.settings import ControllerSettings
+
+    serial = EstimatorSettings(nominal_wrist_kinematics="serial", nominal_preset="mannequin")
+    model = serial.nominal_model()
+    assert isinstance(model, NominalWristModel)
+    # the same dynamics as the controller's serial model of the same fields (the split one
+    # differs: its hand turns about two joints per rotation)
+    x, u = np.array([0.1, -0.3, 0.5, -0.2]), np.array([0.05, 0.2])
+    controller = ControllerSettings(nominal_wrist_kinematics="serial", nominal_preset="mannequin")
+    assert_allclose(model.dynamics(x, u), nominal_model_from_settings(controller).dynamics(x, u), rtol=1e-12)
+    split = EstimatorSettings(nominal_preset="mannequin").nominal_model()
+    assert np.abs(split.dynamics(x, u) - model.dynamics(x, u)).max() > 1e-3
+    assert any(p.startswith("nominal_wrist_kinematics")
+               for p in EstimatorSettings(nominal_wrist_kinematics="hinge").validate())
