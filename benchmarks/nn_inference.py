@@ -7,8 +7,13 @@
    (exported in memory, one intra- and inter-op thread, sequential, IOBinding) at graph
    optimisation levels ``disable`` and ``all`` (which fuses Conv + tanh and Gemm + tanh; the
    BatchNorm follows the tanh, Keras's order, so it cannot be folded into the Conv), and
-   ``all`` with int8 Dense weights (``weights='int8'``: its max |diff| from the float32
-   forecast is the accuracy cost, beside the output's range).
+   ``all`` with each inexact weight format of the large Dense layer (``WEIGHT_FORMATS``: int8
+   weights, or its truncated SVD at rank 32, 16, 8), and the network without that layer
+   (``features``: the Conv and LSTM alone, the floor the Dense formats cannot go below).
+   With random weights only the timings mean anything; ``--checkpoint`` (a trained 1 kHz
+   Seq CNN-LSTM 1, ``tremorsim nn train``) and ``--record`` time its weights and give each
+   format's accuracy on the record's test windows (every ``--accuracy-stride``-th): its RMSE
+   against the truth beside the exact path's, and its RMS difference from the exact forecast.
 2. The in-loop model (Seq CNN-LSTM 1 at 200 Hz, 200 samples of FE tremor torque in, 20
    out): the same paths on the network, then the full ``NetworkForecast.forecast(history)``
    step (scaling, network, unscaling) with each engine, and each engine's start-up time
@@ -24,6 +29,7 @@ over the eager baseline (> 1: faster) measured in this run on this machine. Goal
 cost does not depend on their values.
 
     python benchmarks/nn_inference.py [--calls 2000] [--batches 12] [--repeats 3] [--json out.json]
+        [--parts 1khz loop training] [--checkpoint S1.pt --record data/synthetic/S1.csv]
 """
 from __future__ import annotations
 
@@ -40,6 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, w
 
 GOAL_1KHZ_US = 250.0
 GOAL_LOOP_US = 100.0
+PARTS = ("1khz", "loop", "training")
 
 
 def timings(call, calls: int, warmup: int = 100) -> np.ndarray:
@@ -69,9 +76,34 @@ def network(input_samples: int, n_inputs: int, horizon: int):
     return model.eval()
 
 
-def engine_paths(model, input_samples: int, n_inputs: int, calls: int) -> dict:
+def features_only(model):
+    """``model`` (a ``ForecastNet``) without its final Dense layer: what every Dense format
+    still runs."""
+    import torch
+
+    class Features(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.model = model
+
+        def forward(self, x):
+            return self.model.features(x)
+
+    return Features().eval()
+
+
+def inexact_runners(model, input_samples: int, n_inputs: int) -> dict:
+    """ONNX Runtime (all optimisations) with each inexact weight format."""
+    from tremor_networks.inference import WEIGHT_FORMATS, batch_runner
+
+    return {f"onnxruntime_all_{w}": batch_runner(model, input_samples, n_inputs, weights=w)
+            for w in WEIGHT_FORMATS if w != "float32"}
+
+
+def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: bool = False) -> dict:
     """Every latency path on ``model`` for one random batch-1 input, one thread, and each
-    engine's largest difference from the eager forecast."""
+    engine's largest difference from the eager forecast; ``formats``: also each inexact
+    weight format and the network without its final Dense layer."""
     import torch
 
     from tremor_networks.inference import OnnxRuntimeRunner, TorchScriptRunner
@@ -83,19 +115,57 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int) -> dict:
         reference = model(x).numpy()
     runners = {"torchscript": TorchScriptRunner(model, input_samples, n_inputs),
                "onnxruntime_disable": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="disable"),
-               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all"),
-               "onnxruntime_all_int8": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all",
-                                                         weights="int8")}
+               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all")}
+    if formats:
+        runners.update(inexact_runners(model, input_samples, n_inputs))
+    else:
+        runners["onnxruntime_all_int8"] = OnnxRuntimeRunner(model, input_samples, n_inputs, weights="int8")
     errors = {}
     for name, runner in runners.items():
         runner.input[:] = x.numpy()
         paths[name] = stats(timings(runner.run, calls))
         errors[name] = float(np.abs(runner.run() - reference).max())
+    if formats:
+        features = OnnxRuntimeRunner(features_only(model), input_samples, n_inputs)
+        features.input[:] = x.numpy()
+        paths["onnxruntime_all_features"] = stats(timings(features.run, calls))
     return {"paths": paths, "max_abs_difference": errors, "output_range": float(np.ptp(reference))}
 
 
-def bench_1khz(calls: int) -> dict:
-    return engine_paths(network(1000, 3, 100), 1000, 3, calls)
+def bench_1khz(calls: int, checkpoint: str | None = None) -> dict:
+    if checkpoint is None:
+        return engine_paths(network(1000, 3, 100), 1000, 3, calls, formats=True)
+    from tremor_networks.checkpoint import load_checkpoint
+
+    ckpt = load_checkpoint(checkpoint)
+    return engine_paths(ckpt.build_model(), ckpt.input_samples, len(ckpt.inputs), calls, formats=True)
+
+
+def format_accuracy(checkpoint: str, record: str, stride: int) -> dict:
+    """Each weight format's forecast of ``checkpoint`` on ``record``'s test windows (every
+    ``stride``-th, batch 1 as in use): RMSE against the truth (scaled units, as the network's
+    test metrics) and the RMS difference from the exact (float32) forecast."""
+    from tremor_networks.checkpoint import load_checkpoint
+    from tremor_networks.evaluation import checkpoint_windows
+    from tremor_networks.inference import WEIGHT_FORMATS, batch_runner
+
+    ckpt = load_checkpoint(checkpoint)
+    model = ckpt.build_model()
+    inputs, targets = checkpoint_windows(ckpt, Path(record), "test")
+    inputs, truth = inputs[::stride], np.asarray(targets[::stride], dtype=np.float64)
+    forecasts = {}
+    for weights in WEIGHT_FORMATS:
+        runner = batch_runner(model, ckpt.input_samples, len(ckpt.inputs), weights=weights)
+        out = np.empty_like(truth)
+        for row, window in enumerate(inputs):
+            runner.input[0] = window
+            out[row] = runner.run()[0]
+        forecasts[weights] = out
+    exact = forecasts["float32"]
+    rms = lambda a: float(np.sqrt(np.mean(a ** 2)))   # noqa: E731
+    return {"windows": int(truth.shape[0]), "truth_rms": rms(truth - truth.mean()),
+            "formats": {w: {"rmse": rms(f - truth), "rms_difference_from_exact": rms(f - exact)}
+                        for w, f in forecasts.items()}}
 
 
 def bench_loop(calls: int) -> dict:
@@ -182,38 +252,71 @@ def main(argv=None) -> int:
     parser.add_argument("--calls", type=int, default=2000, help="timed calls per latency path (default 2000)")
     parser.add_argument("--batches", type=int, default=12, help="timed training batches of 64 (default 12)")
     parser.add_argument("--repeats", type=int, default=3, help="interleaved training passes per path (default 3)")
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="what to run (default all)")
+    parser.add_argument("--checkpoint", help="1khz: a trained 1 kHz network (its weights, and the formats' accuracy)")
+    parser.add_argument("--record", help="with --checkpoint: the record whose test windows score the formats")
+    parser.add_argument("--accuracy-stride", type=int, default=10, help="every N-th test window (default 10)")
     args = parser.parse_args(argv)
+    if bool(args.checkpoint) != bool(args.record):
+        parser.error("--checkpoint and --record go together")
     import onnxruntime
     import torch
 
     print(f"torch {torch.__version__}, onnxruntime {onnxruntime.__version__}; every path on one thread; "
-          f"baseline = eager torch, no_grad")
-    one_khz = bench_1khz(args.calls)
-    loop = bench_loop(args.calls)
-    training = bench_training(args.batches, args.repeats)
+          f"ratios: speed-up over eager torch (no_grad) and over the exact fast path (ONNX Runtime, float32)")
+    results = {"torch": torch.__version__, "onnxruntime": onnxruntime.__version__}
 
     def table(title: str, result: dict, goal_us: float, labels: dict) -> None:
         paths, base = result["paths"], result["paths"]["eager"]["median_us"]
+        exact = paths["onnxruntime_all"]["median_us"]
         print(title)
         for key, label in labels.items():
+            if key not in paths:
+                continue
             s = paths[key]
             error = result["max_abs_difference"].get(key)
             print(f"  {label:<46} median {s['median_us']:8.1f} us   p99 {s['p99_us']:8.1f} us   "
-                  f"x{base / s['median_us']:5.2f}" + (f"   max |diff| {error:.1e}" if error is not None else ""))
-        best = min(labels, key=lambda k: paths[k]["median_us"])
+                  f"x{base / s['median_us']:5.2f}  x{exact / s['median_us']:5.2f} exact"
+                  + (f"   max |diff| {error:.1e}" if error is not None else ""))
+        best = min((k for k in labels if k in paths and k != "onnxruntime_all_features"),
+                   key=lambda k: paths[k]["median_us"])
         verdict = "met" if paths[best]["median_us"] <= goal_us else "NOT met"
         print(f"  goal <= {goal_us:g} us: {verdict} (fastest: {labels[best]})")
 
     network_paths = {"eager": "baseline: eager torch, no_grad",
                      "torchscript": "TorchScript, frozen, one thread",
                      "onnxruntime_disable": "ONNX Runtime, no graph optimisation",
-                     "onnxruntime_all": "ONNX Runtime, ORT_ENABLE_ALL (fused)",
-                     "onnxruntime_all_int8": "ONNX Runtime, fused, int8 Dense weights"}
-    table("Seq CNN-LSTM 1, 1 kHz (1000 x 3 -> 100), batch 1", one_khz, GOAL_1KHZ_US, network_paths)
-    table("In-loop Seq CNN-LSTM 1, 200 Hz (200 x 1 -> 20), batch 1", loop, GOAL_LOOP_US,
-          {**network_paths, "forecast_torchscript": "NetworkForecast.forecast, torchscript",
-           "forecast_onnxruntime": "NetworkForecast.forecast, onnxruntime"})
-    print("  start-up of NetworkForecast: " + ", ".join(f"{k} {v:.2f} s" for k, v in loop["startup_s"].items()))
+                     "onnxruntime_all": "ONNX Runtime, ORT_ENABLE_ALL (fused), exact",
+                     "onnxruntime_all_int8": "ONNX Runtime, fused, int8 Dense weights",
+                     "onnxruntime_all_rank32": "ONNX Runtime, fused, Dense by SVD rank 32",
+                     "onnxruntime_all_rank16": "ONNX Runtime, fused, Dense by SVD rank 16",
+                     "onnxruntime_all_rank8": "ONNX Runtime, fused, Dense by SVD rank 8",
+                     "onnxruntime_all_features": "ONNX Runtime, without the final Dense (floor)"}
+    if "1khz" in args.parts:
+        one_khz = results["seq_cnn_lstm1_1khz"] = bench_1khz(args.calls, args.checkpoint)
+        weights = f"weights of {args.checkpoint}" if args.checkpoint else "random weights"
+        table(f"Seq CNN-LSTM 1, 1 kHz (1000 x 3 -> 100), batch 1, {weights}", one_khz, GOAL_1KHZ_US, network_paths)
+        if args.checkpoint:
+            accuracy = results["format_accuracy"] = format_accuracy(args.checkpoint, args.record,
+                                                                    args.accuracy_stride)
+            print(f"  accuracy on {accuracy['windows']} test windows of {args.record} (scaled units; the truth's "
+                  f"RMS about its mean {accuracy['truth_rms']:.4f}):")
+            for w, a in accuracy["formats"].items():
+                print(f"    {w:<8} RMSE {a['rmse']:.5f}   RMS difference from the exact forecast "
+                      f"{a['rms_difference_from_exact']:.2e}")
+    if "loop" in args.parts:
+        loop = results["in_loop_200hz"] = bench_loop(args.calls)
+        table("In-loop Seq CNN-LSTM 1, 200 Hz (200 x 1 -> 20), batch 1", loop, GOAL_LOOP_US,
+              {**network_paths, "forecast_torchscript": "NetworkForecast.forecast, torchscript",
+               "forecast_onnxruntime": "NetworkForecast.forecast, onnxruntime"})
+        print("  start-up of NetworkForecast: " + ", ".join(f"{k} {v:.2f} s" for k, v in loop["startup_s"].items()))
+    if "training" in args.parts:
+        results["training"] = training_table(bench_training(args.batches, args.repeats))
+    write_json(args.json, results)
+    return 0
+
+
+def training_table(training: dict) -> dict:
     print(f"Training Seq CNN-LSTM 1, 1 kHz, batch 64, one thread ({training['batches']} batches, median of "
           f"{training['repeats']} passes)")
     print(f"  baseline: DataLoader over torch_dataset     {training['baseline_windows_per_s_per_core']:8.1f} "
@@ -221,10 +324,7 @@ def main(argv=None) -> int:
     ratio = training["optimised_windows_per_s_per_core"] / training["baseline_windows_per_s_per_core"]
     print(f"  optimised: gather_batch from window views   {training['optimised_windows_per_s_per_core']:8.1f} "
           f"windows/s/core   x{ratio:.2f}")
-    write_json(args.json, {"torch": torch.__version__, "onnxruntime": onnxruntime.__version__,
-                           "seq_cnn_lstm1_1khz": one_khz, "in_loop_200hz": loop,
-                           "training": training})
-    return 0
+    return training
 
 
 if __name__ == "__main__":

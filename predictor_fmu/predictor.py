@@ -67,8 +67,9 @@ class PredictorSettings:
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
     nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (the faster, default; the "
                              "network is exported to ONNX at initialisation) or torchscript")
-    nn_weights: str = setting("float32", "", "nn: float32 (exact) or int8 (Dense weights quantised: faster, "
-                              "slightly less accurate; onnxruntime only)")
+    nn_weights: str = setting("float32", "", "nn: float32 (exact), int8 (Dense weights quantised; onnxruntime "
+                              "only) or rank32/rank16/rank8 (large Dense layers by their truncated SVD): faster, "
+                              "slightly less accurate")
     nn_adapt: bool = setting(False, "", "nn: fine-tune the network's head online on the observed tremor "
                              "(window-scaled checkpoints; tremor_networks.forecaster)")
     nn_adapt_rate: float = setting(0.05, "1", "nn: normalised-LMS step of the online fine-tuning, (0, 1]")

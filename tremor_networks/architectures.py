@@ -21,9 +21,12 @@ Tensors are laid out as in Keras: inputs ``(batch, input_samples, n_inputs)``, o
 Beyond the listings (``NetworkSettings``; the defaults are the thesis's):
 
 * ``output_activation='linear'`` drops the activation of the final Dense layer. With tanh
-  there, the convolutional networks collapse: Adam moves each of the 15936 weights of that
-  layer by about the learning rate per step, so its pre-activation jumps by up to 15936 x lr
-  x |input| and the tanh saturates, where its gradient vanishes.
+  there and one learning rate for every layer, the convolutional networks collapse: Adam
+  moves each of the 15936 weights of that layer by about the learning rate per step, so its
+  pre-activation jumps by up to 15936 x lr x |input| and the tanh saturates, where its
+  gradient vanishes. Training scales that layer's rate by its fan-in
+  (``TrainSettings.rate_fan_in``, ``tremor_networks.training``), and they train with the
+  listings' tanh too.
 * ``batchnorm_momentum`` (Keras's convention, 0.99 by default): the moving statistics that
   BatchNorm uses at evaluation keep 0.99 of themselves per batch, so after a hundred batches
   they are still 37 % their initial (0, 1): a short run of a convolutional network trains

@@ -55,9 +55,9 @@ def cmd_train(args) -> int:
     window = WindowSettings(input_s=args.input_s, output_s=args.output_s, stride=args.stride,
                             inputs=_channels(args.inputs), targets=(args.target,))
     network = NetworkSettings(architecture=args.architecture)
-    settings = TrainSettings(learning_rate=args.lr, max_epochs=args.epochs, batch_size=args.batch_size,
-                             patience=args.patience, gamma1=args.gamma1, gamma2=args.gamma2, seed=args.seed,
-                             device=args.device)
+    settings = TrainSettings(learning_rate=args.lr, rate_fan_in=args.rate_fan_in, max_epochs=args.epochs,
+                             batch_size=args.batch_size, patience=args.patience, gamma1=args.gamma1,
+                             gamma2=args.gamma2, seed=args.seed, device=args.device)
     # every problem of the three at once, before the record is read
     ProblemList([*window.validate(), *network.validate(), *settings.validate()]).raise_if_any("training options")
     started = time.perf_counter()
@@ -129,6 +129,8 @@ def register_commands(subparsers):
     p.add_argument("--epochs", type=positive(int), default=100, help="most epochs (default 100)")
     p.add_argument("--batch-size", type=positive(int), default=64, help="default 64")
     p.add_argument("--lr", type=positive(float), default=1e-3, help="Adam learning rate (default 0.001)")
+    p.add_argument("--rate-fan-in", type=int, default=1000, help="Dense layers with more inputs learn at lr x this / "
+                   "inputs (default 1000; 0: one rate, the thesis's, under which the convolutional networks collapse)")
     p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience in epochs (default 7)")
     p.add_argument("--gamma1", type=float, default=0.0, help="weight of the first-difference loss, eq. 2.9 (default 0)")
     p.add_argument("--gamma2", type=float, default=0.0,

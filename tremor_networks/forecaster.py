@@ -107,7 +107,8 @@ class NetworkForecast:
         adapt, adapt_rate, adapt_leak, adapt_min_rms: online fine-tuning of the head (module
             docstring): on/off, normalised-LMS step (0, 1], leak towards the base head per
             step [0, 1), the window RMS (signal unit) below which nothing is learnt.
-        weights: ``float32`` (exact) or ``int8`` Dense weights (``inference.WEIGHT_FORMATS``).
+        weights: ``float32`` (exact), ``int8`` Dense weights or ``rank32/16/8`` low-rank large Dense
+            layers (``inference.WEIGHT_FORMATS``).
 
     ``input_samples`` is the history it needs (samples); ``ready(history)`` is False, and
     the forecast zero, until that many samples have been observed.
@@ -137,7 +138,7 @@ class NetworkForecast:
                             f"checkpoint maps {list(ckpt.inputs)} to {list(ckpt.targets)}")
         if weights not in WEIGHT_FORMATS:
             problems.append(f"weights must be one of {', '.join(map(repr, WEIGHT_FORMATS))}, got {weights!r}")
-        elif weights != "float32" and engine == "torchscript":
+        elif weights == "int8" and engine == "torchscript":
             problems.append(f"weights {weights!r} need engine 'onnxruntime' (torchscript runs float32)")
         if adapt and ckpt.network.scaling != "window":
             problems.append(f"online adaptation retrains the head of a window-scaled network (scaling 'window'); "

@@ -25,6 +25,12 @@ quantisation (one scale per output channel, the activations quantised per call):
 of the bytes to read for the memory-bound Dense layers, at an accuracy cost that
 ``benchmarks/nn_inference.py`` reports.
 
+``rank32``, ``rank16``, ``rank8`` (either engine): each large Dense layer (``INT8_MIN_WEIGHTS``
+or more weights) replaced by its truncated singular-value decomposition, two Dense layers
+through that many units (``low_rank_copy``): 15936 x 100 weights become 15936 x r + r x 100,
+read per call, at the accuracy cost of the singular values left out (a trained layer's
+spectrum falls fast; ``benchmarks/nn_inference.py`` reports the cost on a trained network).
+
 Both serve exactly the ``(batch, input_samples, n_inputs)`` they were made for and compute
 the eager model's function (the tests check 1e-5). A runner's ``input`` is the float32
 buffer to fill; ``run()`` returns the ``(batch, horizon)`` float32 forecast (a buffer
@@ -39,7 +45,7 @@ from contextlib import contextmanager
 import numpy as np
 
 ENGINES = ("onnxruntime", "torchscript")
-WEIGHT_FORMATS = ("float32", "int8")
+WEIGHT_FORMATS = ("float32", "int8", "rank32", "rank16", "rank8")
 INT8_MIN_WEIGHTS = 65_536   # weights of a Dense layer worth quantising (memory-bound at batch 1)
 ONNX_OPSET = 17
 GRAPH_OPTIMISATIONS = ("disable", "basic", "extended", "all")
@@ -176,14 +182,44 @@ def int8_dense_weights(graph: bytes, min_weights: int = INT8_MIN_WEIGHTS) -> byt
         return target.read_bytes()
 
 
+def low_rank_copy(model, rank: int, min_weights: int = INT8_MIN_WEIGHTS):
+    """A copy of ``model`` (evaluation mode) in which every ``nn.Linear`` with ``min_weights``
+    or more weights and more than ``rank`` rows and columns is the product of its best rank-
+    ``rank`` approximation (truncated SVD, the singular values split evenly between the two
+    factors): ``Linear(n_in, rank, bias=False)`` then ``Linear(rank, n_out)`` with its bias."""
+    import copy
+
+    import torch
+    from torch import nn
+
+    model = copy.deepcopy(model).eval()
+    wide = [(parent, name, child) for parent in model.modules() for name, child in parent.named_children()
+            if isinstance(child, nn.Linear) and child.weight.numel() >= min_weights
+            and min(child.weight.shape) > rank]
+    for parent, name, layer in wide:
+        with torch.no_grad():
+            u, sigma, vh = torch.linalg.svd(layer.weight.double(), full_matrices=False)
+            root = sigma[:rank].sqrt()
+            first = nn.Linear(layer.in_features, rank, bias=False)
+            second = nn.Linear(rank, layer.out_features, bias=layer.bias is not None)
+            first.weight.copy_((root[:, None] * vh[:rank]).float())
+            second.weight.copy_((u[:, :rank] * root[None, :]).float())
+            if layer.bias is not None:
+                second.bias.copy_(layer.bias)
+        setattr(parent, name, nn.Sequential(first, second))
+    return model
+
+
 def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engine: str = "onnxruntime",
                  weights: str = "float32"):
     """A runner of ``model`` by ``engine`` (``ENGINES``) with ``weights`` (``WEIGHT_FORMATS``;
-    ``int8`` needs ``onnxruntime``)."""
+    ``int8`` needs ``onnxruntime``; ``rank<r>`` runs ``low_rank_copy(model, r)``)."""
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if weights not in WEIGHT_FORMATS:
         raise ValueError(f"weights must be one of {', '.join(WEIGHT_FORMATS)}, got {weights!r}")
+    if weights.startswith("rank"):
+        model, weights = low_rank_copy(model, int(weights[4:])), "float32"
     if engine == "torchscript":
         if weights != "float32":
             raise ValueError(f"weights {weights!r} need engine 'onnxruntime'; torchscript runs float32")

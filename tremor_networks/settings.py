@@ -83,6 +83,10 @@ class TrainSettings:
     """Training as section 2.4.1 (Adam, MSE, early stopping) plus eq. 2.11's weights."""
 
     learning_rate: float = setting(1e-3, "1", "Adam learning rate, (0, 1]")
+    rate_fan_in: int = setting(1000, "", "a Dense layer with more inputs than this learns at learning_rate x "
+                               "rate_fan_in / inputs (the 15936-input Dense layers of the convolutional networks "
+                               "saturate or blow up at the full rate); 0: one rate for every layer (the thesis), "
+                               "[0, 10**7]")
     max_epochs: int = setting(100, "", "most epochs, [1, 100000]")
     batch_size: int = setting(64, "", "windows per batch, [1, 65536]")
     patience: int = setting(7, "", "epochs without a lower validation loss before stopping, [1, 1000]")
@@ -101,7 +105,7 @@ class TrainSettings:
     def validate(self) -> list[str]:
         p = ProblemList()
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
-        p.check_integers(self, (("max_epochs", 1, 100_000, "epochs"), ("batch_size", 1, 65_536, "windows"),
+        p.check_integers(self, (("rate_fan_in", 0, 10**7, "inputs"), ("max_epochs", 1, 100_000, "epochs"), ("batch_size", 1, 65_536, "windows"),
                                 ("patience", 1, 1000, "epochs"), ("seed", 0, 2**32 - 1)))
         p.check_range("gamma1", self.gamma1, 0.0, 1000.0, "(-)")
         p.check_range("gamma2", self.gamma2, 0.0, 1000.0, "(-)")

@@ -2,6 +2,18 @@
 up to 100 epochs, early stopping after 7 epochs without a lower validation loss, restoring
 the best weights (Keras's ``EarlyStopping(patience=7, restore_best_weights=True)``).
 
+One departure from the thesis, on by default (``TrainSettings.rate_fan_in``; 0 restores one
+rate): a Dense layer with more inputs than ``rate_fan_in`` learns at the rate times
+``rate_fan_in / inputs``. Adam moves every weight by about the learning rate per step,
+whatever its gradient's size, and the inputs of the final Dense layer of a convolutional
+network (15936 features at 1 kHz, after a BatchNorm: order one each, and strongly correlated
+across time) add those moves up. Measured on CNN 1 at 1 kHz (subject S1, a batch of 64,
+scaled targets of standard deviation 0.28): the first Adam step at 1e-3 moves the output by
+6.9 on average, 0.43 with the scaling. With the listings' tanh there the output saturates and
+its gradient vanishes (CNN 1, 2 and the Y networks ended worse than a constant forecast); with
+a linear output the first epoch's loss is some 70 x the target's variance. Scaled, each layer's output moves by about the same amount
+per step whatever its width, and every appendix-A network trains (tanh output included).
+
 Seeded: the initial weights, the shuffling and the dropout all come from ``seed``; on the
 CPU the run is deterministic (torch's deterministic algorithms are switched on for the
 run and restored after). A GPU is used when present (``device="auto"``); GPU runs are
@@ -80,6 +92,20 @@ def _validation_loss(model, split, settings: TrainSettings, device) -> tuple[flo
     return float(total), float(mse)
 
 
+def adam_groups(model: torch.nn.Module, learning_rate: float, rate_fan_in: int) -> list[dict]:
+    """Adam's parameter groups: the trainable parameters at ``learning_rate``, those of each
+    Dense layer with more than ``rate_fan_in`` inputs at ``learning_rate x rate_fan_in /
+    inputs`` (module docstring; ``rate_fan_in = 0``: one group at ``learning_rate``)."""
+    wide = [m for m in model.modules()
+            if isinstance(m, torch.nn.Linear) and rate_fan_in and m.in_features > rate_fan_in]
+    in_wide = {id(p) for m in wide for p in m.parameters()}
+    groups = [{"params": [p for p in model.parameters() if p.requires_grad and id(p) not in in_wide],
+               "lr": learning_rate}]
+    groups += [{"params": [p for p in m.parameters() if p.requires_grad],
+                "lr": learning_rate * rate_fan_in / m.in_features} for m in wide]
+    return groups
+
+
 def check_trainable(dataset, settings: TrainSettings) -> None:
     """Every reason ``dataset`` cannot be trained on with ``settings``, at once."""
     p = ProblemList(settings.validate())
@@ -132,7 +158,7 @@ def train_network(dataset, network: NetworkSettings | None = None, settings: Tra
         torch.manual_seed(settings.seed)
         model = build_network(network, dataset.input_samples, train.inputs.shape[2], dataset.output_samples)
         model.to(device)
-        optimiser = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=settings.learning_rate)
+        optimiser = torch.optim.Adam(adam_groups(model, settings.learning_rate, settings.rate_fan_in))
         shuffle = np.random.default_rng(settings.seed)
         batches = (len(train) + settings.batch_size - 1) // settings.batch_size
         history, best_loss, best_state, best_epoch, waited = [], float("inf"), None, 0, 0

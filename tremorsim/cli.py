@@ -291,7 +291,8 @@ def cmd_nn_study(args) -> int:
     settings = StudySettings(data_dir=args.data, subjects=tuple(args.subjects or ()),
                              architectures=tuple(args.architectures or ()), rate_hz=args.rate,
                              stride=args.stride, max_epochs=args.epochs, patience=args.patience, seed=args.seed,
-                             learning_rate=args.lr, output_activation=args.output_activation,
+                             learning_rate=args.lr, rate_fan_in=args.rate_fan_in,
+                             output_activation=args.output_activation,
                              batchnorm_momentum=args.bn_momentum)
     check_records(study_cells(args.study, settings))   # every settings problem before a cluster starts
     from dask.distributed import Client, LocalCluster
@@ -334,10 +335,13 @@ def _add_nn_study_parser(nn_sub) -> None:
     p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience (default 7)")
     p.add_argument("--lr", type=positive(float), default=1e-3,
                    help="Adam learning rate of every cell but table2.4's own (default 0.001)")
+    p.add_argument("--rate-fan-in", type=int, default=1000,
+                   help="Dense layers with more inputs learn at lr x this / inputs (default 1000; 0: one rate, the "
+                   "thesis's, under which the convolutional networks collapse)")
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--output-activation", choices=("linear", "same"), default="linear",
-                   help="final Dense layer: linear (default; the convolutional networks train) or same (the "
-                   "listings' tanh, under which they collapse)")
+                   help="final Dense layer: linear (default) or same (the listings' tanh: the convolutional "
+                   "networks collapse under it at --rate-fan-in 0)")
     p.add_argument("--bn-momentum", type=float, default=0.9,
                    help="BatchNorm momentum, Keras's convention (default 0.9; the listings' 0.99 needs long runs)")
     p.add_argument("--out", default="runs/nn_studies", help="studies folder (default runs/nn_studies)")

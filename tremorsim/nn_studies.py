@@ -77,9 +77,11 @@ class StudySettings:
     patience: int = setting(7, "", "early-stopping patience, [1, 1000] epochs")
     batch_size: int = setting(64, "", "windows per batch, [1, 65536]")
     learning_rate: float = setting(1e-3, "1", "Adam learning rate of every cell but Table 2.4's own, (0, 1]")
+    rate_fan_in: int = setting(1000, "", "Dense layers with more inputs learn at the rate x rate_fan_in / inputs "
+                               "(tremor_networks.training); 0: one rate, the thesis's, [0, 10**7]")
     seed: int = setting(0, "", "training seed, [0, 2**32)")
-    output_activation: str = setting("linear", "", "final Dense layer of every network: linear (the convolutional "
-                                     "networks train) or same (the listings' tanh, under which they collapse)")
+    output_activation: str = setting("linear", "", "final Dense layer of every network: linear or same (the "
+                                     "listings' tanh: the convolutional networks collapse under it at rate_fan_in 0)")
     batchnorm_momentum: float = setting(0.9, "1", "BatchNorm momentum (Keras's convention), [0, 1): 0.9 settles "
                                         "the moving statistics in short runs; the listings' 0.99 needs long ones")
 
@@ -100,8 +102,8 @@ class StudySettings:
                 p.check_choice("architectures", name, ARCHITECTURES)
         p.check_range("rate_hz", self.rate_hz, 50.0, 5000.0, "Hz")
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
-        p.check_integers(self, (("stride", 1, 1000), ("max_epochs", 1, 100_000), ("patience", 1, 1000),
-                                ("batch_size", 1, 65_536), ("seed", 0, 2**32 - 1)))
+        p.check_integers(self, (("rate_fan_in", 0, 10**7), ("stride", 1, 1000), ("max_epochs", 1, 100_000),
+                                ("patience", 1, 1000), ("batch_size", 1, 65_536), ("seed", 0, 2**32 - 1)))
         return p
 
 
@@ -114,7 +116,8 @@ def _network_cell(s: StudySettings, subject: str, architecture: str = "seq_cnn_l
     return {"kind": "network", "record": str(Path(s.data_dir) / f"{subject}.csv"), "subject": subject,
             "rate_hz": s.rate_hz, "input_samples": input_samples, "horizon_samples": horizon_samples,
             "stride": s.stride, "inputs": list(inputs), "architecture": architecture, "activation": activation,
-            "learning_rate": learning_rate or s.learning_rate, "gamma1": gamma1, "gamma2": gamma2,
+            "learning_rate": learning_rate or s.learning_rate, "rate_fan_in": s.rate_fan_in, "gamma1": gamma1,
+            "gamma2": gamma2,
             "max_epochs": s.max_epochs, "patience": s.patience, "batch_size": s.batch_size, "seed": s.seed,
             "output_activation": s.output_activation, "batchnorm_momentum": s.batchnorm_momentum}
 
@@ -242,7 +245,8 @@ def _network_scores(cell: dict) -> dict:
         dataset, NetworkSettings(architecture=cell["architecture"], activation=cell["activation"],
                                  output_activation=cell["output_activation"],
                                  batchnorm_momentum=cell["batchnorm_momentum"]),
-        TrainSettings(learning_rate=cell["learning_rate"], max_epochs=cell["max_epochs"],
+        TrainSettings(learning_rate=cell["learning_rate"], rate_fan_in=cell["rate_fan_in"],
+                      max_epochs=cell["max_epochs"],
                       batch_size=cell["batch_size"], patience=cell["patience"], gamma1=cell["gamma1"],
                       gamma2=cell["gamma2"], seed=cell["seed"], device="cpu"), progress=False)
     test = result.checkpoint.metrics["test"]

@@ -103,3 +103,33 @@ def test_int8_weights_quantise_the_large_dense_layers_only_and_stay_close():
         NetworkForecast(checkpoint, sample_time=0.005, horizon=20, engine="torchscript", weights="int8")
     with pytest.raises(SettingsError, match="weights must be one of"):
         NetworkForecast(checkpoint, sample_time=0.005, horizon=20, weights="float16")
+
+
+def test_low_rank_weights_are_the_truncated_svd_of_the_large_dense_layers():
+    """Eckart-Young: each large layer's rank-r weight is its best rank-r approximation, the
+    error (Frobenius) the root sum of squares of the singular values left out; the small
+    layer stays as it was; both engines run that function under ``weights='rank8'``."""
+    from tremor_networks import NetworkSettings
+    from tremor_networks.architectures import build_network
+    from tremor_networks.inference import batch_runner, low_rank_copy
+
+    torch.manual_seed(0)
+    # Dense 200 -> 400 (80000 weights), 400 -> 300 (120000): large; 300 -> 20: small
+    model = build_network(NetworkSettings("mlp", output_activation="linear", mlp_units=(400, 300)), 200, 1, 20).eval()
+    low = low_rank_copy(model, 8)
+    for layer, factorised in zip(model.hidden, low.hidden):
+        first, second = factorised
+        weight = layer.weight.detach().double()
+        sigma = torch.linalg.svdvals(weight)
+        error = torch.linalg.matrix_norm((second.weight @ first.weight).detach().double() - weight)
+        assert float(error) == pytest.approx(float(torch.sqrt((sigma[8:] ** 2).sum())), rel=1e-4)
+        assert torch.equal(second.bias, layer.bias)
+    assert torch.equal(low.out.weight, model.out.weight)
+    x = np.random.default_rng(0).uniform(0, 1, (1, 200, 1)).astype(np.float32)
+    with torch.no_grad():
+        want = low(torch.from_numpy(x)).numpy()
+        assert not np.allclose(want, model(torch.from_numpy(x)).numpy(), atol=1e-3)
+    for engine in ("onnxruntime", "torchscript"):
+        runner = batch_runner(model, 200, 1, engine=engine, weights="rank8")
+        runner.input[:] = x
+        assert_allclose(runner.run(), want, atol=1e-5)

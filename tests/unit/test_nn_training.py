@@ -198,3 +198,59 @@ def test_trained_checkpoint_serves_in_the_loop(trained, dataset, tmp_path):
         history.push([0.0, value])
     want = dataset.scaler.inverse("angle_fe", predict(trained.model, split.inputs[5:6])[0])
     assert_allclose(backend.forecast(history)[:, 1], want, rtol=0, atol=1e-5)
+
+
+# The convolutional networks at the thesis's 1 kHz: their final Dense layer reads 15936
+# features (CNN 1: 498 x 32). A 12 s subject of FE angle alone, every 20th window (329 for
+# training). Measured: test MSE over the constant forecast's 0.33 (CNN 1, 3 epochs), 0.83
+# (CNN 2), 0.32 (Y CNN-LSTM 1), 0.50 (Y CNN-LSTM 2, 4 epochs); at one rate 7.2, 7.9, 3.3, 4.3.
+@pytest.fixture(scope="module")
+def dataset_1khz(tmp_path_factory):
+    from tremor_data import PreprocessSettings, load_record, preprocess
+    from tremor_data.dataset import TremorDataset, WindowSettings
+    from tremor_data.synthetic import default_subject, write_subject
+
+    path, _ = write_subject(replace(default_subject("S1"), duration_s=12.0), tmp_path_factory.mktemp("nn_1khz"))
+    return TremorDataset(preprocess(load_record(path), PreprocessSettings(rate_hz=1000.0)),
+                         WindowSettings(stride=20, inputs=("angle_fe",), targets=("angle_fe",)))
+
+
+def _test_mse_over_constant(result, dataset) -> float:
+    """Test MSE of ``result``'s model over that of the constant forecast (the training mean)."""
+    test, train = dataset.split("test"), dataset.split("train")
+    mse = np.mean((predict(result.model, test.inputs) - test.targets[..., 0]) ** 2)
+    return float(mse / np.mean((test.targets[..., 0] - train.targets[..., 0].mean()) ** 2))
+
+
+def test_wide_dense_layers_learn_at_a_rate_scaled_by_their_fan_in():
+    from tremor_networks.architectures import build_network
+    from tremor_networks.training import adam_groups
+
+    model = build_network(NetworkSettings("cnn1"), 1000, 3, 100)
+    assert model.out.in_features == 15936
+    groups = adam_groups(model, 1e-3, 1000)
+    assert [g["lr"] for g in groups] == [1e-3, pytest.approx(1e-3 * 1000 / 15936)]
+    assert {id(p) for p in groups[1]["params"]} == {id(model.out.weight), id(model.out.bias)}
+    every = [p for p in model.parameters() if p.requires_grad]
+    assert sorted(id(p) for g in groups for p in g["params"]) == sorted(id(p) for p in every)
+    one = adam_groups(model, 1e-3, 0)
+    assert len(one) == 1 and len(one[0]["params"]) == len(every)
+
+
+def test_cnn1_at_1_khz_with_the_listings_tanh_output_trains_and_collapses_at_one_rate(dataset_1khz):
+    """A collapsed network ends worse than a constant forecast: so does CNN 1 when every
+    layer learns at one rate (the thesis's training), not when the wide Dense layer's rate
+    is scaled by its fan-in (the default)."""
+    settings = NetworkSettings("cnn1", batchnorm_momentum=0.9)
+    trained = train_network(dataset_1khz, settings, replace(TINY, max_epochs=3), progress=False)
+    assert trained.model.out.in_features == 498 * 32   # (1000 - 4) // 2 steps x 32 filters
+    assert _test_mse_over_constant(trained, dataset_1khz) < 0.5
+    collapsed = train_network(dataset_1khz, settings, replace(TINY, max_epochs=3, rate_fan_in=0), progress=False)
+    assert _test_mse_over_constant(collapsed, dataset_1khz) > 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("architecture", ["cnn2", "y_cnn_lstm1", "y_cnn_lstm2"])
+def test_the_other_convolutional_networks_beat_a_constant_forecast_at_1_khz(dataset_1khz, architecture):
+    result = train_network(dataset_1khz, NetworkSettings(architecture, batchnorm_momentum=0.9), TINY, progress=False)
+    assert _test_mse_over_constant(result, dataset_1khz) < 1.0
