@@ -187,6 +187,8 @@ def cmd_demo(args) -> int:
                             DEFAULT_STOP_TIME if args.stop_time is None else args.stop_time, args.loop, args.jobs)
     result = run_demo(settings, progress=not args.quiet, log=_study_log(args))
     print(result.table)
+    if result.predictors:
+        print(f"\n{result.predictors}\n(tremor-band RMS in deg; also {settings.out_dir / 'predictors.md'} and .csv)")
     print(f"\nreport: {result.report} and {result.html} (one page, figures inside)")
     return 0
 

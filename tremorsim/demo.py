@@ -16,6 +16,7 @@ be a folder an earlier demo wrote, or empty), so no stale run or figure survives
 """
 from __future__ import annotations
 
+import csv
 import math
 import os
 import shutil
@@ -147,6 +148,7 @@ class DemoResult:
     run_dirs: dict[str, dict[str, Path]]   # tremor -> run label -> run folder
     metrics: dict[str, dict[str, object]] = field(default_factory=dict)   # tremor -> label -> RunMetrics
     spread: dict[str, dict[str, Spread]] = field(default_factory=dict)    # label -> "RUD"/"FE" -> ratio spread
+    predictors: str = ""   # predictors.md: band RMS per tremor of MPC alone and with each predictor (Markdown)
 
 
 def check_record(record: Path | None) -> None:
@@ -240,11 +242,18 @@ def run_demo(settings: DemoSettings = DemoSettings(), progress: bool = True, log
             for row in per.values():
                 add_suppression(row, per[baseline], label)
     spread = ratio_spread(metrics)
-    from tremorsim.demo_report import spread_table, write_demo_report
+    from tremorsim.demo_report import (PREDICTOR_HEADER, predictor_markdown, predictor_rows, spread_table,
+                                       write_demo_report)
 
     report, page = write_demo_report(settings, sources, metrics, data, spread)
+    predictors = predictor_rows(metrics)
+    predictor_table = predictor_markdown(predictors) if predictors else ""
+    if predictors:
+        (out_dir / "predictors.md").write_text(predictor_table + "\n")
+        with open(out_dir / "predictors.csv", "w", newline="") as f:
+            csv.writer(f).writerows((PREDICTOR_HEADER, *predictors))
     run_dirs = {t: {label: out_dir / t / label for label, _ in rows} for t in sources}
-    return DemoResult(report, page, spread_table(spread), run_dirs, metrics, spread)
+    return DemoResult(report, page, spread_table(spread), run_dirs, metrics, spread, predictor_table)
 
 
 def ratio_spread(metrics: dict[str, dict[str, object]], baseline: str = "gravity FF") -> dict[str, dict[str, Spread]]:

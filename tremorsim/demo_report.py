@@ -42,6 +42,51 @@ def spread_table(spread: dict) -> str:
     return "\n".join(lines + [" | ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows])
 
 
+PREDICTOR_COLUMNS = ("mpc", "mpc_hold", "mpc_bmflc", "mpc_network", "mpc_oracle")
+PREDICTOR_HEADER = ("tremor", "loop", "axis", "MPC alone", "+ hold", "+ BMFLC", "+ network", "+ oracle",
+                    "gap closed by BMFLC", "gap closed by network")
+
+
+def gap_closed(hold: float, predictor: float, oracle: float) -> float:
+    """The share of the hold-to-oracle gap a predictor closes: 1 at the oracle, 0 at hold,
+    below 0 worse than hold; NaN where hold and oracle tie (no gap to close)."""
+    gap = hold - oracle
+    return (hold - predictor) / gap if abs(gap) > 1e-9 * max(abs(hold), 1e-300) else math.nan
+
+
+def predictor_rows(metrics: dict) -> tuple:
+    """One row per tremor, loop (ideal, measured: whichever ran) and axis the tremor drives:
+    the tremor-band RMS of the wrist angle (deg) of MPC alone and with each predictor, and
+    the share of the hold-to-oracle gap BMFLC and the network close (``gap_closed``)."""
+    rows = []
+    for tremor, per in metrics.items():
+        for loop, prefix in (("ideal", ""), ("measured", "measured_")):
+            labels = [prefix + lab for lab in PREDICTOR_COLUMNS]
+            if not all(lab in per for lab in labels):
+                continue
+            driven = per[labels[0]].tremor_axes or (True, True)
+            for i, axis in enumerate(AXES):
+                if not driven[i]:
+                    continue
+                band = [per[lab].tremor_band_rms[i] for lab in labels]
+                shares = [gap_closed(band[1], band[k], band[4]) for k in (2, 3)]
+                rows.append((tremor, loop, axis.upper(), *(f"{math.degrees(v):.4f}" for v in band),
+                             *("-" if math.isnan(v) else f"{100 * v:.0f} %" for v in shares)))
+    return tuple(rows)
+
+
+def predictor_markdown(rows: tuple) -> str:
+    """``predictor_rows`` as a Markdown table (the demo's ``predictors.md`` and console)."""
+    lines = ["| " + " | ".join(PREDICTOR_HEADER) + " |", "|" + "---|" * len(PREDICTOR_HEADER)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+PREDICTOR_CAPTION = ("Tremor-band RMS of the wrist angle (deg) per tremor and axis, MPC alone and fed each "
+                     "predictor's forecast; the gap closed is the share of the distance from MPC + hold to "
+                     "MPC + oracle that a predictor covers (100 %: the oracle, 0 %: hold, below 0: worse than "
+                     "hold).")
+
+
 def _tremor_rows(sources: dict, metrics: dict) -> tuple:
     """One row per tremor: what it is, its frequency and amplitude, the axes it drives, the
     tremor-band RMS it causes under gravity feed-forward only, and whether the network saw it."""
@@ -135,6 +180,10 @@ def write_demo_report(settings, sources: dict, metrics: dict, data: dict, spread
             Table(("run", "FE ratio vs gravity FF", "RUD ratio vs gravity FF"),
                   tuple((_label(lab), s["FE"].text(), s["RUD"].text()) for lab, s in spread.items()
                         if lab != "gravity_ff")))
+    predictors = predictor_rows(metrics)
+    if predictors:
+        doc.add(Heading("The predictors in the loop, per tremor"), Paragraph(PREDICTOR_CAPTION),
+                Table(PREDICTOR_HEADER, predictors))
     fe_ratios = {_label(lab): s["FE"].values for lab, s in spread.items() if lab != "gravity_ff" and s["FE"].n}
     doc.add(Figure(report_figures.suppression_spread(fe_ratios, out / "suppression.png"), "FE suppression per "
                    "tremor: a dot per tremor, the bar the mean, the line one standard deviation either side.",
@@ -183,4 +232,4 @@ def write_demo_report(settings, sources: dict, metrics: dict, data: dict, spread
     return write_document(doc, out)
 
 
-__all__ = ["spread_table", "write_demo_report"]
+__all__ = ["gap_closed", "predictor_markdown", "predictor_rows", "spread_table", "write_demo_report"]

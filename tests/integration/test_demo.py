@@ -95,3 +95,26 @@ def test_mean_and_spread_leave_out_the_tremors_without_that_axis():
     assert spread["FE"].n == 3 and math.isclose(spread["FE"].mean, 0.2) and math.isclose(spread["FE"].sd, 0.1)
     assert spread["RUD"].values == {"harmonic": 0.5} and spread["RUD"].text() == "0.500 (harmonic only)"
     assert Spread({}).text() == "-"
+
+
+def test_the_predictor_table_is_the_band_rms_of_each_run(demo):
+    from tremorsim.demo_report import gap_closed
+
+    table = (demo.report.parent / "predictors.md").read_text()
+    assert table.strip() == demo.predictors.strip() and "## The predictors in the loop, per tremor" in \
+        demo.report.read_text()
+    rows = [line.strip("|").split("|") for line in table.splitlines()[2:]]
+    assert [(r[0].strip(), r[1].strip(), r[2].strip()) for r in rows] == [("S1", "ideal", "FE")]  # RUD not driven
+    band = {label: math.degrees(demo.metrics["S1"][label].tremor_band_rms[1])
+            for label in ("mpc", "mpc_hold", "mpc_bmflc", "mpc_network", "mpc_oracle")}
+    assert [float(c) for c in rows[0][3:8]] == pytest.approx(list(band.values()), abs=1e-4)
+    share = gap_closed(band["mpc_hold"], band["mpc_network"], band["mpc_oracle"])
+    assert rows[0][9].strip() == f"{100 * share:.0f} %"
+
+
+def test_the_gap_closed_is_one_at_the_oracle_zero_at_hold():
+    from tremorsim.demo_report import gap_closed
+
+    assert gap_closed(2.0, 1.0, 1.0) == 1.0 and gap_closed(2.0, 2.0, 1.0) == 0.0
+    assert gap_closed(2.0, 1.5, 1.0) == 0.5 and gap_closed(2.0, 3.0, 1.0) == -1.0
+    assert math.isnan(gap_closed(1.0, 0.5, 1.0))
