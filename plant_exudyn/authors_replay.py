@@ -20,6 +20,16 @@ Two checks per run and wrist kinematics:
 * inverse dynamics: on each recorded 2 ms interval, the generalized force our analytic
   model needs for the recorded motion (accelerations from the recorded rates, state at the
   interval's midpoint) minus the one the recorded inputs give: its RMS per axis (N*m).
+
+Their records do not keep the split constraint exactly: their generated constraint-derivative
+term is twice the exact one, so their supination drifts off ``sup(dev, flex)`` (by up to
+2 mrad; ``supination_drift_rms``). We do not copy that. To tell that drift from a model
+difference, the split-wrist row also gives the inverse-dynamics residual on their recorded
+supination (``torque_rms_recorded_sup``): the open tree with ``sup`` as a coordinate of its
+own (``FreeSupinationTree``), at the recorded ``dev, sup, flex`` (and ``w1..w6``), projected on
+the null space of the constraints' Jacobian there. The projection removes every force along
+the constraints (their Lagrange multipliers and any constraint stabilisation), so what is
+left is the rigid-body physics of the two models, not the kinematic drift.
 """
 from __future__ import annotations
 
@@ -29,6 +39,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from wrist_model.hand import HandModel
+from wrist_model.tawe import EXO_DAMPING, attach_jacobian
+from wrist_model.tawe_dynamics import OpenTree, exo_bodies
+from wrist_model.wrist_kinematics import WristKinematics
 
 FOREARM_RUNS = ("arm_no_trem",)
 TAWE_RUNS = ("tawe_traj_track_no_trem", "zero_track_TAWE_MPC", "zero_track_TAWE_PD", "zero_track_bmflc")
@@ -68,6 +83,8 @@ class RunResult:
     replay: dict = field(default_factory=dict)     # horizon -> (median [rud, fe], worst [rud, fe]) rad
     torque_rms: np.ndarray = None                  # N*m per axis
     input_rms: np.ndarray = None                   # N*m per axis (the recorded wrist-side inputs)
+    torque_rms_recorded_sup: np.ndarray = None     # N*m per axis, split wrist only (see the module docstring)
+    supination_drift_rms: float = math.nan         # rad: recorded sup minus sup(dev, flex), split wrist only
     windows: int = 0
 
 
@@ -172,6 +189,111 @@ def inverse_dynamics_residual(run: Run, kinematics: str, gravity: float, stride:
     return np.array(residual), np.array(applied)
 
 
+@dataclass(frozen=True)
+class FreeSupinationTree(OpenTree):
+    """The authors' open tree with the supination as a coordinate of its own:
+    ``theta = [dev, sup, flex]``, then ``w1..w6`` with the exoskeleton (rad). The hand turns
+    about the wrist joint centre by ``R_FW Rz(dev) Ry(sup) Rx(flex)``; the split constraint
+    and the TAWE closure are left to ``constraint_jacobian``."""
+
+    hand: HandModel
+    gravity: tuple[float, float, float]
+    with_exoskeleton: bool
+
+    def _hand_motion(self, theta):
+        dev, sup, flex = (float(a) for a in theta[:3])
+        R = self.hand.R_FW @ self.hand.wrist.rotation((dev, flex), sup=sup)
+        return R, self.hand.R_FW @ WristKinematics.euler_axes(dev, sup)[0]
+
+    def bodies(self, theta):
+        """The hand, then the exo links: (mass, inertia about the COM in F, J_v, J_omega,
+        COM position), the Jacobians 3x3 or 3x9."""
+        theta = np.asarray(theta, dtype=float)
+        R, axes = self._hand_motion(theta)
+        J_omega = np.zeros((3, len(theta)))
+        J_omega[:, :3] = axes
+        r = R @ self.hand.com_E
+        bodies = [(self.hand.mass, R @ self.hand.inertia_E @ R.T, np.cross(J_omega.T, r).T, J_omega,
+                   self.hand.p_W + r)]
+        if self.with_exoskeleton:
+            bodies += exo_bodies(theta[3:], 3)
+        return bodies
+
+    def body_torque_forces(self, theta, tau) -> np.ndarray:
+        """Generalized forces of the body torques ``tau = [about the base z axis, about the
+        hand's x axis]`` (N*m)."""
+        R, axes = self._hand_motion(theta)
+        torque = self.hand.R_FW[:, 2] * tau[0] + R[:, 0] * tau[1]
+        forces = np.zeros(len(theta))
+        forces[:3] = axes.T @ torque
+        return forces
+
+    def projected_residual(self, theta, dtheta, ddtheta, body_torques, actuator_torques=None,
+                           wrist_damping: float = 0.1, exo_damping: float = EXO_DAMPING) -> np.ndarray:
+        """``N^T (M theta'' + c + D theta' - gravity - applied)`` (N*m, 2) with N the null
+        space of ``constraint_jacobian(theta)`` in coordinates along dev and flex: the
+        generalized force along the constrained motion that the applied torques (body
+        torques on the hand; actuator torques at w1, w2) leave unexplained. D: viscous
+        damping on the three Euler rates and the exo joints (N*m*s/rad)."""
+        theta, dtheta = np.asarray(theta, float), np.asarray(dtheta, float)
+        bodies = self.bodies(theta)
+        damping = np.full(len(theta), exo_damping)
+        damping[:3] = wrist_damping
+        unbalanced = (self.mass_matrix(theta, bodies) @ np.asarray(ddtheta, float) + self.coriolis(theta, dtheta)
+                      + damping * dtheta - self.gravity_forces(theta, bodies)
+                      - self.body_torque_forces(theta, body_torques))
+        if actuator_torques is not None:
+            unbalanced[3:5] -= np.asarray(actuator_torques, float)
+        return self.constrained_directions(theta).T @ unbalanced
+
+    def constrained_directions(self, theta) -> np.ndarray:
+        """N (3x2 or 9x2): the null space of ``constraint_jacobian(theta)``, the columns the
+        rates of unit dev' and of unit flex'."""
+        from scipy.linalg import null_space
+
+        N = null_space(self.constraint_jacobian(theta))
+        return N @ np.linalg.inv(N[[0, 2]])
+
+    def constraint_jacobian(self, theta) -> np.ndarray:
+        """Rows: the split constraint's gradient, then (with the exoskeleton) the closure
+        frame's velocity and angular velocity, exo side minus hand side (1x3 or 7x9)."""
+        theta = np.asarray(theta, dtype=float)
+        G = np.zeros((7 if self.with_exoskeleton else 1, len(theta)))
+        G[0, :3] = WristKinematics.split_constraint_gradient(*theta[:3])
+        if self.with_exoskeleton:
+            R, axes = self._hand_motion(theta)
+            lever = R @ self.hand.dorsum_p_E
+            G[1:, :3] = -np.vstack([np.cross(axes.T, lever).T, axes])
+            G[1:, 3:] = attach_jacobian(theta[3:])
+        return G
+
+
+def recorded_supination_residual(run: Run, gravity: float, stride: int) -> np.ndarray:
+    """Per recorded interval (every ``stride``-th): the inverse-dynamics residual on the
+    recorded ``dev, sup, flex`` (and ``w``), projected on the constraints' null space and
+    expressed along dev and flex (N*m, (n, 2)); see the module docstring."""
+    from wrist_model.hand import hand_preset
+
+    tree = FreeSupinationTree(hand_preset("cad", "split"), (0.0, 0.0, -gravity), run.with_exoskeleton)
+    n = run.states.shape[1] // 2
+    order = [0, 2, 1] + list(range(3, n))      # their [dev, flex, sup, w..] -> [dev, sup, flex, w..]
+    theta_all, rate_all = run.states[:, :n][:, order], run.states[:, n:][:, order]
+    h = run.step
+    residual = []
+    for k in range(0, len(run.states) - 1, stride):
+        u = run.inputs[k]
+        residual.append(tree.projected_residual(
+            0.5 * (theta_all[k] + theta_all[k + 1]), 0.5 * (rate_all[k] + rate_all[k + 1]),
+            (rate_all[k + 1] - rate_all[k]) / h, u[:2], u[2:4] if run.with_exoskeleton else None))
+    return np.array(residual)
+
+
+def supination_drift(run: Run) -> np.ndarray:
+    """Recorded supination minus the split constraint's ``sup(dev, flex)`` per record (rad)."""
+    split = WristKinematics("split")
+    return run.states[:, 2] - np.array([split.supination(q) for q in run.q])
+
+
 def validate_run(run: Run, kinematics: str, gravity: float, windows: int, stride: int) -> RunResult:
     errors = replay_windows(run, kinematics, gravity, windows)
     residual, applied = inverse_dynamics_residual(run, kinematics, gravity, stride)
@@ -180,13 +302,18 @@ def validate_run(run: Run, kinematics: str, gravity: float, windows: int, stride
         result.replay[h] = (np.median(e, axis=0), e.max(axis=0))
     result.torque_rms = np.sqrt(np.mean(residual ** 2, axis=0))
     result.input_rms = np.sqrt(np.mean(applied ** 2, axis=0))
+    if kinematics == "split":
+        recorded = recorded_supination_residual(run, gravity, stride)
+        result.torque_rms_recorded_sup = np.sqrt(np.mean(recorded ** 2, axis=0))
+        result.supination_drift_rms = float(np.sqrt(np.mean(supination_drift(run) ** 2)))
     return result
 
 
 def format_results(results: list[RunResult]) -> str:
     """The residual tables: one row per run and kinematics."""
     head = ["run", "wrist"] + [f"{h:g} s median / worst (rad) RUD | FE" for h in HORIZONS] + \
-           ["inv. dyn. RMS (N*m) RUD | FE", "input RMS RUD | FE"]
+           ["inv. dyn. RMS (N*m) RUD | FE", "on their recorded sup RUD | FE", "their sup drift RMS (rad)",
+            "input RMS RUD | FE"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         cells = [r.run, r.kinematics]
@@ -194,6 +321,11 @@ def format_results(results: list[RunResult]) -> str:
             median, worst = r.replay[h]
             cells.append(f"{median[0]:.1e} / {worst[0]:.1e} | {median[1]:.1e} / {worst[1]:.1e}")
         cells.append(f"{r.torque_rms[0]:.2e} | {r.torque_rms[1]:.2e}")
+        if r.torque_rms_recorded_sup is None:
+            cells += ["- | -", "-"]
+        else:
+            cells.append(f"{r.torque_rms_recorded_sup[0]:.2e} | {r.torque_rms_recorded_sup[1]:.2e}")
+            cells.append(f"{r.supination_drift_rms:.1e}")
         cells.append(f"{r.input_rms[0]:.3f} | {r.input_rms[1]:.3f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -375,11 +375,13 @@ class WristPlantSimulator:
         middle of the next ``span`` (s)."""
         hd, kin = self._handles, self.hand.wrist
         data = hd.mbs.systemData
-        p, dp = np.asarray(data.GetODE2Coordinates()[:2]), np.asarray(data.GetODE2Coordinates_t()[:2])
-        _, _, Phi = kin.euler_map(p + 0.5 * span * dp)   # Euler rates (dev, sup, flex) per p'
-        d_rud, d_fe, d_sup = self.settings.wrist_damping
-        damping = np.zeros((len(data.GetODE2Coordinates()),) * 2)
-        damping[:2, :2] = Phi.T @ (np.array([d_rud, d_sup, d_fe])[:, None] * Phi)
+        p, dp = data.GetODE2Coordinates(), data.GetODE2Coordinates_t()
+        # Phi's columns: Euler rates (dev, sup, flex) per unit a', b'
+        _, _, _, columns = kin.euler_map_scalars((p[0] + 0.5 * span * dp[0], p[1] + 0.5 * span * dp[1]))
+        d = (self.settings.damping_rud, self.settings.damping_sup, self.settings.damping_fe)
+        damping = np.zeros((len(p),) * 2)
+        for i, j in ((0, 0), (0, 1), (1, 1)):
+            damping[i, j] = damping[j, i] = sum(d[k] * columns[i][k] * columns[j][k] for k in range(3))
         hd.mbs.SetObjectParameter(hd.damper, "dampingMatrix", damping)
         hd.mbs.SetLoadParameter(hd.torque_loads[0], "loadVector", list(self.hand.R_FW[:, 2] * float(wrist[0])))
         hd.mbs.SetLoadParameter(hd.torque_loads[1], "loadVector", [float(wrist[1]), 0.0, 0.0])

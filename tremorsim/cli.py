@@ -225,6 +225,13 @@ def cmd_robustness(args) -> int:
                                          log=_study_log(args), loop=args.loop, actuator=args.actuator))
 
 
+def cmd_wrist_comparison(args) -> int:
+    from tremorsim.studies import wrist_comparison
+
+    return _print_study(wrist_comparison(Path(args.out), tuple(args.scenarios), args.stop_time, args.jobs,
+                                         log=_study_log(args)))
+
+
 def cmd_measured_loop(args) -> int:
     from tremorsim.demo import replay_overrides, tremor_record
     from tremorsim.measured_studies import ideal_vs_measured
@@ -362,6 +369,7 @@ def _add_run_length_and_quiet(p: argparse.ArgumentParser) -> None:
 
 def make_parser() -> argparse.ArgumentParser:
     from tremorsim.demo import DEFAULT_JOBS, DEFAULT_TREMORS
+    from tremorsim.studies import WRIST_COMPARISON_SCENARIOS
     from wrist_model.hand import HAND_PRESETS
 
     parser = argparse.ArgumentParser(
@@ -491,6 +499,18 @@ def make_parser() -> argparse.ArgumentParser:
                    "applied as it is)")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_robustness)
+
+    p = sub.add_parser("wrist-comparison", help="the thesis's headline scenarios with plant and MPC model on the "
+                       "serial wrist and on the authors' split wrist, side by side (table, figure)",
+                       epilog="examples:\n  tremorsim wrist-comparison --jobs 2\n"
+                       "  tremorsim wrist-comparison --scenarios posture_tremor_mpc mpc_tracking --stop-time 5",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/wrist_comparison", help="folder (default runs/wrist_comparison)")
+    p.add_argument("--scenarios", nargs="+", default=list(WRIST_COMPARISON_SCENARIOS),
+                   help="shipped scenarios (default: the thesis's headline scenarios, Figs. 3.4-3.15)")
+    p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
+    _add_run_length_and_quiet(p)
+    p.set_defaults(func=cmd_wrist_comparison)
 
     p = sub.add_parser("measured-loop", help="the posture comparison (PD, MPC, MPC + hold / BMFLC / network / "
                        "oracle) in the ideal and the measured loop (sensors, estimator, actuator), per tremor",

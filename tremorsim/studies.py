@@ -2,7 +2,8 @@
 (``tremorsim delay-sweep``) and the real-tremor comparison of BMFLC against
 the network over subjects (``tremorsim real-tremor``, thesis Fig. 3.17), and the light and
 heavy hands under a controller that keeps the mannequin model (``tremorsim robustness``,
-thesis Fig. 3.14)."""
+thesis Fig. 3.14), and the thesis's headline scenarios on the authors' split wrist against
+the serial wrist (``tremorsim wrist-comparison``)."""
 from __future__ import annotations
 
 import math
@@ -277,3 +278,97 @@ def _plot_robustness(tracking: dict, with_tremor: dict, predictor: str, path: Pa
         ax.set_ylabel("deg")
         ax.grid(alpha=0.3, axis="y")
     return _save_figure(fig, axes, "Robustness: the plant's hand changed, the MPC keeps the mannequin model", path)
+
+
+# the thesis's headline scenarios (Figs. 3.4-3.15), ideal information
+WRIST_COMPARISON_SCENARIOS = (
+    "mpc_tracking", "tawe_tracking", "tracking_tremor_mpc", "tracking_tremor_mpc_bmflc", "tracking_user_intent",
+    "tracking_tremor_user_intent_bmflc", "robustness_mannequin", "robustness_p5_female", "robustness_p95_male",
+    "posture_tremor_gravity_ff", "posture_tremor_pd", "posture_tremor_mpc", "posture_tremor_mpc_hold",
+    "posture_tremor_mpc_naive_bmflc", "posture_tremor_mpc_bmflc", "posture_tremor_mpc_network",
+    "posture_tremor_mpc_oracle", "tawe_posture_tremor_gravity_ff", "tawe_posture_tremor_mpc",
+    "tawe_posture_tremor_mpc_bmflc")
+WRISTS = ("serial", "split")
+
+
+@dataclass(frozen=True)
+class WristComparison:
+    metrics: dict                 # (scenario, wrist) -> RunMetrics
+    figure: Path
+    table: str
+
+
+def wrist_comparison(out_dir: Path, scenarios=WRIST_COMPARISON_SCENARIOS, stop_time: float | None = None,
+                     jobs: int = 1, log=print) -> WristComparison:
+    """Each of ``scenarios`` twice: plant and controller model on the serial wrist (the
+    model before the authors' split wrist), then on the split wrist (the default). Writes
+    ``wrist_comparison.md`` and ``wrist_comparison.png`` into ``out_dir``."""
+    from tremorsim.run import run_many
+
+    out_dir = Path(out_dir)
+    common = {} if stop_time is None else {"stop_time": stop_time}
+    runs = {(scenario, wrist): (scenario, out_dir / wrist / scenario,
+                                {**common, "plant.wrist_kinematics": wrist,
+                                 "controller.nominal_wrist_kinematics": wrist})
+            for scenario in scenarios for wrist in WRISTS}
+    log(f"{len(runs)} runs: {len(scenarios)} scenarios x {len(WRISTS)} wrists"
+        + (f", {jobs} at a time" if jobs > 1 else ""))
+    metrics = {key: result[0] for key, result in run_many(runs, jobs, False, log).items()}
+    deg = math.degrees
+
+    def pair(values, scale=deg, fmt="{:.3f}"):
+        return "-" if values is None else " / ".join(fmt.format(scale(v)) for v in values)
+
+    def change(before, after):
+        if before is None or after is None:
+            return "-"
+        return " / ".join(f"{(a / b - 1) * 100:+.0f} %" if b > 0 else "-" for a, b in zip(after, before))
+
+    lines = [f"Serial wrist (before) against the authors' split wrist (after), plant and MPC model alike; "
+             f"ideal information. Degrees and N*m, RUD / FE, after the first second"
+             f"{'' if stop_time is None else f', {stop_time:g} s runs'}.", "",
+             "| scenario | tracking RMS serial | split | change | tremor-band RMS serial | split | change "
+             "| torque RMS serial | split |", "|---|---|---|---|---|---|---|---|---|"]
+    for scenario in scenarios:
+        a, b = metrics[(scenario, "serial")], metrics[(scenario, "split")]
+        lines.append(f"| {scenario} | {pair(a.tracking_rms)} | {pair(b.tracking_rms)} "
+                     f"| {change(a.tracking_rms, b.tracking_rms)} "
+                     f"| {pair(a.tremor_band_rms)} | {pair(b.tremor_band_rms)} "
+                     f"| {change(a.tremor_band_rms, b.tremor_band_rms)} "
+                     f"| {pair(a.torque_rms, float)} | {pair(b.torque_rms, float)} |")
+    table = "\n".join(lines)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "wrist_comparison.md").write_text(table + "\n")
+    figure = _plot_wrist_comparison(scenarios, metrics, out_dir / "wrist_comparison.png")
+    return WristComparison(metrics, figure, table)
+
+
+def _plot_wrist_comparison(scenarios, metrics: dict, path: Path) -> Path:
+    """Per scenario: its headline angle metric (tremor-band RMS where it has a tremor,
+    else tracking RMS), FE and RUD, serial against split."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    def headline(m):
+        return m.tremor_band_rms if m.tremor_band_rms is not None else m.tracking_rms
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 0.32 * len(scenarios) + 1.5), sharey=True)
+    y = np.arange(len(scenarios))
+    for axis, (ax, name) in enumerate(zip(axes, ("RUD", "FE"))):
+        for offset, wrist, color in ((-0.2, "serial", "tab:gray"), (0.2, "split", "tab:blue")):
+            ax.barh(y + offset, [math.degrees(headline(metrics[(s, wrist)])[axis]) for s in scenarios], 0.4,
+                    color=color, label=wrist)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"{name}: tremor-band RMS, or tracking RMS without tremor (deg)")
+    axes[0].set_yticks(y, scenarios, fontsize=8)
+    axes[0].invert_yaxis()
+    axes[1].legend(loc="lower right")
+    fig.suptitle("The thesis's scenarios on the serial and on the authors' split wrist")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -106,15 +106,21 @@ def exo_axes(frames) -> tuple[np.ndarray, np.ndarray]:
             np.array([p for p, _ in frames]))
 
 
-def closure_jacobian(hand: HandModel, q, w) -> tuple[np.ndarray, np.ndarray]:
-    """(J_q 6x2, J_w 6x6), analytic: the closure frame's velocity (3 rows, m/s) and angular
-    velocity (3 rows, rad/s) in the forearm frame, exo side minus hand side, per unit joint
-    rate. The loop stays closed for ``J_q q' + J_w w' = 0``."""
+def attach_jacobian(w) -> np.ndarray:
+    """(6x6): velocity (3 rows, m/s) and angular velocity (3 rows, rad/s) in the forearm
+    frame of the exo's closure point per unit joint rate ``w'``, analytic."""
     frames = exo_frames(w)
     p_attach, R_attach = frames[-1]
     point = p_attach + R_attach @ ATTACH_POINT
     axes, origins = exo_axes(frames)
-    J_w = np.vstack([np.cross(axes, point - origins).T, axes.T])
+    return np.vstack([np.cross(axes, point - origins).T, axes.T])
+
+
+def closure_jacobian(hand: HandModel, q, w) -> tuple[np.ndarray, np.ndarray]:
+    """(J_q 6x2, J_w 6x6), analytic: the closure frame's velocity (3 rows, m/s) and angular
+    velocity (3 rows, rad/s) in the forearm frame, exo side minus hand side, per unit joint
+    rate. The loop stays closed for ``J_q q' + J_w w' = 0``."""
+    J_w = attach_jacobian(w)
     p_dorsum, _ = hand.dorsum_pose(q)
     hand_axes = hand.axes(q).T
     J_q = -np.vstack([np.cross(hand_axes, p_dorsum - hand.p_W).T, hand_axes.T])

@@ -26,8 +26,60 @@ from wrist_model.hand import DEFAULT_GRAVITY, HandModel
 from wrist_model.tawe import EXO_DAMPING, TAWE_JOINTS, closure_jacobian, exo_axes, exo_frames
 
 
+def exo_bodies(w, lead: int) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The TAWE links as bodies of an open tree whose coordinates are ``lead`` others
+    followed by ``w1..w6``: (mass, inertia about the COM in F, J_v 3xn, J_omega 3xn, COM
+    position), n = lead + 6."""
+    frames = exo_frames(w)
+    axes, origins = exo_axes(frames)
+    bodies = []
+    for k, (joint, (p, R)) in enumerate(zip(TAWE_JOINTS, frames)):
+        com = p + R @ joint.com
+        J_v, J_omega = np.zeros((3, lead + 6)), np.zeros((3, lead + 6))
+        # a serial chain: every joint up to k moves link k
+        J_v[:, lead:lead + k + 1] = np.cross(axes[:k + 1], com - origins[:k + 1]).T
+        J_omega[:, lead:lead + k + 1] = axes[:k + 1].T
+        bodies.append((joint.mass, R @ joint.inertia @ R.T, J_v, J_omega, com))
+    return bodies
+
+
+class OpenTree:
+    """Lagrangian terms of an open tree of rigid bodies given by ``bodies(theta)``: a list
+    of (mass, inertia about the COM in F, J_v, J_omega, COM position), the Jacobians 3xn
+    in the tree's n coordinates. SI units; ``gravity`` (m/s^2, forearm frame) is an
+    attribute of the subclass."""
+
+    def bodies(self, theta) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        raise NotImplementedError
+
+    def mass_matrix(self, theta, bodies=None) -> np.ndarray:
+        """Open-tree mass matrix (nxn, kg*m^2); ``bodies``: ``self.bodies(theta)`` if known."""
+        return sum(m * J_v.T @ J_v + J_omega.T @ inertia @ J_omega
+                   for m, inertia, J_v, J_omega, _ in bodies or self.bodies(theta))
+
+    def gravity_forces(self, theta, bodies=None) -> np.ndarray:
+        """Generalized gravity forces of the open tree (N*m); ``bodies`` as in ``mass_matrix``."""
+        g = np.asarray(self.gravity, dtype=float)
+        return sum(J_v.T @ (m * g) for m, _, J_v, _, _ in bodies or self.bodies(theta))
+
+    def coriolis(self, theta, dtheta, eps: float = 1e-6) -> np.ndarray:
+        """Velocity terms c(theta, theta') (N*m): per body J_v^T m (dJ_v/dt theta')
+        + J_omega^T (I (dJ_omega/dt theta') + omega x I omega), with dJ/dt theta' by a central
+        difference along theta'."""
+        theta, dtheta = np.asarray(theta, float), np.asarray(dtheta, float)
+        now = self.bodies(theta)
+        ahead, behind = self.bodies(theta + eps * dtheta), self.bodies(theta - eps * dtheta)
+        c = np.zeros(len(theta))
+        for (m, inertia, J_v, J_omega, _), a, b in zip(now, ahead, behind):
+            linear = (a[2] - b[2]) @ dtheta / (2 * eps)
+            angular = (a[3] - b[3]) @ dtheta / (2 * eps)
+            omega = J_omega @ dtheta
+            c += m * J_v.T @ linear + J_omega.T @ (inertia @ angular + np.cross(omega, inertia @ omega))
+        return c
+
+
 @dataclass(frozen=True)
-class TaweReducedModel:
+class TaweReducedModel(OpenTree):
     """Forearm + wrist + TAWE dynamics in the wrist coordinates (SI units).
 
     Attributes:
@@ -45,50 +97,15 @@ class TaweReducedModel:
 
     # --- the open tree -------------------------------------------------------------------
     def bodies(self, theta) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-        """Every body of the open tree as (mass, inertia about the COM in F, J_v 3x8,
-        J_omega 3x8, COM position), the hand first."""
+        """Every body of the open tree ``theta = [q_rud, q_fe, w1..w6]`` as (mass, inertia
+        about the COM in F, J_v 3x8, J_omega 3x8, COM position), the hand first."""
         theta = np.asarray(theta, dtype=float)
         q, w = theta[:2], theta[2:]
         J_omega_hand, J_v_hand = self.hand.jacobians(q)
         R_hand = self.hand.R_FE(q)
-        bodies = [(self.hand.mass, R_hand @ self.hand.inertia_E @ R_hand.T,
-                   np.hstack([J_v_hand, np.zeros((3, 6))]), np.hstack([J_omega_hand, np.zeros((3, 6))]),
-                   self.hand.p_W + self.hand.com_offset(q))]
-        frames = exo_frames(w)
-        axes, origins = exo_axes(frames)
-        for k, (joint, (p, R)) in enumerate(zip(TAWE_JOINTS, frames)):
-            com = p + R @ joint.com
-            J_v, J_omega = np.zeros((3, 8)), np.zeros((3, 8))
-            # a serial chain: every joint up to k moves link k
-            J_v[:, 2:3 + k] = np.cross(axes[:k + 1], com - origins[:k + 1]).T
-            J_omega[:, 2:3 + k] = axes[:k + 1].T
-            bodies.append((joint.mass, R @ joint.inertia @ R.T, J_v, J_omega, com))
-        return bodies
-
-    def mass_matrix(self, theta, bodies=None) -> np.ndarray:
-        """Open-tree mass matrix (8x8, kg*m^2); ``bodies``: ``self.bodies(theta)`` if known."""
-        return sum(m * J_v.T @ J_v + J_omega.T @ inertia @ J_omega
-                   for m, inertia, J_v, J_omega, _ in bodies or self.bodies(theta))
-
-    def gravity_forces(self, theta, bodies=None) -> np.ndarray:
-        """Generalized gravity forces of the open tree (N*m); ``bodies`` as in ``mass_matrix``."""
-        g = np.asarray(self.gravity, dtype=float)
-        return sum(J_v.T @ (m * g) for m, _, J_v, _, _ in bodies or self.bodies(theta))
-
-    def coriolis(self, theta, dtheta, eps: float = 1e-6) -> np.ndarray:
-        """Velocity terms c(theta, theta') (N*m): per body J_v^T m (dJ_v/dt theta')
-        + J_omega^T (I (dJ_omega/dt theta') + omega x I omega), with dJ/dt theta' by a central
-        difference along theta'."""
-        theta, dtheta = np.asarray(theta, float), np.asarray(dtheta, float)
-        now = self.bodies(theta)
-        ahead, behind = self.bodies(theta + eps * dtheta), self.bodies(theta - eps * dtheta)
-        c = np.zeros(8)
-        for (m, inertia, J_v, J_omega, _), a, b in zip(now, ahead, behind):
-            linear = (a[2] - b[2]) @ dtheta / (2 * eps)
-            angular = (a[3] - b[3]) @ dtheta / (2 * eps)
-            omega = J_omega @ dtheta
-            c += m * J_v.T @ linear + J_omega.T @ (inertia @ angular + np.cross(omega, inertia @ omega))
-        return c
+        return [(self.hand.mass, R_hand @ self.hand.inertia_E @ R_hand.T,
+                 np.hstack([J_v_hand, np.zeros((3, 6))]), np.hstack([J_omega_hand, np.zeros((3, 6))]),
+                 self.hand.p_W + self.hand.com_offset(q))] + exo_bodies(w, 2)
 
     # --- reduced dynamics ----------------------------------------------------------------
     def constraint_map(self, q, w) -> np.ndarray:

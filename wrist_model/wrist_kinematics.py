@@ -183,13 +183,20 @@ class WristKinematics:
         self._last = ((dev, flex), result)
         return result
 
+    @staticmethod
+    def split_constraint_gradient(dev: float, sup: float, flex: float) -> np.ndarray:
+        """Gradient (3,) of the split constraint ``g(dev, sup, flex) = 0`` with respect to
+        ``(dev, sup, flex)``, also at poses off the constraint (1/rad)."""
+        return _constraint_derivatives(float(dev), float(sup), float(flex))[1]
+
     # --- rotation, angular velocity ---------------------------------------------------
     def rotation(self, q, sup: float | None = None) -> np.ndarray:
         """``R_WE(q) = Rz(dev) Ry(sup) Rx(flex)``."""
         sup = self.supination(q) if sup is None else sup
         return _rz(float(q[0])) @ _ry(sup) @ _rx(float(q[1]))
 
-    def _euler_axes(self, dev: float, sup: float):
+    @staticmethod
+    def euler_axes(dev: float, sup: float):
         """The Euler rates' axes in W as columns ``[e_z, Rz e_y, Rz Ry e_x]`` and their
         derivatives with respect to dev and sup."""
         cd, sd, cs, ss = math.cos(dev), math.sin(dev), math.cos(sup), math.sin(sup)
@@ -201,13 +208,13 @@ class WristKinematics:
     def angular_jacobian(self, q, derivatives=None) -> np.ndarray:
         """``J_w`` (3x2): the hand's angular velocity in W per unit ``q'``."""
         sup, grad, _ = self.supination_derivatives(q) if derivatives is None else derivatives
-        E = self._euler_axes(float(q[0]), sup)[0]
+        E = self.euler_axes(float(q[0]), sup)[0]
         return E @ np.array([[1.0, 0.0], grad, [0.0, 1.0]])
 
     def angular_jacobian_derivatives(self, q, derivatives=None):
         """``(J_w 3x2, dJ_w 3x2x2)`` with ``dJ_w[:, :, k] = dJ_w / dq_k``."""
         sup, grad, hess = self.supination_derivatives(q) if derivatives is None else derivatives
-        E, dE_ddev, dE_dsup = self._euler_axes(float(q[0]), sup)
+        E, dE_ddev, dE_dsup = self.euler_axes(float(q[0]), sup)
         T = np.array([[1.0, 0.0], grad, [0.0, 1.0]])
         dJ = np.empty((3, 2, 2))
         for k in range(2):
@@ -269,25 +276,44 @@ class WristKinematics:
         supination (rad) and ``Phi`` (3x2), the Euler rates ``(dev', sup', flex')`` per unit
         ``p'`` (from the chain's angular velocity through the inverse of the ZYX rate map;
         no root finding)."""
-        R = self.half_angle_rotation(p)
-        dev, flex = math.atan2(R[1, 0], R[0, 0]), math.atan2(R[2, 1], R[2, 2])
-        sup = math.asin(max(-1.0, min(1.0, -R[2, 0]))) if self.split else 0.0
+        dev, flex, sup, columns = self.euler_map_scalars(p)
+        return np.array([dev, flex]), sup, np.array(columns).T
+
+    def euler_map_scalars(self, p):
+        """``euler_map`` in plain floats, for the plant's per-step work: ``(dev, flex, sup,
+        (Phi's first column, Phi's second column))``."""
+        a, b = float(p[0]), float(p[1])
+        ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+        if self.split:
+            # R = S S with S = Rz(a) Rx(b) = [[ca, -sa cb, sa sb], [sa, ca cb, -ca sb], [0, sb, cb]]
+            r00, r10, r20 = ca * ca - sa * sa * cb, sa * ca * (1.0 + cb), sa * sb
+            r21, r22 = sb * cb * (1.0 + ca), cb * cb - ca * sb * sb
+            # W = (I + S) [e_z, Rz(a) e_x]
+            w_a = (sa * sb, -ca * sb, 1.0 + cb)
+            w_b = (ca + r00, sa + r10, r20)
+        else:
+            r00, r10, r20, r21, r22 = ca, sa, 0.0, sb, cb
+            w_a, w_b = (0.0, 0.0, 1.0), (ca, sa, 0.0)
+        dev, flex = math.atan2(r10, r00), math.atan2(r21, r22)
+        sup = math.asin(max(-1.0, min(1.0, -r20))) if self.split else 0.0
         # omega = dev' e_z + sup' Rz e_y + flex' Rz Ry e_x; in Rz's frame:
         # (flex' cos sup, sup', dev' - flex' sin sup)
-        cd, sd = math.cos(dev), math.sin(dev)
-        W = self.half_angle_jacobian(p)
-        local = np.array([[cd, sd, 0.0], [-sd, cd, 0.0], [0.0, 0.0, 1.0]]) @ W
-        flex_rate = local[0] / math.cos(sup)
-        Phi = np.array([local[2] + flex_rate * math.sin(sup), local[1], flex_rate])
-        return np.array([dev, flex]), sup, Phi
+        cd, sd, cs, ss = math.cos(dev), math.sin(dev), math.cos(sup), math.sin(sup)
+        columns = []
+        for w in (w_a, w_b):
+            flex_rate = (cd * w[0] + sd * w[1]) / cs
+            columns.append((w[2] + flex_rate * ss, -sd * w[0] + cd * w[1], flex_rate))
+        return dev, flex, sup, tuple(columns)
 
     def from_half_angles(self, p, dp=None):
         """Euler angles ``q`` (and rates ``q'`` when ``dp`` is given) of the split wrist's
         joint angles p (rad, rad/s); also returns ``sup``: ``(q, dq, sup)``."""
-        q, sup, Phi = self.euler_map(p)
+        dev, flex, sup, (phi_a, phi_b) = self.euler_map_scalars(p)
         if dp is None:
-            return q, None, sup
-        return q, Phi[[0, 2]] @ np.asarray(dp, dtype=float), sup
+            return np.array([dev, flex]), None, sup
+        da, db = float(dp[0]), float(dp[1])
+        return (np.array([dev, flex]), np.array([phi_a[0] * da + phi_b[0] * db, phi_a[2] * da + phi_b[2] * db]),
+                sup)
 
     def half_angle_rates(self, q, dq) -> np.ndarray:
         """``p'`` (rad/s) for Euler angles q and rates ``q'`` (rad, rad/s)."""

@@ -54,6 +54,9 @@ def test_replay_of_an_analytic_split_run(tmp_path):
     # the residual left is the 2 ms differences' own error (about 5e-6 N*m here)
     assert worst.max() < 2e-5 and split.torque_rms.max() < 2e-5
     assert serial.torque_rms[0] > 100 * split.torque_rms[0]
+    # this run keeps the split constraint, so its recorded supination changes nothing
+    assert split.supination_drift_rms < 1e-12 and split.torque_rms_recorded_sup.max() < 2e-5
+    assert serial.torque_rms_recorded_sup is None
     assert "arm_no_trem | split" in format_results(results)
 
 
