@@ -48,9 +48,14 @@ class CosimulationError(RuntimeError):
     def __init__(self, instance: str, function: str, time_s: float, status: int, log: list[str],
                  version: str = "2"):
         self.instance, self.function, self.time, self.status, self.log = instance, function, time_s, status, log
+        self.version = version
         lines = "".join(f"\n    {line}" for line in log[-20:]) or "\n    (no log lines)"
         super().__init__(f"{instance}: {function} returned {status_name(version, status)} at "
                          f"t = {time_s:.6g} s; its log:{lines}")
+
+    def __reduce__(self):
+        # rebuilt from its fields: a run in a worker process reports it in the parent intact
+        return type(self), (self.instance, self.function, self.time, self.status, self.log, self.version)
 
 
 class AlgebraicLoopError(ValueError):
@@ -467,6 +472,10 @@ class CosimulationFailed(RuntimeError):
     def __init__(self, result: RunResult):
         self.result = result
         super().__init__(result.message)
+
+    def __reduce__(self):
+        # a run in a worker process (``tremorsim.run.run_many``) raises it in the parent intact
+        return type(self), (self.result,)
 
 
 class _SigintStop:

@@ -207,8 +207,6 @@ def run_comparison(out_dir: Path, overrides: dict, rows, progress: bool = True, 
 def run_demo(settings: DemoSettings = DemoSettings(), progress: bool = True, log=print) -> DemoResult:
     """The headline comparison over ``settings.tremors`` and ``settings.records``; writes
     ``report.md`` and ``report.html`` into ``settings.out_dir``."""
-    from cosim_common.fmu_build import build_fmu
-    from tremorsim.catalog import default_fmu_dir, project_fmus
     from tremorsim.metrics import add_suppression
     from tremorsim.run import run_many
 
@@ -217,9 +215,6 @@ def run_demo(settings: DemoSettings = DemoSettings(), progress: bool = True, log
         raise ValueError(f"{len(problems)} problem(s):\n" + "\n".join(f"  - {p}" for p in problems))
     out_dir = Path(settings.out_dir)
     prepare_folder(out_dir)
-    for spec in project_fmus():
-        if build_fmu(spec, default_fmu_dir()).rebuilt:
-            log(f"built {spec.name}.fmu")
     sources: dict[str, dict] = {}
     for tremor in settings.tremors:
         if tremor == HARMONIC:

@@ -44,7 +44,15 @@ def run_metrics(scenario: str, run_dir: Path, overrides: dict, progress: bool = 
 def run_many(runs: dict, jobs: int = 1, progress: bool = False, log=print) -> dict:
     """``runs``: key -> (scenario, folder, overrides); each run's (RunMetrics, RunData),
     ``jobs`` at a time in worker processes (each FMU instance is its own, so runs are
-    independent; 1: in this process, in order). Progress lines go to ``log`` as runs finish."""
+    independent; 1: in this process, in order). Progress lines go to ``log`` as runs finish.
+    The project's FMUs are built first: workers building the same FMU at once would load
+    each other's half-written archives."""
+    from cosim_common.fmu_build import build_fmu
+    from tremorsim.catalog import default_fmu_dir, project_fmus
+
+    for spec in project_fmus():
+        if build_fmu(spec, default_fmu_dir()).rebuilt:
+            log(f"built {spec.name}.fmu")
     if jobs <= 1:
         results = {}
         for key, (scenario, folder, overrides) in runs.items():

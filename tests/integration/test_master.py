@@ -1,5 +1,6 @@
 """Integration tests of the co-simulation master with built FMUs."""
 import json
+import pickle
 import textwrap
 import time
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.master import CoSimulation, CosimulationFailed, gauss_seidel_order
+from orchestrator.master import CoSimulation, CosimulationError, CosimulationFailed, gauss_seidel_order
 from orchestrator.pacing import RealtimeOptions
 from orchestrator.recorder import load_run
 from orchestrator.run import run_scenario
@@ -128,6 +129,11 @@ def test_failing_fmu_stops_the_run_and_keeps_every_step_before(tmp_path, wristpl
     assert_allclose(run.time, H * np.arange(200), atol=1e-12)  # every step before t = 1 s
     meta = json.loads((out / "run.json").read_text())
     assert not meta["completed"] and "breaker" in meta["failure"]
+    # a worker process hands the failure to its parent pickled: it must arrive whole
+    copy = pickle.loads(pickle.dumps(info.value))
+    assert str(copy) == message and copy.result.completed == info.value.result.completed
+    cause = CosimulationError("breaker", "fmi2DoStep", 1.0, 3, ["deliberate failure"])
+    assert str(pickle.loads(pickle.dumps(cause))) == str(cause)
 
 
 def test_realtime_pacing_keeps_the_schedule_and_leaves_the_results_alone(tmp_path, pd_loop, capsys):
