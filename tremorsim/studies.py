@@ -365,10 +365,4 @@ def _plot_wrist_comparison(scenarios, metrics: dict, path: Path) -> Path:
         ax.set_xlabel(f"{name}: tremor-band RMS, or tracking RMS without tremor (deg)")
     axes[0].set_yticks(y, scenarios, fontsize=8)
     axes[0].invert_yaxis()
-    axes[1].legend(loc="lower right")
-    fig.suptitle("The thesis's scenarios on the serial and on the authors' split wrist")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, axes, "The thesis's scenarios on the serial and on the authors' split wrist", path)
