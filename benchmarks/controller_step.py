@@ -1,5 +1,6 @@
-"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct and DAQP (condensed,
-with the numpy and the compiled kernels) against cvxpy+PIQP.
+"""Controller cost per 5 ms step on the recorded QP instances: PIQP-direct, DAQP (condensed,
+with the numpy and the compiled kernels), OSQP and Clarabel (through cvxpy) against cvxpy+PIQP,
+each with its largest error on the first command against the recorded PIQP solutions.
 
 A controller step is ``MpcCore.make_step``: successive linearisation, discretisation,
 QP update and solve, fallback bookkeeping and clipping. All paths run the same recorded
@@ -30,7 +31,9 @@ GOAL_MEDIAN_US, GOAL_P99_US = 100.0, 300.0
 PATHS = {"cvxpy": ("cvxpy+PIQP (baseline)", {"solver": "cvxpy"}),
          "piqp": ("PIQP-direct", {"solver": "piqp"}),
          "daqp-numpy": ("DAQP condensed, numpy", {"solver": "daqp", "kernels": "numpy"}),
-         "daqp": ("DAQP condensed, compiled", {"solver": "daqp", "kernels": "c"})}
+         "daqp": ("DAQP condensed, compiled", {"solver": "daqp", "kernels": "c"}),
+         "osqp": ("cvxpy+OSQP", {"solver": "cvxpy", "cvxpy_solver": "OSQP"}),
+         "clarabel": ("cvxpy+Clarabel", {"solver": "cvxpy", "cvxpy_solver": "CLARABEL"})}
 
 
 def load_instances():
@@ -47,9 +50,9 @@ def controllers_for(path, overrides):
     return [MpcCore(ControllerSettings(**PATHS[path][1], time_budget=10.0, **o)) for o in overrides]
 
 
-def bench_pass(controllers, data, total, qp):
+def bench_pass(controllers, data, total, qp, u0=None):
     """One pass over the instances: wall time of make_step, and of its QP part (update +
-    solve), appended to ``total`` and ``qp``."""
+    solve), appended to ``total`` and ``qp``; the first commands to ``u0`` if given."""
     for i, scenario in enumerate(data["scenario"]):
         controller = controllers[scenario]
         controller.command.last = data["u_last"][i].copy()
@@ -58,21 +61,26 @@ def bench_pass(controllers, data, total, qp):
         step = controller.make_step(0.0, x0, reference, tremor)
         total.append(time.perf_counter() - t0)
         qp.append(step.solve_time)
+        if u0 is not None:
+            u0.append(step.u)
         if step.fallback_active:
             raise RuntimeError(f"instance {i} fell back ({step.status.name}) on "
                                f"{controller.settings.solver}")
 
 
 def bench_steps(solvers, data, overrides, rounds):
-    """{path: (step times, QP times)}, the paths taking turns, after one warm-up pass."""
+    """{path: (step times, QP times, first commands of the warm-up pass)}, the paths taking
+    turns, after that warm-up pass."""
     controllers = {solver: controllers_for(solver, overrides) for solver in solvers}
     times = {solver: ([], []) for solver in solvers}
+    commands = {solver: [] for solver in solvers}
     for solver in solvers:
-        bench_pass(controllers[solver], data, [], [])
+        bench_pass(controllers[solver], data, [], [], commands[solver])
     for _ in range(rounds):
         for solver in solvers:
             bench_pass(controllers[solver], data, *times[solver])
-    return {solver: (np.array(total), np.array(qp)) for solver, (total, qp) in times.items()}
+    return {solver: (np.array(total), np.array(qp), np.array(commands[solver]))
+            for solver, (total, qp) in times.items()}
 
 
 def bench_linearisation(data, overrides, rounds):
@@ -148,6 +156,9 @@ def main(argv=None) -> int:
     for path in ("piqp", "daqp-numpy", "daqp"):
         name = f"FMU doStep ({PATHS[path][0]})"
         rows.append((name, name, bench_fmu(data, args.rounds, path)))
+    # accuracy: the first command against the recorded PIQP solutions (PIQP-direct at
+    # eps_rel 1e-11, tests/unit/test_controller_mpc.py)
+    errors = {path: float(np.abs(steps[path][2] - data["u0"]).max()) for path in PATHS}
     base_median = np.median(steps["cvxpy"][0])
     print(f"controller cost per step, {len(data['x0'])} recorded instances x {args.rounds} rounds\n")
     print(f"{'case':<42} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
@@ -156,6 +167,10 @@ def main(argv=None) -> int:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[key] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
         print(f"{label:<42} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
+    print("\nlargest |u0 - recorded PIQP u0| over the instances (N*m):")
+    for path, (name, _) in PATHS.items():
+        print(f"  {name:<40} {errors[path]:.1e}")
+        results[f"{name} step"]["u0_error_max"] = errors[path]
     print()
     goals = {}
     for solver in ("piqp", "daqp-numpy", "daqp"):

@@ -9,7 +9,7 @@ master thread's CPU time (``time.thread_time``; less sensitive to the machine's 
 which make the wall time wait). Goal: MPC + network <= 0.5 ms median and <= 1.5 ms p99 wall
 per step on a quiet machine, MPC + BMFLC lower.
 
-    python benchmarks/loop_step.py [--seconds 3] [--chunk 0.5] [--json out.json]
+    python benchmarks/loop_step.py [--seconds 3] [--chunk 0.5] [--numpy-kernels] [--json out.json]
 """
 from __future__ import annotations
 
@@ -21,19 +21,25 @@ import numpy as np
 
 from benchmark_cli import benchmark_parser, write_json
 
+# label -> (scenario, overrides)
 SCENARIOS = {
-    "baseline: PD, no predictor": "posture_tremor_pd",
-    "MPC + network": "posture_tremor_mpc_network",
-    "MPC + BMFLC": "posture_tremor_mpc_bmflc",
+    "baseline: PD, no predictor": ("posture_tremor_pd", {}),
+    "MPC + network": ("posture_tremor_mpc_network", {}),
+    "MPC + BMFLC": ("posture_tremor_mpc_bmflc", {}),
+}
+# with --numpy-kernels: the same MPC loops on the controller's numpy kernels, beside
+NUMPY_KERNELS = {
+    "MPC + network, numpy kernels": ("posture_tremor_mpc_network", {"controller.kernels": "numpy"}),
+    "MPC + BMFLC, numpy kernels": ("posture_tremor_mpc_bmflc", {"controller.kernels": "numpy"}),
 }
 GOAL_MEDIAN_MS, GOAL_P99_MS = 0.5, 1.5
 
 
-def run_interleaved(seconds: float, chunk: float):
+def run_interleaved(seconds: float, chunk: float, scenarios: dict):
     from orchestrator.master import CoSimulation
     from tremorsim.run import load_scenario
 
-    sims = {label: CoSimulation(load_scenario(name)) for label, name in SCENARIOS.items()}
+    sims = {label: CoSimulation(load_scenario(name, overrides)) for label, (name, overrides) in scenarios.items()}
     wall = {label: [] for label in sims}
     cpu = {label: [] for label in sims}
     others = {label: [] for label in sims}  # CPU time of every other thread of the process
@@ -62,9 +68,12 @@ def main(argv=None) -> int:
     parser = benchmark_parser(__doc__)
     parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per scenario (default 3)")
     parser.add_argument("--chunk", type=float, default=0.5, help="seconds per turn (default 0.5)")
+    parser.add_argument("--numpy-kernels", action="store_true",
+                        help="also run the MPC loops with the controller's numpy kernels (kernels = numpy)")
     args = parser.parse_args(argv)
 
-    wall, cpu, others, dostep, orders = run_interleaved(args.seconds, args.chunk)
+    scenarios = {**SCENARIOS, **(NUMPY_KERNELS if args.numpy_kernels else {})}
+    wall, cpu, others, dostep, orders = run_interleaved(args.seconds, args.chunk, scenarios)
     load = os.getloadavg()
     base = "baseline: PD, no predictor"
     print(f"whole-loop step under the master, {len(wall[base])} steps per scenario; load average "
@@ -73,7 +82,7 @@ def main(argv=None) -> int:
           f"{'CPU p50 / baseline':>18}")
     results = {"load_average": load, "cpus": os.cpu_count(), "steps": len(wall[base]), "loops": {}}
     base_cpu = np.median(cpu[base])
-    for label in SCENARIOS:
+    for label in scenarios:
         w, c = wall[label] * 1e3, cpu[label] * 1e3
         row = {"wall_median_ms": float(np.median(w)), "wall_p99_ms": float(np.percentile(w, 99)),
                "cpu_median_ms": float(np.median(c)), "cpu_p99_ms": float(np.percentile(c, 99)),

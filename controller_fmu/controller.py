@@ -72,8 +72,8 @@ class _SafeCommand:
         """True when ``x0`` is not a usable wrist state (wrong shape, non-finite, implausible):
         beyond the plausible box the soft-bounded QP needs ever more active-set changes and
         interior-point solvers report it infeasible."""
-        return (x0.shape != (N_STATES,) or not np.isfinite(x0).all()
-                or bool(np.any(x0 < self.plausible_lower)) or bool(np.any(x0 > self.plausible_upper)))
+        # one reduction: NaN fails both comparisons, and the box is finite
+        return x0.shape != (N_STATES,) or not ((x0 >= self.plausible_lower) & (x0 <= self.plausible_upper)).all()
 
     def apply(self, u) -> np.ndarray:
         self.last = np.minimum(np.maximum(np.asarray(u, dtype=float), self.lower), self.upper)
@@ -93,11 +93,14 @@ def stage_tremor(tremor: np.ndarray, hold: str) -> np.ndarray:
     mean over the step of a ramp through t + j h and t + (j+1) h (``"first_order"``). The value at
     t is extrapolated linearly; a quadratic extrapolation would be exact to a higher order on
     a smooth forecast but amplifies a noisy one (a network's) 4.4-fold rather than 2.2-fold."""
+    tremor = np.asarray(tremor, dtype=float)
     start = 2.0 * tremor[0] - tremor[1] if len(tremor) > 1 else tremor[0]
-    samples = np.vstack([start, tremor])          # t, t + h, .., t + N h
+    stages = np.empty_like(tremor)                # the samples t, t + h, .., t + (N-1) h
+    stages[0], stages[1:] = start, tremor[:-1]
     if hold == FIRST_ORDER:
-        return 0.5 * (samples[:-1] + samples[1:])
-    return samples[:-1]
+        stages += tremor                          # + t + h, .., t + N h: the mean of each ramp
+        stages *= 0.5
+    return stages
 
 
 def predict_state(model, x0, u, tremor: np.ndarray, h: float, hold: str, now=None) -> np.ndarray:

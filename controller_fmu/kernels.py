@@ -138,10 +138,17 @@ class TableKernel:
         self._out_address = address(self._out)
 
     def __call__(self, x, u, tau, jacobians: bool) -> np.ndarray:
+        """``TabulatedModel._evaluate``: f (4,), or with ``jacobians`` the flat [A, B, E, K]."""
         if self._function(float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(u[0]), float(u[1]),
                           float(tau[0]), float(tau[1]), int(jacobians), self._out_address):
             raise ValueError("broken Chebyshev table")
         return self._out[:36 if jacobians else 4].copy()
+
+    def terms(self, q) -> np.ndarray:
+        """The sixteen configuration terms at the wrist angles ``q`` (the table's order)."""
+        if self._function(float(q[0]), float(q[1]), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2, self._out_address):
+            raise ValueError("broken Chebyshev table")
+        return self._out[:16].copy()
 
 
 class CondensingKernel:

@@ -88,14 +88,19 @@ static const int D_IDX[2][2] = {{5, 6}, {6, 7}};
 static const int J_IDX[2][2] = {{8, 9}, {10, 11}};
 static const int B_IDX[2][2] = {{12, 13}, {14, 15}};
 
-/* The tabulated model at state x (4), commands u (2), tremor torques tau (2): without
- * jacobians, out = f (4); with them, out = [A (16), B (8), E (8), K (4)] of the continuous
- * linearisation, as TabulatedModel._evaluate. Returns 0, or 1 for a broken table. */
+/* The tabulated model at state x (4), commands u (2), tremor torques tau (2). ``what``: 0, out =
+ * f (4); 1, out = [A (16), B (8), E (8), K (4)] of the continuous linearisation, as
+ * TabulatedModel._evaluate; 2, out = the sixteen terms at the angles (TabulatedModel.terms).
+ * Returns 0, or 1 for a broken table. */
 int tabulated_terms(const double *table, double q0, double q1, double v0, double v1,
-                    double u0, double u1, double tau0, double tau1, int jacobians, double *out)
+                    double u0, double u1, double tau0, double tau1, int what, double *out)
 {
     double d[6][NT];
     if (table_derivatives(table, q0, q1, d)) return 1;
+    if (what == 2) {
+        memcpy(out, d[0], NT * sizeof(double));
+        return 0;
+    }
     const double *f = d[0];
     const double v[2] = {v0, v1}, u[2] = {u0, u1}, tau[2] = {tau0, tau1}, x[4] = {q0, q1, v0, v1};
     double dM[2][2][2];  /* dM[i][j][k] = dM_ij / dq_k */
@@ -121,7 +126,7 @@ int tabulated_terms(const double *table, double q0, double q1, double v0, double
         rhs[i] = f[3 + i] - dv - c + ju + bt;
     }
     for (int i = 0; i < 2; i++) acc[i] = Mi[i][0] * rhs[0] + Mi[i][1] * rhs[1];
-    if (!jacobians) {
+    if (what == 0) {
         out[0] = v0; out[1] = v1; out[2] = acc[0]; out[3] = acc[1];
         return 0;
     }

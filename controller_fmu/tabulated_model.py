@@ -139,7 +139,10 @@ class TabulatedModel(NominalModel):
 
     def terms(self, q):
         """(M 2x2, g 2, D 2x2, J_u^T 2x2, B 2x2) from the table at wrist angles q (rad)."""
-        f = self.table.derivatives(float(q[0]), float(q[1]))[0, 0]
+        if self._compiled is not None:
+            f = self._compiled.terms(q)
+        else:
+            f = self.table.derivatives(float(q[0]), float(q[1]))[0, 0]
         return f[M_ENTRIES], f[GRAVITY], f[D_ENTRIES], f[J_ENTRIES], f[B_ENTRIES]
 
     def mass_matrix(self, q) -> np.ndarray:

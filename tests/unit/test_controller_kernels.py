@@ -36,6 +36,11 @@ def test_compiled_tabulated_terms_equal_the_numpy_model(overrides):
             reference = model._evaluate_numpy(x, u, tau, jacobians)
             assert compiled.shape == reference.shape
             assert_allclose(compiled, reference, rtol=TERMS_RTOL, atol=TERMS_RTOL * np.abs(reference).max())
+        table = model.table.derivatives(float(x[0]), float(x[1]))[0, 0]   # the terms alone (PD's gravity)
+        assert_allclose(np.concatenate([np.ravel(t) for t in model.terms(x[:2])]),
+                        np.concatenate([np.ravel(table[e]) for e in ([[0, 1], [1, 2]], slice(3, 5), [[5, 6], [6, 7]],
+                                                                      [[8, 9], [10, 11]], [[12, 13], [14, 15]])]),
+                        rtol=TERMS_RTOL, atol=TERMS_RTOL * np.abs(table).max())
 
 
 def _condensed(settings, data, i):
