@@ -16,6 +16,7 @@ plus the parts of the steps and the FMU's doStep. Goal: step median
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -109,7 +110,8 @@ def bench_fmu(data, rounds, case):
     path = build_fmu(fmu_spec("MPCController"), default_fmu_dir()).path
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+    unzipped = extract(str(path))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
     slave.instantiate()
     slave.setReal([vr["time_budget"]], [10.0])
@@ -137,6 +139,7 @@ def bench_fmu(data, rounds, case):
             k += 1
     slave.terminate()
     slave.freeInstance()
+    shutil.rmtree(unzipped, ignore_errors=True)
     return np.array(times)
 
 
