@@ -217,6 +217,14 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
 
     if predictor not in ("network", "bmflc"):
         raise ValueError(f"predictor must be 'network' or 'bmflc', got {predictor!r}")
+    if loop not in ("ideal", "measured"):
+        raise ValueError(f"loop must be 'ideal' or 'measured', got {loop!r}")
+    if loop == "ideal" and actuator != "direct_drive":
+        raise ValueError(f"actuator applies to loop 'measured' only (the ideal loop has none), got {actuator!r}")
+    if loop == "measured":
+        from tremorsim.measured_loop import actuator_overrides
+
+        drive = actuator_overrides(actuator)   # an unknown preset is refused before anything runs
     out_dir = Path(out_dir)
     common = {} if stop_time is None else {"stop_time": stop_time}
     tremor = {"predictor.backend": "nn", "predictor.model_file": "inloop_corpus_mlp"} if predictor == "network" else {}
@@ -225,14 +233,10 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     def run(scenario: str, folder: str, overrides: dict):
         return _run_for_metrics(scenario, out_dir / folder, {**common, **overrides}, progress, log)
 
-    if loop not in ("ideal", "measured"):
-        raise ValueError(f"loop must be 'ideal' or 'measured', got {loop!r}")
     nominal = {"controller.nominal_preset": "mannequin"}
     prefix = "measured_" if loop == "measured" else ""
     if loop == "measured":
-        from tremorsim.measured_loop import actuator_overrides
-
-        nominal |= {"estimator.nominal_preset": "mannequin", **actuator_overrides(actuator)}
+        nominal |= {"estimator.nominal_preset": "mannequin", **drive}
     tracking, with_tremor = {}, {}
     for hand in hands:
         plant = {"plant.hand_preset": hand}

@@ -94,3 +94,14 @@ def test_with_a_user_the_controller_follows_the_estimated_voluntary_motion():
     assert "estimator.ref_q_fe" in measured["record"] and "reference.ref_q_fe" in measured["record"]
     # without a user the generator's reference stays the controller's
     assert ("reference.*", "controller.*") in pairs(measured_definition(load_definition("mpc_tracking")))
+
+
+def test_robustness_refuses_an_actuator_in_the_ideal_loop(tmp_path):
+    from tremorsim.studies import robustness_study
+
+    with pytest.raises(ValueError, match="actuator applies to loop 'measured' only"):
+        robustness_study(tmp_path, loop="ideal", actuator="ideal")
+    assert not any(tmp_path.iterdir())                     # refused before anything was written
+    with pytest.raises(ValueError, match="actuator must be one of"):
+        robustness_study(tmp_path, loop="measured", actuator="hydraulic")
+    assert not any(tmp_path.iterdir())
