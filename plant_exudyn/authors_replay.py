@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from wrist_model.hand import HandModel
-from wrist_model.tawe import EXO_DAMPING, attach_jacobian
+from wrist_model.tawe import EXO_DAMPING, attach_jacobian, point_jacobian
 from wrist_model.tawe_dynamics import OpenTree, exo_bodies
 from wrist_model.wrist_kinematics import WristKinematics
 
@@ -262,8 +262,7 @@ class FreeSupinationTree(OpenTree):
         G[0, :3] = WristKinematics.split_constraint_gradient(*theta[:3])
         if self.with_exoskeleton:
             R, axes = self._hand_motion(theta)
-            lever = R @ self.hand.dorsum_p_E
-            G[1:, :3] = -np.vstack([np.cross(axes.T, lever).T, axes])
+            G[1:, :3] = -point_jacobian(axes.T, R @ self.hand.dorsum_p_E)
             G[1:, 3:] = attach_jacobian(theta[3:])
         return G
 

@@ -217,14 +217,16 @@ COLUMNS = {
 }
 
 
+def format_pair(values, scale: float = 1.0, fmt: str = "{:.3f}") -> str:
+    """``RUD / FE`` of per-axis ``values`` times ``scale``; ``-`` for None or a NaN axis."""
+    if values is None:
+        return "-"
+    return " / ".join("-" if math.isnan(v) else fmt.format(v * scale) for v in values)
+
+
 def table_rows(rows: list[RunMetrics]) -> tuple[list[str], list[list[str]]]:
     """(header, body) of the metrics table: one row per run; angles in degrees, RUD / FE
     (``COLUMNS`` defines each column). A ratio on an axis without tremor shows as ``-``."""
-    def pair(values, scale=1.0, fmt="{:.3f}"):
-        if values is None:
-            return "-"
-        return " / ".join("-" if math.isnan(v) else fmt.format(v * scale) for v in values)
-
     labels = list(dict.fromkeys(label for r in rows for label in r.suppression_vs))
     header = ["run", "track RMS (deg)", "track max (deg)", "tremor-band RMS (deg)",
               *[f"ratio vs {label}" for label in labels], "counter-torque RMS (N.m)", "static torque RMS (N.m)",
@@ -232,10 +234,10 @@ def table_rows(rows: list[RunMetrics]) -> tuple[list[str], list[list[str]]]:
     body = []
     for r in rows:
         master = r.step_time.get("master")
-        body.append([r.name, pair(r.tracking_rms, 180 / math.pi), pair(r.tracking_max, 180 / math.pi),
-                     pair(r.tremor_band_rms, 180 / math.pi),
-                     *[pair(r.suppression_vs.get(label), fmt="{:.2f}") for label in labels],
-                     pair(r.torque_tremor_rms), pair(r.torque_static_rms), pair(r.torque_peak),
+        body.append([r.name, format_pair(r.tracking_rms, 180 / math.pi), format_pair(r.tracking_max, 180 / math.pi),
+                     format_pair(r.tremor_band_rms, 180 / math.pi),
+                     *[format_pair(r.suppression_vs.get(label), fmt="{:.2f}") for label in labels],
+                     format_pair(r.torque_tremor_rms), format_pair(r.torque_static_rms), format_pair(r.torque_peak),
                      str(r.samples_outside_rom),
                      "-" if r.samples_outside_torque_limits is None else str(r.samples_outside_torque_limits),
                      "-" if r.fallbacks is None else str(r.fallbacks),

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from tremorsim.metrics import suppression_ratio
+from tremorsim.metrics import format_pair, suppression_ratio
 
 SWEEP_BACKENDS = {"hold": "posture_tremor_mpc_hold", "bmflc": "posture_tremor_mpc_bmflc",
                   "network": "posture_tremor_mpc_network"}
@@ -318,10 +318,7 @@ def wrist_comparison(out_dir: Path, scenarios=WRIST_COMPARISON_SCENARIOS, stop_t
     log(f"{len(runs)} runs: {len(scenarios)} scenarios x {len(WRISTS)} wrists"
         + (f", {jobs} at a time" if jobs > 1 else ""))
     metrics = {key: result[0] for key, result in run_many(runs, jobs, False, log).items()}
-    deg = math.degrees
-
-    def pair(values, scale=deg, fmt="{:.3f}"):
-        return "-" if values is None else " / ".join(fmt.format(scale(v)) for v in values)
+    deg = 180 / math.pi
 
     def change(before, after):
         if before is None or after is None:
@@ -335,11 +332,11 @@ def wrist_comparison(out_dir: Path, scenarios=WRIST_COMPARISON_SCENARIOS, stop_t
              "| torque RMS serial | split |", "|---|---|---|---|---|---|---|---|---|"]
     for scenario in scenarios:
         a, b = metrics[(scenario, "serial")], metrics[(scenario, "split")]
-        lines.append(f"| {scenario} | {pair(a.tracking_rms)} | {pair(b.tracking_rms)} "
+        lines.append(f"| {scenario} | {format_pair(a.tracking_rms, deg)} | {format_pair(b.tracking_rms, deg)} "
                      f"| {change(a.tracking_rms, b.tracking_rms)} "
-                     f"| {pair(a.tremor_band_rms)} | {pair(b.tremor_band_rms)} "
+                     f"| {format_pair(a.tremor_band_rms, deg)} | {format_pair(b.tremor_band_rms, deg)} "
                      f"| {change(a.tremor_band_rms, b.tremor_band_rms)} "
-                     f"| {pair(a.torque_rms, float)} | {pair(b.torque_rms, float)} |")
+                     f"| {format_pair(a.torque_rms)} | {format_pair(b.torque_rms)} |")
     table = "\n".join(lines)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "wrist_comparison.md").write_text(table + "\n")

@@ -106,14 +106,20 @@ def exo_axes(frames) -> tuple[np.ndarray, np.ndarray]:
             np.array([p for p, _ in frames]))
 
 
+def point_jacobian(axes, levers) -> np.ndarray:
+    """(6xk): velocity (3 rows, m/s) and angular velocity (3 rows, rad/s) of a point per
+    unit rate about each of k unit axes (rows of ``axes``, kx3), the point at ``levers``
+    (kx3, or 3 for all) from a point on each axis."""
+    return np.vstack([np.cross(axes, levers).T, axes.T])
+
+
 def attach_jacobian(w) -> np.ndarray:
     """(6x6): velocity (3 rows, m/s) and angular velocity (3 rows, rad/s) in the forearm
     frame of the exo's closure point per unit joint rate ``w'``, analytic."""
     frames = exo_frames(w)
     p_attach, R_attach = frames[-1]
-    point = p_attach + R_attach @ ATTACH_POINT
     axes, origins = exo_axes(frames)
-    return np.vstack([np.cross(axes, point - origins).T, axes.T])
+    return point_jacobian(axes, p_attach + R_attach @ ATTACH_POINT - origins)
 
 
 def closure_jacobian(hand: HandModel, q, w) -> tuple[np.ndarray, np.ndarray]:
@@ -122,8 +128,7 @@ def closure_jacobian(hand: HandModel, q, w) -> tuple[np.ndarray, np.ndarray]:
     rate. The loop stays closed for ``J_q q' + J_w w' = 0``."""
     J_w = attach_jacobian(w)
     p_dorsum, _ = hand.dorsum_pose(q)
-    hand_axes = hand.axes(q).T
-    J_q = -np.vstack([np.cross(hand_axes, p_dorsum - hand.p_W).T, hand_axes.T])
+    J_q = -point_jacobian(hand.axes(q).T, p_dorsum - hand.p_W)
     return J_q, J_w
 
 
