@@ -9,7 +9,9 @@
    BatchNorm follows the tanh, Keras's order, so it cannot be folded into the Conv), and
    ``all`` with each inexact weight format of the large Dense layer (``WEIGHT_FORMATS``: int8
    weights, or its truncated SVD at rank 32, 16, 8), and the network without that layer
-   (``features``: the Conv and LSTM alone, the floor the Dense formats cannot go below).
+   (``features``: the Conv and LSTM alone, the floor the Dense formats of ONNX Runtime cannot
+   go below); then the ``compiled`` engine (the whole network in one C kernel,
+   ``tremor_networks.compiled``) with float32 (exact), float16 and int8 Dense weights.
    With random weights only the timings mean anything; ``--checkpoint`` (a trained 1 kHz
    Seq CNN-LSTM 1, ``tremorsim nn train``) and ``--record`` time its weights and give each
    format's accuracy on the record's test windows (every ``--accuracy-stride``-th): its RMSE
@@ -47,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, w
 GOAL_1KHZ_US = 250.0
 GOAL_LOOP_US = 100.0
 PARTS = ("1khz", "loop", "training")
+EXACT_PATHS = ("eager", "torchscript", "onnxruntime_disable", "onnxruntime_all", "compiled")   # float32 weights
 
 
 def timings(call, calls: int, warmup: int = 100) -> np.ndarray:
@@ -93,11 +96,16 @@ def features_only(model):
 
 
 def inexact_runners(model, input_samples: int, n_inputs: int) -> dict:
-    """ONNX Runtime (all optimisations) with each inexact weight format."""
-    from tremor_networks.inference import WEIGHT_FORMATS, batch_runner
+    """ONNX Runtime (all optimisations) with each inexact weight format it runs, and the
+    compiled engine's reduced formats."""
+    from tremor_networks.compiled import COMPILED_WEIGHTS, CompiledRunner
+    from tremor_networks.inference import WEIGHT_FORMATS, batch_runner, weight_problems
 
-    return {f"onnxruntime_all_{w}": batch_runner(model, input_samples, n_inputs, weights=w)
-            for w in WEIGHT_FORMATS if w != "float32"}
+    runners = {f"onnxruntime_all_{w}": batch_runner(model, input_samples, n_inputs, weights=w)
+               for w in WEIGHT_FORMATS if w != "float32" and not weight_problems("onnxruntime", w)}
+    runners.update({f"compiled_{w}": CompiledRunner(model, input_samples, n_inputs, weights=w)
+                    for w in COMPILED_WEIGHTS if w != "float32"})
+    return runners
 
 
 def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: bool = False) -> dict:
@@ -106,6 +114,7 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: 
     weight format and the network without its final Dense layer."""
     import torch
 
+    from tremor_networks.compiled import CompiledRunner
     from tremor_networks.inference import OnnxRuntimeRunner, TorchScriptRunner
 
     x = torch.rand(1, input_samples, n_inputs)
@@ -115,7 +124,8 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: 
         reference = model(x).numpy()
     runners = {"torchscript": TorchScriptRunner(model, input_samples, n_inputs),
                "onnxruntime_disable": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="disable"),
-               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all")}
+               "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all"),
+               "compiled": CompiledRunner(model, input_samples, n_inputs)}
     if formats:
         runners.update(inexact_runners(model, input_samples, n_inputs))
     else:
@@ -143,24 +153,27 @@ def bench_1khz(calls: int, checkpoint: str | None = None) -> dict:
 
 def format_accuracy(checkpoint: str, record: str, stride: int) -> dict:
     """Each weight format's forecast of ``checkpoint`` on ``record``'s test windows (every
-    ``stride``-th, batch 1 as in use): RMSE against the truth (scaled units, as the network's
-    test metrics) and the RMS difference from the exact (float32) forecast."""
+    ``stride``-th, batch 1 as in use), by ONNX Runtime and (``compiled_<format>``) by the
+    compiled engine: RMSE against the truth (scaled units, as the network's test metrics)
+    and the RMS difference from the exact (ONNX Runtime float32) forecast."""
     from tremor_networks.checkpoint import load_checkpoint
+    from tremor_networks.compiled import COMPILED_WEIGHTS
     from tremor_networks.evaluation import checkpoint_windows
-    from tremor_networks.inference import WEIGHT_FORMATS, batch_runner
+    from tremor_networks.inference import WEIGHT_FORMATS, batch_runner, weight_problems
 
     ckpt = load_checkpoint(checkpoint)
     model = ckpt.build_model()
     inputs, targets = checkpoint_windows(ckpt, Path(record), "test")
     inputs, truth = inputs[::stride], np.asarray(targets[::stride], dtype=np.float64)
     forecasts = {}
-    for weights in WEIGHT_FORMATS:
-        runner = batch_runner(model, ckpt.input_samples, len(ckpt.inputs), weights=weights)
+    paths = [("onnxruntime", w) for w in WEIGHT_FORMATS if not weight_problems("onnxruntime", w)]
+    for engine, weights in paths + [("compiled", w) for w in COMPILED_WEIGHTS]:
+        runner = batch_runner(model, ckpt.input_samples, len(ckpt.inputs), engine=engine, weights=weights)
         out = np.empty_like(truth)
         for row, window in enumerate(inputs):
             runner.input[0] = window
             out[row] = runner.run()[0]
-        forecasts[weights] = out
+        forecasts[weights if engine == "onnxruntime" else f"compiled_{weights}"] = out
     exact = forecasts["float32"]
     rms = lambda a: float(np.sqrt(np.mean(a ** 2)))   # noqa: E731
     return {"windows": int(truth.shape[0]), "truth_rms": rms(truth - truth.mean()),
@@ -278,10 +291,11 @@ def main(argv=None) -> int:
             print(f"  {label:<46} median {s['median_us']:8.1f} us   p99 {s['p99_us']:8.1f} us   "
                   f"x{base / s['median_us']:5.2f}  x{exact / s['median_us']:5.2f} exact"
                   + (f"   max |diff| {error:.1e}" if error is not None else ""))
-        best = min((k for k in labels if k in paths and k != "onnxruntime_all_features"),
-                   key=lambda k: paths[k]["median_us"])
-        verdict = "met" if paths[best]["median_us"] <= goal_us else "NOT met"
-        print(f"  goal <= {goal_us:g} us: {verdict} (fastest: {labels[best]})")
+        for kind, keys in (("any path", [k for k in labels if k != "onnxruntime_all_features"]),
+                           ("exact", EXACT_PATHS)):
+            best = min((k for k in keys if k in paths), key=lambda k: paths[k]["median_us"])
+            verdict = "met" if paths[best]["median_us"] <= goal_us else "NOT met"
+            print(f"  goal <= {goal_us:g} us, {kind}: {verdict} (fastest: {labels[best]})")
 
     network_paths = {"eager": "baseline: eager torch, no_grad",
                      "torchscript": "TorchScript, frozen, one thread",
@@ -291,7 +305,10 @@ def main(argv=None) -> int:
                      "onnxruntime_all_rank32": "ONNX Runtime, fused, Dense by SVD rank 32",
                      "onnxruntime_all_rank16": "ONNX Runtime, fused, Dense by SVD rank 16",
                      "onnxruntime_all_rank8": "ONNX Runtime, fused, Dense by SVD rank 8",
-                     "onnxruntime_all_features": "ONNX Runtime, without the final Dense (floor)"}
+                     "onnxruntime_all_features": "ONNX Runtime, without the final Dense (floor)",
+                     "compiled": "compiled kernel, float32 (exact)",
+                     "compiled_float16": "compiled kernel, float16 Dense weights",
+                     "compiled_int8": "compiled kernel, int8 Dense weights (per row)"}
     if "1khz" in args.parts:
         one_khz = results["seq_cnn_lstm1_1khz"] = bench_1khz(args.calls, args.checkpoint)
         weights = f"weights of {args.checkpoint}" if args.checkpoint else "random weights"
@@ -302,7 +319,7 @@ def main(argv=None) -> int:
             print(f"  accuracy on {accuracy['windows']} test windows of {args.record} (scaled units; the truth's "
                   f"RMS about its mean {accuracy['truth_rms']:.4f}):")
             for w, a in accuracy["formats"].items():
-                print(f"    {w:<8} RMSE {a['rmse']:.5f}   RMS difference from the exact forecast "
+                print(f"    {w:<17} RMSE {a['rmse']:.5f}   RMS difference from the exact forecast "
                       f"{a['rms_difference_from_exact']:.2e}")
     if "loop" in args.parts:
         loop = results["in_loop_200hz"] = bench_loop(args.calls)

@@ -13,29 +13,22 @@ microseconds each, mostly the cost of the calls themselves.
 * ``"numpy"``: the numpy references;
 * ``"auto"`` (default): compiled when a C compiler is found, else numpy with a warning.
 
-The library is cached in ``$TREMORCOSIM_CACHE`` (default ``$XDG_CACHE_HOME/tremor-cosim``,
-else ``~/.cache/tremor-cosim``, else the temporary directory), under a name with the hash of
-the source and of the compiler command, so a changed source is rebuilt and concurrent
-processes never load a half-written file (each writes its own and renames it into place).
+The library is built and cached by ``cosim_common.compiled.build_library`` (keyed by the
+hash of the source and of the compiler command).
 """
 from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from controller_fmu.settings import KERNELS
+from cosim_common.compiled import SHARED_FLAGS, build_library
 
 SOURCE = Path(__file__).with_name("mpc_kernels.c")
-_FLAGS = ("-O3", "-std=c99", "-shared", "-fPIC")
 _P = ctypes.c_void_p
 _D = ctypes.c_double
 
@@ -44,58 +37,18 @@ class KernelBuildError(RuntimeError):
     """The compiled kernels could not be built or loaded (``kernels = "c"``)."""
 
 
-def _cache_dir() -> Path:
-    explicit = os.environ.get("TREMORCOSIM_CACHE")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or (Path.home() / ".cache")
-    return Path(base) / "tremor-cosim"
-
-
-def _compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-
-
 @functools.lru_cache(maxsize=1)
 def _build() -> ctypes.CDLL:
     """The loaded library, built first if this source has no cached build; raises
     ``KernelBuildError``."""
-    compiler = _compiler()
-    if compiler is None:
-        raise KernelBuildError("no C compiler found (set CC) to build controller_fmu/mpc_kernels.c")
-    source = SOURCE.read_bytes()
-    key = hashlib.sha256(source + " ".join((compiler, *_FLAGS)).encode()).hexdigest()[:16]
-    for folder in (_cache_dir(), Path(tempfile.gettempdir()) / "tremor-cosim"):
-        target = folder / f"mpc_kernels-{key}.so"
-        if not target.is_file():
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                fd, partial = tempfile.mkstemp(suffix=".so", dir=folder)
-                os.close(fd)
-            except OSError:
-                continue  # not writable: the next folder
-            cmd = [compiler, *_FLAGS, "-o", partial, str(SOURCE), "-lm"]
-            try:
-                result = subprocess.run(cmd, capture_output=True, text=True)
-                failure = result.stderr if result.returncode != 0 else None
-            except OSError as exc:  # no such compiler
-                failure = str(exc)
-            if failure is not None:
-                os.unlink(partial)
-                raise KernelBuildError(f"compiling the controller kernels failed ({' '.join(cmd)}):\n{failure}")
-            os.replace(partial, target)
-        try:
-            library = ctypes.CDLL(str(target))
-        except OSError as exc:
-            raise KernelBuildError(f"loading {target} failed: {exc}") from exc
-        library.tabulated_terms.argtypes = [_P, *([_D] * 8), ctypes.c_int, _P]
-        library.tabulated_terms.restype = ctypes.c_int
-        library.condense.argtypes = [_P, _P]
-        library.condense.restype = ctypes.c_int
-        library.recover.argtypes = [_P, _P]
-        library.recover.restype = None
-        return library
-    raise KernelBuildError(f"no writable folder for the compiled kernels ({_cache_dir()}, the temporary directory)")
+    library = build_library(SOURCE, SHARED_FLAGS, KernelBuildError)
+    library.tabulated_terms.argtypes = [_P, *([_D] * 8), ctypes.c_int, _P]
+    library.tabulated_terms.restype = ctypes.c_int
+    library.condense.argtypes = [_P, _P]
+    library.condense.restype = ctypes.c_int
+    library.recover.argtypes = [_P, _P]
+    library.recover.restype = None
+    return library
 
 
 def load(kernels: str) -> ctypes.CDLL | None:

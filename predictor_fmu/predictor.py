@@ -22,8 +22,9 @@ Backends:
 * ``nn``: a trained network (``tremor_networks.forecaster.NetworkForecast``, thesis 3.3)
   from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
   checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N; run by
-  ONNX Runtime (``nn_engine``, the default: the faster in ``benchmarks/nn_inference.py``)
-  or frozen TorchScript, one thread either way; with ``nn_adapt`` its head is fine-tuned
+  ONNX Runtime (``nn_engine``, the default), frozen TorchScript, or one compiled C kernel
+  for the whole network (``compiled``, the fastest in ``benchmarks/nn_inference.py``;
+  ONNX Runtime with a warning when no C compiler works), one thread in every case; with ``nn_adapt`` its head is fine-tuned
   online on the observed tremor (``tremor_networks.forecaster``), ``nn_adapt_rate`` per step.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
@@ -42,6 +43,7 @@ from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
 from tremor_networks.inference import ENGINES as NN_ENGINES   # torch-free at import
 from tremor_networks.inference import WEIGHT_FORMATS as NN_WEIGHT_FORMATS
+from tremor_networks.inference import weight_problems
 
 AVAILABLE_BACKENDS = ("none", "hold", "bmflc", "oracle", "nn")
 UPPER_BOUND_BACKENDS = ("oracle",)  # read the true future: only simulations have them
@@ -65,11 +67,14 @@ class PredictorSettings:
                               "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for at least "
                               "20 + tremor_delay / sample_time samples ahead")
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
-    nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (the faster, default; the "
-                             "network is exported to ONNX at initialisation) or torchscript")
-    nn_weights: str = setting("float32", "", "nn: float32 (exact), int8 (Dense weights quantised; onnxruntime "
-                              "only) or rank32/rank16/rank8 (large Dense layers by their truncated SVD): faster, "
-                              "slightly less accurate")
+    nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (default; the network is "
+                             "exported to ONNX at initialisation), torchscript, or compiled (one C kernel for the "
+                             "whole network, built at first use and cached; onnxruntime with a warning when no C "
+                             "compiler works; not the Y networks)")
+    nn_weights: str = setting("float32", "", "nn: float32 (exact), int8 (large Dense weights quantised; onnxruntime "
+                              "or compiled), float16 (large Dense weights in half precision; compiled) or "
+                              "rank32/rank16/rank8 (large Dense layers by their truncated SVD): faster, slightly "
+                              "less accurate")
     nn_adapt: bool = setting(False, "", "nn: fine-tune the network's head online on the observed tremor "
                              "(window-scaled checkpoints; tremor_networks.forecaster)")
     nn_adapt_rate: float = setting(0.05, "1", "nn: normalised-LMS step of the online fine-tuning, (0, 1]")
@@ -86,6 +91,8 @@ class PredictorSettings:
         p.check_choice("nn_axes", self.nn_axes, NN_AXES)
         p.check_choice("nn_engine", self.nn_engine, NN_ENGINES)
         p.check_choice("nn_weights", self.nn_weights, NN_WEIGHT_FORMATS)
+        if self.nn_engine in NN_ENGINES and self.nn_weights in NN_WEIGHT_FORMATS:
+            p.extend(f"nn_{problem}" for problem in weight_problems(self.nn_engine, self.nn_weights))
         if not isinstance(self.nn_adapt, bool):
             p.append(f"nn_adapt must be true or false, got {self.nn_adapt!r}")
         p.check_range("nn_adapt_rate", self.nn_adapt_rate, 0.0, 1.0, "(-)", low_open=True)

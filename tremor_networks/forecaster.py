@@ -103,12 +103,14 @@ class NetworkForecast:
         sample_time: spacing of the observed samples in s (0.005 s = 200 Hz in the loop).
         horizon: samples to forecast, N (20 in the loop).
         axes: ``fe`` or ``both``.
-        engine: ``onnxruntime`` (default, the faster) or ``torchscript`` (``inference.ENGINES``).
+        engine: ``onnxruntime`` (default), ``torchscript`` or ``compiled`` (the fastest: one C
+            kernel for the whole network; ONNX Runtime with a warning when no C compiler
+            works) (``inference.ENGINES``).
         adapt, adapt_rate, adapt_leak, adapt_min_rms: online fine-tuning of the head (module
             docstring): on/off, normalised-LMS step (0, 1], leak towards the base head per
             step [0, 1), the window RMS (signal unit) below which nothing is learnt.
-        weights: ``float32`` (exact), ``int8`` Dense weights or ``rank32/16/8`` low-rank large Dense
-            layers (``inference.WEIGHT_FORMATS``).
+        weights: ``float32`` (exact), ``int8`` or ``float16`` (compiled only) weights of the large
+            Dense layers, or ``rank32/16/8`` low-rank large Dense layers (``inference.WEIGHT_FORMATS``).
 
     ``input_samples`` is the history it needs (samples); ``ready(history)`` is False, and
     the forecast zero, until that many samples have been observed.
@@ -117,14 +119,13 @@ class NetworkForecast:
     def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe",
                  engine: str = "onnxruntime", adapt: bool = False, adapt_rate: float = 0.05,
                  adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3, weights: str = "float32"):
-        from tremor_networks.inference import ENGINES, WEIGHT_FORMATS, batch_runner
+        from tremor_networks.inference import batch_runner, weight_problems
 
         ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
         problems = []
         if axes not in AXES_CHOICES:
             problems.append(f"axes must be one of {', '.join(map(repr, AXES_CHOICES))}, got {axes!r}")
-        if engine not in ENGINES:
-            problems.append(f"engine must be one of {', '.join(map(repr, ENGINES))}, got {engine!r}")
+        problems += weight_problems(engine, weights)
         if not (isinstance(sample_time, (int, float)) and sample_time > 0):
             problems.append(f"sample_time must be > 0 s, got {sample_time!r}")
         elif abs(ckpt.rate_hz * sample_time - 1.0) > RATE_TOLERANCE:
@@ -136,10 +137,6 @@ class NetworkForecast:
         if len(ckpt.inputs) != 1 or tuple(ckpt.inputs) != tuple(ckpt.targets):
             problems.append(f"the forecaster needs a one-channel network whose input is its target; the "
                             f"checkpoint maps {list(ckpt.inputs)} to {list(ckpt.targets)}")
-        if weights not in WEIGHT_FORMATS:
-            problems.append(f"weights must be one of {', '.join(map(repr, WEIGHT_FORMATS))}, got {weights!r}")
-        elif weights == "int8" and engine == "torchscript":
-            problems.append(f"weights {weights!r} need engine 'onnxruntime' (torchscript runs float32)")
         if adapt and ckpt.network.scaling != "window":
             problems.append(f"online adaptation retrains the head of a window-scaled network (scaling 'window'); "
                             f"the checkpoint's scaling is {ckpt.network.scaling!r}")

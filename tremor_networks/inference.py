@@ -1,5 +1,5 @@
-"""Fast batch-1 inference of a trained network on the CPU, one thread, by two engines
-(``ENGINES``), both measured by ``benchmarks/nn_inference.py`` against plain eager torch:
+"""Fast batch-1 inference of a trained network on the CPU, one thread, by three engines
+(``ENGINES``), all measured by ``benchmarks/nn_inference.py`` against plain eager torch:
 
 * ``onnxruntime`` (the default, the faster one in that benchmark): the network is exported
   to ONNX in memory at start-up (torch's TorchScript-based exporter, ``dynamo=False``: it
@@ -12,20 +12,25 @@
   nothing.
 * ``torchscript``: the network traced and frozen by TorchScript, run under
   ``torch.inference_mode``.
+* ``compiled``: the whole network in one call of a C kernel built for this processor at
+  first use (``tremor_networks.compiled``: Conv / LSTM / Dense networks in sequence, not the
+  Y networks); without a C compiler ``batch_runner`` warns and runs ONNX Runtime instead.
 
 Where the time goes (ONNX Runtime's profile of Seq CNN-LSTM 1 at 1 kHz, one thread): the
 final Dense (15936 x 100 weights, 6.4 MB read per call) about 260 us, the LSTM over 498
 steps about 210 us, the Conv block about 80 us; the Dense is memory-bound, so float32
 batch-1 inference stays near 550 us whatever the engine.
 
-Weights (``WEIGHT_FORMATS``, ONNX Runtime only): ``float32`` (exact, the default) or ``int8``:
-the weights of the large Dense layers (``INT8_MIN_WEIGHTS`` or more; the LSTM, the Conv and
-small Dense layers stay float32) quantised after export by ONNX Runtime's dynamic
-quantisation (one scale per output channel, the activations quantised per call): a quarter
-of the bytes to read for the memory-bound Dense layers, at an accuracy cost that
+Weights (``WEIGHT_FORMATS``): ``float32`` (exact, the default), or for the weights of the large
+Dense layers (``INT8_MIN_WEIGHTS`` or more; the LSTM, the Conv and small Dense layers stay
+float32) ``int8`` or ``float16``. ``int8`` with ONNX Runtime: quantised after export by its
+dynamic quantisation (one scale per output channel, the activations quantised per call);
+with ``compiled``: one scale per output unit, the activations float32. ``float16``
+(``compiled`` only): half precision converted on the fly. A half or a quarter of the bytes
+to read for the memory-bound Dense layers, at an accuracy cost that
 ``benchmarks/nn_inference.py`` reports.
 
-``rank32``, ``rank16``, ``rank8`` (either engine): each large Dense layer (``INT8_MIN_WEIGHTS``
+``rank32``, ``rank16``, ``rank8`` (any engine): each large Dense layer (``INT8_MIN_WEIGHTS``
 or more weights) replaced by its truncated singular-value decomposition, two Dense layers
 through that many units (``low_rank_copy``): 15936 x 100 weights become 15936 x r + r x 100,
 read per call, at the accuracy cost of the singular values left out (a trained layer's
@@ -44,9 +49,10 @@ from contextlib import contextmanager
 
 import numpy as np
 
-ENGINES = ("onnxruntime", "torchscript")
-WEIGHT_FORMATS = ("float32", "int8", "rank32", "rank16", "rank8")
-INT8_MIN_WEIGHTS = 65_536   # weights of a Dense layer worth quantising (memory-bound at batch 1)
+from tremor_networks.compiled import INT8_MIN_WEIGHTS
+
+ENGINES = ("onnxruntime", "torchscript", "compiled")
+WEIGHT_FORMATS = ("float32", "float16", "int8", "rank32", "rank16", "rank8")
 ONNX_OPSET = 17
 GRAPH_OPTIMISATIONS = ("disable", "basic", "extended", "all")
 
@@ -132,6 +138,8 @@ class OnnxRuntimeRunner:
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         level = "ORT_DISABLE_ALL" if optimisation == "disable" else f"ORT_ENABLE_{optimisation.upper()}"
         options.graph_optimization_level = getattr(ort.GraphOptimizationLevel, level)
+        if weights == "float16":
+            raise ValueError("weights 'float16' need engine 'compiled'")
         graph = onnx_bytes(model, input_samples, n_inputs, batch)
         if weights == "int8":
             graph = int8_dense_weights(graph)
@@ -213,15 +221,36 @@ def low_rank_copy(model, rank: int, min_weights: int = INT8_MIN_WEIGHTS):
 def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engine: str = "onnxruntime",
                  weights: str = "float32"):
     """A runner of ``model`` by ``engine`` (``ENGINES``) with ``weights`` (``WEIGHT_FORMATS``;
-    ``int8`` needs ``onnxruntime``; ``rank<r>`` runs ``low_rank_copy(model, r)``)."""
-    if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if weights not in WEIGHT_FORMATS:
-        raise ValueError(f"weights must be one of {', '.join(WEIGHT_FORMATS)}, got {weights!r}")
+    ``int8`` needs ``onnxruntime`` or ``compiled``, ``float16`` needs ``compiled``; ``rank<r>``
+    runs ``low_rank_copy(model, r)``). ``compiled`` without a working C compiler: a
+    ``RuntimeWarning`` and ONNX Runtime (float32 for ``float16``)."""
+    problems = weight_problems(engine, weights)
+    if problems:
+        raise ValueError("; ".join(problems))
     if weights.startswith("rank"):
         model, weights = low_rank_copy(model, int(weights[4:])), "float32"
     if engine == "torchscript":
-        if weights != "float32":
-            raise ValueError(f"weights {weights!r} need engine 'onnxruntime'; torchscript runs float32")
         return TorchScriptRunner(model, input_samples, n_inputs, batch)
+    if engine == "compiled":
+        from tremor_networks.compiled import CompiledRunner, KernelBuildError
+
+        try:
+            return CompiledRunner(model, input_samples, n_inputs, batch, weights=weights)
+        except KernelBuildError as exc:
+            weights = "float32" if weights == "float16" else weights
+            warnings.warn(f"the network runs on ONNX Runtime ({weights}) instead of the compiled engine: {exc}",
+                          RuntimeWarning, stacklevel=2)
     return OnnxRuntimeRunner(model, input_samples, n_inputs, batch, weights=weights)
+
+
+def weight_problems(engine: str, weights: str) -> list[str]:
+    """What is wrong with ``engine`` and ``weights`` together (empty: nothing)."""
+    if engine not in ENGINES:
+        return [f"engine must be one of {', '.join(map(repr, ENGINES))}, got {engine!r}"]
+    if weights not in WEIGHT_FORMATS:
+        return [f"weights must be one of {', '.join(map(repr, WEIGHT_FORMATS))}, got {weights!r}"]
+    if engine == "torchscript" and not (weights == "float32" or weights.startswith("rank")):
+        return [f"weights {weights!r} need engine 'onnxruntime' or 'compiled' (torchscript runs float32)"]
+    if engine == "onnxruntime" and weights == "float16":
+        return ["weights 'float16' need engine 'compiled'"]
+    return []

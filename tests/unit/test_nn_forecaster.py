@@ -72,7 +72,7 @@ def test_multichannel_checkpoint_is_refused():
 
 
 def test_unknown_engine_is_refused_naming_the_engines():
-    with pytest.raises(SettingsError, match=r"engine must be one of 'onnxruntime', 'torchscript', got 'tvm'"):
+    with pytest.raises(SettingsError, match=r"engine must be one of 'onnxruntime', 'torchscript', 'compiled', got 'tvm'"):
         NetworkForecast(_checkpoint(), 0.005, 20, engine="tvm")
 
 
@@ -102,6 +102,8 @@ def test_int8_weights_quantise_the_large_dense_layers_only_and_stay_close():
     with pytest.raises(SettingsError, match="onnxruntime"):
         NetworkForecast(checkpoint, sample_time=0.005, horizon=20, engine="torchscript", weights="int8")
     with pytest.raises(SettingsError, match="weights must be one of"):
+        NetworkForecast(checkpoint, sample_time=0.005, horizon=20, weights="bfloat16")
+    with pytest.raises(SettingsError, match="weights 'float16' need engine 'compiled'"):
         NetworkForecast(checkpoint, sample_time=0.005, horizon=20, weights="float16")
 
 

@@ -62,7 +62,7 @@ def test_history_shorter_than_the_network_window_is_refused(tmp_path):
                             BmflcSettings(window=100))
 
 
-@pytest.mark.parametrize("engine", ["onnxruntime", "torchscript"])
+@pytest.mark.parametrize("engine", ["onnxruntime", "torchscript", "compiled"])
 def test_nn_engine_setting_selects_the_engine(tmp_path, engine):
     path = tmp_path / "net.pt"
     save_checkpoint(path, make_checkpoint())
@@ -74,7 +74,13 @@ def test_nn_engine_setting_selects_the_engine(tmp_path, engine):
 
 def test_unknown_nn_engine_is_rejected_with_the_allowed_set():
     problems = PredictorSettings(backend="nn", model_file="x.pt", nn_engine="onnx").validate()
-    assert problems == ["nn_engine must be one of 'onnxruntime', 'torchscript', got 'onnx'"]
+    assert problems == ["nn_engine must be one of 'onnxruntime', 'torchscript', 'compiled', got 'onnx'"]
+
+
+def test_nn_weights_that_the_engine_cannot_run_are_rejected():
+    assert PredictorSettings(backend="nn", model_file="x.pt", nn_weights="float16").validate() == [
+        "nn_weights 'float16' need engine 'compiled'"]
+    assert PredictorSettings(backend="nn", model_file="x.pt", nn_engine="compiled", nn_weights="float16").validate() == []
 
 
 def test_default_nn_engine_is_onnxruntime():

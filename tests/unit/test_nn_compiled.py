@@ -1,0 +1,141 @@
+"""The compiled engine (tremor_networks/network_kernel.c) against torch's own forward pass:
+float32 equal to eager torch within ``FLOAT32_TOLERANCE`` for every network it runs, by the
+vectorised build and by the portable one (plain C, the C library's tanh / exp); its float16
+and int8 weights change a forecast by no more than the analytic bound of their rounding
+(|dy| <= |dW| |h| through a 1-Lipschitz output); the parts the online fine-tuning reads;
+refusal of the Y networks; without a compiler, ONNX Runtime with a warning."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from tremor_networks import NetworkSettings
+from tremor_networks.architectures import ScaledParts, build_network
+from tremor_networks.compiled import (FLOAT32_TOLERANCE, CompiledRunner, CompiledUnsupported, load_library,
+                                      quantised_weights)
+
+WINDOW = {"scaling": "window", "residual": "linear", "output_activation": "linear"}
+
+
+def _network(architecture, samples, channels, horizon, seed=0, **options):
+    """A network with trained-looking state: BatchNorm statistics and affine away from (0, 1),
+    and, window-scaled, a non-zero head and linear predictor."""
+    torch.manual_seed(seed)
+    model = build_network(NetworkSettings(architecture, **options), samples, channels, horizon).eval()
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+                m.weight.uniform_(-2.0, 2.0)
+                m.bias.uniform_(-1.0, 1.0)
+        if options.get("scaling") == "window":
+            model.body.out.weight.normal_(0.0, 0.05)
+            model.body.out.bias.normal_(0.0, 0.1)
+            model.linear.weight.normal_(0.0, 0.05)
+    return model
+
+
+def _inputs(batch, samples, channels, seed=1):
+    t = np.arange(samples) * 0.005
+    rng = np.random.default_rng(seed)
+    x = 0.2 * np.sin(2 * np.pi * 5.0 * t)[None, :, None] + 0.05 * rng.standard_normal((batch, samples, channels))
+    return (x + 0.3).astype(np.float32)
+
+
+def _assert_close_to_torch(model, samples, channels, batch=2, portable=False):
+    x = _inputs(batch, samples, channels)
+    with torch.no_grad():
+        expected = model(torch.from_numpy(x)).numpy()
+    runner = CompiledRunner(model, samples, channels, batch, portable=portable)
+    runner.input[:] = x
+    got = runner.run()
+    assert got.shape == expected.shape
+    assert np.abs(got - expected).max() <= FLOAT32_TOLERANCE * (1.0 + np.abs(expected).max())
+    return runner
+
+
+CASES = [("seq_cnn_lstm1", 200, 1, 20, {}), ("seq_cnn_lstm1", 200, 1, 20, WINDOW), ("mlp", 200, 1, 20, WINDOW),
+         ("cnn1", 120, 3, 10, {}), ("cnn2", 150, 2, 12, {"activation": "relu"}), ("lstm1", 60, 2, 5, {}),
+         ("seq_cnn_lstm2", 150, 1, 20, {"activation": "leaky_relu"}), ("mlp", 50, 3, 7, {"activation": "sigmoid"})]
+
+
+@pytest.mark.parametrize("portable", [False, True], ids=["native", "portable"])
+@pytest.mark.parametrize("architecture, samples, channels, horizon, options", CASES,
+                         ids=[f"{c[0]}-{c[4].get('scaling', 'minmax')}-{c[4].get('activation', 'tanh')}" for c in CASES])
+def test_float32_equals_torch(architecture, samples, channels, horizon, options, portable):
+    _assert_close_to_torch(_network(architecture, samples, channels, horizon, **options), samples, channels,
+                           portable=portable)
+
+
+def test_the_native_build_is_the_vectorised_one_where_the_processor_has_avx2_fma_f16c():
+    flags = set()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    except OSError:
+        pytest.skip("no /proc/cpuinfo")
+    assert bool(load_library().network_kernel_simd()) == ({"avx2", "fma", "f16c"} <= flags)
+    assert not load_library(portable=True).network_kernel_simd()
+
+
+def test_the_1khz_seq_cnn_lstm1_equals_torch():
+    _assert_close_to_torch(_network("seq_cnn_lstm1", 1000, 3, 100), 1000, 3, batch=1)
+
+
+@pytest.mark.parametrize("weights", ["float16", "int8"])
+def test_reduced_weights_change_the_forecast_within_their_rounding_bound(weights):
+    """The 15936 x 100 Dense layer of the 1 kHz Seq CNN-LSTM 1 (linear output): every
+    forecast moves by at most |W' - W| |h| (h its input, computed by torch), and does move."""
+    model = _network("seq_cnn_lstm1", 1000, 3, 100, output_activation="linear")
+    x = _inputs(1, 1000, 3)
+    with torch.no_grad():
+        h = model.features(torch.from_numpy(x)).double().numpy()[0]
+        expected = model(torch.from_numpy(x)).numpy()[0]
+    weight = model.out.weight.detach().double().numpy()
+    _, _, stored = quantised_weights(weight, weights)
+    bound = np.abs(stored - weight) @ np.abs(h)
+    runner = CompiledRunner(model, 1000, 3, weights=weights)
+    runner.input[:] = x
+    change = np.abs(runner.run()[0] - expected)
+    assert (change <= bound + FLOAT32_TOLERANCE * (1.0 + np.abs(expected).max())).all()
+    assert change.max() > 3 * FLOAT32_TOLERANCE * np.abs(expected).max()   # beyond the float32 path's own error
+
+
+def test_scaled_parts_for_the_online_fine_tuning_equal_torch():
+    model = ScaledParts(_network("mlp", 200, 1, 20, **WINDOW))
+    runner = _assert_close_to_torch(model, 200, 1)
+    assert runner.run().shape == (2, 2 + 20 + 500)
+
+
+def test_y_networks_are_refused_naming_them():
+    model = build_network(NetworkSettings("y_cnn_lstm1"), 200, 1, 20)
+    with pytest.raises(CompiledUnsupported, match="YNet.*Y networks are not supported"):
+        CompiledRunner(model, 200, 1)
+
+
+def test_without_a_compiler_the_engine_warns_and_runs_onnxruntime(monkeypatch, tmp_path):
+    from tremor_networks.inference import OnnxRuntimeRunner, batch_runner
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("TREMORCOSIM_CACHE", str(tmp_path / "cache"))
+    load_library.cache_clear()
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            runner = batch_runner(_network("lstm1", 40, 1, 5), 40, 1, engine="compiled", weights="float16")
+        assert isinstance(runner, OnnxRuntimeRunner)
+        assert any("ONNX Runtime (float32) instead of the compiled engine" in str(w.message)
+                   and "no-such-compiler" in str(w.message) for w in caught)
+    finally:
+        load_library.cache_clear()
+
+
+def test_unknown_weights_are_refused_naming_the_compiled_formats():
+    with pytest.raises(ValueError, match="float32, float16, int8 for the compiled engine, got 'rank8'"):
+        CompiledRunner(_network("lstm1", 40, 1, 5), 40, 1, weights="rank8")
