@@ -22,10 +22,15 @@ import numpy as np
 
 from cosim_common.contract import SAMPLE_TIME, TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
-from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
+from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS, RANGE_OF_MOTION
 from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 
 MODES = ("mpc", "pd")
+# the fields that make the nominal model (``nominal_model_from_settings``): an estimator on
+# the controller's model carries the same (``state_estimator.EstimatorSettings``)
+NOMINAL_MODEL_FIELDS = ("nominal_preset", "nominal_mass_scale", "nominal_wrist_kinematics", "nominal_damping_rud",
+                        "nominal_damping_fe", "with_exoskeleton", "nominal_exo_damping", "gravity_x", "gravity_y",
+                        "gravity_z")
 SOLVERS = ("piqp", "cvxpy", "daqp")
 CVXPY_SOLVERS = ("PIQP", "OSQP", "CLARABEL")
 KERNELS = ("auto", "c", "numpy")
@@ -94,10 +99,10 @@ class ControllerSettings:
     tau_rud_max: float = setting(11.0, "N.m", "torque limit, radial (positive RUD)")
     tau_fe_min: float = setting(-12.0, "N.m", "torque limit, flexion (negative FE), < tau_fe_max")
     tau_fe_max: float = setting(7.0, "N.m", "torque limit, extension (positive FE)")
-    q_rud_min: float = setting(-0.79, "rad", "range of motion, ulnar (soft bound), < q_rud_max")
-    q_rud_max: float = setting(0.44, "rad", "range of motion, radial (soft bound)")
-    q_fe_min: float = setting(-1.31, "rad", "range of motion, flexion (soft bound), < q_fe_max")
-    q_fe_max: float = setting(1.31, "rad", "range of motion, extension (soft bound)")
+    q_rud_min: float = setting(RANGE_OF_MOTION["rud"][0], "rad", "range of motion, ulnar (soft bound), < q_rud_max")
+    q_rud_max: float = setting(RANGE_OF_MOTION["rud"][1], "rad", "range of motion, radial (soft bound)")
+    q_fe_min: float = setting(RANGE_OF_MOTION["fe"][0], "rad", "range of motion, flexion (soft bound), < q_fe_max")
+    q_fe_max: float = setting(RANGE_OF_MOTION["fe"][1], "rad", "range of motion, extension (soft bound)")
     dq_rud_min: float = setting(-RATE_LIMIT, "rad/s", "RUD rate bound (soft), < dq_rud_max")
     dq_rud_max: float = setting(RATE_LIMIT, "rad/s", "RUD rate bound (soft)")
     dq_fe_min: float = setting(-RATE_LIMIT, "rad/s", "FE rate bound (soft), < dq_fe_max")

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller_fmu.settings import ControllerSettings
+from controller_fmu.settings import NOMINAL_MODEL_FIELDS, ControllerSettings
 from cosim_common.settings import ProblemList, setting
 from exo_hardware.sensors import SensorSettings
 from state_estimator.kalman import Innovation, KalmanFilter
@@ -135,11 +135,7 @@ class EstimatorSettings:
         from controller_fmu.nominal_model import nominal_model_from_settings
 
         return nominal_model_from_settings(ControllerSettings(
-            nominal_preset=self.nominal_preset, nominal_mass_scale=self.nominal_mass_scale,
-            nominal_wrist_kinematics=self.nominal_wrist_kinematics,
-            nominal_damping_rud=self.nominal_damping_rud, nominal_damping_fe=self.nominal_damping_fe,
-            with_exoskeleton=self.with_exoskeleton, nominal_exo_damping=self.nominal_exo_damping,
-            gravity_x=self.gravity_x, gravity_y=self.gravity_y, gravity_z=self.gravity_z))
+            **{name: getattr(self, name) for name in NOMINAL_MODEL_FIELDS}))
 
     @property
     def resonator_frequencies(self) -> np.ndarray:

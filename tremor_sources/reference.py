@@ -4,7 +4,9 @@ Modes:
 
 * ``quasi_periodic``: the authors' generator (thesis 3.2.2): ``components`` harmonics
   evenly spaced over [f_low, f_high] Hz, amplitudes uniform in +-``amplitude`` rad, RUD
-  scaled by ``rud_scale`` (``tremor_sources.harmonics.quasi_periodic_reference``);
+  scaled by ``rud_scale``, an axis that would leave the range of motion (``q_rud_min`` ..
+  ``q_fe_max``, the controller's bounds) scaled down to fit it
+  (``tremor_sources.harmonics.quasi_periodic_reference``);
 * ``constant``: a fixed posture (``constant_rud``, ``constant_fe``; zero by default, the
   thesis's stationary case), zero rate;
 * ``file``: replay of a CSV file with a header row and the columns ``time_s``,
@@ -27,10 +29,12 @@ from cosim_common.settings import ProblemList, setting
 from tremor_sources.harmonics import quasi_periodic_reference
 from tremor_sources.csv_table import read_columns
 from tremor_sources.options import check_unused_fields
+from wrist_model.hand import RANGE_OF_MOTION
 
 MODES = ("quasi_periodic", "constant", "file")
 MODE_FIELDS = {
-    "quasi_periodic": {"seed", "components", "f_low", "f_high", "amplitude", "rud_scale"},
+    "quasi_periodic": {"seed", "components", "f_low", "f_high", "amplitude", "rud_scale",
+                       "q_rud_min", "q_rud_max", "q_fe_min", "q_fe_max"},
     "constant": {"constant_rud", "constant_fe"},
     "file": {"file"},
 }
@@ -50,6 +54,14 @@ class ReferenceSettings:
     f_high: float = setting(0.4, "Hz", "quasi_periodic: highest harmonic, [f_low, 5]")
     amplitude: float = setting(0.2, "rad", "quasi_periodic: amplitudes uniform in +-this, [0, 1]")
     rud_scale: float = setting(0.5, "1", "quasi_periodic: factor on the RUD reference, [0, 10]")
+    q_rud_min: float = setting(RANGE_OF_MOTION["rud"][0], "rad", "quasi_periodic: range of motion, ulnar "
+                               "(the reference stays above), [-pi, 0]")
+    q_rud_max: float = setting(RANGE_OF_MOTION["rud"][1], "rad", "quasi_periodic: range of motion, radial "
+                               "(the reference stays below), [0, pi]")
+    q_fe_min: float = setting(RANGE_OF_MOTION["fe"][0], "rad", "quasi_periodic: range of motion, flexion "
+                              "(the reference stays above), [-pi, 0]")
+    q_fe_max: float = setting(RANGE_OF_MOTION["fe"][1], "rad", "quasi_periodic: range of motion, extension "
+                              "(the reference stays below), [0, pi]")
     constant_rud: float = setting(0.0, "rad", "constant: RUD posture (+ radial), [-pi, pi]")
     constant_fe: float = setting(0.0, "rad", "constant: FE posture (+ extension), [-pi, pi]")
     file: str = setting("", "", "file: CSV with time_s, q_rud_rad, q_fe_rad [, dq_rud_rad_s, dq_fe_rad_s]")
@@ -71,6 +83,8 @@ class ReferenceSettings:
                           5.0, "Hz")
             p.check_range("amplitude", self.amplitude, 0.0, 1.0, "rad")
             p.check_range("rud_scale", self.rud_scale, 0.0, 10.0, "(-)")
+            p.check_ranges(self, ("q_rud_min", "q_fe_min"), -np.pi, 0.0, "rad")
+            p.check_ranges(self, ("q_rud_max", "q_fe_max"), 0.0, np.pi, "rad")
         elif self.mode == "constant":
             p.check_range("constant_rud", self.constant_rud, -np.pi, np.pi, "rad")
             p.check_range("constant_fe", self.constant_fe, -np.pi, np.pi, "rad")
@@ -88,7 +102,9 @@ class ReferenceTrajectoryCore:
         self.offsets = settings.sample_time * np.arange(PREVIEW_STEPS + 1)
         if settings.mode == "quasi_periodic":
             signal = quasi_periodic_reference(settings.seed, settings.components, settings.f_low,
-                                              settings.f_high, settings.amplitude, settings.rud_scale)
+                                              settings.f_high, settings.amplitude, settings.rud_scale,
+                                              ((settings.q_rud_min, settings.q_rud_max),
+                                               (settings.q_fe_min, settings.q_fe_max)))
             self._evaluate = lambda times: (signal.value(times), signal.rate(times))
         elif settings.mode == "constant":
             posture = np.array([settings.constant_rud, settings.constant_fe])

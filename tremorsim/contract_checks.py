@@ -26,12 +26,15 @@ source, plant or controller is checked too:
 * models: every instance with a ``with_exoskeleton`` parameter (the plant, and the models of
   the controller and the estimator) should agree with the plant that receives
   ``tau_exo_*``: a controller without the TAWE in its model holds the hand against the
-  wrong inertia and gravity (a warning: a robustness study may want it).
+  wrong inertia and gravity (a warning: a robustness study may want it); and an estimator
+  whose estimates feed a controller should share that controller's nominal model (a
+  warning: its bias and tremor estimates then carry the difference).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
+from controller_fmu.settings import NOMINAL_MODEL_FIELDS
 from orchestrator.scenario import FmuInstance, Scenario
 
 TREMOR_INPUTS = ("tau_tremor_obs_rud", "tau_tremor_obs_fe")
@@ -173,8 +176,31 @@ def model_warnings(scenario: Scenario) -> list[str]:
     return found
 
 
+def nominal_model_warnings(scenario: Scenario) -> list[str]:
+    """Estimators (instances with ``tau_tremor_est_*`` outputs) whose nominal-model fields
+    differ from those of a controller they feed."""
+    found = []
+    for estimator in scenario.instances:
+        if "tau_tremor_est_fe" not in estimator.interface.variables:
+            continue
+        fed = {c.target for c in scenario.connections if c.source == estimator.name}
+        for controller in scenario.instances:
+            if controller.name not in fed or controller is estimator:
+                continue
+            differ = [f"{field} = {parameter(estimator, field)!r} / {parameter(controller, field)!r}"
+                      for field in NOMINAL_MODEL_FIELDS if parameter(controller, field) is not None
+                      and parameter(estimator, field) is not None
+                      and parameter(estimator, field) != parameter(controller, field)]
+            if differ:
+                found.append(f"{estimator.name} and {controller.name} differ in their nominal model ("
+                             f"{estimator.name} / {controller.name}: {', '.join(differ)}): the estimator's bias "
+                             f"and tremor estimates carry the difference (overriding {controller.name}'s field sets both, "
+                             "unless the estimator's is set too)")
+    return found
+
+
 def contract_findings(scenario: Scenario) -> tuple[list[str], list[str]]:
     """(problems, warnings) of ``scenario`` against the signal contract (module docstring)."""
     problems, warnings = timing_findings(scenario)
     return (problems + wiring_problems(scenario) + hold_problems(scenario) + file_problems(scenario),
-            warnings + model_warnings(scenario))
+            warnings + model_warnings(scenario) + nominal_model_warnings(scenario))

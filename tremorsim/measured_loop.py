@@ -19,6 +19,11 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   ``ref_*`` outputs, ``state_estimator.voluntary``): the generator's trajectory reaches
   only the user, and the tracking error against it is how well the user's intent is met.
 
+The estimator's nominal model is the controller's: ``measured_definition`` copies the
+controller's model fields (``NOMINAL_MODEL_FIELDS``) to it, and ``linked_overrides`` makes an
+override of one of them on the controller (``--set controller.nominal_preset=mannequin``)
+reach the estimator that feeds it as well, unless that estimator's field is overridden too.
+
 ``measured_definition`` turns a scenario definition (the parsed TOML) into its measured
 counterpart; ``python -m tremorsim.measured_loop`` rewrites the shipped
 ``measured_*.toml`` files from their ideal scenarios (edit this module, not those files).
@@ -30,6 +35,7 @@ import math
 import tomllib
 from pathlib import Path
 
+from controller_fmu.settings import NOMINAL_MODEL_FIELDS
 from tremorsim.catalog import SCENARIO_DIR
 
 # ideal scenario -> the thesis comparison it stands for; each gets a measured twin
@@ -43,8 +49,6 @@ MEASURED_SCENARIOS = (
 # the age the predictor is told for the estimated tremor: the estimate is for t, but the
 # filter's phase lag at tremor frequencies is about one step (see the README's numbers)
 ESTIMATE_AGE = 0.005  # s
-NOMINAL_FIELDS = ("nominal_preset", "nominal_mass_scale", "nominal_wrist_kinematics", "nominal_damping_rud", "nominal_damping_fe",
-                  "with_exoskeleton", "nominal_exo_damping", "gravity_x", "gravity_y", "gravity_z")
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 
 
@@ -96,7 +100,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
             raise ValueError(f"the scenario already has an instance named {name!r}")
     user = _instance(d, "UserIntent")
     params = fmus[controller].setdefault("parameters", {})
-    nominal = {key: params[key] for key in NOMINAL_FIELDS if key in params}
+    nominal = {key: params[key] for key in NOMINAL_MODEL_FIELDS if key in params}
     fmus["sensors"] = {"fmu": "Sensors"}
     fmus["estimator"] = {"fmu": "StateEstimator",
                          "parameters": {**nominal, "actuator_time_constant": actuator_time_constant(actuator)}}
@@ -140,6 +144,25 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
                         f"{', offset-free MPC' if params.get('disturbance_compensation') else ''}): "
                         f"{ideal.get('description', ideal['name'])}{intent}")
     return d
+
+
+def linked_overrides(definition: dict, overrides: dict) -> dict:
+    """``overrides`` plus, for each override of a controller's ``NOMINAL_MODEL_FIELDS``, the same
+    value for every StateEstimator instance whose outputs feed that controller (its field
+    not overridden itself): one nominal model for both, set by one name."""
+    fmus = definition.get("fmus", {})
+    estimators = [name for name, entry in fmus.items() if isinstance(entry, dict) and entry.get("fmu") == "StateEstimator"]
+    linked = dict(overrides)
+    for key, value in overrides.items():
+        instance, _, field = key.partition(".")
+        if field not in NOMINAL_MODEL_FIELDS:
+            continue
+        for estimator in estimators:
+            feeds = any(isinstance(c, dict) and str(c.get("from", "")).split(".", 1)[0] == estimator
+                        and str(c.get("to", "")).split(".", 1)[0] == instance for c in definition.get("connections", []))
+            if feeds:
+                linked.setdefault(f"{estimator}.{field}", value)
+    return linked
 
 
 def load_definition(name: str) -> dict:

@@ -17,8 +17,27 @@ from tremorsim.catalog import PROJECT
 
 def load_scenario(source: str | Path, overrides: dict[str, Any] | None = None,
                   swaps: dict[str, str] | None = None, drop_missing: bool = False) -> Scenario:
-    """``orchestrator.scenario.load_scenario`` with the project's FMUs and scenarios."""
-    return _scenario.load_scenario(source, overrides, PROJECT, swaps, drop_missing)
+    """``orchestrator.scenario.load_scenario`` with the project's FMUs and scenarios; an
+    override of the controller's nominal model also sets the estimator's that feeds it
+    (``tremorsim.measured_loop.linked_overrides``)."""
+    return _scenario.load_scenario(source, _linked(source, overrides), PROJECT, swaps, drop_missing)
+
+
+def _linked(source, overrides: dict | None) -> dict | None:
+    """``overrides`` with the estimator's nominal model following the controller's, for a
+    TOML scenario (a file or a shipped name)."""
+    if not overrides or isinstance(source, Scenario):
+        return overrides
+    import tomllib
+
+    from tremorsim.measured_loop import linked_overrides
+
+    try:
+        path = _scenario.resolve_scenario_path(source, PROJECT)
+        definition = tomllib.loads(path.read_text()) if path.suffix == ".toml" else {}
+    except (_scenario.ScenarioError, OSError, tomllib.TOMLDecodeError):
+        return overrides   # the loader reports it
+    return linked_overrides(definition, overrides)
 
 
 def run_scenario(source: str | Path | Scenario, out_dir: Path | None = None, stop_time: float | None = None,
@@ -26,8 +45,8 @@ def run_scenario(source: str | Path | Scenario, out_dir: Path | None = None, sto
                  overrides: dict | None = None, swaps: dict | None = None,
                  drop_missing: bool = False) -> RunResult:
     """``orchestrator.run.run_scenario`` with the project's FMUs and scenarios."""
-    return _run.run_scenario(source, out_dir, stop_time, realtime, progress, overrides, PROJECT,
-                             swaps, drop_missing)
+    return _run.run_scenario(source, out_dir, stop_time, realtime, progress, _linked(source, overrides),
+                             PROJECT, swaps, drop_missing)
 
 
 

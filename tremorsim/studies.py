@@ -236,7 +236,7 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     nominal = {"controller.nominal_preset": "mannequin"}
     prefix = "measured_" if loop == "measured" else ""
     if loop == "measured":
-        nominal |= {"estimator.nominal_preset": "mannequin", **drive}
+        nominal |= drive   # the estimator follows the controller's nominal model (linked_overrides)
     tracking, with_tremor = {}, {}
     for hand in hands:
         plant = {"plant.hand_preset": hand}

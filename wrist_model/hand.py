@@ -35,6 +35,10 @@ from wrist_model.wrist_kinematics import WRIST_KINEMATICS, WristKinematics, chec
 STANDARD_GRAVITY = 9.80665  # m/s^2
 DEFAULT_GRAVITY = (0.0, 0.0, -STANDARD_GRAVITY)  # m/s^2 in the forearm frame (palm down)
 WRIST_DAMPING = 0.1  # N*m*s/rad: the wrist's viscous damping about each axis (reference document)
+# the wrist's range of motion (thesis 3.2.2, after its ref. [79]), rad: RUD ulnar 45 deg to
+# radial 25 deg, FE flexion 75 deg to extension 75 deg; the controller's soft state bounds and
+# the box every generated tracking reference stays in
+RANGE_OF_MOTION = {"rud": (-0.79, 0.44), "fe": (-1.31, 1.31)}
 
 
 def rot_x(a: float) -> np.ndarray:

@@ -86,15 +86,16 @@ def test_other_paths_track_as_well(options):
     assert np.all(rms <= TRACKING_RMS_BOUND) and np.all(worst <= TRACKING_MAX_BOUND), (rms, worst)
 
 
-def test_reference_beyond_the_range_of_motion_is_the_only_large_error(piqp_run):
-    """The RUD reference of seed 1 reaches 0.457 rad, beyond the 0.44 rad radial bound; the
-    largest error is exactly that excess (the plan stops at the bound)."""
+def test_the_reference_stays_in_the_range_of_motion_and_reaches_its_bound(piqp_run):
+    """The free draw of seed 1 reaches 0.457 rad radial deviation, beyond the 0.44 rad bound
+    (it then left a 0.017 rad error the plan could not remove); the generator scales that
+    axis to peak 0.01 rad inside it, and the loop tracks the peak like the rest."""
+    from tremor_sources.harmonics import RANGE_MARGIN
+
     times, states, refs, _, _, settings = piqp_run
-    excess = np.maximum(refs[:, 0] - settings.q_rud_max, 0.0).max()
-    assert excess > 0.01
-    _, worst = tracking_metrics(times, states, refs)
-    assert worst[0] == pytest.approx(excess, abs=1e-4)
-    assert states[:, 0].max() <= settings.q_rud_max + 1e-4
+    peak = int(np.argmax(refs[:, 0]))
+    assert refs[peak, 0] == pytest.approx(settings.q_rud_max - RANGE_MARGIN, abs=1e-5)
+    assert abs(states[peak, 0] - refs[peak, 0]) <= 1e-3
 
 
 @pytest.mark.slow

@@ -85,6 +85,34 @@ def test_a_serial_controller_gets_a_serial_estimator():
         "fmus"]["estimator"]["parameters"]     # the default: split, as the controller's
 
 
+def test_an_override_of_the_controllers_model_reaches_the_estimator_that_feeds_it():
+    from tremorsim.measured_loop import linked_overrides
+
+    measured = load_definition("measured_posture_tremor_mpc")
+    assert linked_overrides(measured, {"controller.nominal_wrist_kinematics": "serial", "seed": 3}) == {
+        "controller.nominal_wrist_kinematics": "serial", "estimator.nominal_wrist_kinematics": "serial", "seed": 3}
+    # the estimator's own value, when given, stays; other fields and the ideal loop are left alone
+    both = {"controller.nominal_preset": "mannequin", "estimator.nominal_preset": "cad"}
+    assert linked_overrides(measured, both) == both
+    assert linked_overrides(measured, {"controller.horizon": 10}) == {"controller.horizon": 10}
+    assert linked_overrides(load_definition("posture_tremor_mpc"), {"controller.nominal_preset": "cad"}) == {
+        "controller.nominal_preset": "cad"}
+
+
+def test_a_loaded_measured_scenario_has_one_nominal_model_and_warns_when_told_two():
+    from tremorsim.run import load_scenario
+
+    def estimator_and_warnings(overrides):
+        scenario = load_scenario("measured_posture_tremor_mpc", overrides)
+        return next(i for i in scenario.instances if i.name == "estimator").parameters, scenario.warnings
+
+    parameters, warnings = estimator_and_warnings({"controller.nominal_wrist_kinematics": "serial"})
+    assert parameters["nominal_wrist_kinematics"] == "serial" and warnings == ()
+    _, warnings = estimator_and_warnings({"controller.nominal_wrist_kinematics": "serial",
+                                          "estimator.nominal_wrist_kinematics": "split"})
+    assert len(warnings) == 1 and "nominal_wrist_kinematics = 'split' / 'serial'" in warnings[0]
+
+
 def test_with_a_user_the_controller_follows_the_estimated_voluntary_motion():
     measured = measured_definition(load_definition("tracking_user_intent"))
     links = pairs(measured)

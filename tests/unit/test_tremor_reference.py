@@ -21,6 +21,14 @@ def test_quasi_periodic_preview_is_the_authors_reference_at_t_plus_k_h():
     assert angles.shape == (21, 2)
 
 
+def test_the_reference_keeps_inside_the_range_of_motion_it_is_given():
+    tight = ReferenceTrajectoryCore(ReferenceSettings(seed=7, q_fe_min=-0.3, q_fe_max=0.3))
+    angles = np.vstack([tight.make_step(t)[0] for t in np.arange(0.0, 45.0, 0.05)])
+    assert -0.3 < angles[:, 1].min() and angles[:, 1].max() < 0.3
+    problems = ReferenceSettings(q_rud_max=-0.1).validate()
+    assert any(p.startswith("q_rud_max") for p in problems)
+
+
 def test_constant_posture():
     # any seed is accepted: the master hands the scenario's seed to every FMU that has one
     angles, rates = ReferenceTrajectoryCore(ReferenceSettings(mode="constant", constant_fe=-0.3, seed=9)).make_step(4.0)
