@@ -21,7 +21,7 @@ NN_EPILOG = """examples:
 architectures: """ + ", ".join(f"{k} ({v})" for k, v in DISPLAY_NAMES.items())
 
 TRAIN_OPTIONS = ("architecture", "rate", "input_s", "output_s", "stride", "inputs", "target", "epochs",
-                 "batch_size", "lr", "patience", "gamma1", "gamma2", "seed", "device")
+                 "batch_size", "lr", "rate_fan_in", "bn_momentum", "patience", "gamma1", "gamma2", "seed", "device")
 
 
 def _channels(text: str) -> tuple:
@@ -54,7 +54,7 @@ def cmd_train(args) -> int:
 
     window = WindowSettings(input_s=args.input_s, output_s=args.output_s, stride=args.stride,
                             inputs=_channels(args.inputs), targets=(args.target,))
-    network = NetworkSettings(architecture=args.architecture)
+    network = NetworkSettings(architecture=args.architecture, batchnorm_momentum=args.bn_momentum)
     settings = TrainSettings(learning_rate=args.lr, rate_fan_in=args.rate_fan_in, max_epochs=args.epochs,
                              batch_size=args.batch_size, patience=args.patience, gamma1=args.gamma1,
                              gamma2=args.gamma2, seed=args.seed, device=args.device)
@@ -131,6 +131,9 @@ def register_commands(subparsers):
     p.add_argument("--lr", type=positive(float), default=1e-3, help="Adam learning rate (default 0.001)")
     p.add_argument("--rate-fan-in", type=int, default=1000, help="Dense layers with more inputs learn at lr x this / "
                    "inputs (default 1000; 0: one rate, the thesis's, under which the convolutional networks collapse)")
+    p.add_argument("--bn-momentum", type=float, default=0.9,
+                   help="BatchNorm momentum, Keras's convention: the share of its moving statistics kept per batch, "
+                   "[0, 1) (default 0.9; the listings' 0.99 leaves them unsettled after a short run)")
     p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience in epochs (default 7)")
     p.add_argument("--gamma1", type=float, default=0.0, help="weight of the first-difference loss, eq. 2.9 (default 0)")
     p.add_argument("--gamma2", type=float, default=0.0,

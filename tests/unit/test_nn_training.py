@@ -149,13 +149,17 @@ def test_commands_train_and_evaluate(record_path, tmp_path, capsys):
     assert "CNN 1" in printed and "R2" in printed
     summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["seed"] == 0 and "--architecture cnn1" in summary["command"]
+    assert "--bn-momentum 0.9" in summary["command"] and "--rate-fan-in 1000" in summary["command"]
+    assert load_checkpoint(out).network.batchnorm_momentum == 0.9
     assert main(["nn", "evaluate", str(out), str(record_path), "--json"]) == 0
     scores = json.loads(capsys.readouterr().out)
     # the same record and scaling as at training: the same test scores
     assert_allclose(scores["rmse"], summary["test"]["rmse"], rtol=1e-5)
-    assert main(["nn", "train", str(record_path), "--inputs", "angle_fe,bogus", "--gamma1", "-1"]) == 2
+    assert main(["nn", "train", str(record_path), "--inputs", "angle_fe,bogus", "--gamma1", "-1",
+                 "--bn-momentum", "1"]) == 2
     error = capsys.readouterr().err
     assert "unknown channel 'bogus'" in error and "gamma1 must be in [0, 1000]" in error
+    assert "batchnorm_momentum must be in [0, 1) (-), got 1.0" in error
 
 
 @pytest.mark.slow
