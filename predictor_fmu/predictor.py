@@ -24,8 +24,10 @@ Backends:
   checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N; run by
   ONNX Runtime (``nn_engine``, the default), frozen TorchScript, or one compiled C kernel
   for the whole network (``compiled``, the fastest in ``benchmarks/nn_inference.py``;
-  ONNX Runtime with a warning when no C compiler works), one thread in every case; with ``nn_adapt`` its head is fine-tuned
-  online on the observed tremor (``tremor_networks.forecaster``), ``nn_adapt_rate`` per step.
+  ONNX Runtime with a warning when no C compiler works), one thread in every case; with
+  ``nn_adapt`` its head is fine-tuned online on the observed tremor
+  (``tremor_networks.forecaster``), ``nn_adapt_rate`` per step, never more than
+  ``nn_adapt_budget`` s of learning per step.
 
 Every backend has the same contract, ``ready(history)`` and ``forecast(history) -> (N, 2)``,
 and the same outputs; the oracle is handed the true future before each forecast
@@ -78,6 +80,9 @@ class PredictorSettings:
     nn_adapt: bool = setting(False, "", "nn: fine-tune the network's head online on the observed tremor "
                              "(window-scaled checkpoints; tremor_networks.forecaster)")
     nn_adapt_rate: float = setting(0.05, "1", "nn: normalised-LMS step of the online fine-tuning, (0, 1]")
+    nn_adapt_budget: float = setting(0.001, "s", "nn: the most time the online fine-tuning spends learning per "
+                                     "step, (0, sample_time]: lessons it has no time for wait (the oldest dropped "
+                                     "past the horizon), so adaptation cannot break the step's deadline")
 
     @property
     def unmeasured_samples(self) -> int:
@@ -87,6 +92,7 @@ class PredictorSettings:
     def validate(self, bmflc: BmflcSettings | None = None) -> list[str]:
         """Every problem of these settings and of ``bmflc`` (named with the ``bmflc_`` prefix)."""
         p = ProblemList()
+        sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
         p.check_choice("backend", self.backend, AVAILABLE_BACKENDS)
         p.check_choice("nn_axes", self.nn_axes, NN_AXES)
         p.check_choice("nn_engine", self.nn_engine, NN_ENGINES)
@@ -96,9 +102,10 @@ class PredictorSettings:
         if not isinstance(self.nn_adapt, bool):
             p.append(f"nn_adapt must be true or false, got {self.nn_adapt!r}")
         p.check_range("nn_adapt_rate", self.nn_adapt_rate, 0.0, 1.0, "(-)", low_open=True)
+        if sample_time_ok:
+            p.check_range("nn_adapt_budget", self.nn_adapt_budget, 0.0, self.sample_time, "s", low_open=True)
         if self.backend == "nn" and not self.model_file:
             p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
-        sample_time_ok = isinstance(self.sample_time, (int, float)) and 0 < self.sample_time <= 1
         p.check_range("sample_time", self.sample_time, 0.0, 1.0, "s", low_open=True)
         history_ok = p.check_integer("history_length", self.history_length, 1, 100_000, "samples")
         p.check_range("tremor_delay", self.tremor_delay, 0.0, MAX_DELAY, "s")
@@ -241,7 +248,7 @@ class DelayedNetworkForecast:
                              f"need at least {needed}")
         self.network = NetworkForecast(checkpoint, settings.sample_time, checkpoint.horizon, settings.nn_axes,
                                        settings.nn_engine, settings.nn_adapt, settings.nn_adapt_rate,
-                                       weights=settings.nn_weights)
+                                       weights=settings.nn_weights, adapt_budget=settings.nn_adapt_budget)
         if self.network.input_samples > settings.history_length:
             raise ValueError(f"history_length must be >= {self.network.input_samples} samples (the "
                              f"network's input window), got {settings.history_length}")

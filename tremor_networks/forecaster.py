@@ -23,10 +23,20 @@ the input's size when the error is fresh; here it arrives ``horizon`` steps late
 LMS), which wants smaller steps, hence ``0 < rate <= 1`` (0.05 by default: slow, quiet
 learning; 0.2 learns a new rhythm within seconds). The scaled error is clipped to +-``ERROR_CLIP``; a window whose RMS is
 below ``adapt_min_rms`` (a silent sensor) is not learnt from; a non-finite head resets to the
-base. Cost: one (horizon x features) outer product per step, no gradient through the network,
-so the step stays far inside the loop's 5 ms.
+base. Cost: one (horizon x features) outer product per step, no gradient through the network.
+
+The learning never takes more than ``adapt_budget`` seconds of a step: each forecast whose
+truth arrives joins a queue (at most ``horizon`` long; the oldest is dropped when full), and
+the step learns from the queue, oldest first, only while the time it has spent learning plus
+the expected cost of one more update (a running mean of the updates' measured times, seeded by
+one update timed at construction) stays within the budget. Within the budget every update
+runs in the step its truth arrives, and the forecasts are those of an unbounded adapter; on a
+slow or busy machine learning lags, then drops its oldest lessons, and the step keeps its time.
 """
 from __future__ import annotations
+
+import time
+from collections import deque
 
 import numpy as np
 
@@ -36,19 +46,22 @@ from tremor_networks.checkpoint import Checkpoint, load_checkpoint
 AXES_CHOICES = {"fe": (1,), "both": (0, 1)}   # columns of the predictor's [RUD, FE] history
 RATE_TOLERANCE = 1e-6  # relative: 1 / 0.005 s is 200 Hz up to rounding
 ERROR_CLIP = 5.0       # scaled units: a larger one-step surprise is an outlier, not a lesson
+COST_SMOOTHING = 0.1   # weight of the newest update's time in the running mean of update times
 
 
 class HeadAdapter:
-    """The online fine-tuning of the head (module docstring): one normalised-LMS step per
-    forecast whose truth has arrived. ``weight (rows, horizon, features)``, ``bias (rows,
-    horizon)``, one head per forecast axis, all starting at the base head."""
+    """The online fine-tuning of the head (module docstring): normalised-LMS steps on the
+    forecasts whose truth has arrived, within ``budget`` seconds of learning per step (None:
+    unbounded). ``weight (rows, horizon, features)``, ``bias (rows, horizon)``, one head per
+    forecast axis, all starting at the base head; ``clock`` returns seconds (a test's fake)."""
 
     def __init__(self, weight: np.ndarray, bias: np.ndarray, rows: int, rate: float, leak: float,
-                 min_rms: float):
+                 min_rms: float, budget: float | None = None, clock=time.perf_counter):
         self.base_weight, self.base_bias = weight.astype(np.float64), bias.astype(np.float64)
         self.weight = np.repeat(self.base_weight[None], rows, axis=0)
         self.bias = np.repeat(self.base_bias[None], rows, axis=0)
         self.rate, self.leak, self.min_rms = rate, leak, min_rms
+        self.budget, self._clock = budget, clock
         horizon, features = weight.shape
         # the parts of the last ``horizon`` forecasts, oldest first once full (a ring)
         self._m = np.zeros((horizon, rows))
@@ -57,8 +70,19 @@ class HeadAdapter:
         self._h = np.zeros((horizon, rows, features))
         self._next = 0
         self._stored = 0
+        self.pending: deque = deque(maxlen=horizon)   # (m, s, base, h, truth) not yet learnt from
         self.updates = 0
         self.resets = 0
+        self.dropped = 0          # lessons dropped from a full queue
+        self.last_step_s = 0.0    # time spent learning in the last step
+        self.cost_s = self._timed_update_cost(rows, horizon, features)
+
+    def _timed_update_cost(self, rows: int, horizon: int, features: int) -> float:
+        """One update's time on a silent lesson, which changes nothing (s below any floor)."""
+        started = self._clock()
+        self._update((np.zeros(rows), np.full(rows, -1.0), np.zeros((rows, horizon)), np.zeros((rows, features)),
+                      np.zeros((horizon, rows))))
+        return self._clock() - started
 
     def head(self, row: int, h: np.ndarray) -> np.ndarray:
         return self.weight[row] @ h + self.bias[row]
@@ -72,19 +96,34 @@ class HeadAdapter:
 
     def learn(self, truth: np.ndarray) -> None:
         """``truth (horizon, rows)``: the observed samples the oldest remembered forecast
-        predicted (call before ``remember`` of this step, once ``horizon`` steps are stored)."""
+        predicted (call before ``remember`` of this step, once ``horizon`` steps are stored):
+        queued with that forecast's parts, then the queue learnt from within the budget."""
         if self._stored < self._m.shape[0]:
             return
         i = self._next   # the oldest entry: made horizon steps ago
+        if len(self.pending) == self.pending.maxlen:
+            self.dropped += 1
+        self.pending.append((self._m[i].copy(), self._s[i].copy(), self._base[i].copy(), self._h[i].copy(),
+                             np.array(truth, dtype=np.float64)))
+        started = self._clock()
+        spent = 0.0
+        while self.pending and (self.budget is None or spent + self.cost_s <= self.budget):
+            before = self._clock()
+            self._update(self.pending.popleft())
+            after = self._clock()
+            self.cost_s += COST_SMOOTHING * ((after - before) - self.cost_s)
+            spent = after - started
+        self.last_step_s = spent
+
+    def _update(self, lesson) -> None:
+        m, s, base, h, truth = lesson
         for row in range(self.weight.shape[0]):
-            s = self._s[i, row]
-            if s < self.min_rms:
+            if s[row] < self.min_rms:
                 continue
-            h = self._h[i, row]
-            error = (truth[:, row] - self._m[i, row]) / s - (self._base[i, row] + self.head(row, h))
+            error = (truth[:, row] - m[row]) / s[row] - (base[row] + self.head(row, h[row]))
             np.clip(error, -ERROR_CLIP, ERROR_CLIP, out=error)
-            gain = self.rate / (h @ h + 1.0)
-            self.weight[row] += gain * np.outer(error, h)
+            gain = self.rate / (h[row] @ h[row] + 1.0)
+            self.weight[row] += gain * np.outer(error, h[row])
             self.bias[row] += gain * error
             if self.leak:
                 self.weight[row] -= self.leak * (self.weight[row] - self.base_weight)
@@ -106,9 +145,10 @@ class NetworkForecast:
         engine: ``onnxruntime`` (default), ``torchscript`` or ``compiled`` (the fastest: one C
             kernel for the whole network; ONNX Runtime with a warning when no C compiler
             works) (``inference.ENGINES``).
-        adapt, adapt_rate, adapt_leak, adapt_min_rms: online fine-tuning of the head (module
-            docstring): on/off, normalised-LMS step (0, 1], leak towards the base head per
-            step [0, 1), the window RMS (signal unit) below which nothing is learnt.
+        adapt, adapt_rate, adapt_leak, adapt_min_rms, adapt_budget: online fine-tuning of the
+            head (module docstring): on/off, normalised-LMS step (0, 1], leak towards the base
+            head per step [0, 1), the window RMS (signal unit) below which nothing is learnt,
+            the most time spent learning per step (s, (0, sample_time]; None: unbounded).
         weights: ``float32`` (exact), ``int8`` or ``float16`` (compiled only) weights of the large
             Dense layers, or ``rank32/16/8`` low-rank large Dense layers (``inference.WEIGHT_FORMATS``).
 
@@ -118,7 +158,8 @@ class NetworkForecast:
 
     def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe",
                  engine: str = "onnxruntime", adapt: bool = False, adapt_rate: float = 0.05,
-                 adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3, weights: str = "float32"):
+                 adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3, weights: str = "float32",
+                 adapt_budget: float | None = None):
         from tremor_networks.inference import batch_runner, weight_problems
 
         ckpt = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
@@ -147,6 +188,11 @@ class NetworkForecast:
             problems.append(f"adapt_leak must be in [0, 1), got {adapt_leak!r}")
         if adapt and not (isinstance(adapt_min_rms, (int, float)) and adapt_min_rms >= 0):
             problems.append(f"adapt_min_rms must be >= 0 N.m, got {adapt_min_rms!r}")
+        if adapt and adapt_budget is not None and not (
+                isinstance(adapt_budget, (int, float)) and isinstance(sample_time, (int, float))
+                and 0 < adapt_budget <= sample_time):
+            problems.append(f"adapt_budget must be in (0, {sample_time!r}] s (the sample time) or None, "
+                            f"got {adapt_budget!r}")
         if problems:
             raise SettingsError(problems, "network checkpoint for the predictor")
         self.checkpoint = ckpt
@@ -164,7 +210,7 @@ class NetworkForecast:
 
             head = model.body.out
             self.adapter = HeadAdapter(head.weight.detach().numpy(), head.bias.detach().numpy(),
-                                       len(self._columns), adapt_rate, adapt_leak, adapt_min_rms)
+                                       len(self._columns), adapt_rate, adapt_leak, adapt_min_rms, adapt_budget)
             model = ScaledParts(model)
         self._runner = batch_runner(model, self.input_samples, 1, len(self._columns), engine, weights)
         self._x_values = self._runner.input   # (batch, input_samples, 1), filled every step

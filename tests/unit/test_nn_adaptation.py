@@ -13,7 +13,7 @@ from tests.nn_fixtures import make_checkpoint
 from tremor_networks import NetworkSettings
 from tremor_networks.architectures import build_network
 from tremor_networks.checkpoint import Checkpoint
-from tremor_networks.forecaster import NetworkForecast
+from tremor_networks.forecaster import HeadAdapter, NetworkForecast
 
 SAMPLES, HORIZON = 40, 6
 
@@ -98,3 +98,62 @@ def test_adaptation_is_refused_where_it_cannot_serve():
     problems = PredictorSettings(backend="nn", model_file="x", nn_adapt=1, nn_adapt_rate=0.0).validate()
     assert any("nn_adapt must be" in p for p in problems)
     assert any("nn_adapt_rate" in p for p in problems)
+
+
+class _FakeClock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+class _CostlyAdapter(HeadAdapter):
+    """An adapter whose every update takes ``cost`` seconds on a fake clock."""
+
+    def __init__(self, base: HeadAdapter, budget, cost):
+        self.clock, self.cost = _FakeClock(), cost
+        super().__init__(base.base_weight, base.base_bias, base.weight.shape[0], base.rate, base.leak, base.min_rms,
+                         budget, self.clock)
+
+    def _update(self, lesson):
+        self.clock.now += self.cost
+        super()._update(lesson)
+
+
+def _budgeted_run(budget, cost, signal):
+    forecaster = NetworkForecast(_checkpoint(perturb=0.3), 0.005, HORIZON, adapt=True, adapt_rate=0.5)
+    forecaster.adapter = adapter = _CostlyAdapter(forecaster.adapter, budget, cost)
+    history = TremorHistory(100, 2)
+    out, spent = [], []
+    for value in signal:
+        history.push([0.0, value])
+        if forecaster.ready(history):
+            out.append(forecaster.forecast(history)[:, 1].copy())
+            spent.append(adapter.last_step_s)
+    return np.array(out), np.array(spent), adapter
+
+
+def test_learning_that_fits_its_budget_is_the_unbounded_adapters_and_stays_inside():
+    signal = _signal(600)
+    unbounded, _, reference = _budgeted_run(None, 2e-4, signal)
+    bounded, spent, adapter = _budgeted_run(5e-4, 2e-4, signal)   # 0.2 ms per update, 0.5 ms per step
+    np.testing.assert_array_equal(bounded, unbounded)
+    assert adapter.updates == reference.updates > 500 and adapter.dropped == 0
+    assert spent.max() <= 5e-4
+
+
+def test_learning_without_time_for_an_update_waits_drops_the_oldest_and_keeps_the_base():
+    signal = _signal(600)
+    base = _run(NetworkForecast(_checkpoint(perturb=0.3), 0.005, HORIZON), signal)[0][SAMPLES - 1:]
+    bounded, spent, adapter = _budgeted_run(5e-4, 6e-4, signal)   # one update is longer than the budget
+    np.testing.assert_allclose(bounded, base, atol=1e-6)
+    assert adapter.updates == 0 and len(adapter.pending) == HORIZON and adapter.dropped > 500
+    assert spent.max() == 0.0
+
+
+def test_the_learning_budget_is_checked_against_the_sample_time():
+    problems = PredictorSettings(backend="nn", model_file="x", nn_adapt=True, nn_adapt_budget=0.006).validate()
+    assert problems == ["nn_adapt_budget must be in (0, 0.005] s, got 0.006"]
+    with pytest.raises(SettingsError, match=r"adapt_budget must be in \(0, 0.005\] s"):
+        NetworkForecast(_checkpoint(), 0.005, HORIZON, adapt=True, adapt_budget=0.0)
