@@ -10,7 +10,13 @@ Besides, a stationary sinusoid and a silent (all-zero, then tiny noise) input ch
 adaptation neither diverges nor drifts. Step times are wall times of ``make_step`` on one
 thread (the machine's load is printed: compare runs of the same load only).
 
+``--loop-seconds S``: the whole loop's step under the master as well (``loop_step.py``'s
+interleaved runner: the shipped MPC + network scenario with adaptation off, on, and on with the
+compiled engine, taking turns chunk by chunk), wall time per step p50 / p99 / max and the
+predictor's doStep beside the 5 ms deadline.
+
     python benchmarks/nn_adaptation.py CHECKPOINT [--corpus corpus.npz] [--series S5-replay TE003-physiological]
+        [--loop-seconds 10]
 """
 from __future__ import annotations
 
@@ -53,6 +59,37 @@ def run(record, checkpoint: str, adapt: bool, rate: float, delay: float, sensed=
     return run_forecasts(record, settings, BmflcSettings(), sensed=sensed)
 
 
+LOOP_SCENARIOS = {
+    "MPC + network, adaptation off": ("posture_tremor_mpc_network", {}),
+    "MPC + network, adaptation on": ("posture_tremor_mpc_network", {"predictor.nn_adapt": True}),
+    "MPC + network, adaptation on, compiled engine": ("posture_tremor_mpc_network",
+                                                      {"predictor.nn_adapt": True, "predictor.nn_engine": "compiled"}),
+}
+DEADLINE_MS = 5.0
+
+
+def loop_steps(seconds: float) -> dict:
+    """The whole loop's wall time per step with adaptation off and on (module docstring)."""
+    from loop_step import run_interleaved
+
+    wall, _, _, dostep, orders = run_interleaved(seconds, 0.5, LOOP_SCENARIOS)
+    out = {}
+    print(f"\nwhole loop under the master, {seconds:g} s each ({len(next(iter(wall.values())))} steps), "
+          f"load average {os.getloadavg()[0]:.1f}: wall ms per step p50 / p99 / max; the predictor's doStep")
+    for label, times in wall.items():
+        ms = times * 1e3
+        predictor = dostep[label][:, orders[label].index("predictor")] * 1e3
+        row = {"wall_ms": {"p50": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(ms.max())},
+               "predictor_dostep_ms": {"p50": float(np.median(predictor)), "p99": float(np.percentile(predictor, 99)),
+                                       "max": float(predictor.max())},
+               "steps_over_deadline": int((ms > DEADLINE_MS).sum())}
+        out[label] = row
+        w, d = row["wall_ms"], row["predictor_dostep_ms"]
+        print(f"  {label:<46} {w['p50']:.3f} / {w['p99']:.3f} / {w['max']:.3f}   predictor {d['p50']:.3f} / "
+              f"{d['p99']:.3f} / {d['max']:.3f}   steps over {DEADLINE_MS:g} ms: {row['steps_over_deadline']}")
+    return out
+
+
 def main() -> int:
     import torch
 
@@ -63,15 +100,20 @@ def main() -> int:
     parser = benchmark_parser(__doc__)
     parser.add_argument("checkpoint")
     parser.add_argument("--corpus", help="corpus .npz (default: build the default corpus without replay)")
-    parser.add_argument("--series", nargs="+", default=["S5-physiological", "TE003-physiological"])
+    parser.add_argument("--series", nargs="*", default=["S5-physiological", "TE003-physiological"],
+                        help="corpus series to score (none: only the stationary and silent checks)")
     parser.add_argument("--rate", type=float, default=0.05)
     parser.add_argument("--delay", type=float, default=0.005)
     parser.add_argument("--block", type=float, default=5.0, help="seconds per scoring block (default 5)")
+    parser.add_argument("--loop-seconds", type=float, default=0.0,
+                        help="also the whole loop's step under the master, this many simulated seconds each")
     args = parser.parse_args()
     from tremor_networks.corpus import CorpusSettings
 
-    corpus = TremorCorpus.load(args.corpus) if args.corpus else build_corpus(CorpusSettings(replay=False))
-    h = 1.0 / corpus.settings.rate_hz
+    corpus = None
+    if args.series:
+        corpus = TremorCorpus.load(args.corpus) if args.corpus else build_corpus(CorpusSettings(replay=False))
+    h = 1.0 / (corpus.settings.rate_hz if corpus else CorpusSettings().rate_hz)
     results = {"load_average": os.getloadavg(), "rate": args.rate, "delay_s": args.delay, "series": {}}
     records = []
     for name in args.series:
@@ -105,7 +147,10 @@ def main() -> int:
             st = entry[label]["step_us"]
             print(f"  {label}: step median {st['median']:.0f} us, p99 {st['p99']:.0f} us, max {st['max']:.0f} us; "
                   f"largest |forecast| {entry[label]['max_abs_forecast']:.3g} N.m")
-    print(f"\nload average while measuring: {results['load_average']}")
+    if args.loop_seconds > 0:
+        results["loop"] = loop_steps(args.loop_seconds)
+    results["load_average_end"] = os.getloadavg()
+    print(f"\nload average at the start {results['load_average']}, at the end {results['load_average_end']}")
     write_json(args.json, results)
     return 0
 

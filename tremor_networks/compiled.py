@@ -170,53 +170,62 @@ class CompiledRunner:
         self._output = np.zeros((batch, _padded(width)), np.float32)
         self._view = self._output[:, :width]
         program = _Program()
-        for row in range(batch):
-            self._append_row(program, row)
+        self._build(program, batch)
         self._keep = program.keep
         self._ops = np.array(program.ints, dtype=np.int32)
         self._pointers = np.array([[0 if a is None else a for a in row] for row in program.buffers], dtype=np.uintp)
         self._run = functools.partial(self._library.network_run, self._ops.ctypes.data, len(program.ints),
                                       self._pointers.ctypes.data)
 
-    def _append_row(self, program: _Program, row: int) -> None:
+    def _build(self, program: _Program, batch: int) -> None:
+        """The ops layer by layer: the Conv, LSTM and window ops once per row, each Dense op
+        once for every row (two rows per pass over its weights). Buffers are (batch, n)."""
         layers = self._layers
-        x = self.input[row].reshape(-1)
+        rows = range(batch)
+        x = self.input.reshape(batch, -1)
         window = layers["window"]
         if window is not None:
-            z, ms = np.zeros(x.size, np.float32), np.zeros(2, np.float32)
-            program.add([_OP_WINDOW, x.size], [x, z, ms])
+            z, ms = np.zeros_like(x), np.zeros((batch, 2), np.float32)
+            for r in rows:
+                program.add([_OP_WINDOW, x.shape[1]], [x[r], z[r], ms[r]])
             x = z
-        for kind, spec in layers["body"]:
+        body = layers["body"]
+        for k, (kind, spec) in enumerate(body):
             if kind == "conv":
-                out = np.zeros(spec["T_out"] * spec["C_out"], np.float32)
-                scratch = np.zeros(2 * spec["C_pad"], np.float32)
-                program.add([_OP_CONV, spec["T_in"], spec["C_in"], spec["C_out"], spec["C_pad"], spec["K"],
-                             spec["pool"], spec["act"]],
-                            [x, spec["W"], spec["b"], spec["bn_scale"], spec["bn_shift"], out, scratch])
+                out = np.zeros((batch, spec["T_out"] * spec["C_out"]), np.float32)
+                scratch = np.zeros(spec["T_out"] * spec["pool"] * spec["C_pad"], np.float32)
+                for r in rows:
+                    program.add([_OP_CONV, spec["T_in"], spec["C_in"], spec["C_out"], spec["C_pad"], spec["K"],
+                                 spec["pool"], spec["act"]],
+                                [x[r], spec["W"], spec["b"], spec["bn_scale"], spec["bn_shift"], out[r], scratch])
             elif kind == "lstm":
-                U, Up = spec["U"], spec["Up"]
-                out = np.zeros(spec["T"] * U, np.float32)
-                scratch = np.zeros(spec["C_in"] + 6 * Up, np.float32)
-                program.add([_OP_LSTM, spec["T"], spec["C_in"], U, Up], [x, spec["W"], spec["b"], out, scratch])
+                out = np.zeros((batch, spec["T"] * spec["U"]), np.float32)
+                scratch = np.zeros((spec["T"] + 1) * 4 * spec["Up"] + 2 * spec["Up"], np.float32)
+                for r in rows:
+                    program.add([_OP_LSTM, spec["T"], spec["C_in"], spec["U"], spec["Up"]],
+                                [x[r], spec["W"], spec["b"], out[r], scratch])
             else:
-                last = spec is layers["body"][-1][1]
-                out = self._output[row] if last and window is None else np.zeros(_padded(spec["n_out"]), np.float32)
-                program.add([_OP_DENSE, spec["n_in"], spec["n_out"], _padded(spec["n_out"]), spec["act"],
-                             spec["format"]], [x, spec["W"], spec["b"], spec["scale"], out])
+                final = k == len(body) - 1 and window is None
+                out = self._output if final else np.zeros((batch, _padded(spec["n_out"])), np.float32)
+                self._add_dense(program, spec, x, out)
             x = out
         if window is not None:
-            features = layers["features"]
             base = None
             if window["linear"] is not None:
-                spec = window["linear"]
-                base = np.zeros(_padded(spec["n_out"]), np.float32)
-                program.add([_OP_DENSE, spec["n_in"], spec["n_out"], _padded(spec["n_out"]), 0, 0],
-                            [z, spec["W"], spec["b"], None, base])
-            y = self._output[row]
-            if window["parts"]:   # the head's input h is the body's last buffer
-                program.add([_OP_COMBINE, window["horizon"], 1, features], [ms, base, x, y])
-            else:
-                program.add([_OP_COMBINE, window["horizon"], 0, 0], [ms, base, x, y])
+                base = np.zeros((batch, _padded(window["horizon"])), np.float32)
+                self._add_dense(program, window["linear"], z, base)
+            for r in rows:
+                b = None if base is None else base[r]
+                if window["parts"]:   # the head's input h is the body's last buffer
+                    program.add([_OP_COMBINE, window["horizon"], 1, layers["features"]], [ms[r], b, x[r],
+                                                                                          self._output[r]])
+                else:
+                    program.add([_OP_COMBINE, window["horizon"], 0, 0], [ms[r], b, x[r], self._output[r]])
+
+    @staticmethod
+    def _add_dense(program: _Program, spec: dict, x: np.ndarray, out: np.ndarray) -> None:
+        program.add([_OP_DENSE, spec["n_in"], spec["n_out"], out.shape[1], spec["act"], spec["format"], x.shape[0],
+                     x.shape[1]], [x, spec["W"], spec["b"], spec["scale"], out])
 
     def run(self) -> np.ndarray:
         status = self._run()
@@ -293,8 +302,9 @@ def _lstm_layers(lstm, samples: int, channels: int) -> tuple[list, int]:
             packed_t[:channels, columns] = w_ih[rows].T
             packed_t[channels:channels + units, columns] = w_hh[rows].T
             b[columns] = bias[rows]
-        ops.append(("lstm", {"T": samples, "C_in": channels, "U": units, "Up": up,
-                             "W": pack_columns(packed_t, np.float32), "b": b}))
+        packed = np.concatenate([pack_columns(packed_t[:channels], np.float32),
+                                 pack_columns(packed_t[channels:], np.float32)])
+        ops.append(("lstm", {"T": samples, "C_in": channels, "U": units, "Up": up, "W": packed, "b": b}))
         channels = units
     return ops, channels
 

@@ -3,8 +3,9 @@
  * turns the torch model into a program of ops and packed weights, network_run() executes it.
  *
  * Every layer is one kernel, y = b + W^T x: a Conv1D position is one over its window of
- * K x C_in contiguous inputs, an LSTM step one over [x_t; h_{t-1}], a Dense layer one over
- * its input. Outputs are padded to a multiple of 8 and the weights stored as [chunk][n_in]
+ * K x C_in contiguous inputs (two positions per pass, sharing each weight load), an LSTM
+ * takes its input projections for all steps that way, then each step one over h_{t-1}, a
+ * Dense layer one over its input. Outputs are padded to a multiple of 8 and the weights stored as [chunk][n_in]
  * [width] with chunks of 64, 32, 16, 8 outputs (compiled.py packs them in that order), so a
  * chunk's accumulators stay in registers for the whole pass over the inputs and its weights
  * are read once, in order. Weights of a Dense layer may be float16 (converted by F16C) or
@@ -182,6 +183,41 @@ static void chunk(int NV, int fmt, int n_in, const void *W, const float *x, cons
 }
 #endif
 
+#if NK_SIMD
+NK_INLINE __m256 load_weights(int fmt, const void *w, int k) {
+    if (fmt == W_F32) return _mm256_loadu_ps((const float *)w + 8 * k);
+    if (fmt == W_F16) return _mm256_cvtph_ps(_mm_loadu_si128((const __m128i *)((const uint16_t *)w + 8 * k)));
+    return _mm256_cvtepi32_ps(_mm256_cvtepi8_epi32(_mm_loadl_epi64((const __m128i *)((const int8_t *)w + 8 * k))));
+}
+
+/* two inputs at once through NV x 8 outputs (NV <= 4) of a chunk whose rows are ld weights
+ * apart: each weight loaded (and converted) once for both */
+NK_INLINE void chunk2(int NV, int fmt, int n_in, int ld, const void *W, const float *x0, const float *x1,
+                      const float *b, const float *scale, float *y0, float *y1) {
+    __m256 a0[4], a1[4];
+    size_t step = (size_t)ld * (fmt == W_F32 ? 4 : fmt == W_F16 ? 2 : 1);
+    const char *w = (const char *)W;
+    for (int k = 0; k < NV; k++) a0[k] = a1[k] = fmt == W_I8 ? _mm256_setzero_ps() : _mm256_loadu_ps(b + 8 * k);
+    for (int j = 0; j < n_in; j++, w += step) {
+        __m256 v0 = _mm256_broadcast_ss(x0 + j), v1 = _mm256_broadcast_ss(x1 + j);
+        for (int k = 0; k < NV; k++) {
+            __m256 wk = load_weights(fmt, w, k);
+            a0[k] = _mm256_fmadd_ps(v0, wk, a0[k]);
+            a1[k] = _mm256_fmadd_ps(v1, wk, a1[k]);
+        }
+    }
+    for (int k = 0; k < NV; k++) {
+        if (fmt == W_I8) {
+            __m256 sk = _mm256_loadu_ps(scale + 8 * k), bk = _mm256_loadu_ps(b + 8 * k);
+            a0[k] = _mm256_fmadd_ps(sk, a0[k], bk);
+            a1[k] = _mm256_fmadd_ps(sk, a1[k], bk);
+        }
+        _mm256_storeu_ps(y0 + 8 * k, a0[k]);
+        _mm256_storeu_ps(y1 + 8 * k, a1[k]);
+    }
+}
+#endif
+
 static size_t element_size(int fmt) { return fmt == W_F32 ? 4 : fmt == W_F16 ? 2 : 1; }
 
 /* y[0:n_pad] = b + W^T x over chunks of 64, 32, 16, 8 outputs (n_pad a multiple of 8) */
@@ -199,6 +235,35 @@ static void matvec(int fmt, int n_in, int n_pad, const void *W, const float *x, 
 #undef SCALE
 }
 
+/* Y[r] = b + W^T X[r] for rows r < rows (X rows x_stride apart, Y rows n_pad apart), two rows per
+ * pass over the weights */
+static void matmul(int rows, int fmt, int n_in, int n_pad, const void *W, const float *X, size_t x_stride,
+                   const float *b, const float *scale, float *Y) {
+    int r = 0;
+#if NK_SIMD
+    size_t size = element_size(fmt);
+    for (; r + 1 < rows; r += 2) {
+        const float *x0 = X + (size_t)r * x_stride, *x1 = x0 + x_stride;
+        const char *w = (const char *)W;
+        float *y0 = Y + (size_t)r * n_pad, *y1 = y0 + n_pad;
+        for (int o = 0; o < n_pad;) {
+            int width = n_pad - o >= 64 ? 64 : n_pad - o >= 32 ? 32 : n_pad - o >= 16 ? 16 : 8;
+            for (int part = 0; part < width; part += 32) {
+                int q = o + part;
+                const float *sq = scale ? scale + q : NULL;
+                if (width - part >= 32)
+                    chunk2(4, fmt, n_in, width, w + part * size, x0, x1, b + q, sq, y0 + q, y1 + q);
+                else if (width == 16) chunk2(2, fmt, n_in, width, w, x0, x1, b + q, sq, y0 + q, y1 + q);
+                else chunk2(1, fmt, n_in, width, w, x0, x1, b + q, sq, y0 + q, y1 + q);
+            }
+            w += (size_t)n_in * width * size;
+            o += width;
+        }
+    }
+#endif
+    for (; r < rows; r++) matvec(fmt, n_in, n_pad, W, X + (size_t)r * x_stride, b, scale, Y + (size_t)r * n_pad);
+}
+
 /* ---- layers ---------------------------------------------------------------------------- */
 
 /* z = (x - m) / s, s the RMS about the mean m (with the floor); ms = (m, s) */
@@ -213,35 +278,40 @@ static void window_scale(int T, const float *x, float *z, float *ms) {
     ms[1] = (float)s;
 }
 
-/* Conv1D (valid) -> activation -> BatchNorm (scale, shift) -> MaxPool(pool), (T, C) in and out */
+/* Conv1D (valid) -> activation -> BatchNorm (scale, shift) -> MaxPool(pool), (T, C) in and out;
+ * scratch: the (T_conv, C_pad) convolution before pooling */
 static void conv_block(int T_in, int C_in, int C_out, int C_pad, int K, int pool, int act, const float *in,
                        const float *W, const float *b, const float *bn_scale, const float *bn_shift, float *out,
                        float *scratch) {
-    int T_out = (T_in - K + 1) / pool;
-    float *best = scratch, *row = scratch + C_pad;
+    int T_out = (T_in - K + 1) / pool, T_conv = T_out * pool;
+    matmul(T_conv, W_F32, K * C_in, C_pad, W, in, (size_t)C_in, b, NULL, scratch);
+    activate(act, scratch, T_conv * C_pad);
     for (int p = 0; p < T_out; p++) {
-        for (int q = 0; q < pool; q++) {
-            float *target = q == 0 ? best : row;
-            matvec(W_F32, K * C_in, C_pad, W, in + (size_t)(p * pool + q) * C_in, b, NULL, target);
-            activate(act, target, C_pad);
-            for (int c = 0; c < C_pad; c++) target[c] = target[c] * bn_scale[c] + bn_shift[c];
-            if (q > 0)
-                for (int c = 0; c < C_pad; c++) best[c] = row[c] > best[c] ? row[c] : best[c];
+        float *best = scratch + (size_t)p * pool * C_pad;
+        for (int c = 0; c < C_pad; c++) best[c] = best[c] * bn_scale[c] + bn_shift[c];
+        for (int q = 1; q < pool; q++) {
+            const float *row = best + (size_t)q * C_pad;
+            for (int c = 0; c < C_pad; c++) {
+                float v = row[c] * bn_scale[c] + bn_shift[c];
+                best[c] = v > best[c] ? v : best[c];
+            }
         }
         memcpy(out + (size_t)p * C_out, best, (size_t)C_out * sizeof(float));
     }
 }
 
-/* LSTM(U), gates i, f, g, o each padded to Up; out (T, U); scratch: [x_t; h] (C_in + Up),
- * gates (4 Up), c (Up) */
+/* LSTM(U), gates i, f, g, o each padded to Up; W: the packed input weights (C_in rows), then
+ * the packed recurrent ones (Up rows); out (T, U); scratch: the input projections (T, 4 Up),
+ * h (Up), c (Up), gates (4 Up) */
 static void lstm_layer(int T, int C_in, int U, int Up, const float *in, const float *W, const float *b,
                        float *out, float *scratch) {
-    float *xh = scratch, *h = scratch + C_in, *gates = xh + C_in + Up, *c = gates + 4 * Up;
+    int G = 4 * Up;
+    float *projection = scratch, *h = scratch + (size_t)T * G, *c = h + Up, *gates = c + Up;
     memset(h, 0, (size_t)Up * sizeof(float));
     memset(c, 0, (size_t)Up * sizeof(float));
+    matmul(T, W_F32, C_in, G, W, in, (size_t)C_in, b, NULL, projection);
     for (int t = 0; t < T; t++) {
-        memcpy(xh, in + (size_t)t * C_in, (size_t)C_in * sizeof(float));
-        matvec(W_F32, C_in + Up, 4 * Up, W, xh, b, NULL, gates);
+        matvec(W_F32, Up, G, W + (size_t)C_in * G, h, projection + (size_t)t * G, NULL, gates);
 #if NK_SIMD
         for (int u = 0; u < Up; u += 8) {
             __m256 i = sigmoid8(_mm256_loadu_ps(gates + u)), f = sigmoid8(_mm256_loadu_ps(gates + Up + u));
@@ -290,9 +360,9 @@ int network_run(const int32_t *ops, int32_t n_ops, void *const *p) {
         case OP_LSTM:
             lstm_layer(a[1], a[2], a[3], a[4], q[0], q[1], q[2], q[3], q[4]);
             break;
-        case OP_DENSE:
-            matvec(a[5], a[1], a[3], q[1], q[0], q[2], q[3], q[4]);
-            activate(a[4], q[4], a[3]);
+        case OP_DENSE:   /* a[6] rows, a[7] floats apart at the input, a[3] at the output */
+            matmul(a[6], a[5], a[1], a[3], q[1], q[0], (size_t)a[7], q[2], q[3], q[4]);
+            activate(a[4], q[4], a[6] * a[3]);
             break;
         case OP_COMBINE:
             combine(a[1], a[2], a[3], q[0], q[1], q[2], q[3]);
