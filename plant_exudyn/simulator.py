@@ -38,6 +38,10 @@ on the index-3 constraints (see ``exudyn_simulation_settings``) at
 accelerations whenever the held torques change, which keeps it second order across the
 torque jumps between macro steps (see ``_restart_with_consistent_accelerations``). Exudyn's
 explicit solvers accept only constraints to the ground, not the split's coupled angles.
+A ramped tremor (``tremor_hold = "first_order"``) is, on the split wrist, a ramp in time
+inside Exudyn (``attach_tremor_ramps``): one solve and one restart per macro step, the
+torque continuous across the internal steps; on the serial wrist a staircase of midpoint
+values, one RK4 solve per internal step.
 """
 from __future__ import annotations
 
@@ -62,6 +66,7 @@ class _ExudynHandles:
     tree: int
     damper: int = -1           # split wrist: the ObjectGenericODE2 carrying the Euler-rate damping
     torque_loads: tuple = ()   # split wrist: (about the base z axis, about the hand's x axis)
+    ramp: tuple = ()           # split wrist, first-order hold: symbolic (start time, RUD slope, FE slope)
 
 
 def wrist_joint_count(settings: PlantSettings) -> int:
@@ -168,6 +173,35 @@ def build_exudyn_model(settings: PlantSettings, hand: HandModel, w0=None, dw0=No
     return system_container, mbs, node, tree, damper, torque_loads
 
 
+def attach_tremor_ramps(mbs, torque_loads, rud_axis) -> tuple:
+    """Give the split wrist's two body torques a ramp in time, evaluated inside Exudyn: each
+    load is its ``loadVector`` plus ``(t - t0) * slope`` along its axis (RUD: ``rud_axis``,
+    the base z axis in the forearm frame; FE: the hand's x axis). Symbolic user functions,
+    so the integrator evaluates them in C++ at its own stage times, without a Python call.
+
+    Returns the symbolic variables ``(t0, slope_rud, slope_fe)`` (s, N*m/s, N*m/s), set per
+    macro step with ``SetValue``; they must stay alive as long as ``mbs``."""
+    import exudyn as exu
+    from exudyn.advancedUtilities import CreateSymbolicUserFunction
+
+    symbolic = exu.symbolic
+    t0, slope_rud, slope_fe = (symbolic.Real(name, 0.0) for name in ("t0", "slope_rud", "slope_fe"))
+    axis = [float(v) for v in rud_axis]
+
+    def rud_ramp(mbs, t, loadVector):
+        return [loadVector[i] + (t - t0) * slope_rud * axis[i] for i in range(3)]
+
+    def fe_ramp(mbs, t, loadVector):
+        return [loadVector[0] + (t - t0) * slope_fe, loadVector[1], loadVector[2]]
+
+    functions = [CreateSymbolicUserFunction(mbs, ramp, "loadVectorUserFunction", load)
+                 for ramp, load in zip((rud_ramp, fe_ramp), torque_loads)]
+    for load, function in zip(torque_loads, functions):
+        mbs.SetLoadParameter(load, "loadVectorUserFunction", function)
+    mbs.variables["tremor_ramp_functions"] = functions   # the expression trees live as long as mbs
+    return t0, slope_rud, slope_fe
+
+
 def exudyn_simulation_settings(end_time: float, number_of_steps: int, constrained: bool = False):
     """Solver settings shared by the stepped plant and a continuous reference run.
 
@@ -235,11 +269,16 @@ class WristPlantSimulator:
             w0 = assemble(self.hand, q0)  # raises ClosureError naming the angles
             dw0 = consistent_rates(self.hand, q0, w0, [self.settings.dq0_rud, self.settings.dq0_fe])
         sc, mbs, node, tree, damper, loads = build_exudyn_model(self.settings, self.hand, w0, dw0)
+        ramp = ()
+        if self.split and self.settings.tremor_hold == FIRST_ORDER:
+            ramp = attach_tremor_ramps(mbs, loads, self.hand.R_FW[:, 2])
         mbs.Assemble()
         ss = exudyn_simulation_settings(end_time=1.0, number_of_steps=1, constrained=self._implicit)
         solver = exu.MainSolverImplicitSecondOrder() if self._implicit else exu.MainSolverExplicit()
         solver.InitializeSolver(mbs, ss)
-        return _ExudynHandles(sc, mbs, solver, ss, node, tree, damper, loads)
+        self._rud_axis = tuple(float(v) for v in self.hand.R_FW[:, 2])
+        self._damping = np.zeros((self._nw + (len(TAWE_JOINTS) if self.with_exoskeleton else 0),) * 2)
+        return _ExudynHandles(sc, mbs, solver, ss, node, tree, damper, loads, ramp)
 
     @property
     def time(self) -> float:
@@ -247,26 +286,24 @@ class WristPlantSimulator:
         return self._t_base + self._k * (self._h or 0.0)
 
     def _wrist(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(q, dq, sup)``: the wrist's Euler angles, rates and induced supination now."""
-        data = self._handles.mbs.systemData
-        p = tuple(data.GetODE2Coordinates()[:2])
-        dp = tuple(data.GetODE2Coordinates_t()[:2])
-        cache = self._state_cache
-        if cache is not None and cache[0] == (p, dp):
-            return cache[1]
-        if self.split:
-            q, dq, sup = self.hand.wrist.from_half_angles(p, dp)
-        else:
-            q, dq, sup = np.array(p), np.array(dp), 0.0
-        self._state_cache = ((p, dp), (q, dq, sup))
-        return q, dq, sup
+        """``(q, dq, sup)``: the wrist's Euler angles, rates and induced supination now
+        (computed once per state: ``_solve`` drops the cache)."""
+        if self._state_cache is None:
+            data = self._handles.mbs.systemData
+            p, dp = data.GetODE2Coordinates(), data.GetODE2Coordinates_t()
+            if self.split:
+                q, dq, sup = self.hand.wrist.from_half_angles(p, dp)
+            else:
+                q, dq, sup = np.array(p[:2]), np.array(dp[:2]), 0.0
+            self._state_cache = (q, dq, sup, np.array([q[0], q[1], dq[0], dq[1]]))
+        return self._state_cache[:3]
 
     @property
     def state(self) -> np.ndarray:
         """``[q_rud, q_fe, dq_rud, dq_fe]`` (rad, rad/s): with the split wrist the Euler angles
         dev, flex of the hand's rotation and their rates."""
-        q, dq, _ = self._wrist()
-        return np.concatenate([q, dq])
+        self._wrist()
+        return self._state_cache[3].copy()
 
     @property
     def supination(self) -> float:
@@ -314,7 +351,9 @@ class WristPlantSimulator:
         at its joints). With the exoskeleton, ``tau_exo`` acts at its actuated joints w1 and
         w2 instead.
         With ``tremor_hold = "first_order"`` the tremor torque ramps as ``tau_tremor + s *
-        dtau_tremor`` (N*m/s) over the step: each internal step gets the ramp's value at its
+        dtau_tremor`` (N*m/s) over the step. Split wrist: the ramp itself, evaluated by the
+        integrator at its own times (``attach_tremor_ramps``), one solve per macro step.
+        Serial wrist (RK4, joint torques): each internal step gets the ramp's value at its
         midpoint (its mean over that step). A step ``t - time`` equal to the previous one
         within 1e-9 of it continues the integer step counter (``t`` itself is not summed).
         """
@@ -331,7 +370,12 @@ class WristPlantSimulator:
         t0, t1, n = self.time, self._t_base + (self._k + 1) * h, self.internal_steps(h)
         ramp = (float(dtau_tremor[0]), float(dtau_tremor[1]))
         dt = h / n
-        if self.settings.tremor_hold == FIRST_ORDER and ramp != (0.0, 0.0):
+        hd = self._handles
+        if hd.ramp:
+            hd.ramp[1].SetValue(ramp[0])   # the start time is set at the restart
+            hd.ramp[2].SetValue(ramp[1])
+            self._solve(wrist, tau_exo, t0, t1, n, dt)
+        elif self.settings.tremor_hold == FIRST_ORDER and ramp != (0.0, 0.0):
             for j in range(n):  # one solve per internal step, at the ramp's midpoint value
                 s = (j + 0.5) * dt
                 self._solve([wrist[0] + s * ramp[0], wrist[1] + s * ramp[1]], tau_exo,
@@ -344,21 +388,28 @@ class WristPlantSimulator:
     def _solve(self, wrist, tau_exo, t_start: float, t_end: float, n: int, dt: float) -> None:
         """Integrate from t_start to t_end (s) in n steps of dt (s) with the torques held
         (new torques: the implicit solver restarts with consistent accelerations, also at
-        each step of a tremor ramp, whose increments would otherwise add a first-order error)."""
+        each step of a serial wrist's tremor staircase, whose increments would otherwise add
+        a first-order error)."""
         hd = self._handles
+        data = hd.mbs.systemData
         if self.split:
+            p, dp = data.GetODE2Coordinates(), data.GetODE2Coordinates_t()
             if self.with_exoskeleton:
-                torque = [0.0] * self._nw + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
-            else:
-                wrist, torque = [wrist[i] + float(tau_exo[i]) for i in range(2)], [0.0] * self._nw
-            self._set_split_loads(wrist, t_end - t_start)
-        elif self.with_exoskeleton:
-            torque = wrist + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
+                hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", [0.0] * self._nw + [
+                    float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0])
+            else:   # all torques act on the hand; the tree's joint torques stay zero
+                wrist = [wrist[i] + float(tau_exo[i]) for i in range(2)]
+            self._set_split_loads(wrist, p, dp, t_end - t_start)
+            self._restart_with_consistent_accelerations(t_start, p, dp)
         else:
-            torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
-        hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
-        if self._implicit:
-            self._restart_with_consistent_accelerations(t_start)
+            if self.with_exoskeleton:
+                torque = wrist + [float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0]
+            else:
+                torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
+            hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
+            if self._implicit:
+                self._restart_with_consistent_accelerations(t_start, data.GetODE2Coordinates(),
+                                                            data.GetODE2Coordinates_t())
         it = hd.solver.it
         # the solvers start from their own current time, which only SolveSteps advances
         it.currentTime = it.startTime = t_start
@@ -369,40 +420,45 @@ class WristPlantSimulator:
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
         self._state_cache = None
 
-    def _set_split_loads(self, wrist, span: float) -> None:
+    def _set_split_loads(self, wrist, p, dp, span: float) -> None:
         """The split wrist's body torques ``wrist`` (N*m, [rud, fe]) and its Euler-rate damping
         in the joint coordinates, ``Phi^T D(q) Phi`` at the configuration predicted for the
-        middle of the next ``span`` (s)."""
-        hd, kin = self._handles, self.hand.wrist
-        data = hd.mbs.systemData
-        p, dp = data.GetODE2Coordinates(), data.GetODE2Coordinates_t()
+        middle of the next ``span`` (s) from the joint angles and rates ``p``, ``dp``."""
+        hd, s = self._handles, self.settings
         # Phi's columns: Euler rates (dev, sup, flex) per unit a', b'
-        _, _, _, columns = kin.euler_map_scalars((p[0] + 0.5 * span * dp[0], p[1] + 0.5 * span * dp[1]))
-        d = (self.settings.damping_rud, self.settings.damping_sup, self.settings.damping_fe)
-        damping = np.zeros((len(p),) * 2)
-        for i, j in ((0, 0), (0, 1), (1, 1)):
-            damping[i, j] = damping[j, i] = sum(d[k] * columns[i][k] * columns[j][k] for k in range(3))
+        _, _, _, (ca, cb) = self.hand.wrist.euler_map_scalars((p[0] + 0.5 * span * dp[0], p[1] + 0.5 * span * dp[1]))
+        d_rud, d_sup, d_fe = s.damping_rud, s.damping_sup, s.damping_fe
+        damping = self._damping
+        damping[0, 0] = d_rud * ca[0] * ca[0] + d_sup * ca[1] * ca[1] + d_fe * ca[2] * ca[2]
+        damping[0, 1] = damping[1, 0] = d_rud * ca[0] * cb[0] + d_sup * ca[1] * cb[1] + d_fe * ca[2] * cb[2]
+        damping[1, 1] = d_rud * cb[0] * cb[0] + d_sup * cb[1] * cb[1] + d_fe * cb[2] * cb[2]
         hd.mbs.SetObjectParameter(hd.damper, "dampingMatrix", damping)
-        hd.mbs.SetLoadParameter(hd.torque_loads[0], "loadVector", list(self.hand.R_FW[:, 2] * float(wrist[0])))
+        rud, axis = float(wrist[0]), self._rud_axis
+        hd.mbs.SetLoadParameter(hd.torque_loads[0], "loadVector", [axis[0] * rud, axis[1] * rud, axis[2] * rud])
         hd.mbs.SetLoadParameter(hd.torque_loads[1], "loadVector", [float(wrist[1]), 0.0, 0.0])
 
-    def _restart_with_consistent_accelerations(self, t_start: float) -> None:
-        """Restart generalized-alpha from the current state with accelerations consistent
-        with the new loads. Its algorithmic accelerations otherwise carry the previous loads
+    def _restart_with_consistent_accelerations(self, t_start: float, p, dp) -> None:
+        """Restart generalized-alpha from the current state (joint coordinates ``p``, rates
+        ``dp``) with accelerations consistent with the new loads at ``t_start`` (s). Its
+        algorithmic accelerations otherwise carry the previous loads
         into the next step, a first-order error at every change of a held torque: over four
         5 ms steps of jumps by up to 3 N*m, 1.7e-3 rad at 2.5 ms and 8e-4 rad at 1 ms against
         the exact reduced model, restarted 2.8e-5 rad at 2.5 ms (tests/unit/test_tawe.py).
-        The restart costs about 90 us, fewer internal steps save more."""
+        The restart costs about 30 us, fewer internal steps save more."""
         import exudyn as exu
 
         hd, initial = self._handles, exu.ConfigurationType.Initial
         data = hd.mbs.systemData
-        data.SetODE2Coordinates(data.GetODE2Coordinates(), configuration=initial)
-        data.SetODE2Coordinates_t(data.GetODE2Coordinates_t(), configuration=initial)
-        data.SetAECoordinates(data.GetAECoordinates(), configuration=initial)
-        data.SetDataCoordinates(data.GetDataCoordinates(), configuration=initial)
+        data.SetODE2Coordinates(p, initial)
+        data.SetODE2Coordinates_t(dp, initial)
+        data.SetAECoordinates(data.GetAECoordinates(), initial)
+        data.SetDataCoordinates(data.GetDataCoordinates(), initial)
         hd.solver.it.currentTime = hd.solver.it.startTime = t_start
+        if hd.ramp:   # the initial accelerations see the loads at the settings' start time: ramp at 0
+            hd.ramp[0].SetValue(hd.simulation_settings.timeIntegration.startTime)
         hd.solver.InitializeSolverInitialConditions(hd.mbs, hd.simulation_settings)
+        if hd.ramp:
+            hd.ramp[0].SetValue(t_start)
 
     def energy(self) -> float:
         """Mechanical energy of the hand (J): kinetic plus gravity potential (from the joint

@@ -169,13 +169,18 @@ def test_time_follows_an_integer_step_counter():
     assert_allclose(plant.time, 11.002, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("with_exoskeleton", [False, True])
-def test_trajectory_does_not_depend_on_the_start_time(with_exoskeleton):
-    settings = PlantSettings(hand_preset="cad", q0_fe=0.2, with_exoskeleton=with_exoskeleton)
+@pytest.mark.parametrize("with_exoskeleton,tremor_hold", [(False, "zero_order"), (True, "zero_order"),
+                                                           (False, "first_order")])
+def test_trajectory_does_not_depend_on_the_start_time(with_exoskeleton, tremor_hold):
+    """Also with the tremor ramp, which the split wrist evaluates at Exudyn's absolute time."""
+    settings = PlantSettings(hand_preset="cad", q0_fe=0.2, with_exoskeleton=with_exoskeleton, tremor_hold=tremor_hold)
     from_zero, from_later = WristPlantSimulator(settings), WristPlantSimulator(settings, start_time=-3.25)
+    ramped = tremor_hold == "first_order"
     for k in range(100):
         torque = (0.2 * np.sin(0.1 * k), 0.4)
-        assert_allclose(from_later.make_step(from_later.time + H, torque), from_zero.make_step(from_zero.time + H, torque), rtol=0, atol=1e-11)
+        tremor, slope = ((0.1 * np.sin(0.3 * k), 0.0), (6.0 * np.cos(0.3 * k), 1.0)) if ramped else ((0.0, 0.0),) * 2
+        assert_allclose(from_later.make_step(from_later.time + H, torque, tremor, (0.0, 0.0), slope),
+                        from_zero.make_step(from_zero.time + H, torque, tremor, (0.0, 0.0), slope), rtol=0, atol=1e-11)
     assert_allclose(from_later.time, -3.25 + 100 * H, atol=1e-12)
 
 
@@ -202,18 +207,22 @@ def test_a_macro_step_shorter_than_the_internal_step_is_one_step_of_its_length()
                                   fine.make_step(fine.time + 0.0005, (0.1, -0.2)))
 
 
-def test_first_order_hold_ramps_the_tremor_inside_the_step():
+@pytest.mark.parametrize("kinematics", WRIST_KINEMATICS)
+def test_first_order_hold_ramps_the_tremor_inside_the_step(kinematics):
     """A tremor torque ramped over each 5 ms step (dtau_tremor) against a 0.1 ms staircase of
-    the same ramps: 1e-5 rad apart, where the held (zero-order) torque is 1e-2 rad off
-    (measured 1.0e-5 and 9.9e-3 rad on the hanging mannequin)."""
+    the same ramps (each 0.1 ms step at its midpoint value, integrated at 0.1 ms), where the
+    held (zero-order) torque is 1e-2 rad off, on the hanging mannequin. The serial wrist
+    holds each internal step at the ramp's midpoint (measured 1.0e-5 rad); the split wrist
+    integrates the ramp itself in one solve per step (3.1e-5 rad; its earlier midpoint
+    staircase with a restart per internal step: 5.2e-5)."""
     from tremor_sources.harmonics import HarmonicSignal
 
     tremor = HarmonicSignal.random(np.arange(3.0, 6.01, 0.5), 0.1, seed=0).value(H * np.arange(401))
-    hanging = dict(hand_preset="mannequin", gravity_x=0.0, gravity_y=STANDARD_GRAVITY, gravity_z=0.0)
-    hanging["wrist_kinematics"] = "serial"
+    hanging = dict(hand_preset="mannequin", gravity_x=0.0, gravity_y=STANDARD_GRAVITY, gravity_z=0.0,
+                   wrist_kinematics=kinematics)
     ramped = WristPlantSimulator(PlantSettings(tremor_hold="first_order", **hanging))
     held = WristPlantSimulator(PlantSettings(**hanging))
-    fine = WristPlantSimulator(PlantSettings(internal_step=1e-4, **hanging))
+    fine = WristPlantSimulator(PlantSettings(internal_step=1e-4, exo_internal_step=1e-4, **hanging))
     ramp_error = held_error = 0.0
     for k in range(400):
         slope = (tremor[k + 1] - tremor[k]) / H
