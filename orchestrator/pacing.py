@@ -17,6 +17,7 @@ Definitions (period ``P = h / factor``, the clock starts after initialisation an
 """
 from __future__ import annotations
 
+import gc
 import math
 import os
 import time
@@ -120,13 +121,26 @@ class Pacer:
         self.options, self.period, self.warmup = options, step_size / options.factor, warmup
         self.setup: list[str] = []
         self._saved_affinity = self._saved_policy = None
+        self._froze = False
         self.work, self.lateness, self.jitter = [], [], []
         self.slip = 0.0
         self.release = 0.0
 
     def claim_cpu(self) -> None:
-        """Pin and raise priority as asked (each said in ``setup``; undone by ``release_cpu``)."""
+        """Freeze the garbage collector's view of the set-up, pin and raise priority as asked
+        (each said in ``setup``; undone by ``release_cpu``).
+
+        ``gc.freeze`` moves every object made so far (the FMUs, their interpreters' modules,
+        torch, numpy: about 2e5 here) out of the collector's generations, so a collection
+        during the run scans only what the run made: the first collection after set-up took
+        1.9-3.7 ms of one step, frozen 0.03 ms, and a full collection would take tens. Nothing
+        is collected here (a forced collection corrupted PythonFMU's heap, see ``run``)."""
         o = self.options
+        if gc.isenabled():
+            gc.freeze()
+            self._froze = True
+            self.setup.append(f"garbage collector: the {gc.get_freeze_count()} objects of the set-up "
+                              "frozen (gc.freeze), collections during the run scan only what it makes")
         if o.pin_cpu is not None:
             self._saved_affinity = os.sched_getaffinity(0)
             os.sched_setaffinity(0, {o.pin_cpu})
@@ -142,6 +156,9 @@ class Pacer:
                                   f"running at the normal priority")
 
     def release_cpu(self) -> None:
+        if self._froze:
+            gc.unfreeze()
+            self._froze = False
         if self._saved_policy is not None:
             policy, param = self._saved_policy
             os.sched_setscheduler(0, policy, param)

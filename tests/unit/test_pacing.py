@@ -74,3 +74,19 @@ def test_step_time_and_wake_up_jitter_are_measured_per_step(monkeypatch):
 def test_bad_options_are_refused_naming_the_field(options, words):
     with pytest.raises(ValueError, match=words.replace("[", r"\[").replace("]", r"\]")):
         options.validate_or_raise()
+
+
+def test_the_set_up_is_frozen_for_the_garbage_collector_during_the_run_and_only_then():
+    import gc
+
+    made_before = [object() for _ in range(3)]   # a container the collector tracks
+    pacer = Pacer(5 * MS, RealtimeOptions(1.0))
+    pacer.claim_cpu()
+    try:
+        assert gc.get_freeze_count() > 0
+        assert all(obj is not made_before for obj in gc.get_objects())   # out of every generation
+        assert any("gc.freeze" in line for line in pacer.setup)
+    finally:
+        pacer.release_cpu()
+    assert gc.get_freeze_count() == 0
+    assert any(obj is made_before for obj in gc.get_objects())
