@@ -25,8 +25,9 @@
    (``training.gather_batch``) against the baseline ``DataLoader`` over
    ``TremorDataset.torch_dataset`` (one window copied per item, then collated).
 
-Every timing is a median and p99 over many calls after a warm-up; each ratio is the speed-up
-over the eager baseline (> 1: faster) measured in this run on this machine. Goals:
+Every timing is a median and p99 over many calls after a warm-up, the paths of one network
+taking turns in rounds (eager torch first, alone); each ratio is the speed-up over the eager
+baseline (> 1: faster) measured in this run on this machine. Goals:
 <= 250 us at 1 kHz, <= 100 us in the loop. Weights are random (Keras initialisation): the
 cost does not depend on their values.
 
@@ -62,6 +63,19 @@ def timings(call, calls: int, warmup: int = 100) -> np.ndarray:
         call()
         times[k] = clock() - t0
     return times
+
+
+def interleaved_timings(calls_by_path: dict, calls: int, rounds: int = 20) -> dict:
+    """``timings`` of each path, the paths taking turns in ``rounds`` rounds of ``calls /
+    rounds`` calls, so that a change in the machine's load hits them alike."""
+    for call in calls_by_path.values():
+        timings(call, 0)
+    per_round = max(1, calls // rounds)
+    parts = {name: [] for name in calls_by_path}
+    for _ in range(rounds):
+        for name, call in calls_by_path.items():
+            parts[name].append(timings(call, per_round, warmup=5))
+    return {name: np.concatenate(t) for name, t in parts.items()}
 
 
 def stats(times: np.ndarray) -> dict:
@@ -133,12 +147,13 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: 
     errors = {}
     for name, runner in runners.items():
         runner.input[:] = x.numpy()
-        paths[name] = stats(timings(runner.run, calls))
         errors[name] = float(np.abs(runner.run() - reference).max())
+    calls_by_path = {name: runner.run for name, runner in runners.items()}
     if formats:
         features = OnnxRuntimeRunner(features_only(model), input_samples, n_inputs)
         features.input[:] = x.numpy()
-        paths["onnxruntime_all_features"] = stats(timings(features.run, calls))
+        calls_by_path["onnxruntime_all_features"] = features.run
+    paths.update({name: stats(t) for name, t in interleaved_timings(calls_by_path, calls).items()})
     return {"paths": paths, "max_abs_difference": errors, "output_range": float(np.ptp(reference))}
 
 
