@@ -9,10 +9,17 @@ master thread's CPU time (``time.thread_time``; less sensitive to the machine's 
 which make the wall time wait). Goal: MPC + network <= 0.5 ms median and <= 1.5 ms p99 wall
 per step on a quiet machine, MPC + BMFLC lower.
 
-    python benchmarks/loop_step.py [--seconds 3] [--chunk 0.5] [--numpy-kernels] [--json out.json]
+With ``--c-plant`` the same loops run with the C plant (``WristPlantC``, the plant's C
+counterpart, RK4 on the same equations) swapped in for the Exudyn plant, as rows of their own.
+After set-up the garbage collector's view of the objects made so far is frozen, as a paced
+run does (``orchestrator.pacing``; ``--no-gc-freeze`` leaves it as it is).
+
+    python benchmarks/loop_step.py [--seconds 3] [--chunk 0.5] [--numpy-kernels] [--c-plant]
+                                   [--no-gc-freeze] [--json out.json]
 """
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -32,14 +39,23 @@ NUMPY_KERNELS = {
     "MPC + network, numpy kernels": ("posture_tremor_mpc_network", {"controller.kernels": "numpy"}),
     "MPC + BMFLC, numpy kernels": ("posture_tremor_mpc_bmflc", {"controller.kernels": "numpy"}),
 }
+# with --c-plant: the loops again with the C plant swapped in (label suffix)
+C_PLANT = ", C plant"
 GOAL_MEDIAN_MS, GOAL_P99_MS = 0.5, 1.5
 
 
-def run_interleaved(seconds: float, chunk: float, scenarios: dict):
+def run_interleaved(seconds: float, chunk: float, scenarios: dict, freeze: bool = True):
     from orchestrator.master import CoSimulation
+    from tremorsim.catalog import build_named_fmu
     from tremorsim.run import load_scenario
 
-    sims = {label: CoSimulation(load_scenario(name, overrides)) for label, (name, overrides) in scenarios.items()}
+    def swaps(label):
+        return {"plant": str(build_named_fmu("WristPlantC"))} if label.endswith(C_PLANT) else None
+
+    sims = {label: CoSimulation(load_scenario(name, overrides, swaps(label)))
+            for label, (name, overrides) in scenarios.items()}
+    if freeze:
+        gc.freeze()
     wall = {label: [] for label in sims}
     cpu = {label: [] for label in sims}
     others = {label: [] for label in sims}  # CPU time of every other thread of the process
@@ -57,6 +73,8 @@ def run_interleaved(seconds: float, chunk: float, scenarios: dict):
                     others[label].append(time.process_time() - p0 - cpu[label][-1])
                     dostep[label].append(list(sim.dostep_times))
     finally:
+        if freeze:
+            gc.unfreeze()
         orders = {label: list(sim.order) for label, sim in sims.items()}
         for sim in sims.values():
             sim.close()
@@ -70,17 +88,27 @@ def main(argv=None) -> int:
     parser.add_argument("--chunk", type=float, default=0.5, help="seconds per turn (default 0.5)")
     parser.add_argument("--numpy-kernels", action="store_true",
                         help="also run the MPC loops with the controller's numpy kernels (kernels = numpy)")
+    parser.add_argument("--c-plant", action="store_true",
+                        help="also run every loop with the C plant (WristPlantC) swapped in for the Exudyn plant")
+    parser.add_argument("--no-gc-freeze", action="store_true",
+                        help="leave the garbage collector's generations as they are after set-up")
     args = parser.parse_args(argv)
 
     scenarios = {**SCENARIOS, **(NUMPY_KERNELS if args.numpy_kernels else {})}
-    wall, cpu, others, dostep, orders = run_interleaved(args.seconds, args.chunk, scenarios)
+    if args.c_plant:
+        scenarios.update({label + C_PLANT: loop for label, loop in scenarios.items()})
+    load_before = os.getloadavg()
+    wall, cpu, others, dostep, orders = run_interleaved(args.seconds, args.chunk, scenarios,
+                                                        freeze=not args.no_gc_freeze)
     load = os.getloadavg()
     base = "baseline: PD, no predictor"
     print(f"whole-loop step under the master, {len(wall[base])} steps per scenario; load average "
-          f"{load[0]:.1f} / {load[1]:.1f} on {os.cpu_count()} CPUs\n")
-    print(f"{'loop':<28} {'wall p50 ms':>11} {'wall p99 ms':>11} {'CPU p50 ms':>10} {'CPU p99 ms':>10} "
+          f"(1 min) {load_before[0]:.1f} before, {load[0]:.1f} after, on {os.cpu_count()} CPUs; garbage "
+          f"collector {'as it was' if args.no_gc_freeze else 'frozen after set-up'}\n")
+    print(f"{'loop':<38} {'wall p50 ms':>11} {'wall p99 ms':>11} {'CPU p50 ms':>10} {'CPU p99 ms':>10} "
           f"{'CPU p50 / baseline':>18}")
-    results = {"load_average": load, "cpus": os.cpu_count(), "steps": len(wall[base]), "loops": {}}
+    results = {"load_average_before": load_before, "load_average": load, "cpus": os.cpu_count(),
+               "gc_frozen": not args.no_gc_freeze, "steps": len(wall[base]), "loops": {}}
     base_cpu = np.median(cpu[base])
     for label in scenarios:
         w, c = wall[label] * 1e3, cpu[label] * 1e3
@@ -92,7 +120,7 @@ def main(argv=None) -> int:
         row["master_rest_median_ms"] = float(np.median(wall[label] - dostep[label].sum(axis=1)) * 1e3)
         row["other_threads_cpu_mean_ms"] = float(np.mean(others[label]) * 1e3)
         results["loops"][label] = row
-        print(f"{label:<28} {row['wall_median_ms']:>11.3f} {row['wall_p99_ms']:>11.3f} {row['cpu_median_ms']:>10.3f} "
+        print(f"{label:<38} {row['wall_median_ms']:>11.3f} {row['wall_p99_ms']:>11.3f} {row['cpu_median_ms']:>10.3f} "
               f"{row['cpu_p99_ms']:>10.3f} {row['cpu_ratio_to_baseline']:>18.2f}")
     print("\nwhere the wall time goes (median ms per step): each FMU's doStep, and the master's rest "
           "(set/get calls through FMPy and PythonFMU, transfers, bookkeeping)")
@@ -100,7 +128,8 @@ def main(argv=None) -> int:
         parts = ", ".join(f"{name} {ms:.3f}" for name, ms in row["dostep_median_ms"].items())
         print(f"  {label}: {parts}; rest {row['master_rest_median_ms']:.3f}; CPU of the process's other "
               f"threads (thread pools spinning) {row['other_threads_cpu_mean_ms']:.3f} mean")
-    for label in ("MPC + network", "MPC + BMFLC"):
+    for label in [label for label in results["loops"] if label.startswith(("MPC + network", "MPC + BMFLC"))
+                  and "numpy" not in label]:
         row = results["loops"][label]
         met = row["wall_median_ms"] <= GOAL_MEDIAN_MS and row["wall_p99_ms"] <= GOAL_P99_MS
         print(f"{label}: goal median <= {GOAL_MEDIAN_MS} ms, p99 <= {GOAL_P99_MS} ms (wall, quiet machine): "

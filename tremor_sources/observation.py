@@ -51,11 +51,15 @@ class DelayedSensor:
         self.rng = rng
         self._nothing_yet = np.zeros(width)
 
-    def read(self, t: float) -> np.ndarray:
+    def measured_time(self, t: float) -> float:
+        """The time (s) whose signal the reading at ``t`` shows (once a measurement arrived)."""
+        return max(t - self.delay, self.start_time)
+
+    def read(self, t: float, value=None) -> np.ndarray:
         """The reading at time ``t`` (s); call it once per communication point, in order
-        (each call draws the next noise sample)."""
+        (each call draws the next noise sample). ``value``: the signal at
+        ``measured_time(t)``, when the caller has evaluated it already (default: evaluated here)."""
         noise = self.rng.normal(0.0, self.noise_std, self._nothing_yet.shape) if self.noise_std > 0 else 0.0
-        measured_at = t - self.delay
-        if measured_at < self.start_time - ARRIVAL_TOLERANCE:
+        if t - self.delay < self.start_time - ARRIVAL_TOLERANCE:
             return self._nothing_yet
-        return self.signal(max(measured_at, self.start_time)) + noise
+        return (self.signal(self.measured_time(t)) if value is None else value) + noise

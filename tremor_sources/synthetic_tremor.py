@@ -67,6 +67,8 @@ class SyntheticTremor:
 
     def torque(self, t) -> np.ndarray:
         """Tremor torque at times ``t`` (s): shape ``t.shape + (2,)`` (N*m)."""
+        if self.band.modulation_depth == 0.0:   # a steady amplitude: the envelope is 1
+            return self.harmonics.value(t)
         return self.harmonics.value(t) * self.envelope(t)[..., None]
 
     def envelopes(self, t) -> np.ndarray:

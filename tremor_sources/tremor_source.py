@@ -194,8 +194,15 @@ class TremorSourceCore:
             f"sample_time ({settings.sample_time:g} s) for an honest loop"]
 
     def make_step(self, t: float) -> TremorSample:
-        signal, h = self.signal, self.settings.sample_time
-        future = signal.torque(t + self.preview_offsets) if self.settings.oracle_preview else self._no_preview
-        torque = signal.torque(t)
-        return TremorSample(torque, signal.envelopes(t), self.tremor_sensor.read(t),
-                            self.emg_sensor.read(t), future, (signal.torque(t + h) - torque) / h)
+        signal, h, sensor = self.signal, self.settings.sample_time, self.tremor_sensor
+        # one evaluation of the signal for every time this step needs: now, one step ahead
+        # (the slope), where the sensor reads it, and the oracle's preview
+        times = [t, t + h, sensor.measured_time(t)]
+        if self.settings.oracle_preview:
+            torques = signal.torque(np.concatenate([times, t + self.preview_offsets]))
+            future = torques[3:]
+        else:
+            torques, future = signal.torque(np.array(times)), self._no_preview
+        torque = torques[0]
+        return TremorSample(torque, signal.envelopes(t), sensor.read(t, torques[2]),
+                            self.emg_sensor.read(t), future, (torques[1] - torque) / h)
