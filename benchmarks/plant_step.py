@@ -12,7 +12,9 @@ is also reported as a ratio to it.
 
 The split wrist (the default, generalized-alpha on its coupled angles) and the serial wrist
 (RK4) are measured in the same run, taking turns in blocks: core make_step and FMU doStep
-of each, and their ratio. The raw-Exudyn baseline is the serial wrist's RK4 loop.
+of each, and their ratio, and core make_step with the tremor ramped over each step
+(``tremor_hold = "first_order"``, as the shipped scenarios run it). The raw-Exudyn baseline
+is the serial wrist's RK4 loop.
 """
 from __future__ import annotations
 
@@ -57,13 +59,20 @@ def bench_exudyn(settings, profile) -> np.ndarray:
     return times
 
 def bench_core(settings, profile) -> np.ndarray:
+    """make_step per row; with ``tremor_hold = "first_order"`` the tremor ramps from each
+    row's value to the next row's."""
     from plant_exudyn import WristPlantSimulator
 
     plant = WristPlantSimulator(settings)
+    slopes = np.diff(profile[:, 2:4], axis=0, append=profile[-1:, 2:4]) / H
+    ramped = settings.tremor_hold == "first_order"
     times = np.empty(len(profile))
     for k, row in enumerate(profile):
         t0 = time.perf_counter()
-        plant.make_step(plant.time + H, row[0:2], row[2:4], row[4:6])
+        if ramped:
+            plant.make_step(plant.time + H, row[0:2], row[2:4], row[4:6], slopes[k])
+        else:
+            plant.make_step(plant.time + H, row[0:2], row[2:4], row[4:6])
         times[k] = time.perf_counter() - t0
     return times
 
@@ -112,6 +121,8 @@ def main(argv=None) -> int:
     fmu = build_fmu(fmu_spec("WristPlant"), default_fmu_dir()).path
     settings = PlantSettings(hand_preset=args.hand, with_exoskeleton=args.exoskeleton)
     serial = PlantSettings(hand_preset=args.hand, with_exoskeleton=args.exoskeleton, wrist_kinematics="serial")
+    ramped = {kind: PlantSettings(hand_preset=args.hand, with_exoskeleton=args.exoskeleton, wrist_kinematics=kind,
+                                  tremor_hold="first_order") for kind in ("split", "serial")}
     profile = torques(args.steps)
     warm = profile[:200]
     bench_exudyn(serial, warm), bench_core(settings, warm), bench_fmu(fmu, settings, warm)
@@ -120,10 +131,13 @@ def main(argv=None) -> int:
     # split against serial, taking turns in blocks so that both see the same machine load
     blocks = np.array_split(np.arange(len(profile)), 10)
     turns = [(bench_core(settings, profile[b]), bench_core(serial, profile[b]),
-              bench_fmu(fmu, settings, profile[b])[0], bench_fmu(fmu, serial, profile[b])[0]) for b in blocks]
+              bench_fmu(fmu, settings, profile[b])[0], bench_fmu(fmu, serial, profile[b])[0],
+              bench_core(ramped["split"], profile[b]), bench_core(ramped["serial"], profile[b])) for b in blocks]
     kinematics_rows = [(f"{label} ({kind})", np.concatenate([t[i] for t in turns]))
                        for i, (label, kind) in enumerate([("core make_step", "split"), ("core make_step", "serial"),
-                                                          ("FMU doStep", "split"), ("FMU doStep", "serial")])]
+                                                          ("FMU doStep", "split"), ("FMU doStep", "serial"),
+                                                          ("core make_step", "split, first-order hold"),
+                                                          ("core make_step", "serial, first-order hold")])]
     if args.exoskeleton:  # the forearm-only FMU in the same run, the two taking turns in blocks
         forearm = PlantSettings(hand_preset=args.hand)
         blocks = np.array_split(np.arange(len(profile)), 10)
@@ -153,7 +167,7 @@ def main(argv=None) -> int:
     for name, times in kinematics_rows:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[name] = {"median_us": med, "p99_us": p99}
-        print(f"{name:<30} {med:>10.1f} {p99:>9.1f}")
+        print(f"{name:<47} {med:>10.1f} {p99:>9.1f}")
     for label in ("core make_step", "FMU doStep"):
         ratio = results[f"{label} (split)"]["median_us"] / results[f"{label} (serial)"]["median_us"]
         results[f"{label} split / serial"] = ratio
