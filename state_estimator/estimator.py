@@ -25,10 +25,22 @@ the estimate, discretised over one step: the disturbance block exactly, the wris
 third order, every torque through the same integral of the wrist's transition, the
 disturbances at their mean over the step), then corrects with the readings.
 
-Outputs: the estimates and their standard deviations, ``tau_tremor_est`` (the bank's sum),
+Outputs: the estimates and their standard deviations, ``tau_tremor_est`` (the bank's sum,
+through a low-pass of ``tremor_lowpass`` Hz when set; see below),
 ``tau_bias_est`` (``b``), the innovation statistics (``kalman.Innovation``), and the
 estimated motion's voluntary part with the tremor separated out (``voluntary``), whose
-preview is the reference of a controller that follows the user's intent."""
+preview is the reference of a controller that follows the user's intent.
+
+Why the low-pass: the bank's sum is a posterior, so it moves at every sample by the gain
+times the innovation, at any frequency, not only in the tremor band. When the hand's inertia
+differs from the model's (ratio k = model / hand), the innovation carries k - 1 times the
+effect of the controller's own command; a controller that cancels the forecast tremor then
+closes a loop whose gain is about k times the filter's per-sample gain (0.8 by default)
+out of the band: a hand 0.42 times the mannequin's inertia (k = 2.4) ran away at 76 Hz, and
+with the direct drive's lag a 1.25 times heavier one at 24.5 Hz. A second-order Butterworth
+low-pass of the output (``tremor_lowpass``, 16 Hz in the measured loop) removes that loop's
+gain and keeps the band, ``tremor_output_delay`` late at the band's centre (the predictor
+is told that age)."""
 from __future__ import annotations
 
 import math
@@ -91,6 +103,9 @@ class EstimatorSettings:
                                     "higher follows faster and lets more tremor through, (0, 1e4]")
     voluntary_tremor_std: float = setting(0.01, "rad", "voluntary motion: RMS of the tremor-band motion "
                                           "separated from it (over the resonator band), (0, 1]")
+    tremor_lowpass: float = setting(0.0, "Hz", "cut-off of a second-order Butterworth low-pass on the "
+                                    "tremor output (0: none): the band passes, the filter's fast "
+                                    "moves do not (module docstring), 0 or (tremor_f_high, 1 / (2 sample_time))")
     actuator_time_constant: float = setting(0.0, "s", "the torque input is a command that reaches the "
                                             "wrist through a first-order lag of this time constant "
                                             "(an actuator: 1 / (2 pi bandwidth) plus its dead time); 0: "
@@ -118,6 +133,12 @@ class EstimatorSettings:
         p.check_integer("resonators", self.resonators, 0, 32)
         p.check_range("resonator_damping", self.resonator_damping, 0.0, 1.0, "(-)", low_open=True)
         p.check_range("actuator_time_constant", self.actuator_time_constant, 0.0, 1.0, "s")
+        if p.check_finite("tremor_lowpass", self.tremor_lowpass, "Hz") and self.tremor_lowpass != 0 and \
+                isinstance(self.sample_time, (int, float)) and self.sample_time > 0 and \
+                isinstance(self.tremor_f_high, (int, float)) and \
+                not self.tremor_f_high < self.tremor_lowpass < 0.5 / self.sample_time:
+            p.append(f"tremor_lowpass must be 0 (none) or within (tremor_f_high, {0.5 / self.sample_time:g}) Hz "
+                     f"(above the band, below the Nyquist frequency), got {self.tremor_lowpass!r}")
         p.check_range("voluntary_jerk", self.voluntary_jerk, 0.0, 1e4, "rad/s^3/sqrt(Hz)", low_open=True)
         p.check_range("voluntary_tremor_std", self.voluntary_tremor_std, 0.0, 1.0, "rad", low_open=True)
         if p.check_finite("tremor_f_high", self.tremor_f_high, "Hz") and \
@@ -136,6 +157,34 @@ class EstimatorSettings:
 
         return nominal_model_from_settings(ControllerSettings(
             **{name: getattr(self, name) for name in NOMINAL_MODEL_FIELDS}))
+
+    def tremor_lowpass_coefficients(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(b, a)`` of the discrete low-pass on the tremor output (bilinear transform of a
+        second-order Butterworth, cut-off pre-warped), None without one."""
+        if not self.tremor_lowpass:
+            return None
+        c = 1.0 / math.tan(math.pi * self.tremor_lowpass * self.sample_time)
+        norm = 1.0 + math.sqrt(2.0) * c + c * c
+        b = np.array([1.0, 2.0, 1.0]) / norm
+        a = np.array([1.0, 2.0 * (1.0 - c * c) / norm, (1.0 - math.sqrt(2.0) * c + c * c) / norm])
+        return b, a
+
+    @property
+    def tremor_output_delay(self) -> float:
+        """How late the tremor output is at the band's centre (s): the low-pass's group
+        delay there, 0 without one."""
+        coefficients = self.tremor_lowpass_coefficients()
+        if coefficients is None:
+            return 0.0
+        b, a = coefficients
+        w = 2.0 * math.pi * 0.5 * (self.tremor_f_low + self.tremor_f_high) * self.sample_time
+        dw = 1e-6
+
+        def phase(omega):
+            z = np.exp(-1j * omega * np.arange(3))
+            return np.angle(np.dot(b, z) / np.dot(a, z))
+
+        return float(-(phase(w + dw) - phase(w - dw)) / (2 * dw) * self.sample_time)
 
     @property
     def resonator_frequencies(self) -> np.ndarray:
@@ -241,6 +290,8 @@ class WristStateEstimator:
                                                   s.encoder_std, s.gyro_std)
         self._started = False
         self._next_time: float | None = None
+        self._lowpass = s.tremor_lowpass_coefficients()
+        self._lowpass_state = np.zeros((2, 2))   # transposed direct form II, per axis
 
     # --- the model over one step ------------------------------------------------------
     def _linearize(self, u):
@@ -280,6 +331,17 @@ class WristStateEstimator:
             offset[:4] = gamma @ (lin.B @ u + lin.K)
         return Phi, offset
 
+    def _tremor_output(self, tremor: np.ndarray) -> np.ndarray:
+        """The bank's sum through the low-pass (``tremor_lowpass``), when there is one."""
+        if self._lowpass is None:
+            return tremor
+        b, a = self._lowpass
+        w = self._lowpass_state
+        out = b[0] * tremor + w[:, 0]
+        w[:, 0] = b[1] * tremor - a[1] * out + w[:, 1]
+        w[:, 1] = b[2] * tremor - a[2] * out
+        return out
+
     def make_step(self, t: float, q_meas, dq_meas, tau_applied) -> Estimate:
         """The estimate at ``t`` (s) from the readings at ``t`` and the torque applied since the
         previous sample, one ``sample_time`` earlier (a jump in ``t`` raises ValueError)."""
@@ -308,6 +370,6 @@ class WristStateEstimator:
         T = self.tremor_rows
         return Estimate(
             x=z[:4].copy(), x_std=np.sqrt(np.diag(P)[:4]),
-            tau_tremor=T @ z, tau_tremor_std=np.sqrt(np.einsum("ij,jk,ik->i", T, P, T)),
+            tau_tremor=self._tremor_output(T @ z), tau_tremor_std=np.sqrt(np.einsum("ij,jk,ik->i", T, P, T)),
             tau_bias=z[4:6].copy(), tau_bias_std=np.sqrt(np.diag(P)[4:6]),
             gyro_bias=z[6:8].copy(), innovation=innovation, voluntary=self.voluntary.make_step(z[:2], z[2:4]))

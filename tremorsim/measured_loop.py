@@ -8,7 +8,9 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   the ``StateEstimator`` (EKF on the controller's nominal model), which also gives the
   slow disturbance ``tau_bias_est_*`` to an offset-free MPC (``disturbance_compensation``)
   and the tremor-band torque ``tau_tremor_est_*`` to the predictor (assumption A5 dropped:
-  nothing measures a tremor torque);
+  nothing measures a tremor torque), low-passed at ``TREMOR_LOWPASS`` so that a hand heavier
+  or lighter than the model does not close a fast loop through the forecast, and told to
+  the predictor as ``estimate_age()`` old;
 * the command reaches the plant through an ``Actuator`` (preset ``direct_drive`` unless
   told otherwise); the estimator is told the command, not the applied torque, and models
   the actuator as a first-order lag (``actuator_time_constant``) of its nominal data;
@@ -36,6 +38,7 @@ import tomllib
 from pathlib import Path
 
 from controller_fmu.settings import NOMINAL_MODEL_FIELDS
+from cosim_common.contract import SAMPLE_TIME
 from tremorsim.catalog import SCENARIO_DIR
 
 # ideal scenario -> the thesis comparison it stands for; each gets a measured twin
@@ -49,6 +52,11 @@ MEASURED_SCENARIOS = (
 # the age the predictor is told for the estimated tremor: the estimate is for t, but the
 # filter's phase lag at tremor frequencies is about one step (see the README's numbers)
 ESTIMATE_AGE = 0.005  # s
+# the low-pass on the estimator's tremor output (``state_estimator.estimator``: it cuts the loop
+# a wrong hand inertia closes through the forecast; measured: the light and heavy hands ran
+# away without it) and the predictor's age for it: ESTIMATE_AGE plus the low-pass's delay at
+# the band's centre, to the nearest sample
+TREMOR_LOWPASS = 16.0  # Hz
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 
 
@@ -79,6 +87,15 @@ def actuator_overrides(preset: str, bandwidth: float | None = None) -> dict:
     return {"actuator.preset": preset, "estimator.actuator_time_constant": actuator_time_constant(preset)}
 
 
+def estimate_age(sample_time: float = SAMPLE_TIME) -> float:
+    """The age (s) the predictor is told for the estimated tremor: ``ESTIMATE_AGE`` plus the
+    ``TREMOR_LOWPASS`` low-pass's delay at the band's centre, to the nearest sample."""
+    from state_estimator.estimator import EstimatorSettings
+
+    delay = EstimatorSettings(sample_time=sample_time, tremor_lowpass=TREMOR_LOWPASS).tremor_output_delay
+    return round(ESTIMATE_AGE + round(delay / sample_time) * sample_time, 9)
+
+
 def _instance(definition: dict, fmu: str) -> str | None:
     return next((name for name, entry in definition["fmus"].items() if entry.get("fmu") == fmu), None)
 
@@ -103,7 +120,8 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
     nominal = {key: params[key] for key in NOMINAL_MODEL_FIELDS if key in params}
     fmus["sensors"] = {"fmu": "Sensors"}
     fmus["estimator"] = {"fmu": "StateEstimator",
-                         "parameters": {**nominal, "actuator_time_constant": actuator_time_constant(actuator)}}
+                         "parameters": {**nominal, "actuator_time_constant": actuator_time_constant(actuator),
+                                        "tremor_lowpass": TREMOR_LOWPASS}}
     fmus["actuator"] = {"fmu": "Actuator", "parameters": {"preset": actuator}}
     if offset_free and params.get("mode", "mpc") == "mpc":
         params["disturbance_compensation"] = True
@@ -124,7 +142,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
             connections.append({"from": "estimator.ref_*", "to": f"{controller}.ref_*"})
         elif target == predictor and c["to"].startswith(f"{predictor}.tau_tremor_obs_"):
             connections.append({"from": "estimator.tau_tremor_est_*", "to": c["to"]})
-            fmus[predictor].setdefault("parameters", {})["tremor_delay"] = ESTIMATE_AGE
+            fmus[predictor].setdefault("parameters", {})["tremor_delay"] = estimate_age()
         else:
             connections.append(c)
     connections += [{"from": f"{plant}.*", "to": "sensors.*"},

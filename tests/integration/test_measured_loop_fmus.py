@@ -102,3 +102,32 @@ def test_measured_loop_orders_the_estimator_first_and_feeds_it_the_last_command(
     for axis in ("rud", "fe"):
         error = run[f"estimator.q_est_{axis}"][20:] - run[f"plant.q_{axis}"][20:]
         assert np.sqrt(np.mean(error ** 2)) < 5e-4
+
+
+@pytest.mark.slow
+def test_a_light_hand_tracks_under_tremor_with_the_low_passed_estimate_and_runs_away_without(tmp_path):
+    """Thesis Fig. 3.14b in the measured loop: the p5_female hand (0.42 times the mannequin's
+    inertia) under MPC and estimator with the mannequin model, S5's tremor replayed, the
+    corpus network forecasting the estimate, ideal actuator, 3 s. The estimate's fast moves
+    carry 1 / 0.42 - 1 = 1.4 times the command's own effect back into the forecast: without
+    the low-pass the loop ran away (measured over 1-3 s: FE RMS 28 deg at 20 s runs, 1.1 deg
+    within the first second); with it it tracks within 0.05 deg."""
+    from orchestrator.recorder import load_run
+    from tremorsim.demo import replay_overrides, tremor_record
+    from tremorsim.measured_loop import actuator_overrides
+    from tremorsim.run import run_scenario
+
+    record, _ = tremor_record(tmp_path, "S5", None, lambda *_: None)
+    overrides = {"plant.hand_preset": "p5_female", "controller.nominal_preset": "mannequin",
+                 "predictor.backend": "nn", "predictor.model_file": "inloop_corpus_mlp",
+                 **replay_overrides(record), **actuator_overrides("ideal")}
+
+    def fe_rms(extra, folder):
+        run_scenario("measured_tracking_tremor_mpc_bmflc", tmp_path / folder, progress=False, stop_time=3.0,
+                     overrides={**overrides, **extra})
+        run = load_run(tmp_path / folder)
+        after = run.time >= 1.0
+        return np.degrees(np.sqrt(np.mean((run["reference.ref_q_fe"] - run["plant.q_fe"])[after] ** 2)))
+
+    assert fe_rms({}, "low_passed") < 0.05
+    assert fe_rms({"estimator.tremor_lowpass": 0.0, "predictor.tremor_delay": 0.005}, "unfiltered") > 1.0

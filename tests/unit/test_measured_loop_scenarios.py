@@ -26,13 +26,17 @@ def test_the_controller_reads_the_estimator_and_the_plant_the_actuator():
     assert not any(to.startswith("predictor.") and src.startswith("tremor.") for src, to in links)
     assert measured["fmus"]["controller"]["parameters"]["disturbance_compensation"] is True
     assert measured["name"] == "measured_posture_tremor_mpc_bmflc"
+    # the low-passed tremor estimate is 5 ms + the 16 Hz low-pass's 15.0 ms at 5 Hz old: 20 ms
+    assert measured["fmus"]["estimator"]["parameters"]["tremor_lowpass"] == 16.0
+    assert measured["fmus"]["predictor"]["parameters"]["tremor_delay"] == 0.02
 
 
 def test_the_estimator_keeps_the_controllers_nominal_model_and_pd_stays_the_thesis_pd():
     robust = measured_definition(load_definition("robustness_p5_female"))
     # and the direct drive as a first-order lag: 1 / (2 pi 50 Hz) + 1 ms
     assert robust["fmus"]["estimator"]["parameters"] == {"nominal_preset": "mannequin",
-                                                         "actuator_time_constant": 0.004183}
+                                                         "actuator_time_constant": 0.004183,
+                                                         "tremor_lowpass": 16.0}
     pd = measured_definition(load_definition("posture_tremor_pd"))
     assert "disturbance_compensation" not in pd["fmus"]["controller"]["parameters"]
     tawe = measured_definition(load_definition("tawe_tracking"))

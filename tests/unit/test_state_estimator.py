@@ -221,3 +221,22 @@ def test_the_wrist_of_the_nominal_model_is_the_estimators_own_setting():
     assert np.abs(split.dynamics(x, u) - model.dynamics(x, u)).max() > 1e-3
     assert any(p.startswith("nominal_wrist_kinematics")
                for p in EstimatorSettings(nominal_wrist_kinematics="hinge").validate())
+
+
+def test_tremor_lowpass_is_scipys_butterworth_and_its_delay_is_the_group_delay():
+    """The tremor output's low-pass against scipy.signal (an independent design and filter):
+    coefficients, the filtered sequence and the group delay at the band's centre (5 Hz)."""
+    from scipy.signal import butter, group_delay, lfilter
+
+    settings = EstimatorSettings(tremor_lowpass=12.0)
+    b, a = butter(2, 12.0, fs=200.0)
+    ours_b, ours_a = settings.tremor_lowpass_coefficients()
+    assert_allclose(ours_b, b, rtol=1e-12) and assert_allclose(ours_a, a, rtol=1e-12)
+    estimator = WristStateEstimator(settings)
+    x = np.random.default_rng(3).normal(size=(300, 2))
+    filtered = np.array([estimator._tremor_output(row) for row in x])
+    assert_allclose(filtered, lfilter(b, a, x, axis=0), rtol=0, atol=1e-12)
+    assert settings.tremor_output_delay == pytest.approx(group_delay((b, a), w=[5.0], fs=200.0)[1][0] * 0.005,
+                                                         rel=1e-6)
+    assert EstimatorSettings().tremor_output_delay == 0.0
+    assert any(p.startswith("tremor_lowpass") for p in EstimatorSettings(tremor_lowpass=6.0).validate())
