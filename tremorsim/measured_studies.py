@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim_common.contract import AXES
-from tremorsim.metrics import suppression_ratio
+from tremorsim.metrics import format_pair, suppression_ratio
 from tremorsim.run import run_many
 
 POSTURE_ROWS = {"PD": "posture_tremor_pd", "MPC": "posture_tremor_mpc", "MPC + hold": "posture_tremor_mpc_hold",
@@ -105,12 +105,12 @@ def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict |
         if scenario == "posture_tremor_mpc":
             estimation = estimation_quality(run)
     lines = ["tremor-band RMS over the ideal loop's gravity feed-forward-only run, RUD / FE "
-             "(below 1: suppressed); survives: (1 - measured) / (1 - ideal)", "",
+             "(below 1: suppressed; - on an axis without tremor); survives: (1 - measured) / (1 - ideal)", "",
              "| row | ideal loop | measured loop | suppression that survives |", "|---|---|---|---|"]
     for label in rows:
         i, m = ideal[label], measured[label]
-        lines.append(f"| {label} | {i[0]:.3f} / {i[1]:.3f} | {m[0]:.3f} / {m[1]:.3f} "
-                     f"| {survival(i[0], m[0]):.0%} / {survival(i[1], m[1]):.0%} |")
+        kept = [survival(i[axis], m[axis]) for axis in range(len(AXES))]
+        lines.append(f"| {label} | {format_pair(i)} | {format_pair(m)} | {format_pair(kept, fmt='{:.0%}')} |")
     if estimation is not None:
         e = estimation
         lines += ["", "estimator in the measured MPC run (RUD / FE): angle error RMS "
