@@ -130,16 +130,15 @@ class OnnxRuntimeRunner:
 
         if optimisation not in GRAPH_OPTIMISATIONS:
             raise ValueError(f"optimisation must be one of {', '.join(GRAPH_OPTIMISATIONS)}, got {optimisation!r}")
-        if weights not in WEIGHT_FORMATS:
-            raise ValueError(f"weights must be one of {', '.join(WEIGHT_FORMATS)}, got {weights!r}")
+        problems = weight_problems("onnxruntime", weights)
+        if problems:
+            raise ValueError("; ".join(problems))
         options = ort.SessionOptions()
         options.intra_op_num_threads = 1
         options.inter_op_num_threads = 1
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         level = "ORT_DISABLE_ALL" if optimisation == "disable" else f"ORT_ENABLE_{optimisation.upper()}"
         options.graph_optimization_level = getattr(ort.GraphOptimizationLevel, level)
-        if weights == "float16":
-            raise ValueError("weights 'float16' need engine 'compiled'")
         graph = onnx_bytes(model, input_samples, n_inputs, batch)
         if weights == "int8":
             graph = int8_dense_weights(graph)
