@@ -1,6 +1,9 @@
 """Controller cost per 5 ms step on the recorded QP instances: PIQP-direct, DAQP (condensed,
 with the numpy and the compiled kernels), OSQP and Clarabel (through cvxpy) against cvxpy+PIQP,
-each with its largest error on the first command against the recorded PIQP solutions.
+each with its largest error on the first command against the recorded PIQP solutions; and,
+on the same states with the default split nominal wrist, the DAQP step in separate parts
+beside the fused one (linearisation and condensing in one compiled call, the default), the
+fused one's error taken against the step in parts.
 
 A controller step is ``MpcCore.make_step``: successive linearisation, discretisation,
 QP update and solve, fallback bookkeeping and clipping. All paths run the same recorded
@@ -28,13 +31,19 @@ from benchmark_cli import benchmark_parser, write_json
 ROOT = Path(__file__).resolve().parent.parent
 INSTANCES = ROOT / "tests" / "data" / "controller" / "qp_instances.npz"
 GOAL_MEDIAN_US, GOAL_P99_US = 100.0, 300.0
-# path -> (label, settings): the baseline first
-PATHS = {"cvxpy": ("cvxpy+PIQP (baseline)", {"solver": "cvxpy"}),
-         "piqp": ("PIQP-direct", {"solver": "piqp"}),
-         "daqp-numpy": ("DAQP condensed, numpy", {"solver": "daqp", "kernels": "numpy"}),
-         "daqp": ("DAQP condensed, compiled", {"solver": "daqp", "kernels": "c"}),
-         "osqp": ("cvxpy+OSQP", {"solver": "cvxpy", "cvxpy_solver": "OSQP"}),
-         "clarabel": ("cvxpy+Clarabel", {"solver": "cvxpy", "cvxpy_solver": "CLARABEL"})}
+SPLIT = {"nominal_wrist_kinematics": "split"}
+# path -> (label, settings, fuse_step): the baseline first
+PATHS = {"cvxpy": ("cvxpy+PIQP (baseline)", {"solver": "cvxpy"}, True),
+         "piqp": ("PIQP-direct", {"solver": "piqp"}, True),
+         "daqp-numpy": ("DAQP condensed, numpy", {"solver": "daqp", "kernels": "numpy"}, True),
+         "daqp": ("DAQP condensed, compiled", {"solver": "daqp", "kernels": "c"}, True),
+         "osqp": ("cvxpy+OSQP", {"solver": "cvxpy", "cvxpy_solver": "OSQP"}, True),
+         "clarabel": ("cvxpy+Clarabel", {"solver": "cvxpy", "cvxpy_solver": "CLARABEL"}, True),
+         "daqp-split-parts": ("split, DAQP compiled, in parts", {"solver": "daqp", "kernels": "c", **SPLIT}, False),
+         "daqp-split": ("split, DAQP compiled, fused (default)", {"solver": "daqp", "kernels": "c", **SPLIT}, True)}
+# the split paths' u0 error is taken against the split step in parts, the others' against
+# the recorded (serial) PIQP solutions
+SPLIT_REFERENCE = "daqp-split-parts"
 
 
 def load_instances():
@@ -47,8 +56,9 @@ def load_instances():
 def controllers_for(path, overrides):
     from controller_fmu import ControllerSettings, MpcCore
 
+    _, settings, fuse = PATHS[path]
     # a generous budget: the benchmark measures every solve, it must not fall back
-    return [MpcCore(ControllerSettings(**PATHS[path][1], time_budget=10.0, **o)) for o in overrides]
+    return [MpcCore(ControllerSettings(**{**o, **settings}, time_budget=10.0), fuse_step=fuse) for o in overrides]
 
 
 def bench_pass(controllers, data, total, qp, u0=None):
@@ -151,7 +161,7 @@ def main(argv=None) -> int:
     data, overrides = load_instances()
     steps = bench_steps(list(PATHS), data, overrides, args.rounds)
     rows = []  # (printed label, JSON key, times)
-    for path, (name, _) in PATHS.items():
+    for path, (name, _, _) in PATHS.items():
         rows += [(f"{name} step", f"{name} step", steps[path][0]),
                  ("  of which QP update+solve", f"{name} QP update+solve", steps[path][1])]
     rows.append(("linearise + discretise", "linearise + discretise",
@@ -161,7 +171,8 @@ def main(argv=None) -> int:
         rows.append((name, name, bench_fmu(data, args.rounds, path)))
     # accuracy: the first command against the recorded PIQP solutions (PIQP-direct at
     # eps_rel 1e-11, tests/unit/test_controller_mpc.py)
-    errors = {path: float(np.abs(steps[path][2] - data["u0"]).max()) for path in PATHS}
+    errors = {path: float(np.abs(steps[path][2] - (steps[SPLIT_REFERENCE][2] if "split" in path else data["u0"])).max())
+              for path in PATHS}
     base_median = np.median(steps["cvxpy"][0])
     print(f"controller cost per step, {len(data['x0'])} recorded instances x {args.rounds} rounds\n")
     print(f"{'case':<42} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
@@ -170,13 +181,13 @@ def main(argv=None) -> int:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[key] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
         print(f"{label:<42} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
-    print("\nlargest |u0 - recorded PIQP u0| over the instances (N*m):")
-    for path, (name, _) in PATHS.items():
+    print("\nlargest |u0 - recorded PIQP u0| over the instances (N*m; the split rows: against the split step in parts):")
+    for path, (name, _, _) in PATHS.items():
         print(f"  {name:<40} {errors[path]:.1e}")
         results[f"{name} step"]["u0_error_max"] = errors[path]
     print()
     goals = {}
-    for solver in ("piqp", "daqp-numpy", "daqp"):
+    for solver in ("piqp", "daqp-numpy", "daqp", "daqp-split-parts", "daqp-split"):
         med, p99 = np.median(steps[solver][0]) * 1e6, np.percentile(steps[solver][0], 99) * 1e6
         goals[solver] = bool(med <= GOAL_MEDIAN_US and p99 <= GOAL_P99_US)
         print(f"{PATHS[solver][0]} is {base_median * 1e6 / med:.1f}x faster than cvxpy+PIQP (median); goal "

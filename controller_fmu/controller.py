@@ -43,7 +43,8 @@ class ControlStep:
         u: torque command [RUD, FE] (N*m), inside the torque limits.
         status: ``QpStatus`` of this step.
         iterations: QP iterations (0 without a QP).
-        solve_time: wall time of the QP update + solve (s; 0 without a QP).
+        solve_time: wall time of the QP update + solve (s; 0 without a QP); in the fused
+            step (``MpcCore``'s ``fuse_step``) the linearisation is part of it.
         slack_max: largest state-bound violation in the plan (rad or rad/s; 0 without one).
         fallback_active: True when the command is not this step's optimal solution.
         plan: this step's QP solution (MPC mode), for diagnostics and tests.
@@ -142,18 +143,36 @@ def _finite_bias(bias) -> np.ndarray:
 
 class MpcCore:
     """Successive-linearisation MPC: linearise at the current state and the last command,
-    discretise (Euler or ZOH), solve the soft-bounded QP, apply its first input."""
+    discretise (Euler or ZOH), solve the soft-bounded QP, apply its first input.
 
-    def __init__(self, settings: ControllerSettings | None = None):
+    Args:
+        settings: the controller's settings (``mode = "mpc"``).
+        fuse_step: where the step allows it (the DAQP path with compiled kernels, a tabulated
+            nominal model, forward Euler), linearise, discretise, add the tremor and condense
+            in one compiled call (``DaqpCondensedQP.solve_from_state``); False: the step in
+            separate parts (``NominalModel.discretize``, ``stage_tremor``,
+            ``DaqpCondensedQP.solve``), the same QP, which the tests compare it with.
+    """
+
+    def __init__(self, settings: ControllerSettings | None = None, fuse_step: bool = True):
         self.settings = settings if settings is not None else ControllerSettings()
         self.settings.validate_or_raise()
         if self.settings.mode != "mpc":
             raise ValueError(f"MpcCore needs mode 'mpc', got {self.settings.mode!r}")
         self.model = nominal_model_from_settings(self.settings)
-        self.qp = make_qp(self.settings)
         self.command = _SafeCommand(self.settings)
+        self._fuse_step = fuse_step
+        self.qp, self.fused = self._make_qp()
         self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
         self._plan_age = 0                     # samples since it was computed
+
+    def _make_qp(self):
+        """A fresh QP of the settings' backend, and whether its step is fused (``fuse_step``)."""
+        s = self.settings
+        qp = make_qp(s)
+        fused = (self._fuse_step and s.discretisation == "euler" and hasattr(qp, "fuse")
+                 and qp.fuse(self.model, s.sample_time, s.tremor_hold, s.plausible_state_box))
+        return qp, fused
 
     def checkpoint(self):
         """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
@@ -170,10 +189,14 @@ class MpcCore:
         spent. Call it before a real-time clock starts (the FMU does, at initialisation)."""
         start = time.perf_counter()
         s = self.settings
-        x0 = np.zeros(N_STATES)
-        lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
-        affine = lin.K + stage_tremor(np.zeros((s.horizon, N_INPUTS)), s.tremor_hold) @ lin.E.T
-        make_qp(s).solve(lin.A, lin.B, x0, affine, np.zeros((s.horizon, N_STATES)), self.command.last)
+        x0, tremor, reference = np.zeros(N_STATES), np.zeros((s.horizon, N_INPUTS)), np.zeros((s.horizon, N_STATES))
+        qp, fused = self._make_qp()
+        if fused:
+            qp.solve_from_state(x0, self.command.last, reference, tremor, np.zeros(N_INPUTS))
+        else:
+            lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
+            affine = lin.K + stage_tremor(tremor, s.tremor_hold) @ lin.E.T
+            qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
         return time.perf_counter() - start
 
     def make_step(self, t: float, x0, reference, tremor=None, bias=None) -> ControlStep:
@@ -187,18 +210,23 @@ class MpcCore:
         x0 = np.asarray(x0, dtype=float)
         reference = np.asarray(reference, dtype=float)
         tremor = np.zeros((N, N_INPUTS)) if tremor is None else np.asarray(tremor, dtype=float)
-        _check_previews(reference, tremor, N)
-        if self.command.state_fault(x0):
-            return self.command.hold_for_invalid_state(t, x0)
-        lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
-        disturbance = stage_tremor(tremor, s.tremor_hold)
-        if s.disturbance_compensation and bias is not None:
-            disturbance = disturbance + _finite_bias(bias)
-        affine = lin.K + disturbance @ lin.E.T
-        solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
+        if self.fused:
+            solution = self._fused_solve(x0, reference, tremor, bias)
+            if solution.status is QpStatus.INVALID_STATE:
+                return self.command.hold_for_invalid_state(t, x0)
+        else:
+            _check_previews(reference, tremor, N)
+            if self.command.state_fault(x0):
+                return self.command.hold_for_invalid_state(t, x0)
+            lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
+            disturbance = stage_tremor(tremor, s.tremor_hold)
+            if s.disturbance_compensation and bias is not None:
+                disturbance = disturbance + _finite_bias(bias)
+            affine = lin.K + disturbance @ lin.E.T
+            solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
         if solution.status is QpStatus.SOLVED and not np.isfinite(solution.u).all():
             solution = replace(solution, u=None, x=None, slack=None, phi=None, status=QpStatus.NUMERICAL)
-            self.qp = make_qp(s)
+            self.qp, self.fused = self._make_qp()
         late = solution.solve_time > s.time_budget
         if solution.status is QpStatus.SOLVED and not late:
             self._plan, self._plan_age = solution.u, 0
@@ -216,6 +244,32 @@ class MpcCore:
         return ControlStep(u, status, solution.iterations, solution.solve_time, 0.0, True, solution,
                            warning=f"t={t:g} s: QP {status.name.lower()} after {solution.solve_time * 1e3:.3f} ms "
                                    f"({solution.iterations} iterations): applying {held}")
+
+    def _fused_solve(self, x0, reference, tremor, bias) -> QpSolution:
+        """The fused step's QP (``fuse_step``), with the checks of the separate one in its
+        order: previews, state, bias."""
+        N = self.settings.horizon
+        if reference.shape != (N, N_STATES) or tremor.shape != (N, N_INPUTS):
+            _check_previews(reference, tremor, N)   # raises, naming the shapes
+        if x0.shape != (N_STATES,):
+            return QpSolution(None, None, None, QpStatus.INVALID_STATE, 0, 0.0)
+        if self.settings.disturbance_compensation and bias is not None:
+            bias = np.asarray(bias, dtype=float)
+            if bias.shape != (N_INPUTS,):
+                _finite_bias(bias)   # raises
+        else:
+            bias = _NO_BIAS
+        try:
+            return self.qp.solve_from_state(x0, self.command.last, reference, tremor, bias)
+        except ValueError:
+            _check_previews(reference, tremor, N)   # raises the message of the separate step
+            if self.command.state_fault(x0):
+                return QpSolution(None, None, None, QpStatus.INVALID_STATE, 0, 0.0)
+            _finite_bias(bias)
+            raise
+
+
+_NO_BIAS = np.zeros(N_INPUTS)
 
 
 class PdCore:

@@ -2,8 +2,9 @@
 first use, cached by the hash of its source, and called through ctypes.
 
 What runs in C (each the form of a numpy reference kept beside it and compared with it by
-tests/unit/test_controller_kernels.py): the tabulated models' terms and Jacobians, and the
-condensing of the DAQP backend. A controller step's own arithmetic is small (about 0.1 M
+tests/unit/test_controller_kernels.py): the tabulated models' terms and Jacobians, the
+condensing of the DAQP backend, and both in one call with the discretisation and the stage
+tremor (``CondensingKernel.linearise_and_condense``, the controller's fused step). A controller step's own arithmetic is small (about 0.1 M
 multiply-adds with N = 20); in numpy it costs some forty array operations of a few
 microseconds each, mostly the cost of the calls themselves.
 
@@ -48,6 +49,8 @@ def _build() -> ctypes.CDLL:
     library.condense.restype = ctypes.c_int
     library.recover.argtypes = [_P, _P]
     library.recover.restype = None
+    library.linearise_and_condense.argtypes = [_P, _P, _P, _P]
+    library.linearise_and_condense.restype = ctypes.c_int
     return library
 
 
@@ -87,7 +90,8 @@ class TableKernel:
             raise ValueError("the compiled kernel needs sixteen terms and one node count on every patch")
         self._table = np.concatenate([[len(ex), len(ey), points], ex, ey, *(c.ravel() for c in patches)])
         self._out = np.zeros(36)
-        self._function = functools.partial(library.tabulated_terms, address(self._table))
+        self.address = address(self._table)   # of the packed table, for ``CondensingKernel.bind``
+        self._function = functools.partial(library.tabulated_terms, self.address)
         self._out_address = address(self._out)
 
     def __call__(self, x, u, tau, jacobians: bool) -> np.ndarray:
@@ -105,8 +109,9 @@ class TableKernel:
 
 
 class CondensingKernel:
-    """``condense`` and ``recover`` of the C file on buffers allocated once for one QP (the
-    DAQP backend's least-distance form, ``controller_fmu.qp.DaqpCondensedQP``).
+    """``condense``, ``linearise_and_condense`` and ``recover`` of the C file on buffers
+    allocated once for one QP (the DAQP backend's least-distance form,
+    ``controller_fmu.qp.DaqpCondensedQP``).
 
     Args:
         library: the compiled kernels (``load``).
@@ -117,6 +122,9 @@ class CondensingKernel:
         state_lower, state_upper: the soft state bounds (N * 4,).
         rows, lower, upper: the least-distance rows (N * 6, N * 2 + p) and their bounds (N * 6,),
             which ``condense`` fills (the torque bounds' entries of lower, upper are left as set).
+
+    The weights must be those of ``QpSetup.stage_weights`` (Q at every stage but the last):
+    the inputs' Hessian block is summed along its Toeplitz diagonals.
     """
 
     def __init__(self, library: ctypes.CDLL, horizon: int, regressors, weights, cost, rate_hessian, rate_weights,
@@ -136,14 +144,25 @@ class CondensingKernel:
                      f64(state_lower), f64(state_upper)]
         if rows.shape != (N * 6, nz) or lower.shape != (N * 6,) or upper.shape != (N * 6,):
             raise ValueError("least-distance buffers of the wrong shape")
+        stage_weights = np.reshape(weights, (N, 4))
+        if not (stage_weights[:-1] == stage_weights[0]).all():
+            raise ValueError("the condensing kernel needs one weight vector for stages 1..N-1")
+        # linearise_and_condense: the tremor preview, the bias, the plausible state box, the
+        # continuous linearisation and [x0, u_{-1}, h]
+        self.tremor, self.bias, self.continuous = np.zeros((N, 2)), np.zeros(2), np.zeros(36)
+        self.box_lower, self.box_upper = np.full(4, -np.inf), np.full(4, np.inf)
+        self.state = np.zeros(7)
         buffers = [self.A, self.B, self.x0, self.affine, self.reference, self.previous, *constants,
                    self.G_transposed, self.c, self.H, self.R, self.R_inverse, rows, self.linear, lower, upper,
-                   self.y, self.z, self.X, self.slack, *scratch]
+                   self.y, self.z, self.X, self.slack, *scratch,
+                   self.tremor, self.bias, self.box_lower, self.box_upper, self.continuous]
         self._keep = buffers  # the C side holds their addresses
         self._pointers = np.array([address(b) for b in buffers], dtype=np.uintp)
-        self._dims = np.array([N, n_phi, rate_hessian is not None], dtype=np.int32)
+        self._dims = np.array([N, n_phi, rate_hessian is not None, 0], dtype=np.int32)
+        self._library = library
         self._condense = functools.partial(library.condense, self._pointers.ctypes.data, address(self._dims))
         self._recover = functools.partial(library.recover, self._pointers.ctypes.data, address(self._dims))
+        self._linearise_and_condense = None
 
     def condense(self, A, B, x0, affine, reference, previous_input) -> bool:
         """Fill rows, linear, lower, upper (and c, R_inverse) for one step; False when the
@@ -155,6 +174,31 @@ class CondensingKernel:
         self.reference[...] = reference
         self.previous[...] = previous_input
         return self._condense() == 0
+
+    def bind(self, table: TableKernel, sample_time: float, first_order_hold: bool, state_lower, state_upper) -> None:
+        """Prepare ``linearise_and_condense`` for the tabulated model of ``table``, forward
+        Euler over ``sample_time`` (s), the tremor held as a ramp (``first_order_hold``) or
+        not, and the plausible state box ``state_lower`` .. ``state_upper``."""
+        self._dims[3] = bool(first_order_hold)
+        self.box_lower[...], self.box_upper[...] = state_lower, state_upper
+        self.state[6] = sample_time
+        self._table = table   # its packed table must live as long as this binding
+        self._linearise_and_condense = functools.partial(
+            self._library.linearise_and_condense, self._pointers.ctypes.data, address(self._dims), table.address,
+            address(self.state))
+
+    def linearise_and_condense(self, x0, previous_input, reference, tremor, bias) -> int:
+        """Linearise, discretise and condense for one step (after ``bind``): fills what
+        ``condense`` fills. Returns 0, or the C function's failure code: 1 H not positive
+        definite, 2 a broken table, 3 a non-finite preview or bias, 4 a state outside the
+        plausible box."""
+        state = self.state
+        state[:4] = x0
+        state[4:6] = previous_input
+        self.reference[...] = reference
+        self.tremor[...] = tremor
+        self.bias[...] = bias
+        return self._linearise_and_condense()
 
     def recover(self, y):
         """(z, X, slack) of DAQP's solution ``y``: the decision variables, the planned states

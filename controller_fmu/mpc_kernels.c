@@ -7,7 +7,11 @@
  *   condense          DaqpCondensedQP's condensing (qp.py): the states eliminated, the dense
  *                     QP's Hessian factorised (H = R'R) and the QP written in DAQP's
  *                     least-distance form;
- *   recover           the plan (inputs, states, slacks) from DAQP's least-distance solution.
+ *   recover           the plan (inputs, states, slacks) from DAQP's least-distance solution;
+ *   linearise_and_condense
+ *                     one MPC step up to the solve: tabulated_terms, forward Euler
+ *                     (NominalModel.discretize), the stage tremor (controller.stage_tremor)
+ *                     and condense, in one call from Python instead of some twenty.
  *
  * Matrices are row-major doubles. The sizes are small (N <= 50 stages, 4 states, 2 inputs and
  * up to 256 BMFLC amplitudes), so straight loops that skip the structural zeros beat calls
@@ -182,9 +186,10 @@ enum {
     P_GT, P_C, P_H, P_R, P_RINV, P_ROWS, P_LINEAR, P_LOWER, P_UPPER,   /* results */
     P_Y, P_Z, P_X, P_SLACK,                                             /* recover */
     P_BJ, P_LAMBDA,                                                     /* scratch */
+    P_TREMOR, P_BIAS, P_STATE_LOWER, P_STATE_UPPER, P_CONTINUOUS,       /* linearise_and_condense */
     P_COUNT
 };
-/* dims: [N, n_phi, has_rate] */
+/* dims: [N, n_phi, has_rate, first_order_hold] */
 
 /* out = A x (4 x 4 times 4) */
 static void apply_A(const double *A, const double *x, double *out)
@@ -218,6 +223,45 @@ static double input_dot(int i, int N, int nu, int n_phi, const double *B, const 
     for (int m = 0; m < N; m++)
         for (int s = 0; s < NX; s++) sum += BJ[((size_t)m * NX + s) * n_phi + (i - nu)] * lam[NX * m + s];
     return sum;
+}
+
+/* The inputs' block of G'WG (upper triangle of the z order [u_rud,0..N-1, u_fe,0..N-1]) from
+ * the columns S_i = A^i B (the first input columns of Gt, stage i) with W = Q at stages 0..N-2
+ * and P at stage N-1 (QpSetup.stage_weights): the block of stages j <= k, d = k - j, is
+ *     sum_{i<N-1-k} S_{i+d}' Q S_i + S_{N-1-j}' P S_{N-1-k},
+ * a prefix sum along each diagonal d, O(N^2) 2 x 2 blocks instead of a backward recursion per
+ * column. */
+static void input_hessian(const double *Gt, const double *W, int N, int nz, double *H)
+{
+    const int nx = N * NX;
+    const double *Q = W, *P = W + NX * (N - 1);
+    const double *S0 = Gt, *S1 = Gt + (size_t)N * nx;   /* S_i[:, a] = Sa + NX i */
+    for (int d = 0; d < N; d++) {
+        double acc[NU][NU] = {{0.0, 0.0}, {0.0, 0.0}};
+        for (int n = 0; n < N - d; n++) {   /* stages k = N-1-n, j = k-d; S_{n+d} against S_n */
+            const int k = N - 1 - n, j = k - d;
+            const double *l0 = S0 + NX * (n + d), *l1 = S1 + NX * (n + d), *r0 = S0 + NX * n, *r1 = S1 + NX * n;
+            double block[NU][NU], step[NU][NU];
+            const double *left[NU] = {l0, l1}, *right[NU] = {r0, r1};
+            for (int a = 0; a < NU; a++)
+                for (int b = 0; b < NU; b++) {
+                    double t = 0.0, q = 0.0;
+                    for (int s = 0; s < NX; s++) {
+                        const double prod = left[a][s] * right[b][s];
+                        t += prod * P[s];
+                        q += prod * Q[s];
+                    }
+                    block[a][b] = acc[a][b] + t;
+                    step[a][b] = q;
+                }
+            for (int a = 0; a < NU; a++)
+                for (int b = 0; b < NU; b++) acc[a][b] += step[a][b];
+            H[(size_t)j * nz + k] = block[0][0];
+            H[(size_t)(N + j) * nz + N + k] = block[1][1];
+            H[(size_t)j * nz + N + k] = block[0][1];
+            if (d) H[(size_t)k * nz + N + j] = block[1][0];
+        }
+    }
 }
 
 /* Condense the QP of one step and write DAQP's least-distance form (see DaqpCondensedQP):
@@ -268,17 +312,19 @@ int condense(double **p, const int *dims)
             for (int s = 0; s < NX; s++) col[NX * k + s] += BJ[((size_t)k * NX + s) * n_phi + q];
         }
     }
-    /* H's upper triangle, column by column, and the linear cost 2 G'W (c - r) */
+    /* H's upper triangle and the linear cost 2 G'W (c - r): the inputs' block from the
+     * Toeplitz structure (``input_hessian``), the amplitudes' columns by backward recursions */
     const double *cost = p[P_COST];
-    for (int j = 0; j < nz; j++) {
+    input_hessian(Gt, W, N, nz, H);
+    for (int j = nu; j < nz; j++) {
         backward(A, W, Gt + (size_t)j * nx, N, lam);
-        for (int a = 0; a < NU; a++)   /* the input rows (a, k) up to the diagonal */
-            for (int k = 0; k < N && a * N + k <= j; k++)
+        for (int a = 0; a < NU; a++)   /* the input rows (a, k) */
+            for (int k = 0; k < N; k++)
                 H[(size_t)(a * N + k) * nz + j] = B[a] * lam[NX * k] + B[NU + a] * lam[NX * k + 1]
                                                    + B[2 * NU + a] * lam[NX * k + 2] + B[3 * NU + a] * lam[NX * k + 3];
         for (int i = nu; i <= j; i++) H[(size_t)i * nz + j] = input_dot(i, N, nu, n_phi, B, BJ, lam);
-        H[(size_t)j * nz + j] += cost[j];
     }
+    for (int j = 0; j < nz; j++) H[(size_t)j * nz + j] += cost[j];
     double residual[nx];
     for (int r = 0; r < nx; r++) residual[r] = c[r] - ref[r];
     backward(A, W, residual, N, lam);
@@ -378,4 +424,52 @@ void recover(double **p, const int *dims)
         double over = s - xu[r], under = xl[r] - s, v = over > under ? over : under;
         slack[r] = v > 0.0 ? v : 0.0;
     }
+}
+
+/* One MPC step up to the QP solve, in one call: the tabulated model linearised at the state
+ * and the last command and discretised by forward Euler (NominalModel.discretize), the tremor
+ * torque of each stage (controller.stage_tremor) plus the bias, the affine terms
+ * e_k = K + E tau_k, then ``condense``. ``state`` is [x0 (4), u_{-1} (2), h]; x0, u_{-1}
+ * and A, B, E, K (continuous, in p[P_CONTINUOUS]) are left in their buffers. Returns 0; 1
+ * when H is not positive definite; 2 for a broken table; 3 for a non-finite reference or
+ * tremor preview or bias; 4 for a state outside [state_lower, state_upper] or not finite (the
+ * caller holds its command and does not solve). */
+int linearise_and_condense(double **p, const int *dims, const double *table, const double *state)
+{
+    const int N = dims[0], first_order = dims[3];
+    const double *ref = p[P_REFERENCE], *tremor = p[P_TREMOR], *bias = p[P_BIAS];
+    const double *box_lower = p[P_STATE_LOWER], *box_upper = p[P_STATE_UPPER];
+    double *A = p[P_A], *B = p[P_B], *x0 = p[P_X0], *previous = p[P_PREVIOUS], *affine = p[P_AFFINE];
+    double *lin = p[P_CONTINUOUS];
+    double finite = 0.0;   /* 0 * (a non-finite value) is NaN */
+    for (int r = 0; r < N * NX; r++) finite += 0.0 * ref[r];
+    for (int r = 0; r < N * NU; r++) finite += 0.0 * tremor[r];
+    finite += 0.0 * bias[0] + 0.0 * bias[1];
+    if (finite != 0.0) return 3;
+    for (int s = 0; s < NX; s++) {
+        x0[s] = state[s];
+        if (!(x0[s] >= box_lower[s] && x0[s] <= box_upper[s])) return 4;
+    }
+    previous[0] = state[NX];
+    previous[1] = state[NX + 1];
+    const double h = state[NX + 2];
+    if (tabulated_terms(table, x0[0], x0[1], x0[2], x0[3], previous[0], previous[1], 0.0, 0.0, 1, lin)) return 2;
+    const double *Ac = lin, *Bc = lin + 16, *Ec = lin + 24, *Kc = lin + 32;
+    for (int r = 0; r < NX * NX; r++) A[r] = Ac[r] * h + (r % (NX + 1) == 0 ? 1.0 : 0.0);
+    for (int r = 0; r < NX * NU; r++) B[r] = Bc[r] * h;
+    double E[NX * NU], K[NX];
+    for (int r = 0; r < NX * NU; r++) E[r] = Ec[r] * h;
+    for (int r = 0; r < NX; r++) K[r] = Kc[r] * h;
+    /* tau_k: the samples t, t + h, .., t + (N-1) h (t extrapolated), or with the first-order
+     * hold the mean of each ramp to the next sample */
+    for (int k = 0; k < N; k++) {
+        double tau[NU];
+        for (int a = 0; a < NU; a++) {
+            double start = k ? tremor[NU * (k - 1) + a] : (N > 1 ? 2.0 * tremor[a] - tremor[NU + a] : tremor[a]);
+            if (first_order) start = (start + tremor[NU * k + a]) * 0.5;
+            tau[a] = start + bias[a];
+        }
+        for (int s = 0; s < NX; s++) affine[NX * k + s] = K[s] + (tau[0] * E[NU * s] + tau[1] * E[NU * s + 1]);
+    }
+    return condense(p, dims);
 }

@@ -61,7 +61,8 @@ class MPCControllerFacade(CosimFacade):
         *(Var(f"tau_exo_{axis}", "output", 0.0, "N.m",
               f"exoskeleton torque command {AXIS_WORDS[axis]}, inside the torque limits", feedthrough=None)
           for axis in AXES),
-        Var("solve_time", "output", 0.0, "s", "wall time of this step's QP update and solve",
+        Var("solve_time", "output", 0.0, "s", "wall time of this step's QP set-up and solve (the "
+            "linearisation included in the compiled fused step)",
             feedthrough=None),
         Var("qp_status", "output", -1, "", "QP status: -1 no QP (pd), 0 solved, 1 iteration limit, "
             "2 infeasible, 3 numerical failure, 4 over the time budget, 5 non-finite state",

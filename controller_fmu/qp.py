@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller_fmu.model import N_INPUTS, N_STATES
+from cosim_common.contract import FIRST_ORDER
 
 STAGE_SIZE = N_INPUTS + 2 * N_STATES  # u_k, x_{k+1}, s_{k+1}
 # PIQP's relative tolerance: its residuals are relative to the largest cost and multiplier
@@ -378,7 +379,9 @@ class DaqpCondensedQP:
     With ``kernels`` ``"c"`` (or ``"auto"`` where a C compiler is found) the condensing runs
     compiled (``controller_fmu.kernels``): the same quantities from forward and backward
     recursions over the stages instead of the Toeplitz products, ``_condense_numpy`` and
-    ``_recover_numpy`` being the reference they are tested against.
+    ``_recover_numpy`` being the reference they are tested against; ``fuse`` and
+    ``solve_from_state`` do the linearisation and discretisation of a tabulated model in the
+    same compiled call.
     """
 
     def __init__(self, weights: QpSetup, kernels: str = "auto"):
@@ -443,6 +446,39 @@ class DaqpCondensedQP:
         condense = self._condense_numpy if self._kernel is None else self._kernel.condense
         if not condense(A, B, x0, affine, reference, previous_input):  # H >= 2 R > 0: only broken data
             return QpSolution(None, None, None, QpStatus.NUMERICAL, 0, time.perf_counter() - start)
+        return self._solve_condensed(start)
+
+    def fuse(self, model, sample_time: float, tremor_hold: str, plausible_box) -> bool:
+        """Let ``solve_from_state`` linearise ``model`` itself in the compiled condensing
+        call (forward Euler over ``sample_time``, the tremor held as ``tremor_hold`` says, a
+        state outside ``plausible_box`` = (lower, upper) refused): possible with the compiled
+        kernels and a tabulated model with its compiled table; returns whether it is."""
+        table = getattr(model, "compiled_table", None)
+        if self._kernel is None or table is None:
+            return False
+        self._kernel.bind(table, sample_time, tremor_hold == FIRST_ORDER, *plausible_box)
+        return True
+
+    def solve_from_state(self, x0, previous_input, reference, tremor, bias) -> QpSolution:
+        """The QP of one MPC step from its inputs (after ``fuse``): the state ``x0`` (4,),
+        the command applied last (2,), the reference rows r_1..r_N (N, 4), the tremor
+        forecast for t + h .. t + N h (N, 2) and the bias held over the horizon (2,), all in
+        the SI units of ``controller.MpcCore.make_step``. The same QP as ``solve`` on
+        ``model.discretize`` and ``controller.stage_tremor``; ``solve_time`` includes the
+        linearisation. Status ``INVALID_STATE`` (nothing solved) for a state outside the
+        plausible box; a non-finite preview or bias is a ValueError."""
+        start = time.perf_counter()
+        code = self._kernel.linearise_and_condense(x0, previous_input, reference, tremor, bias)
+        if code:
+            if code == 3:
+                raise ValueError("reference and tremor previews and the disturbance estimate must be finite "
+                                 "(rad, rad/s, N*m)")
+            status = QpStatus.INVALID_STATE if code == 4 else QpStatus.NUMERICAL
+            return QpSolution(None, None, None, status, 0, time.perf_counter() - start)
+        return self._solve_condensed(start)
+
+    def _solve_condensed(self, start: float) -> QpSolution:
+        """DAQP's update and solve of the least-distance form just condensed, and the plan."""
         linear, lower, upper = self._linear_form()
         if self._is_setup:
             # no sense given: DAQP starts from the working set of the previous solve

@@ -132,6 +132,12 @@ class TabulatedModel(NominalModel):
         library = load(kernels)
         self._compiled = None if library is None else TableKernel(library, self.table)
 
+    @property
+    def compiled_table(self):
+        """The compiled kernel of the table (``controller_fmu.kernels.TableKernel``), or None
+        with the numpy code."""
+        return self._compiled
+
     def __deepcopy__(self, memo):
         """The model itself: it is not modified after set-up (controllers and estimators of a
         process share it), and its compiled kernel holds ctypes pointers, which cannot be copied."""

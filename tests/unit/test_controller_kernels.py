@@ -67,13 +67,17 @@ def test_compiled_condensing_equals_the_numpy_condensing(overrides):
         reference = _condensed(ControllerSettings(kernels="numpy", **base), data_i, i)
         for got, want in zip(compiled[1:], reference[1:]):   # rows, linear cost, bounds
             assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
-        plan, want = compiled[0], reference[0]
-        assert plan.status is want.status
-        for name in ("u", "x", "slack", "phi"):
-            if getattr(want, name) is None:
-                assert getattr(plan, name) is None
-            else:
-                assert_allclose(getattr(plan, name), getattr(want, name), rtol=0, atol=PLAN_ATOL)
+        assert_plans_equal(compiled[0], reference[0])
+
+
+def assert_plans_equal(got, want):
+    """The same status and plan (inputs, states, slacks, amplitudes) within PLAN_ATOL."""
+    assert got.status is want.status
+    for name in ("u", "x", "slack", "phi"):
+        if getattr(want, name) is None:
+            assert getattr(got, name) is None
+        else:
+            assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=PLAN_ATOL)
 
 
 def test_compiled_plan_states_are_a_rollout_of_the_linear_model():
@@ -92,6 +96,72 @@ def test_compiled_plan_states_are_a_rollout_of_the_linear_model():
         x = lin.A @ x + lin.B @ step.plan.u[k] + affine[k]
         rollout.append(x)
     assert_allclose(step.plan.x, rollout, rtol=0, atol=1e-10)
+
+
+FUSED_CASES = [{}, {"tremor_hold": "first_order"}, {"rate_weight_rud": 5.0, "rate_weight_fe": 3.0},
+               {"tremor_model": "bmflc_naive", "bmflc_components": 4}, {"with_exoskeleton": True},
+               {"disturbance_compensation": True}, {"horizon": 1}]
+
+
+@pytest.mark.parametrize("overrides", FUSED_CASES,
+                         ids=["default", "first_order", "input_rate", "bmflc", "tawe", "bias", "horizon_1"])
+def test_fused_step_equals_the_step_in_separate_parts(overrides):
+    """One compiled call (linearisation, Euler, stage tremor, condensing) against
+    ``discretize``, ``stage_tremor`` and ``condense`` called one after the other."""
+    data, scenario_overrides = recorded_instances()
+    horizon = overrides.get("horizon", 20)
+    for i in (3, 100, 150, 219):
+        base = {**scenario_overrides[data["scenario"][i]], "nominal_wrist_kinematics": "split",
+                **overrides, "time_budget": 10.0}
+        fused, separate = MpcCore(ControllerSettings(**base)), MpcCore(ControllerSettings(**base), fuse_step=False)
+        assert fused.fused and not separate.fused
+        steps = []
+        for core in (fused, separate):
+            core.command.last = data["u_last"][i].copy()
+            steps.append(core.make_step(0.0, data["x0"][i], data["reference"][i][:horizon],
+                                        data["tremor"][i][:horizon], bias=[0.03, -0.05]))
+        assert_plans_equal(steps[0].plan, steps[1].plan)
+        assert_allclose(steps[0].u, steps[1].u, rtol=0, atol=PLAN_ATOL)
+
+
+@pytest.mark.parametrize("overrides", [{"nominal_wrist_kinematics": "serial"}, {"discretisation": "zoh"},
+                                       {"kernels": "numpy"}, {"solver": "piqp"}],
+                         ids=["serial", "zoh", "numpy", "piqp"])
+def test_steps_the_compiled_call_does_not_cover_run_in_parts(overrides):
+    assert not MpcCore(ControllerSettings(**overrides)).fused
+
+
+def test_fused_step_refuses_and_holds_as_the_separate_step():
+    """Bad inputs give the separate step's errors in its order: the previews first, then the
+    state (held), then the disturbance estimate."""
+    data, _ = recorded_instances()
+    x0, reference, tremor = data["x0"][3], data["reference"][3], data["tremor"][3]
+    nan_reference = reference.copy()
+    nan_reference[4, 1] = np.nan
+    far = x0 + [0.0, 0.0, 500.0, 0.0]    # a rate no wrist reaches: a sensor fault
+    cases = [((x0, nan_reference, tremor, None), "previews must be finite"),
+             ((x0, reference[:5], tremor, None), "must have shape"),
+             ((np.array([np.nan, 0.0, 0.0, 0.0]), nan_reference, tremor, None), "previews must be finite"),
+             ((far, reference, tremor, None), "hold"),
+             ((np.array([0.1, np.nan, 0.0, 0.0]), reference, tremor, None), "hold"),
+             ((x0[:3], reference, tremor, None), "hold"),
+             ((x0, reference, tremor, [np.inf, 0.0]), "disturbance estimate"),
+             ((x0, reference, tremor, [0.0, 0.0, 0.0]), "disturbance estimate"),
+             ((far, reference, tremor, [np.nan, 0.0]), "hold")]
+    for fuse in (True, False):
+        core = MpcCore(ControllerSettings(disturbance_compensation=True), fuse_step=fuse)
+        assert core.fused is fuse
+        core.command.last = np.array([0.2, -0.1])
+        for args, expected in cases:
+            if expected == "hold":
+                step = core.make_step(0.0, *args)
+                assert step.status.name == "INVALID_STATE" and step.fallback_active
+                assert_allclose(step.u, [0.2, -0.1], rtol=0, atol=0)
+            else:
+                with pytest.raises(ValueError, match=expected):
+                    core.make_step(0.0, *args)
+        good = core.make_step(0.0, x0, reference, tremor, [0.0, 0.0])   # and it goes on
+        assert good.status.name == "SOLVED"
 
 
 def test_numpy_kernels_are_selectable_and_unknown_ones_refused():

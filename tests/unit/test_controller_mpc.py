@@ -183,9 +183,14 @@ class ScriptedQp:
         self.qp, self.script, self.calls = qp, list(script), 0
 
     def solve(self, *args):
+        return self._replay(self.qp.solve(*args))
+
+    def solve_from_state(self, *args):   # the fused step's entry (MpcCore's fuse_step)
+        return self._replay(self.qp.solve_from_state(*args))
+
+    def _replay(self, solution):
         action = self.script[self.calls] if self.calls < len(self.script) else "ok"
         self.calls += 1
-        solution = self.qp.solve(*args)
         if action == "fail":
             return QpSolution(None, None, None, QpStatus.NUMERICAL, 7, solution.solve_time)
         if action == "late":
