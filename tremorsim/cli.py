@@ -234,14 +234,18 @@ def cmd_wrist_comparison(args) -> int:
 
 def cmd_measured_loop(args) -> int:
     from tremorsim.demo import replay_overrides, tremor_record
-    from tremorsim.measured_studies import ideal_vs_measured
+    from tremorsim.measured_studies import ROW_GROUPS, ideal_vs_measured
 
+    unknown = [group for group in args.rows if group not in ROW_GROUPS]
+    if unknown:
+        raise ValueError(f"--rows: unknown group(s) {', '.join(unknown)}; allowed: {', '.join(ROW_GROUPS)}")
+    rows = {label: row for group in args.rows for label, row in ROW_GROUPS[group].items()}
     common = {"stop_time": args.stop_time} if args.stop_time else {}
     tremors = {"synthetic": {}} if args.synthetic else {}
     for subject in args.subjects:
         tremors[subject] = replay_overrides(tremor_record(Path(args.out), subject, None, _study_log(args))[0])
     for label, overrides in tremors.items():
-        result = ideal_vs_measured(Path(args.out) / label, {**common, **overrides}, progress=False,
+        result = ideal_vs_measured(Path(args.out) / label, {**common, **overrides}, rows, progress=False,
                                    log=_study_log(args), jobs=args.jobs)
         print(f"## {label} tremor\n\n{result.table}\n")
     return 0
@@ -512,15 +516,20 @@ def make_parser() -> argparse.ArgumentParser:
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_wrist_comparison)
 
-    p = sub.add_parser("measured-loop", help="the posture comparison (PD, MPC, MPC + hold / BMFLC / network / "
-                       "oracle) in the ideal and the measured loop (sensors, estimator, actuator), per tremor",
-                       epilog="examples:\n  tremorsim measured-loop                      the synthetic tremor\n"
-                       "  tremorsim measured-loop --subjects S1 S2 S3 S4 S5 --stop-time 10",
+    p = sub.add_parser("measured-loop", help="the thesis's comparisons (posture: PD, MPC, MPC + hold / BMFLC / "
+                       "network / oracle; tracking; robustness; user intent; TAWE) in the ideal and the measured "
+                       "loop (sensors, estimator, actuator), per tremor",
+                       epilog="examples:\n  tremorsim measured-loop                      the synthetic tremor, posture rows\n"
+                       "  tremorsim measured-loop --subjects S1 S2 S3 S4 S5 --stop-time 10\n"
+                       "  tremorsim measured-loop --rows posture tracking robustness intent tawe --subjects S1",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/measured_loop", help="folder (default runs/measured_loop)")
     p.add_argument("--subjects", nargs="*", default=[], help="synthetic subjects S1..S5 to replay as well")
     p.add_argument("--no-synthetic", dest="synthetic", action="store_false",
                    help="skip the scenarios' own synthetic tremor")
+    p.add_argument("--rows", nargs="+", default=["posture"], metavar="GROUP",
+                   help="the comparisons to run: posture, tracking, robustness (three hands), intent (user), "
+                        "tawe (default posture)")
     p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_measured_loop)

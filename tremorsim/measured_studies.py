@@ -1,15 +1,17 @@
 """Studies of the measured loop (``tremorsim.measured_loop``) beside the ideal one:
 
 * ``estimation_quality``: how well the estimator knows the state and the tremor torque in a run;
-* ``ideal_vs_measured``: the thesis's posture comparison (PD, MPC, MPC + hold / BMFLC /
-  network / oracle) in both loops, as tremor-band RMS over the ideal loop's gravity
-  feed-forward-only run, and how much of the ideal loop's suppression survives;
-* ``bandwidth_sweep``: the same suppression ratio against the actuator bandwidth.
+* ``ideal_vs_measured``: the thesis's comparisons (``ROW_GROUPS``: posture with PD, MPC, MPC +
+  hold / BMFLC / network / oracle; tracking; robustness with the three hands; user intent;
+  TAWE) in both loops, as tremor-band RMS over an unsuppressed run, the tracking RMS, and how
+  much of the ideal loop's suppression survives;
+* ``bandwidth_sweep``: the posture suppression ratio against the actuator bandwidth.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +19,58 @@ import numpy as np
 from cosim_common.contract import AXES
 from tremorsim.metrics import format_pair, suppression_ratio
 from tremorsim.run import run_many
+from tremorsim.studies import ROBUSTNESS_HANDS
 
 POSTURE_ROWS = {"PD": "posture_tremor_pd", "MPC": "posture_tremor_mpc", "MPC + hold": "posture_tremor_mpc_hold",
                 "MPC + BMFLC": "posture_tremor_mpc_bmflc", "MPC + network": "posture_tremor_mpc_network",
                 "MPC + oracle": "posture_tremor_mpc_oracle"}
 BASELINE = "posture_tremor_gravity_ff"
 MAX_LAG = 40  # samples searched for the tremor estimate's lag
+# the controller of any scenario as the gravity feed-forward-only baseline: PD with zero gains
+GRAVITY_FF = {"controller.mode": "pd", **{f"controller.pd_k{gain}_{axis}": 0.0 for gain in "pd" for axis in AXES}}
+NETWORK = {"predictor.backend": "nn", "predictor.model_file": "inloop_corpus_mlp"}   # the shipped in-loop network
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of a comparison: the ideal-loop ``scenario`` (its measured counterpart is
+    ``measured_<scenario>``) with ``overrides``, and ``baseline`` (scenario, overrides): the
+    ideal run whose tremor-band RMS the row's is divided by (the tremor left unsuppressed)."""
+
+    scenario: str
+    overrides: dict = field(default_factory=dict)
+    baseline: tuple[str, dict] = (BASELINE, {})
+
+
+def _tracking_rows(scenario: str, label: str, variants: dict) -> dict:
+    """``label: variant`` -> Row of ``scenario`` with the variant's overrides, each against
+    the same scenario with the gravity-FF controller (and the variant's plant)."""
+    rows = {}
+    for name, overrides in variants.items():
+        plant = {k: v for k, v in overrides.items() if k.startswith("plant.")}
+        rows[f"{label}{name}"] = Row(scenario, overrides, (scenario, {**GRAVITY_FF, **plant}))
+    return rows
+
+
+_MANNEQUIN_MODEL = {"controller.nominal_preset": "mannequin"}
+ROW_GROUPS = {
+    "posture": {label: Row(scenario) for label, scenario in POSTURE_ROWS.items()},
+    "tracking": _tracking_rows("tracking_tremor_mpc_bmflc", "tracking, ",
+                               {"MPC + BMFLC": {}, "MPC + network": NETWORK}),
+    # thesis Fig. 3.14: the plant's hand swapped while controller (and estimator) keep the mannequin model
+    "robustness": _tracking_rows("tracking_tremor_mpc_bmflc", "robustness, MPC + network, ",
+                                 {f"{hand} hand": {"plant.hand_preset": hand, **_MANNEQUIN_MODEL, **NETWORK}
+                                  for hand in ROBUSTNESS_HANDS}),
+    # ideal loop: the MPC tracks the generator's trajectory (assumption A4); measured loop: the
+    # voluntary part of the estimated motion, while the trajectory reaches only the user
+    "intent": _tracking_rows("tracking_tremor_user_intent_bmflc", "user intent, ", {"MPC + BMFLC": {}}),
+    "tawe": {"TAWE, MPC": Row("tawe_posture_tremor_mpc", baseline=("tawe_posture_tremor_gravity_ff", {})),
+             "TAWE, MPC + BMFLC": Row("tawe_posture_tremor_mpc_bmflc", baseline=("tawe_posture_tremor_gravity_ff", {}))},
+}
+
+
+def _slug(label: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")
 
 
 @dataclass(frozen=True)
@@ -83,34 +131,45 @@ def survival(ideal: float, measured: float) -> float:
 
 def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict | None = None,
                       progress: bool = False, log=print, jobs: int = 1) -> LoopComparison:
-    """Every row of ``rows`` (label -> ideal scenario; default ``POSTURE_ROWS``) in the ideal
-    and in the measured loop, with ``overrides`` (a replayed subject, a stop time); ``jobs``
-    runs at a time."""
+    """Every row of ``rows`` (label -> ``Row``; default the posture group of ``ROW_GROUPS``) in
+    the ideal and in the measured loop, with ``overrides`` (a replayed subject, a stop time) on
+    top of each row's own; ``jobs`` runs at a time."""
     out_dir = Path(out_dir)
     overrides = dict(overrides or {})
-    rows = POSTURE_ROWS if rows is None else rows
-    runs = {"base": (BASELINE, out_dir / "ideal_gravity_ff", overrides)}
-    for label, scenario in rows.items():
-        folder = scenario.removeprefix("posture_tremor_")
-        runs[("ideal", label)] = (scenario, out_dir / f"ideal_{folder}", overrides)
-        runs[("measured", label)] = (f"measured_{scenario}", out_dir / f"measured_{folder}", overrides)
+    rows = ROW_GROUPS["posture"] if rows is None else rows
+    runs, baselines = {}, {}
+    for label, row in rows.items():
+        scenario, base_overrides = row.baseline
+        key = ("base", scenario, tuple(sorted(base_overrides.items())))
+        if key not in runs:
+            name = "ideal_gravity_ff" if row.baseline == (BASELINE, {}) else f"ideal_gravity_ff_{_slug(label)}"
+            runs[key] = (scenario, out_dir / name, {**base_overrides, **overrides})
+        baselines[label] = key
+        runs[("ideal", label)] = (row.scenario, out_dir / f"ideal_{_slug(label)}", {**row.overrides, **overrides})
+        runs[("measured", label)] = (f"measured_{row.scenario}", out_dir / f"measured_{_slug(label)}",
+                                     {**row.overrides, **overrides})
     results = run_many(runs, jobs, progress, log)
-    base = results["base"][0]
 
     ideal, measured, tracking, estimation = {}, {}, {}, None
-    for label, scenario in rows.items():
+    for label, row in rows.items():
+        base = results[baselines[label]][0]
         (mi, _), (mm, run) = results[("ideal", label)], results[("measured", label)]
         ideal[label], measured[label] = suppression_ratio(mi, base), suppression_ratio(mm, base)
         tracking[label] = (mi.tracking_rms, mm.tracking_rms)
-        if scenario == "posture_tremor_mpc":
+        if row.scenario == "posture_tremor_mpc" and not row.overrides:
             estimation = estimation_quality(run)
-    lines = ["tremor-band RMS over the ideal loop's gravity feed-forward-only run, RUD / FE "
-             "(below 1: suppressed; - on an axis without tremor); survives: (1 - measured) / (1 - ideal)", "",
-             "| row | ideal loop | measured loop | suppression that survives |", "|---|---|---|---|"]
+    lines = ["tremor-band RMS over the same tremor unsuppressed (the ideal loop with the controller's gains zero: "
+             "gravity feed-forward only), RUD / FE (below 1: suppressed; - on an axis without tremor); survives: "
+             "(1 - measured) / (1 - ideal); tracking RMS against the reference (the user's intent where a user "
+             "is in the loop) in degrees, after the first second", "",
+             "| row | tracking RMS, ideal loop | tracking RMS, measured loop | band ratio, ideal loop "
+             "| band ratio, measured loop | suppression that survives |", "|---|---|---|---|---|---|"]
     for label in rows:
         i, m = ideal[label], measured[label]
         kept = [survival(i[axis], m[axis]) for axis in range(len(AXES))]
-        lines.append(f"| {label} | {format_pair(i)} | {format_pair(m)} | {format_pair(kept, fmt='{:.0%}')} |")
+        ti, tm = tracking[label]
+        lines.append(f"| {label} | {format_pair(ti, 180 / math.pi)} | {format_pair(tm, 180 / math.pi)} "
+                     f"| {format_pair(i)} | {format_pair(m)} | {format_pair(kept, fmt='{:.0%}')} |")
     if estimation is not None:
         e = estimation
         lines += ["", "estimator in the measured MPC run (RUD / FE): angle error RMS "
@@ -136,7 +195,7 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
     rows = {k: v for k, v in POSTURE_ROWS.items() if k != "PD"} if rows is None else rows
     runs = {"base": (BASELINE, out_dir / "ideal_gravity_ff", overrides)}
     for label, scenario in rows.items():
-        folder = scenario.removeprefix("posture_tremor_")
+        folder = _slug(label)
         for bandwidth in (*bandwidths, math.inf):
             actuator = actuator_overrides("ideal" if bandwidth == math.inf else "custom",
                                           None if bandwidth == math.inf else bandwidth)

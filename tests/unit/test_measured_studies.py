@@ -33,3 +33,24 @@ def test_estimation_quality_finds_the_lag_and_the_errors():
     assert q.angle_rms == pytest.approx((1e-4, 2e-4)) and q.rate_rms == pytest.approx((2e-3, 2e-3))
     assert q.tremor_lag == pytest.approx((0.015, 0.015)) and min(q.tremor_r2) > 0.999
     assert max(q.tremor_r2_at_zero_lag) < 0.9 and q.nis_mean == 4.0
+
+
+@pytest.mark.parametrize("group", ["posture", "tracking", "robustness", "intent", "tawe"])
+def test_every_row_has_an_ideal_and_a_measured_scenario_and_a_baseline_that_take_its_overrides(group):
+    from tremorsim.measured_studies import ROW_GROUPS
+    from tremorsim.run import load_scenario
+
+    def instances(scenario):
+        return {i.name: i.parameters for i in scenario.instances}
+
+    for label, row in ROW_GROUPS[group].items():
+        ideal = instances(load_scenario(row.scenario, row.overrides))
+        measured = instances(load_scenario(f"measured_{row.scenario}", row.overrides))
+        assert "estimator" in measured and "estimator" not in ideal, label
+        base = instances(load_scenario(*row.baseline))
+        # the unsuppressed run keeps the row's tremor and hand, and its controller adds gravity compensation only
+        controller = base["controller"]
+        assert controller["mode"] == "pd" and not any(controller[f"pd_k{g}_{a}"] for g in "pd" for a in ("rud", "fe"))
+        assert base["plant"].get("hand_preset") == ideal["plant"].get("hand_preset") == \
+            measured["plant"].get("hand_preset"), label
+        assert "tremor" in base and "tremor" in ideal, label
