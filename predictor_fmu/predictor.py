@@ -22,9 +22,11 @@ Backends:
 * ``nn``: a trained network (``tremor_networks.forecaster.NetworkForecast``, thesis 3.3)
   from the checkpoint ``model_file``; with a sensor delay of d samples it needs a
   checkpoint trained for at least N + d samples ahead, of which it uses d+1 .. d+N; run by
-  ONNX Runtime (``nn_engine``, the default), frozen TorchScript, or one compiled C kernel
-  for the whole network (``compiled``, the fastest in ``benchmarks/nn_inference.py``;
-  ONNX Runtime with a warning when no C compiler works), one thread in every case; with
+  one compiled C kernel for the whole network (``nn_engine`` ``compiled``, the default:
+  the fastest in ``benchmarks/nn_inference.py``, equal to torch within
+  ``tremor_networks.compiled.FLOAT32_TOLERANCE``; ONNX Runtime with a warning when no C
+  compiler works, or for the Y networks), ONNX Runtime or frozen TorchScript, one thread in
+  every case; with
   ``nn_adapt`` its head is fine-tuned online on the observed tremor
   (``tremor_networks.forecaster``), ``nn_adapt_rate`` per step, never more than
   ``nn_adapt_budget`` s of learning per step.
@@ -43,7 +45,8 @@ import numpy as np
 from cosim_common.contract import AXES, PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
-from tremor_networks.inference import ENGINES as NN_ENGINES   # torch-free at import
+from tremor_networks.inference import DEFAULT_ENGINE as NN_DEFAULT_ENGINE   # torch-free at import
+from tremor_networks.inference import ENGINES as NN_ENGINES
 from tremor_networks.inference import WEIGHT_FORMATS as NN_WEIGHT_FORMATS
 from tremor_networks.inference import weight_problems
 
@@ -69,10 +72,10 @@ class PredictorSettings:
                               "tremor_networks/models (e.g. inloop_S4); trained at 1 / sample_time for at least "
                               "20 + tremor_delay / sample_time samples ahead")
     nn_axes: str = setting("fe", "", "nn: fe (RUD tremor forecast as zero, as the thesis) or both")
-    nn_engine: str = setting("onnxruntime", "", "nn: inference engine, onnxruntime (default; the network is "
-                             "exported to ONNX at initialisation), torchscript, or compiled (one C kernel for the "
+    nn_engine: str = setting(NN_DEFAULT_ENGINE, "", "nn: inference engine, compiled (default; one C kernel for the "
                              "whole network, built at first use and cached; onnxruntime with a warning when no C "
-                             "compiler works; not the Y networks)")
+                             "compiler works, or for the Y networks), onnxruntime (the network exported to ONNX "
+                             "at initialisation) or torchscript")
     nn_weights: str = setting("float32", "", "nn: float32 (exact), int8 (large Dense weights quantised; onnxruntime "
                               "or compiled), float16 (large Dense weights in half precision; compiled) or "
                               "rank32/rank16/rank8 (large Dense layers by their truncated SVD): faster, slightly "

@@ -23,14 +23,15 @@ API::
     from tremor_networks.forecaster import NetworkForecast
     backend = NetworkForecast("model.pt", sample_time=0.005, horizon=20)  # refuses another rate/horizon
     backend.forecast(history)          # history: predictor_fmu.predictor.TremorHistory -> (20, 2)
-    NetworkForecast("model.pt", 0.005, 20, engine="torchscript")   # default engine: onnxruntime
+    NetworkForecast("model.pt", 0.005, 20, engine="onnxruntime")   # default engine: compiled
 
 The chapter-2 tables (Tables 2.1-2.5, EMG ablation, BMFLC baseline) are thesis studies of
 the application: ``tremorsim.nn_studies``.
 
 Modules: ``settings`` (the dataclasses, torch-free), ``architectures``, ``losses``,
 ``metrics`` (RMSE, R^2, Pearson r; numpy only), ``training``, ``checkpoint``,
-``evaluation``, ``inference`` (the fast batch-1 paths: ONNX Runtime and TorchScript),
+``evaluation``, ``inference`` (the fast batch-1 paths: ONNX Runtime, TorchScript and the
+compiled kernel, ``compiled``),
 ``forecaster``, ``commands`` (``tremorsim nn ...``). torch and ONNX Runtime are imported only by the
 functions that need them, never by this package or the command line at start-up.
 """

@@ -42,6 +42,7 @@ import numpy as np
 
 from cosim_common.settings import SettingsError
 from tremor_networks.checkpoint import Checkpoint, load_checkpoint
+from tremor_networks.inference import DEFAULT_ENGINE   # torch-free at import
 
 AXES_CHOICES = {"fe": (1,), "both": (0, 1)}   # columns of the predictor's [RUD, FE] history
 RATE_TOLERANCE = 1e-6  # relative: 1 / 0.005 s is 200 Hz up to rounding
@@ -142,9 +143,10 @@ class NetworkForecast:
         sample_time: spacing of the observed samples in s (0.005 s = 200 Hz in the loop).
         horizon: samples to forecast, N (20 in the loop).
         axes: ``fe`` or ``both``.
-        engine: ``onnxruntime`` (default), ``torchscript`` or ``compiled`` (the fastest: one C
+        engine: ``compiled`` (the default, ``inference.DEFAULT_ENGINE``, the fastest: one C
             kernel for the whole network; ONNX Runtime with a warning when no C compiler
-            works) (``inference.ENGINES``).
+            works, or for the Y networks), ``onnxruntime`` or ``torchscript``
+            (``inference.ENGINES``).
         adapt, adapt_rate, adapt_leak, adapt_min_rms, adapt_budget: online fine-tuning of the
             head (module docstring): on/off, normalised-LMS step (0, 1], leak towards the base
             head per step [0, 1), the window RMS (signal unit) below which nothing is learnt,
@@ -157,7 +159,7 @@ class NetworkForecast:
     """
 
     def __init__(self, checkpoint, sample_time: float, horizon: int, axes: str = "fe",
-                 engine: str = "onnxruntime", adapt: bool = False, adapt_rate: float = 0.05,
+                 engine: str = DEFAULT_ENGINE, adapt: bool = False, adapt_rate: float = 0.05,
                  adapt_leak: float = 1e-4, adapt_min_rms: float = 1e-3, weights: str = "float32",
                  adapt_budget: float | None = None):
         from tremor_networks.inference import batch_runner, weight_problems

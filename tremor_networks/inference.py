@@ -1,7 +1,7 @@
 """Fast batch-1 inference of a trained network on the CPU, one thread, by three engines
 (``ENGINES``), all measured by ``benchmarks/nn_inference.py`` against plain eager torch:
 
-* ``onnxruntime`` (the default, the faster one in that benchmark): the network is exported
+* ``onnxruntime``: the network is exported
   to ONNX in memory at start-up (torch's TorchScript-based exporter, ``dynamo=False``: it
   needs no onnxscript; export + session take 0.03 s for the in-loop model, plus about 1 s
   for the first import of ``torch.onnx`` in a process, so nothing is cached) and run by an ONNX
@@ -12,9 +12,11 @@
   nothing.
 * ``torchscript``: the network traced and frozen by TorchScript, run under
   ``torch.inference_mode``.
-* ``compiled``: the whole network in one call of a C kernel built for this processor at
-  first use (``tremor_networks.compiled``: Conv / LSTM / Dense networks in sequence, not the
-  Y networks); without a C compiler ``batch_runner`` warns and runs ONNX Runtime instead.
+* ``compiled`` (``DEFAULT_ENGINE``, the in-loop forecaster's default: the fastest in that
+  benchmark, equal to torch within ``compiled.FLOAT32_TOLERANCE``): the whole network in one
+  call of a C kernel built for this processor at first use (``tremor_networks.compiled``:
+  Conv / LSTM / Dense networks in sequence); without a C compiler, and for the Y networks
+  it does not run, ``batch_runner`` warns and runs ONNX Runtime instead.
 
 Where the time goes (ONNX Runtime's profile of Seq CNN-LSTM 1 at 1 kHz, one thread): the
 final Dense (15936 x 100 weights, 6.4 MB read per call) about 260 us, the LSTM over 498
@@ -52,6 +54,7 @@ import numpy as np
 from tremor_networks.compiled import INT8_MIN_WEIGHTS
 
 ENGINES = ("onnxruntime", "torchscript", "compiled")
+DEFAULT_ENGINE = "compiled"   # the in-loop forecaster's (NetworkForecast, the predictor's nn_engine)
 WEIGHT_FORMATS = ("float32", "float16", "int8", "rank32", "rank16", "rank8")
 ONNX_OPSET = 17
 GRAPH_OPTIMISATIONS = ("disable", "basic", "extended", "all")
@@ -221,8 +224,9 @@ def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engin
                  weights: str = "float32"):
     """A runner of ``model`` by ``engine`` (``ENGINES``) with ``weights`` (``WEIGHT_FORMATS``;
     ``int8`` needs ``onnxruntime`` or ``compiled``, ``float16`` needs ``compiled``; ``rank<r>``
-    runs ``low_rank_copy(model, r)``). ``compiled`` without a working C compiler: a
-    ``RuntimeWarning`` and ONNX Runtime (float32 for ``float16``)."""
+    runs ``low_rank_copy(model, r)``). ``compiled`` without a working C compiler, or for a
+    network it does not run (the Y networks): a ``RuntimeWarning`` and ONNX Runtime (float32
+    for ``float16``)."""
     problems = weight_problems(engine, weights)
     if problems:
         raise ValueError("; ".join(problems))
@@ -231,11 +235,11 @@ def batch_runner(model, input_samples: int, n_inputs: int, batch: int = 1, engin
     if engine == "torchscript":
         return TorchScriptRunner(model, input_samples, n_inputs, batch)
     if engine == "compiled":
-        from tremor_networks.compiled import CompiledRunner, KernelBuildError
+        from tremor_networks.compiled import CompiledRunner, CompiledUnsupported, KernelBuildError
 
         try:
             return CompiledRunner(model, input_samples, n_inputs, batch, weights=weights)
-        except KernelBuildError as exc:
+        except (KernelBuildError, CompiledUnsupported) as exc:
             weights = "float32" if weights == "float16" else weights
             warnings.warn(f"the network runs on ONNX Runtime ({weights}) instead of the compiled engine: {exc}",
                           RuntimeWarning, stacklevel=2)

@@ -119,6 +119,57 @@ def test_y_networks_are_refused_naming_them():
         CompiledRunner(model, 200, 1)
 
 
+def test_a_y_network_asked_of_the_compiled_engine_warns_and_runs_onnxruntime():
+    from tremor_networks.inference import OnnxRuntimeRunner, batch_runner
+
+    model = build_network(NetworkSettings("y_cnn_lstm1"), 200, 1, 20).eval()
+    with pytest.warns(RuntimeWarning, match="ONNX Runtime \\(float32\\) instead of the compiled engine: .*Y networks"):
+        runner = batch_runner(model, 200, 1, engine="compiled")
+    assert isinstance(runner, OnnxRuntimeRunner)
+    x = _inputs(1, 200, 1)
+    runner.input[:] = x
+    with torch.no_grad():
+        np.testing.assert_allclose(runner.run(), model(torch.from_numpy(x)).numpy(), rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["inloop_corpus_mlp", "inloop_S4"])
+def test_the_default_engine_forecasts_as_torch_with_each_shipped_model(name):
+    """The predictor's default in-loop engine on the shipped checkpoints: every forecast of
+    a 3 s tremor (the window-scaled MLP with its residual, and the min-max Seq CNN-LSTM 1)
+    within ``FLOAT32_TOLERANCE`` of the same checkpoint run by eager torch."""
+    from predictor_fmu.predictor import TremorHistory
+    from tremor_networks.forecaster import NetworkForecast
+    from tremor_networks.inference import DEFAULT_ENGINE
+    from tremor_networks.models import resolve_model
+
+    default = NetworkForecast(resolve_model(name), 0.005, 28, axes="both")
+    assert default.engine == DEFAULT_ENGINE == "compiled" and isinstance(default._runner, CompiledRunner)
+    reference = NetworkForecast(resolve_model(name), 0.005, 28, axes="both", engine="torchscript")
+    reference._runner = _EagerRunner(reference.checkpoint.build_model().eval(), reference._runner.input)
+    t = 0.005 * np.arange(600)
+    tremor = (0.08 * np.sin(2 * np.pi * 4.7 * t) + 0.02 * np.sin(2 * np.pi * 9.1 * t + 0.4)
+              + 0.003 * np.random.default_rng(2).standard_normal(t.size))
+    history = TremorHistory(400, 2)
+    largest = 0.0
+    for i, value in enumerate(tremor):
+        history.push([0.5 * value, value])
+        if i >= 199 and i % 10 == 0:
+            got, want = default.forecast(history).copy(), reference.forecast(history)
+            largest = max(largest, float(np.abs(got - want).max() / (1.0 + np.abs(want).max())))
+    assert largest <= FLOAT32_TOLERANCE, largest
+
+
+class _EagerRunner:
+    """A runner (``inference``'s interface) by eager torch: the reference."""
+
+    def __init__(self, model, buffer):
+        self.model, self.input = model, buffer
+
+    def run(self):
+        with torch.no_grad():
+            return self.model(torch.from_numpy(self.input)).numpy()
+
+
 def test_without_a_compiler_the_engine_warns_and_runs_onnxruntime(monkeypatch, tmp_path):
     from tremor_networks.inference import OnnxRuntimeRunner, batch_runner
 

@@ -17,7 +17,7 @@ from tremor_networks.forecaster import NetworkForecast
 
 
 @pytest.mark.parametrize("via_file, engine", [(False, "onnxruntime"), (True, "onnxruntime"),
-                                              (False, "torchscript")])
+                                              (False, "torchscript"), (True, "compiled")])
 def test_forecast_reproduces_the_torch_model(tmp_path, via_file, engine):
     checkpoint = _checkpoint()
     source = save_checkpoint(tmp_path / "inloop.pt", checkpoint) if via_file else checkpoint
@@ -33,7 +33,7 @@ def test_forecast_reproduces_the_torch_model(tmp_path, via_file, engine):
     assert_allclose(backend.forecast(history)[:, 1], _eager(checkpoint, history.last(200)[:, 1]), atol=1e-5)
 
 
-@pytest.mark.parametrize("engine", ["onnxruntime", "torchscript"])
+@pytest.mark.parametrize("engine", ["onnxruntime", "torchscript", "compiled"])
 def test_both_axes_use_the_same_network(engine):
     checkpoint = _checkpoint()
     backend = NetworkForecast(checkpoint, 0.005, 20, axes="both", engine=engine)
@@ -104,7 +104,7 @@ def test_int8_weights_quantise_the_large_dense_layers_only_and_stay_close():
     with pytest.raises(SettingsError, match="weights must be one of"):
         NetworkForecast(checkpoint, sample_time=0.005, horizon=20, weights="bfloat16")
     with pytest.raises(SettingsError, match="weights 'float16' need engine 'compiled'"):
-        NetworkForecast(checkpoint, sample_time=0.005, horizon=20, weights="float16")
+        NetworkForecast(checkpoint, sample_time=0.005, horizon=20, engine="onnxruntime", weights="float16")
 
 
 def test_low_rank_weights_are_the_truncated_svd_of_the_large_dense_layers():

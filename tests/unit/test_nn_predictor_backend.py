@@ -78,10 +78,10 @@ def test_unknown_nn_engine_is_rejected_with_the_allowed_set():
 
 
 def test_nn_weights_that_the_engine_cannot_run_are_rejected():
-    assert PredictorSettings(backend="nn", model_file="x.pt", nn_weights="float16").validate() == [
-        "nn_weights 'float16' need engine 'compiled'"]
-    assert PredictorSettings(backend="nn", model_file="x.pt", nn_engine="compiled", nn_weights="float16").validate() == []
+    assert PredictorSettings(backend="nn", model_file="x.pt", nn_engine="onnxruntime",
+                             nn_weights="float16").validate() == ["nn_weights 'float16' need engine 'compiled'"]
+    assert PredictorSettings(backend="nn", model_file="x.pt", nn_weights="float16").validate() == []   # compiled
 
 
-def test_default_nn_engine_is_onnxruntime():
-    assert PredictorSettings().nn_engine == "onnxruntime"
+def test_default_nn_engine_is_the_compiled_kernel():
+    assert PredictorSettings().nn_engine == "compiled"
