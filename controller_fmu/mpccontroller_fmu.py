@@ -89,20 +89,17 @@ class MPCControllerFacade(CosimFacade):
             raise ValueError(f"horizon must be in [1, {PREVIEW_LENGTH}] samples (the preview "
                              f"length of this FMU), got {settings.horizon!r}")
         n = settings.horizon
-        # the previews read in one C call each (120 values per step)
-        self.read_reference = operator.itemgetter(*(name for row in REFERENCE_INPUTS[:n] for name in row))
-        self.read_tremor = operator.itemgetter(*(name for row in TREMOR_INPUTS[:n] for name in row))
-        self.read_state = operator.itemgetter(*STATE_INPUTS)
+        # the state and both previews read in one C call (124 values per step) into one array
+        self.read_inputs = operator.itemgetter(*STATE_INPUTS, *(name for row in REFERENCE_INPUTS[:n] for name in row),
+                                               *(name for row in TREMOR_INPUTS[:n] for name in row))
         controller = make_controller(settings)
         controller.warm_up()  # at initialisation, before any real-time clock starts
         return controller
 
     def _inputs(self):
-        v, n = self.values, self.core.settings.horizon
-        x0 = self.read_state(v)
-        reference = np.array(self.read_reference(v)).reshape(n, 4)
-        tremor = np.array(self.read_tremor(v)).reshape(n, 2)
-        return x0, reference, tremor
+        n = self.core.settings.horizon
+        inputs = np.fromiter(self.read_inputs(self.values), float, 4 + 6 * n)
+        return inputs[:4], inputs[4:4 + 4 * n].reshape(n, 4), inputs[4 + 4 * n:].reshape(n, 2)
 
     def publish_initial_outputs(self) -> None:
         self.before = None  # the core's state before this time's command, once computed

@@ -89,6 +89,10 @@ class Var:
 OUTPUT_TIMINGS = ("feedthrough", "next_step")
 
 
+def _located(where: str, t: float | None) -> str:
+    return where if t is None else f"{where} at t={t:g} s"
+
+
 def output_timing_parameter(next_step: str) -> Var:
     """The ``output_timing`` parameter of an FMU with direct feedthrough; ``next_step`` says
     what that FMU does in that timing."""
@@ -136,6 +140,10 @@ class CosimFacade(Fmi2Slave):
                                if self.spec[name].causality != "output"}
         self.input_reals = {vr: name for vr, name in self.real_names.items()
                             if self.spec[name].causality == "input"}
+        self._input_vrs, self._input_keys = None, None   # the last set_real's references and names
+        # Integer and Boolean references -> names, for the per-step gets
+        self.typed_names = {fmi_class: {vr: v.name for vr, v in self.vars.items() if isinstance(v, fmi_class)}
+                            for fmi_class in (Integer, Boolean)}
         self.real_outputs = tuple(v.name for v in self.VARIABLES
                                   if v.causality == "output" and isinstance(v.start, float))
         self.feedthrough_vrs = frozenset(
@@ -165,7 +173,10 @@ class CosimFacade(Fmi2Slave):
         self.failed = True
         self.log(message, Fmi2Status.error, "logStatusError")
 
-    def _guard(self, action, where: str) -> bool:
+    def _guard(self, action, where: str, t: float | None = None) -> bool:
+        """Run ``action``; False (the problem logged as an fmi2Error) if it raised. ``where``
+        names the call in the message, with `` at t=... s`` when ``t`` is given (formatted only
+        on failure: this runs at every get and doStep)."""
         try:
             action()
             return True
@@ -177,10 +188,10 @@ class CosimFacade(Fmi2Slave):
         except ImportError as exc:  # a third-party package this feature needs is missing
             from cosim_common.requirements import missing_module_message
 
-            self.fail(f"{where}: {missing_module_message(exc.name)}")
+            self.fail(f"{_located(where, t)}: {missing_module_message(exc.name)}")
         except Exception as exc:  # a bug, not bad input: report it with its origin
             origin = traceback.extract_tb(exc.__traceback__)[-1]
-            self.fail(f"{where}: {type(exc).__name__}: {exc} "
+            self.fail(f"{_located(where, t)}: {type(exc).__name__}: {exc} "
                       f"({origin.filename}:{origin.lineno})")
         return False
 
@@ -255,7 +266,7 @@ class CosimFacade(Fmi2Slave):
             return
         if self.core is not None and not self.failed and not self.feedthrough_vrs.isdisjoint(vrs):
             self.stale = False
-            if self._guard(lambda: self.evaluate(self.time), f"get at t={self.time:g} s"):
+            if self._guard(lambda: self.evaluate(self.time), "get", self.time):
                 self._outputs_sound(self.time)
 
     def get_real(self, vrs):
@@ -268,11 +279,18 @@ class CosimFacade(Fmi2Slave):
 
     def get_integer(self, vrs):
         self._refresh(vrs)
-        return self._get("fmi2GetInteger", vrs, Integer, int, 0)
+        return self._typed_get("fmi2GetInteger", vrs, Integer, int, 0)
 
     def get_boolean(self, vrs):
         self._refresh(vrs)
-        return self._get("fmi2GetBoolean", vrs, Boolean, bool, False)
+        return self._typed_get("fmi2GetBoolean", vrs, Boolean, bool, False)
+
+    def _typed_get(self, call: str, vrs, fmi_class, cast, placeholder):
+        values, names = self.values, self.typed_names[fmi_class]
+        try:
+            return [cast(values[names[vr]]) for vr in vrs]
+        except KeyError:  # rare path: name the bad reference
+            return self._get(call, vrs, fmi_class, cast, placeholder)
 
     def get_string(self, vrs):
         self._refresh(vrs)
@@ -287,11 +305,16 @@ class CosimFacade(Fmi2Slave):
             # values only sends them down the checked path), one list comparison whether any
             # changed (a changed one makes the feedthrough outputs stale), one dict update
             # stores them
+            # (a master sends the same references every step: their names are kept)
             if math.isfinite(sum(values)):
-                try:
-                    keys = [self.input_reals[vr] for vr in vrs]
-                except KeyError:
-                    keys = None  # a parameter, an output or an unknown reference: the checked path names it
+                if vrs == self._input_vrs:
+                    keys = self._input_keys
+                else:
+                    try:
+                        keys = [self.input_reals[vr] for vr in vrs]
+                        self._input_vrs, self._input_keys = list(vrs), keys
+                    except KeyError:
+                        keys = None  # a parameter, an output or an unknown reference: the checked path names it
                 if keys is not None:
                     if not self.stale and list(map(store.get, keys)) != list(values):
                         self.stale = True
@@ -390,7 +413,7 @@ class CosimFacade(Fmi2Slave):
             self._refresh(self.feedthrough_vrs)
             if self.failed:
                 return False
-        if not self._guard(lambda: self.step(current_time, step_size), f"doStep at t={current_time:g} s"):
+        if not self._guard(lambda: self.step(current_time, step_size), "doStep", current_time):
             return False
         self.time = current_time + step_size
         # the state moved: outputs with feedthrough are recomputed on the next get
@@ -412,7 +435,7 @@ class CosimFacade(Fmi2Slave):
         """False (with an fmi2Error naming the output) once an output is non-finite or out of
         its bound: the core diverged and the instance stops."""
         values, bounds = self.values, self.OUTPUT_BOUNDS
-        if math.isfinite(sum(values[name] for name in self.real_outputs)) and all(
+        if math.isfinite(sum(map(values.__getitem__, self.real_outputs))) and all(
                 abs(values[name]) <= bound for name, bound in bounds.items()):
             return True
         for name in self.real_outputs:
