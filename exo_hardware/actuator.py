@@ -11,6 +11,14 @@ passes through
    ``coulomb_friction * tanh(dq / friction_velocity)`` (regularised so it is smooth at
    rest) plus viscous friction ``viscous_friction * dq``.
 
+Friction compensation (``friction_compensation``, off by default), as drives without a
+joint torque sensor do it: the drive adds ``friction_compensation *
+tanh(dq_meas / friction_compensation_velocity)`` to its torque reference (after the dead
+time, before the lag), with ``dq_meas`` the joint rate it reads (a measurement or an
+estimate, never the plant's true rate) and ``friction_compensation`` its nominal Coulomb
+friction (a datasheet or identified value, not the friction the model applies); the band
+is wider than the rate reading's noise, so that the compensation does not chatter at rest.
+
 ``tau_exo`` is the torque that reaches the joint, averaged over the coming step (so a
 plant that holds its input over the step integrates the same impulse as the continuous
 actuator); the lag is integrated on ``substeps`` sub-steps per communication step.
@@ -61,6 +69,11 @@ class ActuatorSettings:
     coulomb_friction: float = setting(0.02, "N.m", "custom: Coulomb friction torque, [0, 10]")
     viscous_friction: float = setting(0.002, "N.m.s/rad", "custom: viscous friction, [0, 10]")
     friction_velocity: float = setting(0.01, "rad/s", "rate over which Coulomb friction builds up (tanh), (0, 10]")
+    friction_compensation: float = setting(0.0, "N.m", "nominal Coulomb friction the drive adds to its torque "
+                                           "reference in the direction of the rate it reads (dq_meas; 0: no "
+                                           "compensation), [0, 10]; not with preset ideal")
+    friction_compensation_velocity: float = setting(0.05, "rad/s", "rate over which the compensation builds "
+                                                    "up (tanh), (0, 10]")
     sample_time: float = setting(0.005, "s", "communication step (the command is held over it), (0, 0.1]")
     substeps: int = setting(10, "", "integration sub-steps per communication step, [1, 1000]")
 
@@ -82,6 +95,12 @@ class ActuatorSettings:
         p.check_range("coulomb_friction", self.coulomb_friction, 0.0, 10.0, "N*m")
         p.check_range("viscous_friction", self.viscous_friction, 0.0, 10.0, "N*m*s/rad")
         p.check_range("friction_velocity", self.friction_velocity, 0.0, 10.0, "rad/s", low_open=True)
+        p.check_range("friction_compensation", self.friction_compensation, 0.0, 10.0, "N*m")
+        p.check_range("friction_compensation_velocity", self.friction_compensation_velocity, 0.0, 10.0, "rad/s",
+                      low_open=True)
+        if self.preset == "ideal" and self.friction_compensation != 0:
+            p.append(f"friction_compensation must be 0 with preset 'ideal' (it has no friction), "
+                     f"got {self.friction_compensation!r}")
         p.check_range("sample_time", self.sample_time, 0.0, 0.1, "s", low_open=True)
         p.check_integer("substeps", self.substeps, 1, 1000)
         if self.preset != "custom":
@@ -94,9 +113,10 @@ class ActuatorSettings:
 
 
 class ActuatorCore:
-    """``make_step(t, tau_cmd, dq)`` -> the mean joint torque [RUD, FE] (N*m) over
-    [t, t + sample_time), for the command ``tau_cmd`` set at t and the joint rate ``dq``
-    (rad/s) at t; then the actuator's state is at t + sample_time. Call once per step."""
+    """``make_step(t, tau_cmd, dq, dq_meas)`` -> the mean joint torque [RUD, FE] (N*m) over
+    [t, t + sample_time), for the command ``tau_cmd`` set at t, the joint rate ``dq``
+    (rad/s) at t and the rate ``dq_meas`` (rad/s) the friction compensation reads at t;
+    then the actuator's state is at t + sample_time. Call once per step."""
 
     def __init__(self, settings: ActuatorSettings, start_time: float = 0.0):
         ProblemList(settings.validate()).raise_if_any("actuator settings")
@@ -120,7 +140,7 @@ class ActuatorCore:
             commands.popleft()
         return commands[0][1]
 
-    def make_step(self, t: float, tau_cmd, dq) -> np.ndarray:
+    def make_step(self, t: float, tau_cmd, dq, dq_meas=(0.0, 0.0)) -> np.ndarray:
         s = self.settings
         if self.ideal:
             return np.array(tau_cmd, dtype=float)
@@ -129,11 +149,13 @@ class ActuatorCore:
         max_change, limit = self.rate_max * dt, self.torque_max
         motor = [float(v) for v in self.motor]
         total = [0.0, 0.0]
+        compensation = [s.friction_compensation * math.tanh(float(v) / s.friction_compensation_velocity)
+                        for v in dq_meas] if s.friction_compensation else (0.0, 0.0)
         # plain floats: two axes and a few sub-steps are cheaper than small numpy arrays
         for i in range(s.substeps):
             targets = self._command_at(t + i * dt - self.dead_time)
             for a in range(2):
-                m, target = motor[a], targets[a]
+                m, target = motor[a], targets[a] + compensation[a]
                 lagged = target + (m - target) * decay
                 nxt = min(max(lagged, m - max_change), m + max_change)
                 nxt = min(max(nxt, -limit), limit)

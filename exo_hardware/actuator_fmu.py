@@ -1,6 +1,7 @@
 """Actuator FMU facade: motor, transmission and friction as an FMI 2.0 co-simulation slave.
 
-The inputs set before ``doStep(t, h)`` are the command at t and the joint rate at t; after
+The inputs set before ``doStep(t, h)`` are the command at t, the joint rate at t and the rate
+the drive reads at t (``dq_meas_*``, for its friction compensation); after
 it ``tau_exo_*`` is the torque that reaches the joint, averaged over [t, t + h), for the
 plant's step from t (it depends directly on the command, through the part of the lag that
 acts within the step). After initialisation the outputs are 0 (nothing commanded yet).
@@ -14,6 +15,7 @@ from exo_hardware.actuator import ActuatorCore, ActuatorSettings
 
 COMMANDS = tuple(f"tau_cmd_{axis}" for axis in AXES)
 RATES = tuple(f"dq_{axis}" for axis in AXES)
+READ_RATES = tuple(f"dq_meas_{axis}" for axis in AXES)
 
 
 class ActuatorFacade(CosimFacade):
@@ -27,9 +29,12 @@ class ActuatorFacade(CosimFacade):
         *(Var(name, "input", 0.0, "N.m", f"commanded torque {AXIS_WORDS[axis]}") for name, axis in zip(COMMANDS, AXES)),
         *(Var(name, "input", 0.0, "rad/s", f"joint rate {AXIS_WORDS[axis]} (for the friction)")
           for name, axis in zip(RATES, AXES)),
+        *(Var(name, "input", 0.0, "rad/s", f"joint rate {AXIS_WORDS[axis]} as the drive reads it (a "
+              "measurement or an estimate), for its friction compensation; 0 when unconnected")
+          for name, axis in zip(READ_RATES, AXES)),
         *(Var(f"tau_exo_{axis}", "output", 0.0, "N.m", f"applied torque {AXIS_WORDS[axis]}, mean over the "
-              "coming step", feedthrough=(command, rate))
-          for command, rate, axis in zip(COMMANDS, RATES, AXES)),
+              "coming step", feedthrough=(command, rate, read))
+          for command, rate, read, axis in zip(COMMANDS, RATES, READ_RATES, AXES)),
         *parameters_from_settings(ActuatorSettings),
     )
 
@@ -41,7 +46,8 @@ class ActuatorFacade(CosimFacade):
 
     def _apply(self, current_time: float) -> None:
         v = self.values
-        torque = self.core.make_step(current_time, [v[n] for n in COMMANDS], [v[n] for n in RATES])
+        torque = self.core.make_step(current_time, [v[n] for n in COMMANDS], [v[n] for n in RATES],
+                                     [v[n] for n in READ_RATES])
         v["tau_exo_rud"], v["tau_exo_fe"] = torque.tolist()
 
     def step(self, current_time: float, step_size: float) -> None:

@@ -58,6 +58,11 @@ ESTIMATE_AGE = 0.005  # s
 # the band's centre, to the nearest sample
 TREMOR_LOWPASS = 16.0  # Hz
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
+# the drive's friction compensation knows its Coulomb friction only nominally: this share of
+# the preset's (20 % under it, as drives are tuned so that a lower real friction does not
+# turn the compensation into a push at every reversal); it reads the estimated rate
+FRICTION_COMPENSATION_SHARE = 0.8
+FRICTION_RATE_SOURCE = "estimator.dq_est_*"
 
 
 def actuator_time_constant(preset: str, bandwidth: float | None = None) -> float:
@@ -71,20 +76,32 @@ def actuator_time_constant(preset: str, bandwidth: float | None = None) -> float
     return round(1.0 / (2.0 * math.pi * (bandwidth or preset_bandwidth)) + dead_time, 6)
 
 
+def friction_compensation(preset: str) -> float:
+    """The Coulomb friction (N*m) the drive of Actuator preset ``preset`` compensates:
+    ``FRICTION_COMPENSATION_SHARE`` of the preset's (0 for ``ideal``, which has none)."""
+    from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
+
+    if preset == "ideal":
+        return 0.0
+    return round(FRICTION_COMPENSATION_SHARE * ACTUATOR_PRESETS[preset][PRESET_FIELDS.index("coulomb_friction")], 9)
+
+
 def actuator_overrides(preset: str, bandwidth: float | None = None) -> dict:
     """Scenario overrides that put the Actuator preset ``preset`` (``bandwidth``: a custom
     drive of this bandwidth, Hz, with the direct drive's other fields) into a measured
-    scenario, with the lag the estimator assumes for it."""
+    scenario, with its friction compensation and the lag the estimator assumes for it."""
     from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
 
     if bandwidth is not None:
         drive = dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["direct_drive"]))
         return {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
                 "actuator.bandwidth": bandwidth,
+                "actuator.friction_compensation": friction_compensation("direct_drive"),
                 "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)}
     if preset != "ideal" and preset not in ACTUATOR_PRESETS:
         raise ValueError(f"actuator must be one of {', '.join(['ideal', *ACTUATOR_PRESETS])}, got {preset!r}")
-    return {"actuator.preset": preset, "estimator.actuator_time_constant": actuator_time_constant(preset)}
+    return {"actuator.preset": preset, "actuator.friction_compensation": friction_compensation(preset),
+            "estimator.actuator_time_constant": actuator_time_constant(preset)}
 
 
 def estimate_age(sample_time: float = SAMPLE_TIME) -> float:
@@ -122,7 +139,8 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
     fmus["estimator"] = {"fmu": "StateEstimator",
                          "parameters": {**nominal, "actuator_time_constant": actuator_time_constant(actuator),
                                         "tremor_lowpass": TREMOR_LOWPASS}}
-    fmus["actuator"] = {"fmu": "Actuator", "parameters": {"preset": actuator}}
+    fmus["actuator"] = {"fmu": "Actuator", "parameters": {
+        "preset": actuator, "friction_compensation": 0.0 if actuator == "custom" else friction_compensation(actuator)}}
     if offset_free and params.get("mode", "mpc") == "mpc":
         params["disturbance_compensation"] = True
     connections = []
@@ -137,6 +155,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
             connections += [{"from": c["from"], "to": "actuator.tau_cmd_*"},
                             {"from": "actuator.tau_exo_*", "to": c["to"]},
                             {"from": f"{plant}.dq_*", "to": "actuator.dq_*"},
+                            {"from": FRICTION_RATE_SOURCE, "to": "actuator.dq_meas_*"},
                             {"from": c["from"], "to": "estimator.tau_cmd_*"}]
         elif user is not None and target == controller and _instance(d, "ReferenceTrajectory") == source:
             connections.append({"from": "estimator.ref_*", "to": f"{controller}.ref_*"})

@@ -29,7 +29,8 @@ def test_declared_feedthrough(harness):
         return {u.variable.name: sorted(d.name for d in u.dependencies) for u in harness[name].md.outputs}
     sensors = deps("Sensors")
     assert sensors["q_meas_fe"] == ["q_fe"] and sensors["dq_meas_rud"] == ["dq_rud"]
-    assert deps("Actuator") == {"tau_exo_rud": ["dq_rud", "tau_cmd_rud"], "tau_exo_fe": ["dq_fe", "tau_cmd_fe"]}
+    assert deps("Actuator") == {"tau_exo_rud": ["dq_meas_rud", "dq_rud", "tau_cmd_rud"],
+                                "tau_exo_fe": ["dq_fe", "dq_meas_fe", "tau_cmd_fe"]}
     # the estimates follow the readings of the same step, never the torque of the last one
     estimator = deps("StateEstimator")
     assert estimator["q_est_rud"] == ["dq_meas_fe", "dq_meas_rud", "q_meas_fe", "q_meas_rud"]
@@ -51,12 +52,13 @@ def test_sensors_fmu_reproduces_the_core(harness):
 
 
 def test_actuator_fmu_reproduces_the_core(harness):
-    inst = harness["Actuator"].initialized("actuator", preset="cable_drive")
-    core = ActuatorCore(ActuatorSettings(preset="cable_drive"))
+    inst = harness["Actuator"].initialized("actuator", preset="cable_drive", friction_compensation=0.1)
+    core = ActuatorCore(ActuatorSettings(preset="cable_drive", friction_compensation=0.1))
     for k in range(40):
-        u, dq = [np.sin(0.3 * k), 2.0], [0.1 * np.cos(0.2 * k), -0.05]
-        inst.set(tau_cmd_rud=u[0], tau_cmd_fe=u[1], dq_rud=dq[0], dq_fe=dq[1])
-        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(k * H, u, dq), atol=1e-15)
+        u, dq, read = [np.sin(0.3 * k), 2.0], [0.1 * np.cos(0.2 * k), -0.05], [0.1 * np.cos(0.2 * k - 0.3), -0.04]
+        inst.set(tau_cmd_rud=u[0], tau_cmd_fe=u[1], dq_rud=dq[0], dq_fe=dq[1], dq_meas_rud=read[0],
+                 dq_meas_fe=read[1])
+        assert_allclose(inst.get("tau_exo_rud", "tau_exo_fe"), core.make_step(k * H, u, dq, read), atol=1e-15)
         inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     inst.slave.freeInstance()
 
@@ -131,3 +133,32 @@ def test_a_light_hand_tracks_under_tremor_with_the_low_passed_estimate_and_runs_
 
     assert fe_rms({}, "low_passed") < 0.05
     assert fe_rms({"estimator.tremor_lowpass": 0.0, "predictor.tremor_delay": 0.005}, "unfiltered") > 1.0
+
+
+@pytest.mark.slow
+def test_the_drives_friction_compensation_removes_most_of_what_the_friction_costs(tmp_path):
+    """The direct drive's 0.02 N.m Coulomb friction, measured loop, mannequin, no tremor,
+    5 s: the reference is the same drive without Coulomb friction. Compensating 80 % of it
+    from the estimated rate (the shipped scenarios) must remove at least half of what the
+    friction costs on each axis (measured at 20 s: RUD 0.056 deg uncompensated, 0.024 compensated,
+    0.018 without friction)."""
+    from orchestrator.recorder import load_run
+    from tremorsim.measured_loop import actuator_overrides
+    from tremorsim.run import run_scenario
+
+    custom = actuator_overrides("custom", 50.0)   # the direct drive's fields, as a custom drive
+
+    def rms(extra, folder):
+        run_scenario("measured_mpc_tracking", tmp_path / folder, progress=False, stop_time=5.0,
+                     overrides={"plant.hand_preset": "mannequin", "controller.nominal_preset": "mannequin",
+                                **custom, **extra})
+        run = load_run(tmp_path / folder)
+        after = run.time >= 1.0
+        return np.array([np.sqrt(np.mean((run[f"reference.ref_q_{a}"] - run[f"plant.q_{a}"])[after] ** 2))
+                         for a in ("rud", "fe")])
+
+    friction_free = rms({"actuator.coulomb_friction": 0.0, "actuator.friction_compensation": 0.0}, "friction_free")
+    uncompensated = rms({"actuator.friction_compensation": 0.0}, "uncompensated")
+    compensated = rms({}, "compensated")
+    assert np.all(uncompensated > 1.5 * friction_free)
+    assert np.all(compensated - friction_free < 0.5 * (uncompensated - friction_free))

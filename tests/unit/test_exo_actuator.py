@@ -13,10 +13,12 @@ FREE = dict(preset="custom", dead_time=0.0, torque_max=1e3, torque_rate_max=1e9,
             coulomb_friction=0.0, viscous_friction=0.0)
 
 
-def run(settings, commands, rates=None):
+def run(settings, commands, rates=None, read_rates=None):
     actuator = ActuatorCore(settings)
     rates = np.zeros((len(commands), 2)) if rates is None else rates
-    return np.array([actuator.make_step(k * H, u, dq) for k, (u, dq) in enumerate(zip(commands, rates))])
+    read_rates = rates if read_rates is None else read_rates
+    return np.array([actuator.make_step(k * H, u, dq, read) for k, (u, dq, read)
+                     in enumerate(zip(commands, rates, read_rates))])
 
 
 def test_ideal_actuator_applies_the_command():
@@ -65,3 +67,29 @@ def test_presets_fix_their_fields():
     assert ActuatorSettings(preset="custom", bandwidth=5.0).validate() == []
     with pytest.raises(SettingsError):
         ActuatorCore(ActuatorSettings(preset="hydraulic"))
+
+
+def test_friction_compensation_cancels_the_friction_it_knows_through_the_lag():
+    f, coulomb, nominal = 20.0, 0.05, 0.04
+    T = 1 / (2 * math.pi * f)
+    s = ActuatorSettings(**{**FREE, "bandwidth": f, "dead_time": 0.002, "coulomb_friction": coulomb},
+                         friction_compensation=nominal)
+    rates = np.tile([0.4, -0.2], (40, 1))          # the true joint rate: friction saturated
+    read = np.tile([0.1, 0.0], (40, 1))            # the rate the drive reads: 0 on FE, no compensation
+    out = run(s, np.zeros((40, 2)), rates, read)
+    k = np.arange(40)
+    # the compensation enters the lag at once (the drive computes it, no bus delay): a step
+    # response, its mean over each step as in the lag's test, minus the full friction
+    lag_mean = 1 - T / H * np.exp(-k * H / T) * (1 - math.exp(-H / T))
+    expected_rud = nominal * math.tanh(0.1 / s.friction_compensation_velocity) * lag_mean - coulomb * math.tanh(40.0)
+    assert_allclose(out[:, 0], expected_rud, atol=1e-12)
+    assert_allclose(out[:, 1], coulomb * math.tanh(20.0), atol=1e-12)
+
+
+def test_friction_compensation_is_off_by_default_and_not_with_the_ideal_drive():
+    rates = np.tile([0.3, -0.3], (5, 1))
+    s = ActuatorSettings(preset="direct_drive")
+    assert_allclose(run(s, np.zeros((5, 2)), rates), run(s, np.zeros((5, 2)), rates, np.zeros((5, 2))), atol=0)
+    problems = ActuatorSettings(preset="ideal", friction_compensation=0.01).validate()
+    assert problems == ["friction_compensation must be 0 with preset 'ideal' (it has no friction), got 0.01"]
+    assert len(ActuatorSettings(friction_compensation=-1.0, friction_compensation_velocity=0.0).validate()) == 2

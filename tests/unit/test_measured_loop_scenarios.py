@@ -21,6 +21,7 @@ def test_the_controller_reads_the_estimator_and_the_plant_the_actuator():
             ("estimator.tau_bias_est_fe", "controller.tau_bias_est_fe"),
             ("controller.tau_exo_*", "actuator.tau_cmd_*"), ("actuator.tau_exo_*", "plant.tau_exo_*"),
             ("controller.tau_exo_*", "estimator.tau_cmd_*"), ("plant.*", "sensors.*"),
+            ("estimator.dq_est_*", "actuator.dq_meas_*"),
             ("estimator.tau_tremor_est_*", "predictor.tau_tremor_obs_*")} <= links
     # nothing of the true tremor reaches the predictor any more
     assert not any(to.startswith("predictor.") and src.startswith("tremor.") for src, to in links)
@@ -63,7 +64,7 @@ def test_shipped_measured_scenarios_are_the_generators_output(name):
     assert tomllib.loads(shipped) == tomllib.loads(to_toml(expected))
 
 
-def test_actuator_overrides_give_the_estimator_the_drives_lag():
+def test_actuator_overrides_give_the_estimator_the_drives_lag_and_the_drive_its_friction_compensation():
     from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
     import math
 
@@ -76,6 +77,13 @@ def test_actuator_overrides_give_the_estimator_the_drives_lag():
     assert actuator_overrides("ideal")["estimator.actuator_time_constant"] == 0.0
     custom = actuator_overrides("custom", 5.0)
     assert custom["actuator.bandwidth"] == 5.0 and custom["actuator.preset"] == "custom"
+    # the drive compensates 80 % of its preset's Coulomb friction (a nominal value, 20 % low)
+    coulomb = PRESET_FIELDS.index("coulomb_friction")
+    assert cable["actuator.friction_compensation"] == pytest.approx(0.8 * ACTUATOR_PRESETS["cable_drive"][coulomb])
+    assert custom["actuator.friction_compensation"] == pytest.approx(0.8 * ACTUATOR_PRESETS["direct_drive"][coulomb])
+    assert actuator_overrides("ideal")["actuator.friction_compensation"] == 0.0
+    assert measured_definition(load_definition("mpc_tracking"))["fmus"]["actuator"]["parameters"] == {
+        "preset": "direct_drive", "friction_compensation": pytest.approx(0.016)}
     with pytest.raises(ValueError, match="actuator must be one of ideal, direct_drive"):
         actuator_overrides("hydraulic")
 
