@@ -10,6 +10,9 @@ State ``z = [q_rud, q_fe, dq_rud, dq_fe | b_rud, b_fe | g_rud, g_fe | r_rud,1..n
 * ``g``: the gyroscope's bias (rad/s), a random walk of intensity ``gyro_bias_walk``;
 * ``a`` (with ``actuator_time_constant`` T > 0, after ``r``): the torque the actuator applies,
   ``a' = (u - a) / T`` for the command ``u``; the wrist model then sees ``a``, not ``u``;
+* ``gamma`` (with ``input_gain_adaptation``, last): per axis the input gain, the model sees
+  ``gamma * u`` (or ``gamma * a``): for a hand ``s`` times the model's mass and inertia,
+  ``gamma = 1 / s`` (see "The input gain" below);
 * ``r``: per axis a bank of ``resonators`` lightly damped oscillators at frequencies spread
   evenly over [``tremor_f_low``, ``tremor_f_high``], each two states ``(c, s)`` with
   ``c' = -zeta w c - w s + noise``, ``s' = w c - zeta w s + noise`` (damping ratio
@@ -40,7 +43,25 @@ out of the band: a hand 0.42 times the mannequin's inertia (k = 2.4) ran away at
 with the direct drive's lag a 1.25 times heavier one at 24.5 Hz. A second-order Butterworth
 low-pass of the output (``tremor_lowpass``, 16 Hz in the measured loop) removes that loop's
 gain and keeps the band, ``tremor_output_delay`` late at the band's centre (the predictor
-is told that age)."""
+is told that age).
+
+The input gain (``input_gain_adaptation``): the low-pass cuts that loop's gain out of the
+band; the gain removes its cause. With ``gamma`` in the model the command's own effect is
+explained by ``gamma * u`` and no longer reaches the bank (``tau_tremor_est`` is the bank's
+sum, the tremor as the model sees it); ``tau_bias_est`` is the slow disturbance as the
+nominal controller (which knows no gain) sees it, ``b + (gamma - 1) u_slow`` with
+``u_slow`` the command's part below ``input_slow_cutoff``, so the offset-free MPC still
+removes a constant model error. ``gamma`` is a random walk of intensity ``input_gain_walk``
+(0 by default: a constant, as the hand's inertia is over a session) with prior 1 and
+standard deviation ``input_gain_initial``, held within ``INPUT_GAIN_RANGE``. Excitation
+check: a silent or constant command cannot tell ``gamma u`` from ``b``; while the RMS of
+``u_slow`` about its running mean (``excitation_window``) stays below
+``excitation_threshold``, ``gamma`` is frozen (no random walk, a zero gain row in the
+update, the Joseph form keeps the covariance right). Measured (README, measured loop): a
+heavy hand that ran away with tremor on both axes stays stable; on a matched hand the
+gain drifts (to 0.6 in 10 s with tremor: the input path's unmodelled dynamics and the
+counter-tremor command map onto it) and tracking is up to a third worse, so the measured
+scenarios leave it off."""
 from __future__ import annotations
 
 import math
@@ -57,6 +78,8 @@ from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
 from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 
 _SENSORS = SensorSettings()
+# the input gain is held within these (1): a hand a tenth to ten times the model's inertia
+INPUT_GAIN_RANGE = (0.1, 10.0)
 
 
 @dataclass
@@ -110,6 +133,22 @@ class EstimatorSettings:
                                             "wrist through a first-order lag of this time constant "
                                             "(an actuator: 1 / (2 pi bandwidth) plus its dead time); 0: "
                                             "the input is the applied torque, [0, 1]")
+    input_gain_adaptation: bool = setting(False, "", "estimate per axis the input gain: the model sees "
+                                          "gain * command, 1 / s for a hand s times the model's mass "
+                                          "and inertia (module docstring); forearm model only")
+    input_gain_walk: float = setting(0.0, "1", "input_gain_adaptation: random walk of the gain while the "
+                                     "command excites it (1/sqrt(s); 0: a constant, learnt as by least "
+                                     "squares), [0, 10]")
+    input_gain_initial: float = setting(0.5, "1", "input_gain_adaptation: prior standard deviation of the "
+                                        "gain (its prior mean is 1), (0, 10]")
+    input_slow_cutoff: float = setting(1.0, "Hz", "input_gain_adaptation: cut-off of the two first-order "
+                                       "low-pass stages giving the command's slow part, (0, tremor_f_low)")
+    excitation_window: float = setting(2.0, "s", "input_gain_adaptation: time constant of the excitation "
+                                       "measure's running mean and RMS, (0, 100]")
+    excitation_threshold: float = setting(0.01, "N.m", "input_gain_adaptation: the gain is frozen (no "
+                                          "update, no random walk) while the RMS of the command's slow "
+                                          "part about its running mean is below this (0: never "
+                                          "frozen), [0, 100]")
 
     def validate(self) -> list[str]:
         p = ProblemList()
@@ -133,6 +172,18 @@ class EstimatorSettings:
         p.check_integer("resonators", self.resonators, 0, 32)
         p.check_range("resonator_damping", self.resonator_damping, 0.0, 1.0, "(-)", low_open=True)
         p.check_range("actuator_time_constant", self.actuator_time_constant, 0.0, 1.0, "s")
+        p.check_bool("input_gain_adaptation", self.input_gain_adaptation)
+        if self.input_gain_adaptation is True and self.with_exoskeleton is True:
+            p.append("input_gain_adaptation needs the forearm model (with_exoskeleton false): with the TAWE "
+                     "the commands reach the wrist through the chain, not as a gain on the wrist torque")
+        p.check_range("input_gain_walk", self.input_gain_walk, 0.0, 10.0, "1/sqrt(s)")
+        p.check_range("input_gain_initial", self.input_gain_initial, 0.0, 10.0, "(-)", low_open=True)
+        p.check_range("excitation_window", self.excitation_window, 0.0, 100.0, "s", low_open=True)
+        p.check_range("excitation_threshold", self.excitation_threshold, 0.0, 100.0, "N*m")
+        if p.check_finite("input_slow_cutoff", self.input_slow_cutoff, "Hz") and \
+                isinstance(self.tremor_f_low, (int, float)) and not 0 < self.input_slow_cutoff < self.tremor_f_low:
+            p.append(f"input_slow_cutoff must be within (0, tremor_f_low = {self.tremor_f_low!r}) Hz (below "
+                     f"the tremor band), got {self.input_slow_cutoff!r}")
         if p.check_finite("tremor_lowpass", self.tremor_lowpass, "Hz") and self.tremor_lowpass != 0 and \
                 isinstance(self.sample_time, (int, float)) and self.sample_time > 0 and \
                 isinstance(self.tremor_f_high, (int, float)) and \
@@ -206,6 +257,9 @@ class Estimate:
         innovation: the measurement update's statistics, measurement order
             ``[q_rud, q_fe, dq_rud, dq_fe]``.
         voluntary: the estimated motion's voluntary part (``state_estimator.voluntary``).
+        input_gain: the input gain [RUD, FE] (1; 1 without ``input_gain_adaptation``),
+            ``input_gain_std`` its standard deviation; ``excited``: per axis, whether the
+            command excited it in this step (else it was frozen).
     """
 
     x: np.ndarray
@@ -217,6 +271,9 @@ class Estimate:
     gyro_bias: np.ndarray
     innovation: Innovation
     voluntary: VoluntaryMotion
+    input_gain: np.ndarray
+    input_gain_std: np.ndarray
+    excited: np.ndarray
 
 
 class WristStateEstimator:
@@ -232,7 +289,8 @@ class WristStateEstimator:
         self.model = settings.nominal_model() if model is None else model
         n_res = s.resonators
         lag = s.actuator_time_constant
-        self.n_disturbance = 4 + 4 * n_res + (2 if lag > 0 else 0)
+        adapt = s.input_gain_adaptation
+        self.n_disturbance = 4 + 4 * n_res + (2 if lag > 0 else 0) + (2 if adapt else 0)
         n = 4 + self.n_disturbance
         self.n = n
         h = s.sample_time
@@ -271,6 +329,18 @@ class WristStateEstimator:
             self.command_of_disturbance[:, ja:ja + 2] = np.eye(2)
             P0[4 + ja:4 + ja + 2] = 1e-4            # nothing commanded before the start
             qc[4 + ja:4 + ja + 2] = 1e-4            # (N*m)^2/s: what the first-order model misses
+        # the input gain g (last two states): a random walk while the command excites it
+        self.gain_index = None
+        z0 = np.zeros(n)
+        if adapt:
+            self.gain_index = np.arange(n - 2, n)
+            qc[self.gain_index], P0[self.gain_index] = s.input_gain_walk ** 2, s.input_gain_initial ** 2
+            z0[self.gain_index] = 1.0
+            self._gain_select = np.zeros((2, self.n_disturbance))
+            self._gain_select[:, -2:] = np.eye(2)
+        self._command_slow = np.zeros((2, 2))    # the two first-order stages of the command's slow part
+        self._commanded = False
+        self._excitation = np.zeros((2, 2))      # running mean and mean square of the slow part about it
         self.Fdd, self.Phidd = Fdd, Phidd
         # the disturbance block's mean over a step (trapezoid): how it drives the wrist meanwhile
         self.disturbance_step_mean = 0.5 * (np.eye(self.n_disturbance) + Phidd)
@@ -284,7 +354,7 @@ class WristStateEstimator:
         self.H[:, :4] = np.eye(4)
         self.H[2:4, 6:8] = np.eye(2)
         self.R = np.diag([s.encoder_std ** 2] * 2 + [s.gyro_std ** 2] * 2)
-        self.filter = KalmanFilter(np.zeros(n), np.diag(P0))
+        self.filter = KalmanFilter(z0, np.diag(P0))
         self.voluntary = VoluntaryMotionEstimator(h, s.voluntary_jerk, s.voluntary_tremor_std,
                                                   s.resonator_frequencies if n_res else [], s.resonator_damping,
                                                   s.encoder_std, s.gyro_std)
@@ -294,20 +364,41 @@ class WristStateEstimator:
         self._lowpass_state = np.zeros((2, 2))   # transposed direct form II, per axis
 
     # --- the model over one step ------------------------------------------------------
-    def _linearize(self, u):
+    def input_gain(self) -> np.ndarray:
+        """The input gain [RUD, FE] the model applies to command and tremor (1 without adaptation)."""
+        return np.ones(2) if self.gain_index is None else self.filter.z[self.gain_index]
+
+    def _wrist_drive(self, u):
+        """The wrist model at the current estimate with the torque ``u`` over the step:
+        ``(lin, Exd, drive)``, its linearisation, ``Exd`` (4, n_d): how the disturbance block
+        (and the applied torque, with a lag) drives x', and ``drive`` (4,): the part of x'
+        that is neither ``A x`` nor ``Exd d`` (the model's offset, the command without a lag)."""
         z = self.filter.z
-        commands = self.command_of_disturbance @ z[4:] if self.lag_gain else u
-        return self.model.linearize(z[:4], commands, self.torque_of_disturbance @ z[4:])
+        d = z[4:]
+        u = np.asarray(u, dtype=float)
+        commands = self.command_of_disturbance @ d if self.lag_gain else u
+        if self.gain_index is None:
+            lin = self.model.linearize(z[:4], commands, self.torque_of_disturbance @ d)
+            Exd = lin.E @ self.torque_of_disturbance + lin.B @ self.command_of_disturbance
+            return lin, Exd, (lin.K if self.lag_gain else lin.B @ u + lin.K)
+        gain = z[self.gain_index]
+        lin = self.model.linearize(z[:4], gain * commands, self.torque_of_disturbance @ d)
+        # gain * command: linear in the gain for a known command; with a lag, to first order
+        # about the estimate at the step's mean applied torque (the one the transition applies)
+        if self.lag_gain:
+            command_mean = self.command_of_disturbance @ (self.disturbance_step_mean @ d) + 0.5 * self.lag_gain * u
+            drive = lin.K - lin.B @ (gain * command_mean)
+        else:
+            command_mean, drive = u, lin.K
+        Exd = lin.E @ self.torque_of_disturbance + lin.B @ (gain[:, None] * self.command_of_disturbance
+                                                            + command_mean[:, None] * self._gain_select)
+        return lin, Exd, drive
 
-    def _acceleration_of_disturbance(self, lin) -> np.ndarray:
-        """(4, n_d): how the disturbance block (and the applied torque, with a lag) drives x'."""
-        return lin.E @ self.torque_of_disturbance + lin.B @ self.command_of_disturbance
-
-    def transition(self, u, lin=None) -> tuple[np.ndarray, np.ndarray]:
+    def transition(self, u, drive=None) -> tuple[np.ndarray, np.ndarray]:
         """``Phi`` and the offset over one step of the model linearised at the current
-        estimate (``lin``: that linearisation, when the caller has it)."""
+        estimate (``drive``: that of ``_wrist_drive``, when the caller has it)."""
         h = self.settings.sample_time
-        lin = self._linearize(u) if lin is None else lin
+        lin, Exd, accel = self._wrist_drive(u) if drive is None else drive
         A = lin.A
         Ah = A * h
         # gamma ~ the integral of exp(A s) over the step (third order) and Phixx = I + gamma A:
@@ -317,7 +408,6 @@ class WristStateEstimator:
         # settled on a rate offset (a wrong rate with a gyroscope bias to match) instead.
         gamma = h * (np.eye(4) + 0.5 * Ah + Ah @ Ah / 6.0)
         Phixx = np.eye(4) + gamma @ A
-        Exd = self._acceleration_of_disturbance(lin)
         Phixd = gamma @ Exd @ self.disturbance_step_mean
         Phi = np.zeros((self.n, self.n))
         Phi[:4, :4], Phi[:4, 4:], Phi[4:, 4:] = Phixx, Phixd, self.Phidd
@@ -325,10 +415,10 @@ class WristStateEstimator:
         u = np.asarray(u, dtype=float)
         if self.lag_gain:
             # the lag moves towards the command within the step; the wrist sees half of that (trapezoid)
-            offset[:4] = gamma @ (lin.K + 0.5 * self.lag_gain * (lin.B @ u))
+            offset[:4] = gamma @ (accel + 0.5 * self.lag_gain * (lin.B @ (self.input_gain() * u)))
             offset[4:] = self.lag_gain * (self.command_of_disturbance.T @ u)
         else:
-            offset[:4] = gamma @ (lin.B @ u + lin.K)
+            offset[:4] = gamma @ accel
         return Phi, offset
 
     def _tremor_output(self, tremor: np.ndarray) -> np.ndarray:
@@ -350,26 +440,70 @@ class WristStateEstimator:
                              f"got {t:.9g} s")
         self._next_time = t + self.settings.sample_time
         u = np.asarray(tau_applied, dtype=float)
-        lin = self._linearize(u)   # at the last estimate: for the prediction and the gyroscope's age
+        excited = np.zeros(2, dtype=bool)
+        if self._started and self.gain_index is not None:
+            excited = self._excited(u)
+        drive = self._wrist_drive(u)   # at the last estimate: for the prediction and the gyroscope's age
+        lin, Exd, accel = drive
         if self._started:
-            Phi, offset = self.transition(u, lin)
-            self.filter.predict(Phi, offset, self.Q)
+            Phi, offset = self.transition(u, drive)
+            Q = self.Q
+            if self.gain_index is not None:
+                Q = Q.copy()
+                Q[self.gain_index[~excited], self.gain_index[~excited]] = 0.0
+            self.filter.predict(Phi, offset, Q)
         self._started = True
         y = np.concatenate([np.asarray(q_meas, dtype=float), np.asarray(dq_meas, dtype=float)])
         H, latency = self.H, self.settings.gyro_latency
         if latency > 0:
             # dq(t - L) ~ dq - L q'': the model's acceleration, affine in the state
-            acc_rows = np.hstack([lin.A[2:4], self._acceleration_of_disturbance(lin)[2:4]])
+            acc_rows = np.hstack([lin.A[2:4], Exd[2:4]])
             H = self.H.copy()
             H[2:4] -= latency * acc_rows
             # the rows above predict y linearly; the affine remainder of the acceleration
             y = y.copy()
-            y[2:4] += latency * (lin.K[2:4] if self.lag_gain else lin.B[2:4] @ u + lin.K[2:4])
-        innovation = self.filter.update(y, H, self.R)
+            y[2:4] += latency * accel[2:4]
+        if self.gain_index is None:
+            innovation = self.filter.update(y, H, self.R)
+        else:
+            innovation = self.filter.update(y, H, self.R, frozen=self.gain_index[~excited])
+            self.filter.z[self.gain_index] = np.clip(self.filter.z[self.gain_index], *INPUT_GAIN_RANGE)
         z, P = self.filter.z, self.filter.P
         T = self.tremor_rows
+        tremor, tremor_std = T @ z, np.sqrt(np.einsum("ij,jk,ik->i", T, P, T))
+        tau_bias, tau_bias_std = z[4:6].copy(), np.sqrt(np.diag(P)[4:6])
+        gain, gain_std = self.input_gain().copy(), np.zeros(2)
+        if self.gain_index is not None:
+            # the slow disturbance as the nominal controller sees it: b and the gain's error on
+            # the command's slow part
+            slow, g = self._command_slow[1], self.gain_index
+            tau_bias += (gain - 1.0) * slow
+            tau_bias_std = np.sqrt(np.maximum(np.diag(P)[4:6] + slow ** 2 * P[g, g] + 2.0 * slow * P[[4, 5], g], 0.0))
+            gain_std = np.sqrt(P[g, g])
         return Estimate(
             x=z[:4].copy(), x_std=np.sqrt(np.diag(P)[:4]),
-            tau_tremor=self._tremor_output(T @ z), tau_tremor_std=np.sqrt(np.einsum("ij,jk,ik->i", T, P, T)),
-            tau_bias=z[4:6].copy(), tau_bias_std=np.sqrt(np.diag(P)[4:6]),
-            gyro_bias=z[6:8].copy(), innovation=innovation, voluntary=self.voluntary.make_step(z[:2], z[2:4]))
+            tau_tremor=self._tremor_output(tremor), tau_tremor_std=tremor_std,
+            tau_bias=tau_bias, tau_bias_std=tau_bias_std, gyro_bias=z[6:8].copy(), innovation=innovation,
+            voluntary=self.voluntary.make_step(z[:2], z[2:4]), input_gain=gain, input_gain_std=gain_std,
+            excited=excited)
+
+    def _excited(self, u) -> np.ndarray:
+        """Per axis, whether the command excites the input gain: the RMS of its slow part
+        (two first-order stages at ``input_slow_cutoff``) about its running mean (time
+        constant ``excitation_window``) is above ``excitation_threshold`` (0: always). The
+        first command sets every stage, so a constant command never excites."""
+        s, h = self.settings, self.settings.sample_time
+        slow, (mean, square) = self._command_slow, self._excitation
+        if not self._commanded:
+            slow[:] = u
+            mean[:] = u
+            self._commanded = True
+        a = 1.0 - math.exp(-2.0 * math.pi * s.input_slow_cutoff * h)
+        slow[0] += a * (u - slow[0])
+        slow[1] += a * (slow[0] - slow[1])
+        w = 1.0 - math.exp(-h / s.excitation_window)
+        mean += w * (slow[1] - mean)
+        square += w * ((slow[1] - mean) ** 2 - square)
+        if not s.excitation_threshold:
+            return np.ones(2, dtype=bool)
+        return np.sqrt(square) > s.excitation_threshold

@@ -5,7 +5,8 @@ statistics that check its consistency.
     y_k     = H z_k + v_k,           v_k ~ N(0, R)
 
 ``predict`` propagates mean and covariance; ``update`` corrects them with a measurement
-(Joseph form, symmetric and positive semi-definite under rounding) and returns the
+(Joseph form, symmetric and positive semi-definite under rounding, and right for any
+gain, so that chosen states can be left out of an update) and returns the
 innovation ``nu = y - H z^-``, its covariance ``S = H P^- H^T + R`` and the normalised
 innovation squared ``nu^T S^-1 nu``, which is chi-square distributed with dim(y) degrees of
 freedom when the model and its noises are right.
@@ -40,13 +41,17 @@ class KalmanFilter:
         P = Phi @ self.P @ Phi.T + Q
         self.P = 0.5 * (P + P.T)
 
-    def update(self, y, H: np.ndarray, R: np.ndarray) -> Innovation:
-        """Correct with measurement ``y``; returns its innovation statistics."""
+    def update(self, y, H: np.ndarray, R: np.ndarray, frozen=()) -> Innovation:
+        """Correct with measurement ``y``; returns its innovation statistics. ``frozen``:
+        indices of states the update leaves as they are (their gain rows are zero; the
+        Joseph form gives the covariance for that gain)."""
         nu = np.asarray(y, dtype=float) - H @ self.z
         PHt = self.P @ H.T
         S = H @ PHt + R
         S_inv = np.linalg.inv(S)
         gain = PHt @ S_inv
+        if len(frozen):
+            gain[frozen] = 0.0
         self.z = self.z + gain @ nu
         I_KH = np.eye(len(self.z)) - gain @ H
         P = I_KH @ self.P @ I_KH.T + gain @ R @ gain.T

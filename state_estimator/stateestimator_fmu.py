@@ -66,6 +66,9 @@ class StateEstimatorFacade(CosimFacade):
         *_estimate_vars(),
         *(Var(f"gyro_bias_est_{axis}", "output", 0.0, "rad/s", f"estimated gyroscope bias {AXIS_WORDS[axis]}",
               feedthrough=READINGS) for axis in AXES),
+        *(Var(f"input_gain_est_{axis}", "output", 1.0, "1", f"estimated input gain {AXIS_WORDS[axis]} (the "
+              "model sees it times the command; 1 without input_gain_adaptation)", feedthrough=READINGS)
+          for axis in AXES),
         Var("nis", "output", 0.0, "1", "normalised innovation squared of this step's readings (chi-square, "
             "4 degrees of freedom, when the filter is consistent)", feedthrough=READINGS),
         *(Var(f"innovation_{name}", "output", 0.0, "1", f"innovation of {name}, divided by its predicted "
@@ -96,6 +99,7 @@ class StateEstimatorFacade(CosimFacade):
             v[f"{prefix}_rud"], v[f"{prefix}_fe"] = value.tolist()
             v[f"{prefix}_std_rud"], v[f"{prefix}_std_fe"] = spread.tolist()
         v["gyro_bias_est_rud"], v["gyro_bias_est_fe"] = est.gyro_bias.tolist()
+        v["input_gain_est_rud"], v["input_gain_est_fe"] = est.input_gain.tolist()
         innovation = est.innovation
         v["nis"] = innovation.nis
         for name, nu, variance in zip(READINGS, innovation.nu, innovation.S.diagonal()):

@@ -240,3 +240,108 @@ def test_tremor_lowpass_is_scipys_butterworth_and_its_delay_is_the_group_delay()
                                                          rel=1e-6)
     assert EstimatorSettings().tremor_output_delay == 0.0
     assert any(p.startswith("tremor_lowpass") for p in EstimatorSettings(tremor_lowpass=6.0).validate())
+
+
+# --- the input gain (input_gain_adaptation) ---------------------------------------------
+
+def run_scaled_linear_wrist(scale, seconds, command, seed=0, **overrides):
+    """The linear plant with its inertias ``scale`` times the model's (the command's effect
+    1 / scale times the model's), driven open loop by ``command(t)`` and read with the
+    estimator's own noises (default settings, no gyroscope latency); returns the input-gain
+    estimates and the last estimate."""
+    settings = EstimatorSettings(**{"gyro_latency": 0.0, "input_gain_adaptation": True, **overrides})
+    est, truth, rng = WristStateEstimator(settings, model=LinearWrist()), LinearWrist(), np.random.default_rng(seed)
+    noise = np.sqrt(np.diag(est.R))
+    x, u, gains = np.zeros(4), np.zeros(2), []
+    for k in range(int(round(seconds / H))):
+        y = x + noise * rng.standard_normal(4)
+        estimate = est.make_step(k * H, y[:2], y[2:], u)
+        gains.append(estimate.input_gain)
+        u = command(k * H)
+        for _ in range(10):   # Euler on H / 10: the plant's own integration, not the filter's
+            x = x + H / 10 * (truth.A @ x + truth.B @ (u / scale))
+    return np.array(gains), estimate
+
+
+def exciting_command(t):
+    return np.array([0.05 * math.sin(2 * math.pi * 0.7 * t),
+                     0.08 * math.sin(2 * math.pi * 0.45 * t + 1.0) + 0.03 * math.sin(2 * math.pi * 1.3 * t)])
+
+
+@pytest.mark.parametrize("scale", [0.5, 2.0])
+def test_the_input_gain_converges_to_the_inverse_of_the_hands_scale(scale):
+    # a hand `scale` times the model's inertia accelerates 1 / scale times as much per N*m;
+    # measured after 20 s: within 5 % (0.5) and 10 % (2.0) of 1 / scale, 0.25-0.6 standard
+    # deviations of the estimate away
+    gains, last = run_scaled_linear_wrist(scale, 20.0, exciting_command)
+    assert_allclose(gains[-1] * scale, 1.0, atol=0.15)
+    assert np.all(np.abs(gains[-1] - 1.0 / scale) < 2.0 * last.input_gain_std)
+
+
+def test_the_input_gain_does_not_drift_on_a_silent_or_stationary_command():
+    # a silent or constant command cannot tell the gain from the slow disturbance: the
+    # excitation check reads it as unexcited and the gain stays at its prior; an exciting
+    # command is read as exciting after its first samples
+    for command in (lambda t: np.zeros(2), lambda t: np.array([0.05, 0.08])):
+        gains, last = run_scaled_linear_wrist(2.0, 10.0, command)
+        assert np.all(gains == 1.0) and not last.excited.any()
+    settings = EstimatorSettings(gyro_latency=0.0, input_gain_adaptation=True)
+    est = WristStateEstimator(settings, model=LinearWrist())
+    excited = [est.make_step(k * H, np.zeros(2), np.zeros(2), exciting_command(k * H)).excited
+               for k in range(1000)]
+    assert np.mean(excited[100:], axis=0).min() > 0.9
+
+
+def test_nees_and_nis_with_the_input_gain_are_inside_their_chi_square_bounds():
+    # the truth: the linear plant as the filter models it, its gain drawn from the prior and
+    # constant (input_gain_walk 0, so that freezing changes no noise), an exciting command
+    runs, steps, rng = 30, 200, np.random.default_rng(5)
+    nees, nis = [], []
+    for _ in range(runs):
+        est = linear_estimator(input_gain_adaptation=True, input_gain_walk=0.0)
+        n = est.n
+        z = rng.multivariate_normal(est.filter.z, est.filter.P)
+        L_Q, L_R = np.linalg.cholesky(est.Q + 1e-30 * np.eye(n)), np.linalg.cholesky(est.R)
+        u = np.zeros(2)
+        for k in range(steps):
+            if k:
+                Phi, offset = est.transition(u)   # linear in z for the linear plant
+                z = Phi @ z + offset + L_Q @ rng.standard_normal(n)
+            y = est.H @ z + L_R @ rng.standard_normal(4)
+            nis.append(est.make_step(k * H, y[:2], y[2:], u).innovation.nis)
+            u = exciting_command(k * H)
+        e = z - est.filter.z
+        nees.append(e @ np.linalg.solve(est.filter.P, e))
+    low, high = chi2.ppf([0.005, 0.995], runs * n) / runs
+    assert low < np.mean(nees) < high
+    low, high = chi2.ppf([0.005, 0.995], len(nis) * 4) / len(nis)
+    assert low < np.mean(nis) < high
+
+
+def test_the_reported_disturbances_are_those_a_nominal_controller_needs():
+    # the tremor as the model sees it (the bank's sum), the slow disturbance with the gain's
+    # error on the command's slow part; the gain's column in the transition is the command's
+    # effect over the step
+    est = linear_estimator(input_gain_adaptation=True)
+    u = np.array([0.1, -0.2])
+    est.make_step(0.0, np.zeros(2), np.zeros(2), u)
+    est.filter.z[est.gain_index] = [2.0, 0.5]
+    est.filter.z[4:6] = [0.01, -0.02]
+    step = est.make_step(H, np.zeros(2), np.zeros(2), u)
+    z = est.filter.z
+    assert_allclose(step.tau_tremor, est.tremor_rows @ z, rtol=1e-12)
+    assert_allclose(step.tau_bias, z[4:6] + (z[est.gain_index] - 1.0) * est._command_slow[1], rtol=1e-12)
+    # one step of the linear plant under the command: the exact zero-order hold (scipy's expm)
+    from scipy.linalg import expm
+
+    model, block = LinearWrist(), np.zeros((6, 6))
+    block[:4, :4], block[:4, 4:] = model.A * H, model.B * H
+    command_effect = expm(block)[:4, 4:] * u           # column j: the effect of gain j on x
+    Phi, _ = est.transition(u)
+    assert_allclose(Phi[:4, est.gain_index], command_effect, rtol=1e-2, atol=1e-9)   # third order in the step: 0.5 %
+
+
+def test_input_gain_settings_are_checked():
+    problems = EstimatorSettings(input_gain_adaptation=True, with_exoskeleton=True, input_slow_cutoff=3.0,
+                                 input_gain_initial=0.0).validate()
+    assert {p.split()[0] for p in problems} == {"input_gain_adaptation", "input_gain_initial", "input_slow_cutoff"}
