@@ -11,7 +11,11 @@
    weights, or its truncated SVD at rank 32, 16, 8), and the network without that layer
    (``features``: the Conv and LSTM alone, the floor the Dense formats of ONNX Runtime cannot
    go below); then the ``compiled`` engine (the whole network in one C kernel,
-   ``tremor_networks.compiled``) with float32 (exact), float16 and int8 Dense weights.
+   ``tremor_networks.compiled``) with float32 (exact), float16 and int8 Dense weights (the
+   Dense input quantised per call to int16), each on the same window every call (as every
+   other path) and, ``_stream``, on a stream: each call the window of a 1 kHz signal moved
+   on by one sample (copied into the runner inside the timed call), where the engine reuses
+   the Conv and LSTM-projection rows of earlier calls (the same result to the bit).
    With random weights only the timings mean anything; ``--checkpoint`` (a trained 1 kHz
    Seq CNN-LSTM 1, ``tremorsim nn train``) and ``--record`` time its weights and give each
    format's accuracy on the record's test windows (every ``--accuracy-stride``-th): its RMSE
@@ -50,7 +54,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, w
 GOAL_1KHZ_US = 250.0
 GOAL_LOOP_US = 100.0
 PARTS = ("1khz", "loop", "training")
-EXACT_PATHS = ("eager", "torchscript", "onnxruntime_disable", "onnxruntime_all", "compiled")   # float32 weights
+EXACT_PATHS = ("eager", "torchscript", "onnxruntime_disable", "onnxruntime_all", "compiled",
+               "compiled_stream")   # float32 weights
 
 
 def timings(call, calls: int, warmup: int = 100) -> np.ndarray:
@@ -122,6 +127,27 @@ def inexact_runners(model, input_samples: int, n_inputs: int) -> dict:
     return runners
 
 
+def stream_calls(model, input_samples: int, n_inputs: int) -> dict:
+    """A call per compiled weight format that feeds the runner the next window of a stream
+    (a random signal, the window moved on by one sample per call, back to its start after
+    1000 calls) and runs it: the 1 kHz use, where the engine reuses earlier calls' rows."""
+    from tremor_networks.compiled import COMPILED_WEIGHTS, CompiledRunner
+
+    signal = np.random.default_rng(1).random((input_samples + 1000, n_inputs)).astype(np.float32)
+    calls = {}
+    for w in COMPILED_WEIGHTS:
+        runner = CompiledRunner(model, input_samples, n_inputs, weights=w)
+        position = [0]
+
+        def call(runner=runner, position=position):
+            k = position[0] = (position[0] + 1) % 1000
+            runner.input[0] = signal[k:k + input_samples]
+            return runner.run()
+
+        calls["compiled_stream" if w == "float32" else f"compiled_{w}_stream"] = call
+    return calls
+
+
 def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: bool = False) -> dict:
     """Every latency path on ``model`` for one random batch-1 input, one thread, and each
     engine's largest difference from the eager forecast; ``formats``: also each inexact
@@ -153,6 +179,7 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: 
         features = OnnxRuntimeRunner(features_only(model), input_samples, n_inputs)
         features.input[:] = x.numpy()
         calls_by_path["onnxruntime_all_features"] = features.run
+        calls_by_path.update(stream_calls(model, input_samples, n_inputs))
     paths.update({name: stats(t) for name, t in interleaved_timings(calls_by_path, calls).items()})
     return {"paths": paths, "max_abs_difference": errors, "output_range": float(np.ptp(reference))}
 
@@ -306,8 +333,10 @@ def main(argv=None) -> int:
             print(f"  {label:<46} median {s['median_us']:8.1f} us   p99 {s['p99_us']:8.1f} us   "
                   f"x{base / s['median_us']:5.2f}  x{exact / s['median_us']:5.2f} exact"
                   + (f"   max |diff| {error:.1e}" if error is not None else ""))
-        for kind, keys in (("any path", [k for k in labels if k != "onnxruntime_all_features"]),
-                           ("exact", EXACT_PATHS)):
+        every = [k for k in labels if k != "onnxruntime_all_features"]
+        for kind, keys in (("any path", every), ("exact", EXACT_PATHS),
+                           ("the same window each call", [k for k in every if not k.endswith("_stream")]),
+                           ("exact, the same window each call", [k for k in EXACT_PATHS if not k.endswith("_stream")])):
             best = min((k for k in keys if k in paths), key=lambda k: paths[k]["median_us"])
             verdict = "met" if paths[best]["median_us"] <= goal_us else "NOT met"
             print(f"  goal <= {goal_us:g} us, {kind}: {verdict} (fastest: {labels[best]})")
@@ -323,7 +352,10 @@ def main(argv=None) -> int:
                      "onnxruntime_all_features": "ONNX Runtime, without the final Dense (floor)",
                      "compiled": "compiled kernel, float32 (exact)",
                      "compiled_float16": "compiled kernel, float16 Dense weights",
-                     "compiled_int8": "compiled kernel, int8 Dense weights (per row)"}
+                     "compiled_int8": "compiled kernel, int8 Dense weights (per row)",
+                     "compiled_stream": "compiled, float32, on a stream (reuse)",
+                     "compiled_float16_stream": "compiled, float16, on a stream (reuse)",
+                     "compiled_int8_stream": "compiled, int8, on a stream (reuse)"}
     if "1khz" in args.parts:
         one_khz = results["seq_cnn_lstm1_1khz"] = bench_1khz(args.calls, args.checkpoint)
         weights = f"weights of {args.checkpoint}" if args.checkpoint else "random weights"
@@ -340,7 +372,8 @@ def main(argv=None) -> int:
         loop = results["in_loop_200hz"] = bench_loop(args.calls)
         table("In-loop Seq CNN-LSTM 1, 200 Hz (200 x 1 -> 20), batch 1", loop, GOAL_LOOP_US,
               {**network_paths, "forecast_torchscript": "NetworkForecast.forecast, torchscript",
-               "forecast_onnxruntime": "NetworkForecast.forecast, onnxruntime"})
+               "forecast_onnxruntime": "NetworkForecast.forecast, onnxruntime",
+               "forecast_compiled": "NetworkForecast.forecast, compiled"})
         print("  start-up of NetworkForecast: " + ", ".join(f"{k} {v:.2f} s" for k, v in loop["startup_s"].items()))
     if "training" in args.parts:
         results["training"] = training_table(bench_training(args.batches, args.repeats))

@@ -21,8 +21,20 @@ float32):
 * ``float16``: IEEE half precision, converted to float32 on the fly (F16C); half the bytes,
   each weight within 2^-11 of itself;
 * ``int8``: one scale per output unit (the largest |weight| / 127), weights rounded to the
-  nearest multiple; a quarter of the bytes, each weight within half a step. The inputs stay
-  float32 (ONNX Runtime's ``int8`` also quantises them, per call).
+  nearest multiple; a quarter of the bytes, each weight within half a step. The layer's
+  input is quantised per call to int8 with one scale, the largest |input| /
+  ``input_levels(n_in)`` (127, or fewer where 127 x levels x n_in would leave int32: past
+  133,000 inputs), each input within half a step, as ONNX Runtime's dynamic quantisation
+  does; the products are summed exactly in int32 by AVX2's byte multiply-adds (the input's
+  magnitudes times the weights given its signs), four inputs per 32-bit lane.
+
+Along a stream (batch 1, no window scaling; ``CompiledRunner``'s ``reuse``, on by default):
+each Conv block and the first LSTM layer keep, for the last input of each phase (one per
+sample of the MaxPools before them), the rows that depend on one input row each (a Conv
+position's normalised output, an LSTM step's input projection); an input equal to a kept
+one moved on by one sample, compared bit for bit, reuses them and computes only its newest
+row, by the same sums: the same result to the bit. The 1 kHz Seq CNN-LSTM 1 then runs only
+its LSTM recurrence and the Dense layer in full each call.
 
 ``KernelBuildError``: no compiler or a failing build; ``inference.batch_runner`` then falls
 back to ONNX Runtime with a warning.
@@ -44,6 +56,8 @@ FLOAT32_TOLERANCE = 2e-5        # largest |compiled - torch| / (1 + largest |tor
 _OP_INTS = _OP_POINTERS = 8
 _OP_WINDOW, _OP_CONV, _OP_LSTM, _OP_DENSE, _OP_COMBINE = 1, 2, 3, 4, 5
 _FORMAT_CODES = {"float32": 0, "float16": 1, "int8": 2}
+_INT32_MAX, _INT8_MAX = 2**31 - 1, 127
+_MAX_STORES, _HEADER_FLOATS, _REUSED = 4, 16, 14   # network_kernel.c's MAX_STORES, StoreHeader and its reused
 _CHUNKS = (64, 32, 16, 8)       # outputs per pass of the kernel, largest first (network_kernel.c)
 
 
@@ -72,21 +86,50 @@ def _padded(n: int) -> int:
     return -(-n // 8) * 8
 
 
+def _chunk_widths(n_pad: int) -> list[int]:
+    """The widths of the kernel's chunks over ``n_pad`` (a multiple of 8) outputs, in order:
+    as many of 64 as fit, then at most one each of 32, 16, 8."""
+    widths = [_CHUNKS[0]] * (n_pad // _CHUNKS[0])
+    rest = n_pad % _CHUNKS[0]
+    return widths + [w for w in _CHUNKS[1:] if rest & w]
+
+
+def _column_blocks(weight_t: np.ndarray, dtype, rows: int) -> list[np.ndarray]:
+    """``weight_t (n_in, n_out)`` in ``dtype``, padded with zero rows to ``rows`` and zero columns
+    to a multiple of 8, cut into the kernel's chunks of columns."""
+    n_in, n_out = weight_t.shape
+    padded = np.zeros((rows, _padded(n_out)), dtype=dtype)
+    padded[:n_in, :n_out] = weight_t
+    edges = np.cumsum([0, *_chunk_widths(padded.shape[1])])
+    return [padded[:, start:stop] for start, stop in zip(edges[:-1], edges[1:])]
+
+
 def pack_columns(weight_t: np.ndarray, dtype) -> np.ndarray:
     """``weight_t (n_in, n_out)`` padded with zero columns to a multiple of 8 and stored as the
     kernel reads it: for each chunk of 64, 32, 16, 8 columns (largest first), its (n_in, width)
     block row-major."""
-    n_in, n_out = weight_t.shape
-    padded = np.zeros((n_in, _padded(n_out)), dtype=np.float64)
-    padded[:, :n_out] = weight_t
-    blocks, start = [], 0
-    for width in _CHUNKS:
-        while padded.shape[1] - start >= width:
-            blocks.append(padded[:, start:start + width].ravel())
-            start += width
-            if width != _CHUNKS[0]:
-                break
-    return np.ascontiguousarray(np.concatenate(blocks).astype(dtype))
+    blocks = _column_blocks(np.asarray(weight_t, np.float64), np.float64, weight_t.shape[0])
+    return np.ascontiguousarray(np.concatenate([block.ravel() for block in blocks]).astype(dtype))
+
+
+def pack_quads(weight_t: np.ndarray) -> np.ndarray:
+    """Int8 ``weight_t (n_in, n_out)`` as ``network_kernel.c``'s ``matmul_q`` reads it: zero rows
+    to a multiple of 4, zero columns to a multiple of 8, and each chunk of columns (as
+    ``pack_columns``) stored [quad of inputs][column][4]."""
+    blocks = _column_blocks(weight_t, np.int8, _quad_padded(weight_t.shape[0]))
+    return np.ascontiguousarray(np.concatenate([block.reshape(-1, 4, block.shape[1]).transpose(0, 2, 1).ravel()
+                                                for block in blocks]))
+
+
+def _quad_padded(n: int) -> int:
+    return -(-n // 4) * 4
+
+
+def input_levels(n_in: int) -> int:
+    """The largest |quantised input| of an int8 Dense layer with ``n_in`` inputs (rounded up to
+    a multiple of 4): int8 weights times inputs this large sum inside int32
+    (network_kernel.c's ``input_levels``)."""
+    return min(_INT8_MAX, _INT32_MAX // (_INT8_MAX * max(1, _quad_padded(n_in))))
 
 
 def _vector(values, n: int, fill: float = 0.0) -> np.ndarray:
@@ -107,10 +150,10 @@ def quantised_weights(weight: np.ndarray, weights: str):
         if not np.isfinite(half).all():
             raise CompiledUnsupported("float16 weights: a weight exceeds float16's range (65504)")
         return pack_columns(w.T, np.float16).view(np.uint16), None, half.astype(np.float64)
-    scale = np.abs(w).max(axis=1) / 127.0
+    scale = np.abs(w).max(axis=1) / _INT8_MAX
     scale[scale == 0] = 1.0
-    q = np.clip(np.rint(w / scale[:, None]), -127, 127)
-    return pack_columns(q.T, np.int8), scale.astype(np.float32), q * scale.astype(np.float32)[:, None]
+    q = np.clip(np.rint(w / scale[:, None]), -_INT8_MAX, _INT8_MAX)
+    return pack_quads(q.T.astype(np.int8)), scale.astype(np.float32), q * scale.astype(np.float32)[:, None]
 
 
 class _Program:
@@ -120,6 +163,7 @@ class _Program:
         self.ints: list[list[int]] = []
         self.buffers: list[list] = []
         self.keep: list[np.ndarray] = []
+        self.states: list[np.ndarray] = []   # the reusing ops' states (their StoreHeader first)
 
     def add(self, ints, buffers) -> None:
         arrays = [b for b in buffers if b is not None]
@@ -154,10 +198,14 @@ class CompiledRunner:
     """A runner (``inference``'s interface: ``input`` the float32 buffer to fill, ``run()``
     the ``(batch, outputs)`` float32 result, reused by the next call) of ``model`` on the
     compiled kernel; ``weights`` of its large Dense layers (module docstring); ``portable``
-    the build without processor-specific instructions."""
+    the build without processor-specific instructions; ``reuse`` (batch 1, no window
+    scaling): keep the rows of the Conv blocks and of the first LSTM layer's input
+    projections that depend on one input row each, and when the next input is a kept one
+    moved on by one sample (a stream's next window, compared bit for bit) compute only the
+    new ones: the same result to the bit (``network_kernel.c``, reuse along a stream)."""
 
     def __init__(self, model, input_samples: int, n_inputs: int, batch: int = 1, weights: str = "float32",
-                 portable: bool = False):
+                 portable: bool = False, reuse: bool = True):
         if weights not in COMPILED_WEIGHTS:
             raise ValueError(f"weights must be one of {', '.join(COMPILED_WEIGHTS)} for the compiled engine, "
                              f"got {weights!r}")
@@ -170,16 +218,20 @@ class CompiledRunner:
         self._output = np.zeros((batch, _padded(width)), np.float32)
         self._view = self._output[:, :width]
         program = _Program()
-        self._build(program, batch)
+        self._build(program, batch, reuse and batch == 1 and self._layers["window"] is None)
         self._keep = program.keep
+        self._states = program.states
         self._ops = np.array(program.ints, dtype=np.int32)
         self._pointers = np.array([[0 if a is None else a for a in row] for row in program.buffers], dtype=np.uintp)
         self._run = functools.partial(self._library.network_run, self._ops.ctypes.data, len(program.ints),
                                       self._pointers.ctypes.data)
 
-    def _build(self, program: _Program, batch: int) -> None:
+    def _build(self, program: _Program, batch: int, reuse: bool) -> None:
         """The ops layer by layer: the Conv, LSTM and window ops once per row, each Dense op
-        once for every row (two rows per pass over its weights). Buffers are (batch, n)."""
+        once for every row (two rows per pass over its weights). Buffers are (batch, n).
+        ``reuse``: the Conv blocks and the first LSTM layer keep their rows (``stores``: the
+        phases of their input, one per sample of the MaxPools before them)."""
+        stores = 1 if reuse else 0
         layers = self._layers
         rows = range(batch)
         x = self.input.reshape(batch, -1)
@@ -194,17 +246,25 @@ class CompiledRunner:
             if kind == "conv":
                 out = np.zeros((batch, spec["T_out"] * spec["C_out"]), np.float32)
                 scratch = np.zeros(spec["T_out"] * spec["pool"] * spec["C_pad"], np.float32)
+                state = _state(stores, spec["T_in"] * spec["C_in"], spec["T_out"] * spec["pool"] * spec["C_pad"])
                 for r in rows:
                     program.add([_OP_CONV, spec["T_in"], spec["C_in"], spec["C_out"], spec["C_pad"], spec["K"],
                                  spec["pool"], spec["act"]],
-                                [x[r], spec["W"], spec["b"], spec["bn_scale"], spec["bn_shift"], out[r], scratch])
+                                [x[r], spec["W"], spec["b"], spec["bn_scale"], spec["bn_shift"], out[r], scratch,
+                                 state])
+                program.states += [] if state is None else [state]
+                stores *= spec["pool"]
             elif kind == "lstm":
                 out = np.zeros((batch, spec["T"] * spec["U"]), np.float32)
                 scratch = np.zeros((spec["T"] + 1) * 4 * spec["Up"] + 2 * spec["Up"], np.float32)
+                state = _state(stores, spec["T"] * spec["C_in"], spec["T"] * 4 * spec["Up"])
                 for r in rows:
                     program.add([_OP_LSTM, spec["T"], spec["C_in"], spec["U"], spec["Up"]],
-                                [x[r], spec["W"], spec["b"], out[r], scratch])
+                                [x[r], spec["W"], spec["b"], out[r], scratch, state])
+                program.states += [] if state is None else [state]
+                stores = 0   # its output, a whole new sequence each call, is never a moved-on one
             else:
+                stores = 0
                 final = k == len(body) - 1 and window is None
                 out = self._output if final else np.zeros((batch, _padded(spec["n_out"])), np.float32)
                 self._add_dense(program, spec, x, out)
@@ -224,14 +284,33 @@ class CompiledRunner:
 
     @staticmethod
     def _add_dense(program: _Program, spec: dict, x: np.ndarray, out: np.ndarray) -> None:
+        int8 = spec["format"] == _FORMAT_CODES["int8"]
+        # the input quantised per row, then its magnitudes
+        quantised = np.zeros(2 * _quad_padded(spec["n_in"]), np.int8) if int8 else None
         program.add([_OP_DENSE, spec["n_in"], spec["n_out"], out.shape[1], spec["act"], spec["format"], x.shape[0],
-                     x.shape[1]], [x, spec["W"], spec["b"], spec["scale"], out])
+                     x.shape[1]], [x, spec["W"], spec["b"], spec["scale"], out, quantised])
+
+    def reused(self) -> list[int]:
+        """How many calls reused each keeping op's rows so far (Conv blocks, then the first
+        LSTM layer; empty without ``reuse``)."""
+        return [int(state[:_HEADER_FLOATS].view(np.int32)[_REUSED]) for state in self._states]
 
     def run(self) -> np.ndarray:
         status = self._run()
         if status:
             raise RuntimeError(f"network kernel: op {status - 1} has an unknown code")
         return self._view
+
+
+def _state(stores: int, n_in: int, n_rows: int) -> np.ndarray | None:
+    """The state of an op that keeps its rows for ``stores`` phases of its input (None for
+    none, or more than the kernel's ``MAX_STORES``): ``network_kernel.c``'s ``StoreHeader``
+    (``stores`` first), then per store the input (``n_in`` floats) and its rows (``n_rows``)."""
+    if not 0 < stores <= _MAX_STORES:
+        return None
+    state = np.zeros(_HEADER_FLOATS + stores * (n_in + n_rows), np.float32)
+    state[:1].view(np.int32)[0] = stores
+    return state
 
 
 def _dense(layer, act: int, weights: str, large_format: bool = True) -> dict:

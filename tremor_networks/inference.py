@@ -27,7 +27,8 @@ Weights (``WEIGHT_FORMATS``): ``float32`` (exact, the default), or for the weigh
 Dense layers (``INT8_MIN_WEIGHTS`` or more; the LSTM, the Conv and small Dense layers stay
 float32) ``int8`` or ``float16``. ``int8`` with ONNX Runtime: quantised after export by its
 dynamic quantisation (one scale per output channel, the activations quantised per call);
-with ``compiled``: one scale per output unit, the activations float32. ``float16``
+with ``compiled``: one scale per output unit, the layer's input quantised per call to
+int8 (``compiled.input_levels``), the sums exact in int32 (the LSTM stays float32). ``float16``
 (``compiled`` only): half precision converted on the fly. A half or a quarter of the bytes
 to read for the memory-bound Dense layers, at an accuracy cost that
 ``benchmarks/nn_inference.py`` reports.

@@ -14,8 +14,8 @@ import torch
 
 from tremor_networks import NetworkSettings
 from tremor_networks.architectures import ScaledParts, build_network
-from tremor_networks.compiled import (FLOAT32_TOLERANCE, CompiledRunner, CompiledUnsupported, load_library,
-                                      quantised_weights)
+from tremor_networks.compiled import (FLOAT32_TOLERANCE, CompiledRunner, CompiledUnsupported, input_levels,
+                                      load_library, quantised_weights)
 
 WINDOW = {"scaling": "window", "residual": "linear", "output_activation": "linear"}
 
@@ -60,12 +60,14 @@ def _assert_close_to_torch(model, samples, channels, batch=2, portable=False):
 
 CASES = [("seq_cnn_lstm1", 200, 1, 20, {}), ("seq_cnn_lstm1", 200, 1, 20, WINDOW), ("mlp", 200, 1, 20, WINDOW),
          ("cnn1", 120, 3, 10, {}), ("cnn2", 150, 2, 12, {"activation": "relu"}), ("lstm1", 60, 2, 5, {}),
-         ("seq_cnn_lstm2", 150, 1, 20, {"activation": "leaky_relu"}), ("mlp", 50, 3, 7, {"activation": "sigmoid"})]
+         ("seq_cnn_lstm2", 150, 1, 20, {"activation": "leaky_relu"}), ("mlp", 50, 3, 7, {"activation": "sigmoid"}),
+         ("lstm1", 40, 1, 3, {"lstm_units": 20})]   # units in a block of 16 and one of 8
 
 
 @pytest.mark.parametrize("portable", [False, True], ids=["native", "portable"])
 @pytest.mark.parametrize("architecture, samples, channels, horizon, options", CASES,
-                         ids=[f"{c[0]}-{c[4].get('scaling', 'minmax')}-{c[4].get('activation', 'tanh')}" for c in CASES])
+                         ids=[f"{c[0]}-{c[4].get('scaling', 'minmax')}-{c[4].get('activation', 'tanh')}-{c[4].get('lstm_units', 32)}"
+                              for c in CASES])
 def test_float32_equals_torch(architecture, samples, channels, horizon, options, portable):
     _assert_close_to_torch(_network(architecture, samples, channels, horizon, **options), samples, channels,
                            portable=portable)
@@ -88,10 +90,13 @@ def test_the_1khz_seq_cnn_lstm1_equals_torch():
     _assert_close_to_torch(_network("seq_cnn_lstm1", 1000, 3, 100), 1000, 3, batch=1)
 
 
-@pytest.mark.parametrize("weights", ["float16", "int8"])
-def test_reduced_weights_change_the_forecast_within_their_rounding_bound(weights):
+@pytest.mark.parametrize("weights, portable", [("float16", False), ("int8", False), ("int8", True)],
+                         ids=["float16", "int8", "int8-portable"])
+def test_reduced_weights_change_the_forecast_within_their_rounding_bound(weights, portable):
     """The 15936 x 100 Dense layer of the 1 kHz Seq CNN-LSTM 1 (linear output): every
-    forecast moves by at most |W' - W| |h| (h its input, computed by torch), and does move."""
+    forecast moves by at most |W' - W| |h| + |W'| |h' - h| (h its input, computed by torch;
+    h' what the kernel multiplies: h itself, or for int8 h rounded to the step max |h| /
+    input_levels), and does move."""
     model = _network("seq_cnn_lstm1", 1000, 3, 100, output_activation="linear")
     x = _inputs(1, 1000, 3)
     with torch.no_grad():
@@ -99,12 +104,87 @@ def test_reduced_weights_change_the_forecast_within_their_rounding_bound(weights
         expected = model(torch.from_numpy(x)).numpy()[0]
     weight = model.out.weight.detach().double().numpy()
     _, _, stored = quantised_weights(weight, weights)
-    bound = np.abs(stored - weight) @ np.abs(h)
-    runner = CompiledRunner(model, 1000, 3, weights=weights)
+    input_error = np.abs(h).max() / input_levels(h.size) / 2 if weights == "int8" else 0.0
+    bound = np.abs(stored - weight) @ np.abs(h) + np.abs(stored).sum(axis=1) * input_error
+    runner = CompiledRunner(model, 1000, 3, weights=weights, portable=portable)
     runner.input[:] = x
     change = np.abs(runner.run()[0] - expected)
     assert (change <= bound + FLOAT32_TOLERANCE * (1.0 + np.abs(expected).max())).all()
     assert change.max() > 3 * FLOAT32_TOLERANCE * np.abs(expected).max()   # beyond the float32 path's own error
+
+
+def test_int8_sums_stay_inside_int32_at_the_largest_weights_and_inputs():
+    """An int8 Dense layer of 140001 inputs (past the 133,000 where 127 levels would wrap; a
+    padded quad) whose every weight and input is the largest of its format: the int32 sum is
+    127 x input_levels x 140001, over 99 % of int32's range, so a wrong level count would
+    wrap; the output equals torch's."""
+    n = 140001
+    levels = input_levels(n)
+    assert levels < 127 and 0.99 * 2**31 < 127 * levels * n < 2**31
+    model = _network("mlp", n, 1, 3, mlp_units=(8, 8))
+    with torch.no_grad():
+        model.hidden[0].weight.fill_(0.001)
+        model.hidden[0].bias.zero_()
+    x = np.full((1, n, 1), 1e-3, np.float32)
+    with torch.no_grad():
+        expected = model(torch.from_numpy(x)).numpy()
+    runner = CompiledRunner(model, n, 1, weights="int8")
+    runner.input[:] = x
+    np.testing.assert_allclose(runner.run(), expected, rtol=0, atol=FLOAT32_TOLERANCE * (1 + np.abs(expected).max()))
+
+
+@pytest.mark.parametrize("portable", [False, True], ids=["native", "portable"])
+@pytest.mark.parametrize("weights", ["float32", "int8"])
+@pytest.mark.parametrize("architecture, activation", [("mlp", "tanh"), ("seq_cnn_lstm1", "tanh"), ("cnn1", "relu")])
+def test_a_nan_input_gives_nan_as_in_torch(architecture, activation, weights, portable):
+    samples = 20001 if architecture == "mlp" else 400    # int8 where the first Dense layer is large
+    options = {"mlp_units": (8, 8)} if architecture == "mlp" else {}
+    model = _network(architecture, samples, 1, 3, activation=activation, **options)
+    runner = CompiledRunner(model, samples, 1, weights=weights, portable=portable)
+    runner.input[:] = 0.5
+    runner.input[0, 7, 0] = np.nan
+    with torch.no_grad():
+        assert np.isnan(model(torch.from_numpy(runner.input)).numpy()).all()
+    assert np.isnan(runner.run()).all()
+
+
+# with the ops that keep rows: the Conv blocks, the first LSTM layer
+STREAM_CASES = [("seq_cnn_lstm1", 200, 2, 20, {}, 2), ("seq_cnn_lstm2", 150, 1, 20, {"activation": "leaky_relu"}, 3),
+                ("cnn1", 120, 3, 10, {}, 1), ("lstm1", 60, 2, 5, {}, 1)]
+
+
+@pytest.mark.parametrize("portable", [False, True], ids=["native", "portable"])
+@pytest.mark.parametrize("architecture, samples, channels, horizon, options, keeping", STREAM_CASES,
+                         ids=[c[0] for c in STREAM_CASES])
+def test_a_stream_reuses_its_rows_and_gives_the_same_bits(architecture, samples, channels, horizon, options,
+                                                          keeping, portable):
+    """Windows of one signal moved on by one sample per call, then a jump, a window with one
+    old sample changed, and windows two samples apart: the reusing runner's forecasts equal
+    the runner without reuse to the bit (and torch within FLOAT32_TOLERANCE), and it reused
+    rows in every keeping op."""
+    model = _network(architecture, samples, channels, horizon, **options)
+    signal = _inputs(1, samples + 80, channels, seed=3)[0]
+    reusing = CompiledRunner(model, samples, channels, portable=portable)
+    plain = CompiledRunner(model, samples, channels, portable=portable, reuse=False)
+    assert plain.reused() == [] and len(reusing.reused()) == keeping
+    starts = list(range(0, 30)) + [55, 56, 57] + [58] + list(range(60, 80, 2))
+    for n, start in enumerate(starts):
+        window = signal[start:start + samples].copy()
+        if n == 33:   # one old sample changed: not a moved-on window
+            window[samples // 2] += 0.25
+        for runner in (reusing, plain):
+            runner.input[0] = window
+        got, expected = reusing.run(), plain.run()
+        assert np.array_equal(got, expected), f"window {n} (start {start})"
+    with torch.no_grad():
+        eager = model(torch.from_numpy(reusing.input)).numpy()
+    assert np.abs(got - eager).max() <= FLOAT32_TOLERANCE * (1.0 + np.abs(eager).max())
+    assert all(count >= 10 for count in reusing.reused()), reusing.reused()
+
+
+def test_reuse_is_off_for_a_batch_and_for_window_scaled_networks():
+    assert CompiledRunner(_network("seq_cnn_lstm1", 200, 1, 20), 200, 1, batch=2).reused() == []
+    assert CompiledRunner(_network("seq_cnn_lstm1", 200, 1, 20, **WINDOW), 200, 1).reused() == []
 
 
 def test_scaled_parts_for_the_online_fine_tuning_equal_torch():
