@@ -1,8 +1,9 @@
 """Why a paced step costs more than an unpaced one: the same loop's step time unpaced (steps
 back to back), paced by the master's ``Pacer`` (sleep to 1 ms before the deadline, then
-spin; also with the thread pinned to one CPU, so that no wake-up moves it to the other),
-paced by spinning through the whole period, and with a fixed idle gap after every step,
-waited by spinning or by sleeping (0.5 to 4 ms).
+spin; also with the thread pinned to one CPU, so that no wake-up moves it to the other, and
+under SCHED_FIFO), paced spinning through the whole period (``wait = "spin"``; also under
+SCHED_FIFO), and with a fixed idle gap after every step, waited by spinning or by sleeping
+(0.5 to 4 ms).
 
 If the step grew only when the master sleeps, the cause would be the sleep (the CPU's
 frequency or the scheduler after a wake-up, the timer); if it grows with the gap whether
@@ -68,10 +69,10 @@ def main(argv=None) -> int:
     sim = CoSimulation(load_scenario(args.scenario, {}))
     h = sim.h
     pinned = "paced (Pacer), the thread pinned to one CPU"
-    fifo_spin = "paced, spinning the whole period, SCHED_FIFO"
+    fifo_spin = "paced (Pacer, wait = spin), SCHED_FIFO"
     fifo_sleep = "paced (Pacer), SCHED_FIFO"
     modes = ["unpaced", "paced (Pacer: sleep, then spin the last 1 ms)", pinned, fifo_sleep,
-             "paced, spinning the whole period", fifo_spin,
+             "paced (Pacer, wait = spin: the whole period)", fifo_spin,
              *(f"gap {g * 1e3:g} ms, {how}" for g in GAPS for how in ("spin", "sleep"))]
     cpus, fifo_refused = os.sched_getaffinity(0), False
     times = {mode: [] for mode in modes}
@@ -82,12 +83,14 @@ def main(argv=None) -> int:
         gc.freeze()
         for _ in range(args.rounds):
             for mode in modes:
-                pacer = Pacer(h, RealtimeOptions()) if mode.startswith("paced (") else None
+                pacer = Pacer(h, RealtimeOptions(wait="spin" if "spin" in mode else "sleep")) \
+                    if mode.startswith("paced") else None
                 if mode == pinned:   # as RealtimeOptions(pin_cpu=...) does, without its gc.freeze
                     os.sched_setaffinity(0, {min(cpus)})
                 policy = fifo(mode in (fifo_spin, fifo_sleep))
                 fifo_refused |= policy is None and mode in (fifo_spin, fifo_sleep)
-                release = pacer.start() if pacer is not None else time.perf_counter()
+                if pacer is not None:
+                    pacer.start()
                 for _ in range(args.chunk):
                     start = time.perf_counter()
                     sim.make_step()
@@ -95,10 +98,6 @@ def main(argv=None) -> int:
                     times[mode].append(end - start)
                     if pacer is not None:
                         pacer.finish_step(start)
-                    elif mode.startswith("paced"):
-                        release += h
-                        while time.perf_counter() < release:
-                            pass
                     elif mode.startswith("gap"):
                         gap, how = mode[4:].split(" ms, ")
                         wait(float(gap) * 1e-3, how)

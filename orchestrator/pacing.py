@@ -8,7 +8,8 @@ Definitions (period ``P = h / factor``, the clock starts after initialisation an
 * **step time**: the master's work on step k (every FMU's set, doStep and get, the recording);
 * **lateness**: ``max(0, end of step k - D_k)``; a **deadline miss** is a step with lateness > 0;
 * **wake-up jitter**: for a step that finished early, how long after ``D_k`` the master
-  woke to start the next (it sleeps to 1 ms before the deadline, then spins);
+  woke to start the next (it sleeps to 1 ms before the deadline, then spins; with
+  ``wait = "spin"`` it spins all the way);
 * catch-up policy after a miss: ``skip`` (default) releases the next step at once and moves
   the schedule by the lateness (the missed time is skipped: one late step is one miss, the
   slip is reported); ``run-late`` keeps ``R_k = R_0 + k P`` and runs late steps back to back
@@ -28,6 +29,7 @@ import numpy as np
 from cosim_common.settings import integer_problem
 
 CATCH_UP_POLICIES = ("skip", "run-late")
+WAIT_POLICIES = ("sleep", "spin")
 SPIN = 0.001  # s: sleep until this long before a deadline, then spin
 
 DEFINITIONS = {
@@ -42,13 +44,18 @@ DEFINITIONS = {
 
 @dataclass(frozen=True)
 class RealtimeOptions:
-    """How to pace: ``factor`` times real time (> 0), a catch-up policy, and optionally the
-    master's thread pinned to one CPU and run under SCHED_FIFO at ``priority`` (1..99)."""
+    """How to pace: ``factor`` times real time (> 0), a catch-up policy, optionally the
+    master's thread pinned to one CPU and run under SCHED_FIFO at ``priority`` (1..99), and
+    how to wait for the next release: ``"sleep"`` (to 1 ms before it, then spin) or
+    ``"spin"`` (busy-wait the whole time: one CPU at 100 %, but nothing else runs on it
+    between steps and evicts what the step needs from its caches, which made a paced step
+    1.2-1.6x the unpaced one here, ``benchmarks/paced_step.py``)."""
 
     factor: float = 1.0
     catch_up: str = "skip"
     pin_cpu: int | None = None
     priority: int | None = None
+    wait: str = "sleep"
 
     def validate(self) -> list[str]:
         problems = []
@@ -57,6 +64,8 @@ class RealtimeOptions:
             problems.append(f"realtime factor must be a finite number > 0, got {self.factor!r}")
         if self.catch_up not in CATCH_UP_POLICIES:
             problems.append(f"catch_up must be one of {', '.join(CATCH_UP_POLICIES)}, got {self.catch_up!r}")
+        if self.wait not in WAIT_POLICIES:
+            problems.append(f"wait must be one of {', '.join(WAIT_POLICIES)}, got {self.wait!r}")
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
         if self.pin_cpu is not None and self.pin_cpu not in cpus:
             problems.append(f"pin_cpu must be one of the CPUs this process may use {cpus}, got {self.pin_cpu!r}")
@@ -141,6 +150,8 @@ class Pacer:
             self._froze = True
             self.setup.append(f"garbage collector: the {gc.get_freeze_count()} objects of the set-up "
                               "frozen (gc.freeze), collections during the run scan only what it makes")
+        if o.wait == "spin":
+            self.setup.append("the master waits for each release by spinning (one CPU busy throughout)")
         if o.pin_cpu is not None:
             self._saved_affinity = os.sched_getaffinity(0)
             os.sched_setaffinity(0, {o.pin_cpu})
@@ -185,7 +196,7 @@ class Pacer:
                 self.release = deadline
             return
         self.lateness.append(0.0)
-        if -late > SPIN + 0.001:
+        if -late > SPIN + 0.001 and self.options.wait == "sleep":
             time.sleep(-late - SPIN)
         now = time.perf_counter()
         while now < deadline:

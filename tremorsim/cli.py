@@ -99,10 +99,11 @@ def cmd_run(args) -> int:
         swaps[instance] = fmu
     realtime = None
     if args.realtime is not None:
-        realtime = RealtimeOptions(args.realtime, args.catch_up, args.pin_cpu, args.rt_priority)
+        realtime = RealtimeOptions(args.realtime, args.catch_up, args.pin_cpu, args.rt_priority,
+                                   args.wait or "sleep")
         realtime.validate_or_raise()
-    elif args.pin_cpu is not None or args.rt_priority is not None:
-        raise ValueError("--pin-cpu and --rt-priority apply to a paced run: add --realtime")
+    elif args.pin_cpu is not None or args.rt_priority is not None or args.wait is not None:
+        raise ValueError("--pin-cpu, --rt-priority and --wait apply to a paced run: add --realtime")
     scenario = load_scenario(args.scenario, overrides, swaps, args.drop_missing)
     for warning in scenario.warnings:
         print(f"tremorsim run: warning: {warning}", file=sys.stderr)
@@ -420,6 +421,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--rt-priority", type=int, metavar="P",
                    help="with --realtime: run the master's thread under SCHED_FIFO priority P (1-99) where "
                    "the OS allows (said in the log otherwise)")
+    p.add_argument("--wait", choices=("sleep", "spin"),
+                   help="with --realtime: between steps sleep (to 1 ms before the next, then spin; default) "
+                   "or spin throughout (one CPU busy; the step's caches stay warm)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (plant.hand_preset=p95_male) or a key (seed=3); repeatable")
     p.add_argument("--swap", action="append", default=[], metavar="INSTANCE=FMU",

@@ -166,10 +166,12 @@ def test_realtime_pacing_keeps_the_schedule_and_leaves_the_results_alone(tmp_pat
         assert 0 < overloaded.lateness["max"] <= loop, catch_up
 
     assert main(["run", str(pd_loop(stop_time=0.1)), "--out", str(tmp_path / "q"), "--realtime", "4",
-                 "--quiet", "--catch-up", "run-late"]) == 0
+                 "--quiet", "--catch-up", "run-late", "--wait", "spin"]) == 0
     out = capsys.readouterr().out
     assert "real time x4 (catch-up: run-late)" in out and "lateness (end of step - its deadline" in out
-    assert "wake-up jitter" in out and "step time" in out
+    assert "wake-up jitter" in out and "step time" in out and "waits for each release by spinning" in out
+    assert main(["run", str(pd_loop(stop_time=0.1)), "--wait", "spin"]) == 2   # not paced: refused
+    assert "apply to a paced run: add --realtime" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("factor", ["0", "-2", "nan"])

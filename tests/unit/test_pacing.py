@@ -22,10 +22,10 @@ class ScriptedClock:
         self.now += seconds
 
 
-def paced(monkeypatch, policy, works_ms, period_ms=5.0):
+def paced(monkeypatch, policy, works_ms, period_ms=5.0, wait="sleep"):
     clock = ScriptedClock()
     monkeypatch.setattr(pacing, "time", clock)
-    pacer = Pacer(period_ms * MS, RealtimeOptions(1.0, policy))
+    pacer = Pacer(period_ms * MS, RealtimeOptions(1.0, policy, wait=wait))
     pacer.start()
     starts = []
     for work in works_ms:
@@ -64,12 +64,23 @@ def test_step_time_and_wake_up_jitter_are_measured_per_step(monkeypatch):
     assert starts == pytest.approx([0, 5 * MS, 10 * MS, 15 * MS], abs=1e-6)
 
 
+def test_spinning_keeps_the_same_schedule_without_sleeping(monkeypatch):
+    slept = []
+    monkeypatch.setattr(ScriptedClock, "sleep", lambda self, seconds: slept.append(seconds))
+    report, starts = paced(monkeypatch, "skip", [1, 2, 3, 4], wait="spin")
+    assert not slept
+    assert report.deadline_misses == 0
+    assert starts == pytest.approx([0, 5 * MS, 10 * MS, 15 * MS], abs=1e-6)
+    assert 0.0 <= report.wakeup_jitter["max"] < 1e-6
+
+
 @pytest.mark.parametrize("options, words", [
     (RealtimeOptions(0.0), "realtime factor must be a finite number > 0, got 0.0"),
     (RealtimeOptions(-2.0), "got -2.0"),
     (RealtimeOptions(1.0, "catch-up"), "catch_up must be one of skip, run-late"),
     (RealtimeOptions(1.0, priority=0), "priority must be an integer in [1, 99]"),
     (RealtimeOptions(1.0, pin_cpu=4096), "pin_cpu must be one of the CPUs"),
+    (RealtimeOptions(1.0, wait="yield"), "wait must be one of sleep, spin, got 'yield'"),
 ])
 def test_bad_options_are_refused_naming_the_field(options, words):
     with pytest.raises(ValueError, match=words.replace("[", r"\[").replace("]", r"\]")):
