@@ -42,8 +42,8 @@ closes a loop whose gain is about k times the filter's per-sample gain (0.8 by d
 out of the band: a hand 0.42 times the mannequin's inertia (k = 2.4) ran away at 76 Hz, and
 with the direct drive's lag a 1.25 times heavier one at 24.5 Hz. A second-order Butterworth
 low-pass of the output (``tremor_lowpass``, 16 Hz in the measured loop) removes that loop's
-gain and keeps the band, ``tremor_output_delay`` late at the band's centre (the predictor
-is told that age).
+gain and keeps the band, ``tremor_output_delay`` late on average over the band (the
+predictor is told that age).
 
 The input gain (``input_gain_adaptation``): the low-pass cuts that loop's gain out of the
 band; the gain removes its cause. With ``gamma`` in the model the command's own effect is
@@ -80,6 +80,7 @@ from wrist_model.wrist_kinematics import WRIST_KINEMATICS
 _SENSORS = SensorSettings()
 # the input gain is held within these (1): a hand a tenth to ten times the model's inertia
 INPUT_GAIN_RANGE = (0.1, 10.0)
+TREMOR_DELAY_POINTS = 61  # frequencies over the tremor band that ``tremor_output_delay`` averages
 
 
 @dataclass
@@ -222,20 +223,20 @@ class EstimatorSettings:
 
     @property
     def tremor_output_delay(self) -> float:
-        """How late the tremor output is at the band's centre (s): the low-pass's group
-        delay there, 0 without one."""
+        """How late the tremor output is in the tremor band (s): the low-pass's group delay
+        averaged over [``tremor_f_low``, ``tremor_f_high``] (``TREMOR_DELAY_POINTS`` evenly
+        spaced frequencies), 0 without one. For ``H = B / A`` in ``z^-1`` the group delay
+        is ``Re(sum k b_k z^-k / B) - Re(sum k a_k z^-k / A)`` samples."""
         coefficients = self.tremor_lowpass_coefficients()
         if coefficients is None:
             return 0.0
         b, a = coefficients
-        w = 2.0 * math.pi * 0.5 * (self.tremor_f_low + self.tremor_f_high) * self.sample_time
-        dw = 1e-6
-
-        def phase(omega):
-            z = np.exp(-1j * omega * np.arange(3))
-            return np.angle(np.dot(b, z) / np.dot(a, z))
-
-        return float(-(phase(w + dw) - phase(w - dw)) / (2 * dw) * self.sample_time)
+        omega = 2.0 * math.pi * self.sample_time * np.linspace(self.tremor_f_low, self.tremor_f_high,
+                                                               TREMOR_DELAY_POINTS)
+        powers = np.exp(-1j * np.outer(omega, np.arange(3)))   # z^-k on the unit circle
+        k = np.arange(3)
+        samples = (powers @ (k * b) / (powers @ b)).real - (powers @ (k * a) / (powers @ a)).real
+        return float(samples.mean() * self.sample_time)
 
     @property
     def resonator_frequencies(self) -> np.ndarray:

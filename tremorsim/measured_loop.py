@@ -10,7 +10,7 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   and the tremor-band torque ``tau_tremor_est_*`` to the predictor (assumption A5 dropped:
   nothing measures a tremor torque), low-passed at ``TREMOR_LOWPASS`` so that a hand heavier
   or lighter than the model does not close a fast loop through the forecast, and told to
-  the predictor as ``estimate_age()`` old;
+  the predictor as ``estimate_age`` old (an override of the low-pass sets that age too);
 * the command reaches the plant through an ``Actuator`` (preset ``direct_drive`` unless
   told otherwise); the estimator is told the command, not the applied torque, and models
   the actuator as a first-order lag (``actuator_time_constant``) of its nominal data;
@@ -54,9 +54,11 @@ MEASURED_SCENARIOS = (
 ESTIMATE_AGE = 0.005  # s
 # the low-pass on the estimator's tremor output (``state_estimator.estimator``: it cuts the loop
 # a wrong hand inertia closes through the forecast; measured: the light and heavy hands ran
-# away without it) and the predictor's age for it: ESTIMATE_AGE plus the low-pass's delay at
-# the band's centre, to the nearest sample
+# away without it); the predictor is told ``estimate_age`` for it
 TREMOR_LOWPASS = 16.0  # Hz
+# the estimator fields that decide how late its tremor output is (``estimate_age``): an
+# override of one of them sets the age of the predictor the estimator feeds (``linked_overrides``)
+AGE_FIELDS = ("tremor_lowpass", "tremor_f_low", "tremor_f_high")
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 # the drive's friction compensation knows its Coulomb friction only nominally: this share of
 # the preset's (20 % under it, as drives are tuned so that a lower real friction does not
@@ -104,13 +106,17 @@ def actuator_overrides(preset: str, bandwidth: float | None = None) -> dict:
             "estimator.actuator_time_constant": actuator_time_constant(preset)}
 
 
-def estimate_age(sample_time: float = SAMPLE_TIME) -> float:
-    """The age (s) the predictor is told for the estimated tremor: ``ESTIMATE_AGE`` plus the
-    ``TREMOR_LOWPASS`` low-pass's delay at the band's centre, to the nearest sample."""
+def estimate_age(estimator: dict | None = None) -> float:
+    """The age (s) the predictor is told for the estimated tremor of a StateEstimator with
+    the parameters ``estimator`` (None: the measured scenarios' own, ``TREMOR_LOWPASS``):
+    ``ESTIMATE_AGE`` plus its low-pass's group delay over the tremor band
+    (``EstimatorSettings.tremor_output_delay``), to the nearest sample (the network
+    predictor forecasts whole samples ahead)."""
     from state_estimator.estimator import EstimatorSettings
 
-    delay = EstimatorSettings(sample_time=sample_time, tremor_lowpass=TREMOR_LOWPASS).tremor_output_delay
-    return round(ESTIMATE_AGE + round(delay / sample_time) * sample_time, 9)
+    given = {"tremor_lowpass": TREMOR_LOWPASS} if estimator is None else estimator
+    settings = EstimatorSettings(sample_time=SAMPLE_TIME, **{k: v for k, v in given.items() if k in AGE_FIELDS})
+    return round(ESTIMATE_AGE + round(settings.tremor_output_delay / SAMPLE_TIME) * SAMPLE_TIME, 9)
 
 
 def _instance(definition: dict, fmu: str) -> str | None:
@@ -161,7 +167,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
             connections.append({"from": "estimator.ref_*", "to": f"{controller}.ref_*"})
         elif target == predictor and c["to"].startswith(f"{predictor}.tau_tremor_obs_"):
             connections.append({"from": "estimator.tau_tremor_est_*", "to": c["to"]})
-            fmus[predictor].setdefault("parameters", {})["tremor_delay"] = estimate_age()
+            fmus[predictor].setdefault("parameters", {})["tremor_delay"] = estimate_age(fmus["estimator"]["parameters"])
         else:
             connections.append(c)
     connections += [{"from": f"{plant}.*", "to": "sensors.*"},
@@ -184,21 +190,43 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
 
 
 def linked_overrides(definition: dict, overrides: dict) -> dict:
-    """``overrides`` plus, for each override of a controller's ``NOMINAL_MODEL_FIELDS``, the same
-    value for every StateEstimator instance whose outputs feed that controller (its field
-    not overridden itself): one nominal model for both, set by one name."""
+    """``overrides`` plus what follows from them, each unless overridden itself:
+
+    * for each override of a controller's ``NOMINAL_MODEL_FIELDS``, the same value for every
+      StateEstimator instance whose outputs feed that controller: one nominal model for
+      both, set by one name;
+    * for each override of a StateEstimator's ``AGE_FIELDS`` (its tremor low-pass or band), the ``tremor_delay`` of every predictor it feeds: ``estimate_age`` of
+      the estimator's parameters with the overrides."""
     fmus = definition.get("fmus", {})
+    connections = [c for c in definition.get("connections", []) if isinstance(c, dict)]
     estimators = [name for name, entry in fmus.items() if isinstance(entry, dict) and entry.get("fmu") == "StateEstimator"]
+
+    def fed_by(source: str) -> set[str]:
+        return {str(c.get("to", "")).split(".", 1)[0] for c in connections
+                if str(c.get("from", "")).split(".", 1)[0] == source}
+
     linked = dict(overrides)
     for key, value in overrides.items():
         instance, _, field = key.partition(".")
         if field not in NOMINAL_MODEL_FIELDS:
             continue
         for estimator in estimators:
-            feeds = any(isinstance(c, dict) and str(c.get("from", "")).split(".", 1)[0] == estimator
-                        and str(c.get("to", "")).split(".", 1)[0] == instance for c in definition.get("connections", []))
-            if feeds:
+            if instance in fed_by(estimator):
                 linked.setdefault(f"{estimator}.{field}", value)
+    for estimator in estimators:
+        changed = {key.partition(".")[2]: value for key, value in overrides.items()
+                   if key.partition(".")[0] == estimator and key.partition(".")[2] in AGE_FIELDS}
+        if not changed:
+            continue
+        predictors = [name for name in fed_by(estimator)
+                      if isinstance(fmus.get(name), dict) and fmus[name].get("fmu") == "TremorPredictor"]
+        if predictors:
+            try:
+                age = estimate_age({**fmus[estimator].get("parameters", {}), **changed})
+            except (TypeError, ValueError):
+                continue   # an invalid value: the estimator's own check names it when the run starts
+            for predictor in predictors:
+                linked.setdefault(f"{predictor}.tremor_delay", age)
     return linked
 
 

@@ -111,6 +111,39 @@ def test_an_override_of_the_controllers_model_reaches_the_estimator_that_feeds_i
         "controller.nominal_preset": "cad"}
 
 
+def test_the_predictor_is_told_the_age_of_the_low_passed_estimate_and_follows_an_override_of_it():
+    """The age is one sample plus the low-pass's group delay over the tremor band, to the
+    nearest sample, here from scipy.signal's design and group delay (independent of ours)."""
+    import numpy as np
+    from scipy.signal import butter, group_delay
+
+    from tremorsim.measured_loop import estimate_age, linked_overrides
+    from tremorsim.run import load_scenario
+
+    def expected(cutoff, f_low=2.0, f_high=8.0):
+        if not cutoff:
+            return 0.005
+        delay = group_delay(butter(2, cutoff, fs=200.0), w=np.linspace(f_low, f_high, 61), fs=200.0)[1].mean()
+        return 0.005 + round(delay) * 0.005
+
+    assert estimate_age() == pytest.approx(expected(16.0)) == pytest.approx(0.02)
+    for cutoff in (0.0, 10.0, 12.0, 30.0):
+        assert estimate_age({"tremor_lowpass": cutoff}) == pytest.approx(expected(cutoff))
+    assert estimate_age({"tremor_lowpass": 12.0, "tremor_f_low": 6.0, "tremor_f_high": 8.0}) == pytest.approx(
+        expected(12.0, 6.0, 8.0))
+    measured = load_definition("measured_posture_tremor_mpc_bmflc")
+    assert linked_overrides(measured, {"estimator.tremor_lowpass": 12.0}) == {
+        "estimator.tremor_lowpass": 12.0, "predictor.tremor_delay": pytest.approx(expected(12.0))}
+    # the predictor's own value, when given, stays; without a predictor nothing is added
+    both = {"estimator.tremor_lowpass": 0.0, "predictor.tremor_delay": 0.01}
+    assert linked_overrides(measured, both) == both
+    assert linked_overrides(load_definition("measured_mpc_tracking"), {"estimator.tremor_lowpass": 12.0}) == {
+        "estimator.tremor_lowpass": 12.0}
+    scenario = load_scenario("measured_posture_tremor_mpc_bmflc", {"estimator.tremor_lowpass": 12.0})
+    predictor = next(i for i in scenario.instances if i.name == "predictor")
+    assert predictor.parameters["tremor_delay"] == pytest.approx(expected(12.0)) and scenario.warnings == ()
+
+
 def test_a_loaded_measured_scenario_has_one_nominal_model_and_warns_when_told_two():
     from tremorsim.run import load_scenario
 

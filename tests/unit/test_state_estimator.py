@@ -225,7 +225,7 @@ def test_the_wrist_of_the_nominal_model_is_the_estimators_own_setting():
 
 def test_tremor_lowpass_is_scipys_butterworth_and_its_delay_is_the_group_delay():
     """The tremor output's low-pass against scipy.signal (an independent design and filter):
-    coefficients, the filtered sequence and the group delay at the band's centre (5 Hz)."""
+    coefficients, the filtered sequence and the group delay averaged over the band (2-8 Hz)."""
     from scipy.signal import butter, group_delay, lfilter
 
     settings = EstimatorSettings(tremor_lowpass=12.0)
@@ -236,8 +236,12 @@ def test_tremor_lowpass_is_scipys_butterworth_and_its_delay_is_the_group_delay()
     x = np.random.default_rng(3).normal(size=(300, 2))
     filtered = np.array([estimator._tremor_output(row) for row in x])
     assert_allclose(filtered, lfilter(b, a, x, axis=0), rtol=0, atol=1e-12)
-    assert settings.tremor_output_delay == pytest.approx(group_delay((b, a), w=[5.0], fs=200.0)[1][0] * 0.005,
-                                                         rel=1e-6)
+    band = np.linspace(settings.tremor_f_low, settings.tremor_f_high, 61)
+    assert settings.tremor_output_delay == pytest.approx(group_delay((b, a), w=band, fs=200.0)[1].mean() * 0.005,
+                                                         rel=1e-9)
+    narrow = EstimatorSettings(tremor_lowpass=12.0, tremor_f_low=4.0, tremor_f_high=5.0)
+    assert narrow.tremor_output_delay == pytest.approx(
+        group_delay((b, a), w=np.linspace(4.0, 5.0, 61), fs=200.0)[1].mean() * 0.005, rel=1e-9)
     assert EstimatorSettings().tremor_output_delay == 0.0
     assert any(p.startswith("tremor_lowpass") for p in EstimatorSettings(tremor_lowpass=6.0).validate())
 
