@@ -58,10 +58,10 @@ check: a silent or constant command cannot tell ``gamma u`` from ``b``; while th
 ``u_slow`` about its running mean (``excitation_window``) stays below
 ``excitation_threshold``, ``gamma`` is frozen (no random walk, a zero gain row in the
 update, the Joseph form keeps the covariance right). Measured (README, measured loop): a
-heavy hand that ran away with tremor on both axes stays stable; on a matched hand the
-gain drifts (to 0.6 in 10 s with tremor: the input path's unmodelled dynamics and the
-counter-tremor command map onto it) and tracking is up to a third worse, so the measured
-scenarios leave it off."""
+heavy hand that ran away with tremor on both axes tracks over 10 s; on a matched hand the
+gain drifts (0.37 / 0.29 after 10 s holding a posture with tremor: where the counter-torque
+cancels the forecast, gain times command and the bank's tremor explain the same motion),
+and the 20 s studies are worse on every hand, so the measured scenarios leave it off."""
 from __future__ import annotations
 
 import math
