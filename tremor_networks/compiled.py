@@ -57,7 +57,8 @@ _OP_INTS = _OP_POINTERS = 8
 _OP_WINDOW, _OP_CONV, _OP_LSTM, _OP_DENSE, _OP_COMBINE = 1, 2, 3, 4, 5
 _FORMAT_CODES = {"float32": 0, "float16": 1, "int8": 2}
 _INT32_MAX, _INT8_MAX = 2**31 - 1, 127
-_MAX_STORES, _HEADER_FLOATS, _REUSED = 4, 16, 14   # network_kernel.c's MAX_STORES, StoreHeader and its reused
+_MAX_STORES, _HEADER_FLOATS, _REUSED = 4, 16, 14
+_ALIGNMENT = 64   # bytes, a cache line: where every buffer of the kernel starts   # network_kernel.c's MAX_STORES, StoreHeader and its reused
 _CHUNKS = (64, 32, 16, 8)       # outputs per pass of the kernel, largest first (network_kernel.c)
 
 
@@ -86,6 +87,27 @@ def _padded(n: int) -> int:
     return -(-n // 8) * 8
 
 
+def _zeros(shape, dtype=np.float32) -> np.ndarray:
+    """Zeros starting on a cache line (``_ALIGNMENT``): numpy's 16-byte alignment lets every
+    other 32-byte load of the kernel straddle two lines (measured: the 1 kHz LSTM 220 against
+    170 us, depending on where its weights happened to land)."""
+    dtype = np.dtype(dtype)
+    size = int(np.prod(shape)) * dtype.itemsize
+    raw = np.zeros(size + _ALIGNMENT, np.uint8)
+    start = -raw.ctypes.data % _ALIGNMENT
+    return raw[start:start + size].view(dtype).reshape(shape)
+
+
+def _aligned(array: np.ndarray) -> np.ndarray:
+    """``array`` as a C-contiguous array starting on a cache line (a copy where it does not)."""
+    array = np.ascontiguousarray(array)
+    if array.ctypes.data % _ALIGNMENT == 0:
+        return array
+    out = _zeros(array.shape, array.dtype)
+    out[...] = array
+    return out
+
+
 def _chunk_widths(n_pad: int) -> list[int]:
     """The widths of the kernel's chunks over ``n_pad`` (a multiple of 8) outputs, in order:
     as many of 64 as fit, then at most one each of 32, 16, 8."""
@@ -109,7 +131,7 @@ def pack_columns(weight_t: np.ndarray, dtype) -> np.ndarray:
     kernel reads it: for each chunk of 64, 32, 16, 8 columns (largest first), its (n_in, width)
     block row-major."""
     blocks = _column_blocks(np.asarray(weight_t, np.float64), np.float64, weight_t.shape[0])
-    return np.ascontiguousarray(np.concatenate([block.ravel() for block in blocks]).astype(dtype))
+    return _aligned(np.concatenate([block.ravel() for block in blocks]).astype(dtype))
 
 
 def pack_quads(weight_t: np.ndarray) -> np.ndarray:
@@ -117,8 +139,8 @@ def pack_quads(weight_t: np.ndarray) -> np.ndarray:
     to a multiple of 4, zero columns to a multiple of 8, and each chunk of columns (as
     ``pack_columns``) stored [quad of inputs][column][4]."""
     blocks = _column_blocks(weight_t, np.int8, _quad_padded(weight_t.shape[0]))
-    return np.ascontiguousarray(np.concatenate([block.reshape(-1, 4, block.shape[1]).transpose(0, 2, 1).ravel()
-                                                for block in blocks]))
+    return _aligned(np.concatenate([block.reshape(-1, 4, block.shape[1]).transpose(0, 2, 1).ravel()
+                                    for block in blocks]))
 
 
 def _quad_padded(n: int) -> int:
@@ -133,7 +155,8 @@ def input_levels(n_in: int) -> int:
 
 
 def _vector(values, n: int, fill: float = 0.0) -> np.ndarray:
-    out = np.full(_padded(n), fill, dtype=np.float32)
+    out = _zeros(_padded(n))
+    out[:] = fill
     out[:len(values)] = values
     return out
 
@@ -214,8 +237,8 @@ class CompiledRunner:
         self.vectorised = bool(self._library.network_kernel_simd())
         self._layers = _layers(model.eval(), input_samples, n_inputs, weights)
         width = self._layers["outputs"]
-        self.input = np.zeros((batch, input_samples, n_inputs), np.float32)
-        self._output = np.zeros((batch, _padded(width)), np.float32)
+        self.input = _zeros((batch, input_samples, n_inputs))
+        self._output = _zeros((batch, _padded(width)))
         self._view = self._output[:, :width]
         program = _Program()
         self._build(program, batch, reuse and batch == 1 and self._layers["window"] is None)
@@ -237,15 +260,15 @@ class CompiledRunner:
         x = self.input.reshape(batch, -1)
         window = layers["window"]
         if window is not None:
-            z, ms = np.zeros_like(x), np.zeros((batch, 2), np.float32)
+            z, ms = _zeros(x.shape), _zeros((batch, 2))
             for r in rows:
                 program.add([_OP_WINDOW, x.shape[1]], [x[r], z[r], ms[r]])
             x = z
         body = layers["body"]
         for k, (kind, spec) in enumerate(body):
             if kind == "conv":
-                out = np.zeros((batch, spec["T_out"] * spec["C_out"]), np.float32)
-                scratch = np.zeros(spec["T_out"] * spec["pool"] * spec["C_pad"], np.float32)
+                out = _zeros((batch, spec["T_out"] * spec["C_out"]))
+                scratch = _zeros(spec["T_out"] * spec["pool"] * spec["C_pad"])
                 state = _state(stores, spec["T_in"] * spec["C_in"], spec["T_out"] * spec["pool"] * spec["C_pad"])
                 for r in rows:
                     program.add([_OP_CONV, spec["T_in"], spec["C_in"], spec["C_out"], spec["C_pad"], spec["K"],
@@ -255,8 +278,8 @@ class CompiledRunner:
                 program.states += [] if state is None else [state]
                 stores *= spec["pool"]
             elif kind == "lstm":
-                out = np.zeros((batch, spec["T"] * spec["U"]), np.float32)
-                scratch = np.zeros((spec["T"] + 1) * 4 * spec["Up"] + 2 * spec["Up"], np.float32)
+                out = _zeros((batch, spec["T"] * spec["U"]))
+                scratch = _zeros((spec["T"] + 1) * 4 * spec["Up"] + 2 * spec["Up"])
                 state = _state(stores, spec["T"] * spec["C_in"], spec["T"] * 4 * spec["Up"])
                 for r in rows:
                     program.add([_OP_LSTM, spec["T"], spec["C_in"], spec["U"], spec["Up"]],
@@ -266,13 +289,13 @@ class CompiledRunner:
             else:
                 stores = 0
                 final = k == len(body) - 1 and window is None
-                out = self._output if final else np.zeros((batch, _padded(spec["n_out"])), np.float32)
+                out = self._output if final else _zeros((batch, _padded(spec["n_out"])))
                 self._add_dense(program, spec, x, out)
             x = out
         if window is not None:
             base = None
             if window["linear"] is not None:
-                base = np.zeros((batch, _padded(window["horizon"])), np.float32)
+                base = _zeros((batch, _padded(window["horizon"])))
                 self._add_dense(program, window["linear"], z, base)
             for r in rows:
                 b = None if base is None else base[r]
@@ -286,7 +309,7 @@ class CompiledRunner:
     def _add_dense(program: _Program, spec: dict, x: np.ndarray, out: np.ndarray) -> None:
         int8 = spec["format"] == _FORMAT_CODES["int8"]
         # the input quantised per row, then its magnitudes
-        quantised = np.zeros(2 * _quad_padded(spec["n_in"]), np.int8) if int8 else None
+        quantised = _zeros(2 * _quad_padded(spec["n_in"]), np.int8) if int8 else None
         program.add([_OP_DENSE, spec["n_in"], spec["n_out"], out.shape[1], spec["act"], spec["format"], x.shape[0],
                      x.shape[1]], [x, spec["W"], spec["b"], spec["scale"], out, quantised])
 
@@ -308,7 +331,7 @@ def _state(stores: int, n_in: int, n_rows: int) -> np.ndarray | None:
     (``stores`` first), then per store the input (``n_in`` floats) and its rows (``n_rows``)."""
     if not 0 < stores <= _MAX_STORES:
         return None
-    state = np.zeros(_HEADER_FLOATS + stores * (n_in + n_rows), np.float32)
+    state = _zeros(_HEADER_FLOATS + stores * (n_in + n_rows))
     state[:1].view(np.int32)[0] = stores
     return state
 
@@ -374,15 +397,15 @@ def _lstm_layers(lstm, samples: int, channels: int) -> tuple[list, int]:
         w_ih, w_hh = _float(getattr(lstm, f"weight_ih_l{layer}")), _float(getattr(lstm, f"weight_hh_l{layer}"))
         bias = _float(getattr(lstm, f"bias_ih_l{layer}")) + _float(getattr(lstm, f"bias_hh_l{layer}"))
         packed_t = np.zeros((channels + up, 4 * up))   # rows [x_t; h], columns gates i, f, g, o each padded
-        b = np.zeros(4 * up, np.float32)
+        b = _zeros(4 * up)
         for gate in range(4):
             rows = slice(gate * units, (gate + 1) * units)
             columns = slice(gate * up, gate * up + units)
             packed_t[:channels, columns] = w_ih[rows].T
             packed_t[channels:channels + units, columns] = w_hh[rows].T
             b[columns] = bias[rows]
-        packed = np.concatenate([pack_columns(packed_t[:channels], np.float32),
-                                 pack_columns(packed_t[channels:], np.float32)])
+        packed = _aligned(np.concatenate([pack_columns(packed_t[:channels], np.float32),
+                                          pack_columns(packed_t[channels:], np.float32)]))
         ops.append(("lstm", {"T": samples, "C_in": channels, "U": units, "Up": up, "W": packed, "b": b}))
         channels = units
     return ops, channels

@@ -187,6 +187,17 @@ def test_reuse_is_off_for_a_batch_and_for_window_scaled_networks():
     assert CompiledRunner(_network("seq_cnn_lstm1", 200, 1, 20, **WINDOW), 200, 1).reused() == []
 
 
+def test_every_buffer_of_the_program_starts_on_a_cache_line():
+    """Weights, inputs, outputs, scratch and states: 32-byte loads then never straddle two
+    64-byte lines (the 1 kHz LSTM ran 30 % slower where numpy's 16-byte alignment left its
+    weights)."""
+    for weights in ("float32", "int8"):
+        runner = CompiledRunner(_network("seq_cnn_lstm1", 1000, 3, 100), 1000, 3, weights=weights)
+        addresses = [int(a) for a in runner._pointers.ravel() if a]
+        assert addresses and all(a % 64 == 0 for a in addresses)
+        assert runner.input.ctypes.data % 64 == 0
+
+
 def test_scaled_parts_for_the_online_fine_tuning_equal_torch():
     model = ScaledParts(_network("mlp", 200, 1, 20, **WINDOW))
     runner = _assert_close_to_torch(model, 200, 1)
