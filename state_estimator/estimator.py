@@ -366,7 +366,7 @@ class WristStateEstimator:
 
     # --- the model over one step ------------------------------------------------------
     def input_gain(self) -> np.ndarray:
-        """The input gain [RUD, FE] the model applies to command and tremor (1 without adaptation)."""
+        """The input gain [RUD, FE] the model applies to the command (1 without adaptation)."""
         return np.ones(2) if self.gain_index is None else self.filter.z[self.gain_index]
 
     def _wrist_drive(self, u):

@@ -57,8 +57,8 @@ _OP_INTS = _OP_POINTERS = 8
 _OP_WINDOW, _OP_CONV, _OP_LSTM, _OP_DENSE, _OP_COMBINE = 1, 2, 3, 4, 5
 _FORMAT_CODES = {"float32": 0, "float16": 1, "int8": 2}
 _INT32_MAX, _INT8_MAX = 2**31 - 1, 127
-_MAX_STORES, _HEADER_FLOATS, _REUSED = 4, 16, 14
-_ALIGNMENT = 64   # bytes, a cache line: where every buffer of the kernel starts   # network_kernel.c's MAX_STORES, StoreHeader and its reused
+_MAX_STORES, _HEADER_FLOATS, _REUSED = 4, 16, 14   # network_kernel.c's MAX_STORES, StoreHeader and its reused
+_ALIGNMENT = 64   # bytes, a cache line: where every buffer of the kernel starts
 _CHUNKS = (64, 32, 16, 8)       # outputs per pass of the kernel, largest first (network_kernel.c)
 
 
