@@ -6,7 +6,9 @@ mean and RMS, inside the network: the forecast scales with the input, so no ampl
 memorised) and ``residual='linear'`` (the network corrects a linear predictor fitted by
 least squares on the training windows before the first epoch). The loss is the MSE in
 scaled units, ``((forecast - truth) / s)^2`` with ``s`` the window's RMS, so every window
-weighs the same whatever its amplitude.
+weighs the same whatever its amplitude; ``gamma1``/``gamma2`` add eq. 2.11's difference terms on
+that scaled error (``tremor_networks.losses``), and ``rate_fan_in`` slows wide Dense layers as
+``tremor_networks.training`` does (both off by default, as the shipped forecasters were trained).
 
 Augmentation, drawn per window and epoch: a time stretch by ``stretch`` (x0.85..x1.15:
 resampling the series shifts every frequency by that factor, filling the gaps between the
@@ -45,6 +47,11 @@ class CorpusTrainSettings:
     windows_per_epoch: int = setting(16384, "", "training windows drawn per epoch, [64, 10**8]")
     max_epochs: int = setting(60, "", "most epochs, [1, 100000]")
     patience: int = setting(6, "", "epochs without a lower validation loss before stopping, [1, 1000]")
+    rate_fan_in: int = setting(0, "", "a Dense layer with more inputs than this learns at learning_rate x "
+                               "rate_fan_in / inputs (tremor_networks.training.adam_groups); 0: one rate, as the "
+                               "shipped forecasters were trained, [0, 10**7]")
+    gamma1: float = setting(0.0, "1", "weight of the first-difference loss (eq. 2.9) in scaled units, [0, 1000]")
+    gamma2: float = setting(0.0, "1", "weight of the second-difference loss (eq. 2.10) in scaled units, [0, 1000]")
     max_minutes: float = setting(20.0, "min", "wall-time budget of the epochs, (0, 10000]")
     validation_stride: int = setting(7, "", "samples between validation windows, [1, 1000]")
     stretch: float = setting(0.15, "1", "largest relative time stretch of the augmentation, [0, 0.5]")
@@ -59,7 +66,12 @@ class CorpusTrainSettings:
         p = ProblemList()
         p.check_integers(self, (("input_samples", 8, 10_000), ("horizon", 1, 1000), ("batch_size", 1, 65_536),
                                 ("windows_per_epoch", 64, 10**8), ("max_epochs", 1, 100_000),
-                                ("patience", 1, 1000), ("validation_stride", 1, 1000), ("seed", 0, 2**32 - 1)))
+                                ("patience", 1, 1000), ("validation_stride", 1, 1000), ("seed", 0, 2**32 - 1),
+                                ("rate_fan_in", 0, 10**7)))
+        p.check_range("gamma1", self.gamma1, 0.0, 1000.0, "(-)")
+        p.check_range("gamma2", self.gamma2, 0.0, 1000.0, "(-)")
+        if (self.gamma1 or self.gamma2) and isinstance(self.horizon, int) and self.horizon < 3:
+            p.append(f"gamma1/gamma2 need a horizon of >= 3 samples (eq. 2.9, 2.10), got {self.horizon}")
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
         p.check_range("linear_learning_rate", self.linear_learning_rate, 0.0, 1.0, "(-)")
         p.check_range("max_minutes", self.max_minutes, 0.0, 10_000.0, "min", low_open=True)
@@ -114,12 +126,16 @@ def window_scale(x: np.ndarray) -> np.ndarray:
     return np.sqrt(((x - m) ** 2).mean(axis=1, keepdims=True) + SCALE_FLOOR**2)
 
 
-def scaled_loss(model, x, y, s):
-    """MSE in scaled units of ``model(x)`` against ``y`` (tensors; ``s`` (n, 1))."""
-    return (((model(x[:, :, None]) - y) / s) ** 2).mean()
+def scaled_loss(model, x, y, s, gamma1: float = 0.0, gamma2: float = 0.0):
+    """The loss of eq. 2.11 (MSE, plus the difference terms when weighted) in scaled units of
+    ``model(x)`` against ``y`` (tensors; ``s`` (n, 1))."""
+    from tremor_networks.losses import error_loss
+
+    return error_loss((model(x[:, :, None]) - y) / s, gamma1, gamma2)[0]
 
 
-def scaled_validation_loss(model, x: np.ndarray, y: np.ndarray, batch: int = 2048) -> float:
+def scaled_validation_loss(model, x: np.ndarray, y: np.ndarray, batch: int = 2048, gamma1: float = 0.0,
+                           gamma2: float = 0.0) -> float:
     import torch
 
     model.eval()
@@ -128,7 +144,7 @@ def scaled_validation_loss(model, x: np.ndarray, y: np.ndarray, batch: int = 204
         for start in range(0, x.shape[0], batch):
             xb, yb = torch.from_numpy(x[start:start + batch]), torch.from_numpy(y[start:start + batch])
             sb = torch.from_numpy(window_scale(x[start:start + batch]))
-            total += float(scaled_loss(model, xb, yb, sb)) * xb.shape[0]
+            total += float(scaled_loss(model, xb, yb, sb, gamma1, gamma2)) * xb.shape[0]
     return total / x.shape[0]
 
 
@@ -141,6 +157,7 @@ def train_on_corpus(corpus, network: NetworkSettings, settings: CorpusTrainSetti
     from tremor_networks.architectures import build_network, fit_linear_predictor, parameter_counts
     from tremor_networks.checkpoint import Checkpoint
     from tremor_networks.inference import set_one_thread
+    from tremor_networks.training import adam_groups
 
     settings = settings or CorpusTrainSettings()
     problems = ProblemList([*network.validate(), *settings.validate()])
@@ -164,15 +181,15 @@ def train_on_corpus(corpus, network: NetworkSettings, settings: CorpusTrainSetti
         fx, fy = train.gather(picks)
         linear_mse = fit_linear_predictor(model, fx[:, :n_in], fy[:, n_in:], settings.ridge)
         log(f"linear predictor fitted on {picks.size} windows: scaled MSE {linear_mse:.4g}")
-    groups = [{"params": [p for n, p in model.named_parameters() if p.requires_grad and not n.startswith("linear.")],
-               "lr": settings.learning_rate}]
+    groups = adam_groups(model.body, settings.learning_rate, settings.rate_fan_in)   # the network, not the linear
     if model.linear is not None and settings.linear_learning_rate > 0:
         groups.append({"params": list(model.linear.parameters()), "lr": settings.linear_learning_rate})
     elif model.linear is not None:
         model.linear.requires_grad_(False)
     optimiser = torch.optim.Adam(groups)
 
-    best = scaled_validation_loss(model, vx, vy)
+    gammas = (settings.gamma1, settings.gamma2)
+    best = scaled_validation_loss(model, vx, vy, 2048, *gammas)
     log(f"epoch 0: validation loss {best:.4g} (the linear predictor alone)")
     history = [{"epoch": 0, "train_loss": float("nan"), "validation_loss": best, "seconds": 0.0}]
     best_state, best_epoch, waited, stopped = copy.deepcopy(model.state_dict()), 0, 0, "max_epochs"
@@ -195,13 +212,13 @@ def train_on_corpus(corpus, network: NetworkSettings, settings: CorpusTrainSetti
                                                                                     dtype=np.float32)
             xt, yt = torch.from_numpy(np.ascontiguousarray(xin, np.float32)), torch.from_numpy(
                 np.ascontiguousarray(y[:, n_in:], np.float32))
-            loss = scaled_loss(model, xt, yt, torch.from_numpy(window_scale(xin).astype(np.float32)))
+            loss = scaled_loss(model, xt, yt, torch.from_numpy(window_scale(xin).astype(np.float32)), *gammas)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             optimiser.step()
             running += float(loss.detach())
-        validation_loss = scaled_validation_loss(model, vx, vy)
+        validation_loss = scaled_validation_loss(model, vx, vy, 2048, *gammas)
         if not np.isfinite(validation_loss):
             raise ValueError(f"training diverged in epoch {epoch} (validation loss {validation_loss}); "
                              f"try a learning rate below {settings.learning_rate:g}")

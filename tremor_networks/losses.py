@@ -12,7 +12,12 @@ import torch
 def total_loss(guess: torch.Tensor, truth: torch.Tensor, gamma1: float = 0.0, gamma2: float = 0.0):
     """``(total, mse)`` for ``(batch, horizon)`` tensors; the difference terms are computed
     only when their weight is non-zero (plain MSE costs nothing extra)."""
-    error = guess - truth
+    return error_loss(guess - truth, gamma1, gamma2)
+
+
+def error_loss(error: torch.Tensor, gamma1: float = 0.0, gamma2: float = 0.0):
+    """``(total, mse)`` of eq. 2.11 for a ``(batch, horizon)`` forecast error (in whatever
+    unit the caller scaled it to)."""
     mse = torch.mean(error**2)
     total = mse
     # differences of the error = differences of the truth minus those of the forecast

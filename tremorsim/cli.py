@@ -295,15 +295,26 @@ examples:
   tremorsim nn study emg-ablation --subjects S1 S4 --epochs 20
   tremorsim nn study table2.4 --scheduler tcp://10.0.0.5:8786   on an existing Dask cluster
   tremorsim nn study bmflc-baseline --stride 10                 seconds, no training
-output: OUT/STUDY/table.md, table.csv, study.json (wall times), cells/*.json (one per cell, with its wall time)"""
+  tremorsim nn study table2.1 --corpus --epochs 3 --windows-per-epoch 4096 --stride 10
+                                                                on the corpus (200 Hz), split by subject
+output: OUT/STUDY/table.md, table.csv, study.json (wall times), cells/*.json (one per cell, with its wall time);
+  on the corpus also series.md (every series), cells/*.pt (each cell's network) and OUT/corpus/*.npz"""
 
 
 
 def cmd_nn_study(args) -> int:
-    from tremorsim.nn_studies import StudySettings, check_records, run_study, study_cells
+    from tremorsim.nn_studies import CORPUS_RATE_HZ, StudySettings, check_records, run_study, study_cells
 
+    rate = args.rate if args.rate is not None else CORPUS_RATE_HZ if args.corpus else 1000.0
+    corpus = None
+    if args.corpus:
+        from tremor_networks.corpus import CorpusSettings
+
+        corpus = CorpusSettings(rate_hz=rate, seed=args.corpus_seed, train_subjects=args.train_subjects,
+                                replay=not args.no_replay)
     settings = StudySettings(data_dir=args.data, subjects=tuple(args.subjects or ()),
-                             architectures=tuple(args.architectures or ()), rate_hz=args.rate,
+                             architectures=tuple(args.architectures or ()), rate_hz=rate, corpus=corpus,
+                             residual=args.residual, windows_per_epoch=args.windows_per_epoch,
                              stride=args.stride, max_epochs=args.epochs, patience=args.patience, seed=args.seed,
                              learning_rate=args.lr, rate_fan_in=args.rate_fan_in,
                              output_activation=args.output_activation,
@@ -344,8 +355,10 @@ def _add_nn_study_parser(nn_sub) -> None:
                    help="table2.1, emg-ablation: architectures (default: all eight; seq_cnn_lstm1 mlp)")
     p.add_argument("--data", default="data/synthetic", help="folder of the records (default data/synthetic)")
     p.add_argument("--epochs", type=positive(int), default=100, help="epoch cap per training (default 100)")
-    p.add_argument("--stride", type=positive(int), default=1, help="samples between windows (default 1)")
-    p.add_argument("--rate", type=positive(float), default=1000.0, help="processing rate in Hz (default 1000)")
+    p.add_argument("--stride", type=positive(int), default=1,
+                   help="samples between windows (default 1; on the corpus: between validation windows and "
+                   "forecast origins)")
+    p.add_argument("--rate", type=positive(float), help="processing rate in Hz (default 1000; 200 on the corpus)")
     p.add_argument("--patience", type=positive(int), default=7, help="early-stopping patience (default 7)")
     p.add_argument("--lr", type=positive(float), default=1e-3,
                    help="Adam learning rate of every cell but table2.4's own (default 0.001)")
@@ -358,6 +371,19 @@ def _add_nn_study_parser(nn_sub) -> None:
                    "networks collapse under it at --rate-fan-in 0)")
     p.add_argument("--bn-momentum", type=float, default=0.9,
                    help="BatchNorm momentum, Keras's convention (default 0.9; the listings' 0.99 needs long runs)")
+    corpus = p.add_argument_group("on the corpus (tremor_networks.corpus: many subjects, split by subject)")
+    corpus.add_argument("--corpus", action="store_true",
+                        help="train every cell on the generated corpus and score it per held-out subject and "
+                        "tremor family beside hold and BMFLC (not emg-ablation, bmflc-baseline)")
+    corpus.add_argument("--windows-per-epoch", type=positive(int), default=16384,
+                        help="training windows drawn per epoch (default 16384)")
+    corpus.add_argument("--residual", choices=("linear", "none"), default="linear",
+                        help="linear: the network corrects a least-squares linear predictor (default); none: alone")
+    corpus.add_argument("--train-subjects", type=positive(int), default=48,
+                        help="drawn training subjects (default 48)")
+    corpus.add_argument("--no-replay", action="store_true",
+                        help="leave out the replayed family (no hand simulations)")
+    corpus.add_argument("--corpus-seed", type=int, default=0, help="seed of the corpus (default 0)")
     p.add_argument("--out", default="runs/nn_studies", help="studies folder (default runs/nn_studies)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=positive(int), default=2,

@@ -121,10 +121,11 @@ def tune_bmflc(windows: list, sample_time: float, step: int):
 
 
 def evaluate_corpus(model, input_samples: int, corpus, splits=("test", "heldout"), stride: int = 5,
-                    tuned_bmflc: dict | None = None, steps=(1, 20)) -> dict:
+                    tuned_bmflc: dict | None = None, steps=(1, 20), history: int = HISTORY) -> dict:
     """Per series of ``splits``: R^2 and RMSE at ``steps`` of the network, its linear
     predictor, hold, the thesis's BMFLC and each BMFLC of ``tuned_bmflc`` (step k -> the
-    settings tuned for it), on the same origins."""
+    settings tuned for it), on the same origins (after ``history`` samples, at least the
+    network's ``input_samples``)."""
     from predictor_fmu.bmflc import BmflcSettings
 
     rate = corpus.settings.rate_hz
@@ -134,7 +135,7 @@ def evaluate_corpus(model, input_samples: int, corpus, splits=("test", "heldout"
     rows = []
     for split in splits:
         for series in corpus.of(split):
-            w = origin_windows(series, horizon, stride)
+            w = origin_windows(series, horizon, stride, history)
             guesses = {"network": network_forecasts(model, w.history, input_samples)[:, :horizon]}
             linear = linear_forecasts(model, w.history, input_samples)
             if linear is not None:

@@ -28,6 +28,22 @@ angle is band-passed (zero mean), so BMFLC runs on it in radians: on the scaled 
 The thesis's ridge S = 50 I was tuned for suppression in the loop and shrinks the forecast
 amplitude; a second row picks S from ``BMFLC_REG_GRID`` by the RMSE on the validation part
 (as the networks' early stopping uses it), then scores the test part.
+
+On the corpus (``StudySettings.corpus``, ``tremorsim nn study ... --corpus``): every cell
+trains once on the generated corpus of ``tremor_networks.corpus`` (FE tremor torque at the
+loop's 200 Hz, many drawn subjects of both tremor types, harmonic and multi-component series,
+replayed records; split by subject, early stopping on the validation subjects) with
+``tremor_networks.corpus_training`` (window scaling; by default a correction to a linear
+predictor), and is scored by ``tremorsim.nn_corpus.evaluate_corpus`` on every series of the
+held-out subjects (S4, S5, drawn test subjects, the loop's harmonic tremor) and of the
+held-out tremor families (amplitudes outside the training range, off-grid and drifting
+components), beside its linear predictor, hold and BMFLC (the thesis's, and tuned on the
+validation series for each step) on the very same forecast origins, every ``stride``
+samples. Scores: R^2 per series one step and ``horizon`` steps ahead, against the clean
+torque; a row of a table is the mean over its series (``table.md``), ``series.md`` lists
+every series. The corpus is built once per study into ``<out>/corpus/`` and reused. The
+corpus carries no EMG, so the EMG ablation has no corpus form, and the BMFLC baseline is a
+column of every corpus cell.
 """
 from __future__ import annotations
 
@@ -60,6 +76,17 @@ BMFLC_REG_GRID = (10.0, 1.0, 0.1, 0.01, 0.001)
 # the longest cells are submitted first, so that no long one is left running alone at the end
 WINDOWS_PER_SECOND = {"mlp": 2300, "cnn1": 1150, "lstm1": 640, "seq_cnn_lstm1": 740, "y_cnn_lstm1": 380,
                       "cnn2": 670, "seq_cnn_lstm2": 540, "y_cnn_lstm2": 210}
+CORPUS_RATE_HZ = 200.0     # corpus studies run at the loop's rate (the BMFLC baselines' samples are its own)
+CORPUS_STEPS_LABEL = ("1", "H")
+# (evaluate_corpus's name, the column's); "BMFLC tuned" is the BMFLC tuned for the step scored
+CORPUS_PREDICTORS = (("network", "network"), ("linear predictor", "linear"), ("hold", "hold"),
+                     ("thesis BMFLC", "BMFLC"), ("BMFLC tuned", "BMFLC tuned"))
+CORPUS_TABLE_NOTE = ("on the corpus at 200 Hz: R2 per series one step (5 ms) and H steps (the horizon; 100 ms unless "
+                     "the row says) ahead, mean over the row's series; BMFLC: the thesis's settings, and tuned on the "
+                     "validation series for each step")
+CORPUS_GROUPS = {"S4-physiological": "S4", "S5-physiological": "S5", "S4-replay": "S4 replayed",
+                 "S5-replay": "S5 replayed", "harmonic-loop": "harmonic (loop)",
+                 "three-component-drift": "three components", "drifting-frequencies": "drifting frequencies"}
 METRICS = ("rmse", "r2", "pearson")
 METRIC_HEADERS = ("RMSE", "R-Squared", "PC")
 
@@ -84,6 +111,12 @@ class StudySettings:
                                      "listings' tanh: the convolutional networks collapse under it at rate_fan_in 0)")
     batchnorm_momentum: float = setting(0.9, "1", "BatchNorm momentum (Keras's convention), [0, 1): 0.9 settles "
                                         "the moving statistics in short runs; the listings' 0.99 needs long ones")
+    corpus: object = setting(None, "", "None: each cell trains and tests on one subject's record (the thesis); a "
+                             "tremor_networks.corpus.CorpusSettings: each cell trains on that generated corpus, split "
+                             "by subject, and is scored per held-out subject and family (module docstring)")
+    residual: str = setting("linear", "", "corpus cells: the network corrects a linear predictor (linear) or "
+                            "forecasts alone (none)")
+    windows_per_epoch: int = setting(16384, "", "corpus cells: training windows drawn per epoch, [64, 10**8]")
 
     def validate(self) -> list[str]:
         p = ProblemList()
@@ -104,6 +137,22 @@ class StudySettings:
         p.check_range("learning_rate", self.learning_rate, 0.0, 1.0, "(-)", low_open=True)
         p.check_integers(self, (("rate_fan_in", 0, 10**7), ("stride", 1, 1000), ("max_epochs", 1, 100_000),
                                 ("patience", 1, 1000), ("batch_size", 1, 65_536), ("seed", 0, 2**32 - 1)))
+        if self.corpus is not None:
+            from tremor_networks.corpus import CorpusSettings
+            from tremor_networks.settings import RESIDUALS
+
+            if not isinstance(self.corpus, CorpusSettings):
+                p.append(f"corpus must be None or a CorpusSettings, got {type(self.corpus).__name__}")
+            else:
+                p.extend(f"corpus.{problem}" for problem in self.corpus.validate())
+                if self.corpus.rate_hz != self.rate_hz:
+                    p.append(f"corpus.rate_hz ({self.corpus.rate_hz:g} Hz) must be the study's rate_hz "
+                             f"({self.rate_hz:g} Hz)")
+            if self.rate_hz != CORPUS_RATE_HZ:
+                p.append(f"corpus studies run at the loop's {CORPUS_RATE_HZ:g} Hz (the corpus's baselines are tuned "
+                         f"in its samples), got rate_hz {self.rate_hz:g}")
+            p.check_choice("residual", self.residual, RESIDUALS)
+            p.check_integer("windows_per_epoch", self.windows_per_epoch, 64, 10**8)
         return p
 
 
@@ -113,6 +162,17 @@ def _network_cell(s: StudySettings, subject: str, architecture: str = "seq_cnn_l
                   gamma2: float = 0.0) -> dict:
     input_samples = input_samples or int(round(s.rate_hz))                # 1 s
     horizon_samples = horizon_samples or int(round(0.1 * s.rate_hz))      # 100 ms
+    if s.corpus is not None:
+        if inputs != EMG_AND_FE:
+            raise SettingsError(["the corpus holds the FE tremor torque only, no EMG: the EMG ablation has no "
+                                 "corpus form (run it on the records, without --corpus)"], "study")
+        return {"kind": "corpus", "subject": subject, "corpus": asdict(s.corpus), "rate_hz": s.rate_hz,
+                "input_samples": input_samples, "horizon_samples": horizon_samples, "stride": s.stride,
+                "architecture": architecture, "activation": activation, "residual": s.residual,
+                "learning_rate": learning_rate or s.learning_rate, "rate_fan_in": s.rate_fan_in, "gamma1": gamma1,
+                "gamma2": gamma2, "max_epochs": s.max_epochs, "patience": s.patience, "batch_size": s.batch_size,
+                "windows_per_epoch": s.windows_per_epoch, "seed": s.seed,
+                "batchnorm_momentum": s.batchnorm_momentum}
     return {"kind": "network", "record": str(Path(s.data_dir) / f"{subject}.csv"), "subject": subject,
             "rate_hz": s.rate_hz, "input_samples": input_samples, "horizon_samples": horizon_samples,
             "stride": s.stride, "inputs": list(inputs), "architecture": architecture, "activation": activation,
@@ -149,6 +209,7 @@ class StudySpec:
     row_of: object           # cell -> tuple of row labels (as row_headers)
     per_subject: bool
     default_subjects: tuple = SUBJECTS
+    corpus_title: str = ""   # the title on the corpus, where it differs
 
 
 def _table_2_2_cells(s, subjects):
@@ -162,7 +223,8 @@ STUDIES = {
         "Table 2.1: architectures across subjects (EMG + FE angle, 1 s in, 100 ms ahead)",
         lambda s, subjects: [_network_cell(s, subj, arch) for subj in subjects
                              for arch in s.architectures or ARCHITECTURES],
-        ("Model",), lambda c: (DISPLAY_NAMES[c["architecture"]],), per_subject=True),
+        ("Model",), lambda c: (DISPLAY_NAMES[c["architecture"]],), per_subject=True,
+        corpus_title="Table 2.1: architectures on the corpus (FE tremor torque, 1 s in, 100 ms ahead)"),
     "table2.2": StudySpec(
         "Table 2.2: input and prediction horizon (Seq CNN-LSTM 1, samples)", _table_2_2_cells,
         ("Input", "Prediction"), lambda c: (str(c["input_samples"]), str(c["horizon_samples"])),
@@ -203,12 +265,20 @@ def study_cells(name: str, settings: StudySettings) -> list[dict]:
         raise SettingsError([f"study must be one of {', '.join(STUDIES)}, got {name!r}"], "study")
     ProblemList(settings.validate()).raise_if_any("study settings")
     spec = STUDIES[name]
+    if settings.corpus is not None:
+        if name == "bmflc-baseline":
+            raise SettingsError(["on the corpus, hold and BMFLC (the thesis's and the tuned) are columns of every "
+                                 "cell's table: bmflc-baseline has no corpus form"], "study")
+        if settings.subjects:
+            raise SettingsError([f"a corpus study trains on the corpus's subjects: subjects must be empty, got "
+                                 f"{settings.subjects!r}"], "study")
+        return spec.cells(settings, ("corpus",))
     return spec.cells(settings, settings.subjects or spec.default_subjects)
 
 
 def check_records(cells: list) -> list:
     """``cells``, after checking that every record they read exists (all missing named)."""
-    missing = sorted({c["record"] for c in cells if not Path(c["record"]).is_file()})
+    missing = sorted({c["record"] for c in cells if "record" in c and not Path(c["record"]).is_file()})
     if missing:
         raise FileNotFoundError(f"no such record(s): {', '.join(missing)} (write the synthetic subjects with: "
                                 "tremorsim data synth)")
@@ -289,18 +359,78 @@ def _bmflc_scores(cell: dict) -> dict:
     return {**{k: test[k] for k in (*METRICS, "windows")}, "bmflc_reg": reg}
 
 
-def run_cell(cell: dict) -> dict:
+def corpus_path(out: Path, corpus: dict) -> Path:
+    """Where a study folder ``out`` keeps the corpus of settings ``corpus`` (a dict)."""
+    digest = hashlib.sha256(json.dumps(corpus, sort_keys=True).encode()).hexdigest()[:10]
+    return Path(out) / "corpus" / f"corpus_{digest}.npz"
+
+
+def ensure_corpus(out: Path, corpus: dict, log=print) -> Path:
+    """The corpus file of settings ``corpus`` under ``out``, built first if it is missing."""
+    from tremor_networks.corpus import CorpusSettings, build_corpus
+
+    path = corpus_path(out, corpus)
+    if not path.is_file():
+        started = time.perf_counter()
+        partial = path.with_name(path.stem + ".partial.npz")
+        build_corpus(CorpusSettings(**corpus)).save(partial)
+        partial.replace(path)
+        log(f"corpus built in {time.perf_counter() - started:.0f} s: {path}")
+    return path
+
+
+def _corpus_scores(cell: dict, corpus_file: Path, checkpoint_file: Path) -> dict:
+    from tremor_networks.checkpoint import save_checkpoint
+    from tremor_networks.corpus import TremorCorpus
+    from tremor_networks.corpus_training import CorpusTrainSettings, train_on_corpus
+    from tremor_networks.settings import NetworkSettings
+    from tremorsim.nn_corpus import HISTORY, evaluate_corpus, origin_windows, tune_bmflc
+
+    corpus = TremorCorpus.load(corpus_file)
+    if asdict(corpus.settings) != cell["corpus"]:
+        raise ValueError(f"{corpus_file} holds another corpus than the cell's ({asdict(corpus.settings)})")
+    network = NetworkSettings(architecture=cell["architecture"], activation=cell["activation"],
+                              output_activation="linear", batchnorm_momentum=cell["batchnorm_momentum"],
+                              scaling="window", residual=cell["residual"])
+    n_in, horizon, stride = cell["input_samples"], cell["horizon_samples"], cell["stride"]
+    training = CorpusTrainSettings(
+        input_samples=n_in, horizon=horizon, learning_rate=cell["learning_rate"], batch_size=cell["batch_size"],
+        windows_per_epoch=cell["windows_per_epoch"], max_epochs=cell["max_epochs"], patience=cell["patience"],
+        max_minutes=10_000.0, validation_stride=stride, rate_fan_in=cell["rate_fan_in"], gamma1=cell["gamma1"],
+        gamma2=cell["gamma2"], seed=cell["seed"])
+    result = train_on_corpus(corpus, network, training, progress=False, log=lambda *a, **k: None)
+    steps = tuple(sorted({1, horizon}))
+    history = max(HISTORY, n_in)
+    validation = [origin_windows(s, horizon, stride, history) for s in corpus.of("validation")]
+    tuned = {k: tune_bmflc(validation, 1.0 / corpus.settings.rate_hz, k) for k in steps}
+    scores = evaluate_corpus(result.model, n_in, corpus, stride=stride, steps=steps, history=history,
+                             tuned_bmflc={k: b for k, (b, _) in tuned.items()})
+    checkpoint = result.checkpoint
+    checkpoint.metrics = {"corpus": scores}
+    save_checkpoint(checkpoint_file, checkpoint)
+    training_record = checkpoint.training
+    return {"series": scores["rows"], "predictors": scores["predictors"], "steps": list(steps),
+            "epochs_run": training_record["epochs_run"], "best_epoch": result.best_epoch, "stopped": result.stopped,
+            "parameters": training_record["parameters"]["total"], "linear_fit_mse": result.linear_fit_mse,
+            "train_seconds": sum(h["seconds"] for h in result.history),
+            "tuned_bmflc": {str(k): {"settings": asdict(b), "validation_r2": r2} for k, (b, r2) in tuned.items()},
+            "checkpoint": str(checkpoint_file)}
+
+
+def run_cell(cell: dict, corpus_file=None, checkpoint_file=None) -> dict:
     """Compute one cell (on whichever process runs it: one torch thread); its scores,
-    wall time (s) and where it ran."""
+    wall time (s) and where it ran. A corpus cell reads ``corpus_file`` and saves its
+    trained network to ``checkpoint_file``."""
     import os
     import socket
 
     started = time.perf_counter()
-    if cell["kind"] == "network":
+    if cell["kind"] in ("network", "corpus"):
         import torch
 
         torch.set_num_threads(1)   # one core per cell: Dask's workers are the parallelism
-        scores = _network_scores(cell)
+        scores = (_network_scores(cell) if cell["kind"] == "network"
+                  else _corpus_scores(cell, Path(corpus_file), Path(checkpoint_file)))
     else:
         scores = _bmflc_scores(cell)
     return {"cell": cell, "scores": scores, "wall_s": time.perf_counter() - started,
@@ -310,7 +440,7 @@ def run_cell(cell: dict) -> dict:
 
 def expected_cost(cell: dict) -> float:
     """Relative cost of a cell (only its order among the others matters)."""
-    if cell["kind"] != "network":
+    if cell["kind"] == "bmflc":
         return 0.0
     return cell["input_samples"] / WINDOWS_PER_SECOND[cell["architecture"]]
 
@@ -352,6 +482,8 @@ def table_rows(name: str, results: list) -> tuple[list[str], list[list]]:
     """Header and rows of study ``name``'s table (module docstring): labels, then RMSE,
     R-Squared, PC, the cells' mean wall time (s) and the cell count."""
     spec = STUDIES[name]
+    if results and results[0]["cell"].get("kind") == "corpus":
+        return corpus_table_rows(name, results)
     groups: dict[tuple, list] = {}
     for r in results:
         groups.setdefault(spec.row_of(r["cell"]), []).append(r)
@@ -369,23 +501,98 @@ def table_rows(name: str, results: list) -> tuple[list[str], list[list]]:
     return ["Subject", *header], rows
 
 
-def format_markdown(name: str, header: list, rows: list) -> str:
-    def text(v):
-        return f"{v:.3f}" if isinstance(v, float) else str(v)
+def series_group(row: dict) -> str:
+    """The row of a corpus table that a series (a row of ``evaluate_corpus``) belongs to."""
+    name = row["series"]
+    if name in CORPUS_GROUPS:
+        return CORPUS_GROUPS[name]
+    if row["split"] == "test":
+        return "drawn test subjects"
+    for scale in ("x0.25", "x4"):
+        if name.endswith(f"amplitude-{scale}"):
+            return f"amplitude {scale}"
+    return row["family"]
 
-    lines = [f"**{STUDIES[name].title}**", "", "| " + " | ".join(header) + " |",
-             "|" + "|".join("---" for _ in header) + "|"]
+
+def _score_key(predictor: str, step: int) -> str:
+    """The key of ``predictor``'s R^2 ``step`` samples ahead in a row of ``evaluate_corpus``."""
+    return f"BMFLC tuned@{step} R2@{step}" if predictor == "BMFLC tuned" else f"{predictor} R2@{step}"
+
+
+def _mean_score(members: list, key: str):
+    values = [m[key] for m in members if key in m]
+    return float(np.mean(values)) if values else None
+
+
+def corpus_table_rows(name: str, results: list) -> tuple[list[str], list[list]]:
+    """Header and rows of a corpus study's table: per cell (the study's labels), the mean
+    R^2 over each group of series (``series_group``; only the two summaries "held-out
+    subjects" and "held-out families" unless the study is per subject) of each predictor
+    one step and the horizon's last step H ahead; then the cell's wall time (s)."""
+    spec = STUDIES[name]
+    header = [*spec.row_headers, "Series", "n", *(f"{label} R2@{k}" for k in CORPUS_STEPS_LABEL
+                                                   for _, label in CORPUS_PREDICTORS), "cell wall s"]
+    rows = []
+    for r in results:
+        series, horizon = r["scores"]["series"], r["cell"]["horizon_samples"]
+        groups: dict[str, list] = {}
+        if spec.per_subject:
+            for row in series:
+                groups.setdefault(series_group(row), []).append(row)
+        groups["held-out subjects"] = [row for row in series if row["split"] == "test"]
+        groups["held-out families"] = [row for row in series if row["split"] == "heldout"]
+        for group, members in groups.items():
+            rows.append([*spec.row_of(r["cell"]), group, len(members),
+                         *(_mean_score(members, _score_key(p, k)) for k in (1, horizon) for p, _ in CORPUS_PREDICTORS),
+                         r["wall_s"]])
+    return header, rows
+
+
+def corpus_series_markdown(name: str, results: list) -> str:
+    """Every series of every cell of a corpus study: R^2 of every predictor at both steps."""
+    spec = STUDIES[name]
+    header = [*spec.row_headers, "Series", "split", "RMS N.m",
+              *(f"{label} R2@{k}" for k in CORPUS_STEPS_LABEL for _, label in CORPUS_PREDICTORS)]
+    rows = []
+    for r in results:
+        horizon = r["cell"]["horizon_samples"]
+        for row in r["scores"]["series"]:
+            rows.append([*spec.row_of(r["cell"]), row["series"], row["split"], f"{row['tremor_rms_Nm']:.3g}",
+                         *(row.get(_score_key(p, k)) for k in (1, horizon) for p, _ in CORPUS_PREDICTORS)])
+    return format_markdown(name, header, rows, "every series; R2 one step (5 ms) and H steps ahead")
+
+
+def format_markdown(name: str, header: list, rows: list, note: str = "") -> str:
+    def text(v):
+        return "-" if v is None else f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    spec = STUDIES[name]
+    title = f"**{spec.corpus_title if note and spec.corpus_title else spec.title}**" + (f" ({note})" if note else "")
+    lines = [title, "", "| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(text(v) for v in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def _cell_summary(result: dict) -> str:
+    scores = result["scores"]
+    if "rmse" in scores:
+        return f"RMSE {scores['rmse']:.3f}"
+    horizon = result["cell"]["horizon_samples"]
+    test = [row for row in scores["series"] if row["split"] == "test"]
+    return (f"network R2 on the held-out subjects {_mean_score(test, 'network R2@1'):.3f} (1 step), "
+            f"{_mean_score(test, f'network R2@{horizon}'):.3f} ({horizon} steps)")
 
 
 def _write_tables(name: str, study_dir: Path, results: list) -> tuple[str, Path, Path]:
     import csv
 
     header, rows = table_rows(name, results)
-    markdown = format_markdown(name, header, rows)
+    corpus = results[0]["cell"].get("kind") == "corpus"
+    markdown = format_markdown(name, header, rows, CORPUS_TABLE_NOTE if corpus else "")
     table_md, table_csv = study_dir / "table.md", study_dir / "table.csv"
     table_md.write_text(markdown)
+    if corpus:
+        (study_dir / "series.md").write_text(corpus_series_markdown(name, results))
     with table_csv.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(header)
@@ -421,7 +628,13 @@ def run_study(name: str, settings: StudySettings, out: Path, client=None, progre
     if todo:
         from dask.distributed import as_completed
 
-        futures = {client.submit(run_cell, cell, key=f"{name}-{cell_id(cell)}", pure=False): cell
+        def arguments(cell):
+            if cell["kind"] != "corpus":
+                return ()
+            return (str(ensure_corpus(out, cell["corpus"], log).resolve()),
+                    str((study_dir / "cells" / f"{cell_id(cell)}.pt").resolve()))
+
+        futures = {client.submit(run_cell, cell, *arguments(cell), key=f"{name}-{cell_id(cell)}", pure=False): cell
                    for cell in sorted(todo, key=expected_cost, reverse=True)}
         bar = tqdm(as_completed(futures), total=len(futures), desc=name, unit="cell", disable=not progress,
                    dynamic_ncols=True)
@@ -436,7 +649,7 @@ def run_study(name: str, settings: StudySettings, out: Path, client=None, progre
             done[cell_id(cell)] = result
             bar.set_postfix_str(f"{cell_id(cell)} {result['wall_s']:.0f} s")
             if not progress:
-                log(f"  {cell_id(cell)}: RMSE {result['scores']['rmse']:.3f}, {result['wall_s']:.1f} s")
+                log(f"  {cell_id(cell)}: {_cell_summary(result)}, {result['wall_s']:.1f} s")
     results = [done[cell_id(c)] for c in cells if cell_id(c) in done]
     wall = time.perf_counter() - started
     markdown, table_md, table_csv = _write_tables(name, study_dir, results) if results else ("", None, None)

@@ -12,6 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cosim_common.settings import SettingsError
+from tremor_networks.corpus import CorpusSettings
 from tremorsim.nn_studies import (STUDIES, StudySettings, bmflc_window_forecasts, cell_id, run_study,
                                      study_cells, table_rows)
 
@@ -139,3 +140,82 @@ def test_study_command_refuses_missing_records_before_starting_a_cluster(tmp_pat
     captured = capsys.readouterr()
     assert f"no such record(s): {tmp_path / 'S1.csv'}, {tmp_path / 'S9.csv'}" in captured.err
     assert "Dask" not in captured.out
+
+
+# --- on the corpus ---------------------------------------------------------------------
+
+TINY_CORPUS = CorpusSettings(duration_s=6.0, train_subjects=2, validation_subjects=1, test_subjects=1,
+                             harmonic_series=0, multi_series=0, replay=False, seed=3)
+
+
+def tiny_corpus_study(**changes) -> StudySettings:
+    """The tiny corpus at 200 Hz (1 s in, 100 ms = 20 samples ahead), one epoch of 256
+    windows, forecast origins every 50 samples."""
+    return replace(StudySettings(rate_hz=200.0, corpus=TINY_CORPUS, architectures=("mlp",), max_epochs=1,
+                                 windows_per_epoch=256, stride=50, batch_size=32), **changes)
+
+
+@pytest.fixture(scope="module")
+def corpus_run(client, tmp_path_factory):
+    out = tmp_path_factory.mktemp("corpus_studies")
+    return out, run_study("table2.1", tiny_corpus_study(), out, client, progress=False, log=lambda *_: None)
+
+
+def test_corpus_study_table_matches_its_saved_network_scored_independently(corpus_run):
+    """The S4 row of the table against the saved checkpoint run by ONNX Runtime on windows
+    cut by hand from the saved corpus, R^2 computed here, and hold the same way."""
+    from tremor_networks.checkpoint import load_checkpoint
+    from tremor_networks.corpus import TremorCorpus
+    from tremor_networks.inference import OnnxRuntimeRunner
+
+    out, result = corpus_run
+    assert (result.computed, result.reused) == (1, 0)
+    [cell] = result.results
+    [corpus_file] = (out / "corpus").glob("*.npz")
+    series = next(s for s in TremorCorpus.load(corpus_file).series if s.name == "S4-physiological")
+    checkpoint = load_checkpoint(cell["scores"]["checkpoint"])
+    n_in, horizon, history, stride = 200, 20, 400, 50     # 1 s, 100 ms; the evaluation's history and stride
+    origins = np.arange(history, series.clean.size - horizon + 1, stride)
+    runner = OnnxRuntimeRunner(checkpoint.build_model(), n_in, 1, batch=origins.size)
+    runner.input[:, :, 0] = np.stack([series.observed[p - n_in:p] for p in origins])
+    network = runner.run()
+    truth = np.stack([series.clean[p:p + horizon] for p in origins])
+    hold = np.repeat(series.observed[origins - 1][:, None], horizon, axis=1)
+
+    def r2(guess, step):   # about the series' mean (nn_corpus.step_scores's convention)
+        t, g = truth[:, step - 1].astype(float), guess[:, step - 1].astype(float)
+        return 1.0 - np.sum((t - g) ** 2) / np.sum((t - truth.mean()) ** 2)
+
+    expected = {"network R2@1": r2(network, 1), "network R2@H": r2(network, horizon), "hold R2@1": r2(hold, 1),
+                "hold R2@H": r2(hold, horizon)}
+    header, rows = table_rows("table2.1", result.results)
+    [row] = [r for r in rows if r[:2] == ["MLP", "S4"]]
+    for column, value in expected.items():
+        assert_allclose(row[header.index(column)], value, rtol=0, atol=2e-5)
+    assert f"| MLP | S4 | 1 | {expected['network R2@1']:.3f} |" in result.markdown
+    assert (out / "table2.1" / "series.md").read_text().count("| MLP |") == len(cell["scores"]["series"])
+    groups = [r[1] for r in rows]
+    assert groups[-2:] == ["held-out subjects", "held-out families"]
+    assert {"S5", "harmonic (loop)", "amplitude x0.25", "amplitude x4", "three components"} <= set(groups)
+
+
+def test_corpus_study_reuses_its_corpus_and_cells(corpus_run, client):
+    out, result = corpus_run
+    again = run_study("table2.1", tiny_corpus_study(), out, client, progress=False, log=lambda *_: None)
+    assert (again.computed, again.reused) == (0, 1)
+    assert again.markdown == result.markdown
+    cells = study_cells("table2.3", tiny_corpus_study())
+    assert [c["activation"] for c in cells] == ["tanh", "relu", "leaky_relu", "sigmoid"]   # one cell each
+    assert {c["subject"] for c in cells} == {"corpus"}
+
+
+def test_corpus_studies_refuse_what_has_no_corpus_form():
+    with pytest.raises(SettingsError, match="no EMG"):
+        study_cells("emg-ablation", tiny_corpus_study())
+    with pytest.raises(SettingsError, match="bmflc-baseline has no corpus form"):
+        study_cells("bmflc-baseline", tiny_corpus_study())
+    with pytest.raises(SettingsError) as error:
+        study_cells("table2.1", tiny_corpus_study(rate_hz=1000.0, windows_per_epoch=8, residual="quadratic"))
+    text = " ".join(error.value.problems)
+    assert "corpus.rate_hz (200 Hz) must be the study's rate_hz (1000 Hz)" in text
+    assert "run at the loop's 200 Hz" in text and "windows_per_epoch" in text and "residual" in text
