@@ -129,3 +129,20 @@ def test_window_scaling_needs_one_channel_and_a_linear_output():
         build_network(NetworkSettings(scaling="window", output_activation="linear"), 200, 3, 20)
     with pytest.raises(SettingsError, match="residual"):
         NetworkSettings.from_mapping({"residual": "linear"})
+
+
+def test_scaled_loss_adds_the_difference_terms_on_the_scaled_error():
+    """eq. 2.11 on the error divided by each window's scale, against numpy."""
+    from tremor_networks.corpus_training import CorpusTrainSettings, scaled_loss
+
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(size=(5, 12)).astype(np.float32), rng.normal(size=(5, 6)).astype(np.float32)
+    s = rng.uniform(0.5, 2.0, (5, 1)).astype(np.float32)
+    model = lambda z: torch.ones(z.shape[0], 6) * z[:, :6, 0]   # noqa: E731  the window's first samples
+    e = (x[:, :6] - y) / s
+    expected = np.mean(e**2) + 0.3 * np.mean(np.diff(e, 1, axis=1) ** 2) + 0.2 * np.mean(np.diff(e, 2, axis=1) ** 2)
+    got = scaled_loss(model, *map(torch.from_numpy, (x, y, s)), 0.3, 0.2)
+    np.testing.assert_allclose(float(got), expected, rtol=1e-5)
+    np.testing.assert_allclose(float(scaled_loss(model, *map(torch.from_numpy, (x, y, s)))), np.mean(e**2), rtol=1e-5)
+    problems = " ".join(CorpusTrainSettings(horizon=2, gamma1=0.1, rate_fan_in=-1).validate())
+    assert "need a horizon of >= 3 samples" in problems and "rate_fan_in" in problems
