@@ -33,6 +33,7 @@ each an fmi2Error naming the call, the variable and the time.
 from __future__ import annotations
 
 import math
+import operator
 import traceback
 from dataclasses import dataclass
 from typing import Any
@@ -87,6 +88,15 @@ class Var:
 
 
 OUTPUT_TIMINGS = ("feedthrough", "next_step")
+MAX_KEPT_GETTERS = 16   # lists of references whose getters an instance keeps
+
+
+def _list_getter(names: list[str]):
+    """``values -> [values[name] for name in names]``, the lookups in one C call."""
+    if len(names) > 1:
+        getter = operator.itemgetter(*names)
+        return lambda values: list(getter(values))
+    return lambda values: [values[name] for name in names]
 
 
 def _located(where: str, t: float | None) -> str:
@@ -141,6 +151,7 @@ class CosimFacade(Fmi2Slave):
         self.input_reals = {vr: name for vr, name in self.real_names.items()
                             if self.spec[name].causality == "input"}
         self._input_vrs, self._input_keys = None, None   # the last set_real's references and names
+        self._real_getters = {}   # get_real's lists of references -> their getter
         # Integer and Boolean references -> names, for the per-step gets
         self.typed_names = {fmi_class: {vr: v.name for vr, v in self.vars.items() if isinstance(v, fmi_class)}
                             for fmi_class in (Integer, Boolean)}
@@ -271,11 +282,19 @@ class CosimFacade(Fmi2Slave):
 
     def get_real(self, vrs):
         self._refresh(vrs)
-        values, names = self.values, self.real_names
-        try:
-            return [values[names[vr]] for vr in vrs]  # PythonFMU converts each with PyFloat_AsDouble
-        except KeyError:  # rare path: name the bad reference
-            return self._get("fmi2GetReal", vrs, Real, float, math.nan)
+        # a master reads the same few lists of references every step: a getter is kept for
+        # each (one C call for the 40 values of a preview instead of two dict lookups per value)
+        key = tuple(vrs)
+        read = self._real_getters.get(key)
+        if read is None:
+            try:
+                names = [self.real_names[vr] for vr in vrs]
+            except KeyError:  # rare path: name the bad reference
+                return self._get("fmi2GetReal", vrs, Real, float, math.nan)
+            if len(self._real_getters) >= MAX_KEPT_GETTERS:
+                self._real_getters.clear()
+            read = self._real_getters[key] = _list_getter(names)
+        return read(self.values)  # PythonFMU converts each with PyFloat_AsDouble
 
     def get_integer(self, vrs):
         self._refresh(vrs)

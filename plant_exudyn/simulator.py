@@ -258,6 +258,7 @@ class WristPlantSimulator:
         self._implicit = self.with_exoskeleton or self.split
         self._nw = wrist_joint_count(self.settings)
         self._state_cache = None   # (coordinates, rates) -> wrist state, for repeated reads
+        self._coordinate_cache = None   # (coordinates, rates) as Exudyn gave them, for repeated reads
         self._handles = self._setup()
 
     def _setup(self) -> _ExudynHandles:
@@ -277,6 +278,7 @@ class WristPlantSimulator:
         solver = exu.MainSolverImplicitSecondOrder() if self._implicit else exu.MainSolverExplicit()
         solver.InitializeSolver(mbs, ss)
         self._rud_axis = tuple(float(v) for v in self.hand.R_FW[:, 2])
+        self._initial = exu.ConfigurationType.Initial
         self._damping = np.zeros((self._nw + (len(TAWE_JOINTS) if self.with_exoskeleton else 0),) * 2)
         return _ExudynHandles(sc, mbs, solver, ss, node, tree, damper, loads, ramp)
 
@@ -289,14 +291,21 @@ class WristPlantSimulator:
         """``(q, dq, sup)``: the wrist's Euler angles, rates and induced supination now
         (computed once per state: ``_solve`` drops the cache)."""
         if self._state_cache is None:
-            data = self._handles.mbs.systemData
-            p, dp = data.GetODE2Coordinates(), data.GetODE2Coordinates_t()
+            p, dp = self._coordinates()
             if self.split:
                 q, dq, sup = self.hand.wrist.from_half_angles(p, dp)
             else:
                 q, dq, sup = np.array(p[:2]), np.array(dp[:2]), 0.0
             self._state_cache = (q, dq, sup, np.array([q[0], q[1], dq[0], dq[1]]))
         return self._state_cache[:3]
+
+    def _coordinates(self):
+        """The tree's coordinates and rates now, read from Exudyn once per state (``_solve``
+        drops them with the wrist state)."""
+        if self._coordinate_cache is None:
+            data = self._handles.mbs.systemData
+            self._coordinate_cache = (data.GetODE2Coordinates(), data.GetODE2Coordinates_t())
+        return self._coordinate_cache
 
     @property
     def state(self) -> np.ndarray:
@@ -391,9 +400,8 @@ class WristPlantSimulator:
         each step of a serial wrist's tremor staircase, whose increments would otherwise add
         a first-order error)."""
         hd = self._handles
-        data = hd.mbs.systemData
         if self.split:
-            p, dp = data.GetODE2Coordinates(), data.GetODE2Coordinates_t()
+            p, dp = self._coordinates()
             if self.with_exoskeleton:
                 hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", [0.0] * self._nw + [
                     float(tau_exo[0]), float(tau_exo[1]), 0.0, 0.0, 0.0, 0.0])
@@ -408,8 +416,7 @@ class WristPlantSimulator:
                 torque = [wrist[i] + float(tau_exo[i]) for i in range(2)]
             hd.mbs.SetObjectParameter(hd.tree, "jointForceVector", torque)
             if self._implicit:
-                self._restart_with_consistent_accelerations(t_start, data.GetODE2Coordinates(),
-                                                            data.GetODE2Coordinates_t())
+                self._restart_with_consistent_accelerations(t_start, *self._coordinates())
         it = hd.solver.it
         # the solvers start from their own current time, which only SolveSteps advances
         it.currentTime = it.startTime = t_start
@@ -418,7 +425,7 @@ class WristPlantSimulator:
         # the solvers take steps of maxStepSize (clipped to endTime), so set both
         it.initialStepSize = it.maxStepSize = dt
         hd.solver.SolveSteps(hd.mbs, hd.simulation_settings)
-        self._state_cache = None
+        self._state_cache = self._coordinate_cache = None
 
     def _set_split_loads(self, wrist, p, dp, span: float) -> None:
         """The split wrist's body torques ``wrist`` (N*m, [rud, fe]) and its Euler-rate damping
@@ -445,9 +452,7 @@ class WristPlantSimulator:
         5 ms steps of jumps by up to 3 N*m, 1.7e-3 rad at 2.5 ms and 8e-4 rad at 1 ms against
         the exact reduced model, restarted 2.8e-5 rad at 2.5 ms (tests/unit/test_tawe.py).
         The restart costs about 30 us, fewer internal steps save more."""
-        import exudyn as exu
-
-        hd, initial = self._handles, exu.ConfigurationType.Initial
+        hd, initial = self._handles, self._initial
         data = hd.mbs.systemData
         data.SetODE2Coordinates(p, initial)
         data.SetODE2Coordinates_t(dp, initial)

@@ -14,6 +14,8 @@ simulations have; the other backends ignore those inputs. The FMU's script is
 ``tremorcosim_tremorpredictor.py``, which only subclasses this class (see
 ``plant_exudyn/tremorcosim_wristplant.py`` for why).
 """
+import operator
+
 import numpy as np
 
 from cosim_common.contract import AXES, AXIS_WORDS, PREVIEW_STEPS
@@ -23,6 +25,7 @@ from predictor_fmu.bmflc import BmflcSettings
 from predictor_fmu.predictor import BMFLC_PREFIX, PredictorSettings, TremorPredictorCore, bmflc_settings_from
 
 TREMOR_INPUTS = tuple(f"tau_tremor_obs_{axis}" for axis in AXES)
+READ_TREMOR = operator.itemgetter(*TREMOR_INPUTS)   # values -> the observed sample [RUD, FE]
 # row k-1, column axis: the true tremor at t + k h (the TremorSource's names, so one
 # wildcard connection "source.tau_tremor_future_*" -> "predictor.tau_tremor_future_*" fits)
 FUTURE_INPUTS = tuple(tuple(f"tau_tremor_future_{axis}[{k}]" for axis in AXES) for k in range(1, PREVIEW_STEPS + 1))
@@ -64,6 +67,7 @@ class TremorPredictorFacade(CosimFacade):
                                 "t + h + k h, the preview of the step being entered"),
     )
     PREVIEW_NAMES = tuple(tuple(_preview_name(axis, k) for k in range(1, PREVIEW_STEPS + 1)) for axis in AXES)
+    PREVIEW_ORDER = tuple(name for names in PREVIEW_NAMES for name in names)   # the forecast's columns in turn
 
     def make_core(self):
         self.next_time = self.start_time
@@ -93,9 +97,7 @@ class TremorPredictorFacade(CosimFacade):
         core, v = self.core, self.values
         future = (np.array([[v[name] for name in row] for row in FUTURE_INPUTS]) if core.needs_future
                   else None)
-        preview = core.make_step(current_time, tuple(v[name] for name in TREMOR_INPUTS), future,
-                                 replace=self.evaluated)
+        preview = core.make_step(current_time, READ_TREMOR(v), future, replace=self.evaluated)
         self.evaluated = True
-        for column, names in enumerate(self.PREVIEW_NAMES):
-            v.update(zip(names, preview[:, column].tolist()))
+        v.update(zip(self.PREVIEW_ORDER, preview.T.ravel().tolist()))
         v["prediction_ready"] = core.ready

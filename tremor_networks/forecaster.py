@@ -202,7 +202,7 @@ class NetworkForecast:
         self.channel = ckpt.inputs[0]
         self.input_samples = ckpt.input_samples
         self.horizon = horizon
-        self._columns = AXES_CHOICES[axes]
+        self._columns = list(AXES_CHOICES[axes])
         low, high = ckpt.scaler["low"][self.channel], ckpt.scaler["high"][self.channel]
         self._low, self._span = low, high - low
         model = ckpt.build_model()
@@ -230,13 +230,12 @@ class NetworkForecast:
         if history.length < self.input_samples:
             raise ValueError(f"the history keeps {history.length} samples; the network needs {self.input_samples}")
         window = history.last(self.input_samples)
-        for row, column in enumerate(self._columns):
-            self._x_values[row, :, 0] = (window[:, column] - self._low) / self._span
+        # every forecast axis in one numpy call each way (the same arithmetic per element)
+        self._x_values[:, :, 0] = (window[:, self._columns].T - self._low) / self._span
         y = self._runner.run()
         if self.adapter is not None:
             return self._adapted_forecast(history, y)
-        for row, column in enumerate(self._columns):
-            self._forecast[:, column] = y[row] * self._span + self._low
+        self._forecast[:, self._columns] = (y * self._span + self._low).T
         return self._forecast
 
     def _adapted_forecast(self, history, parts: np.ndarray) -> np.ndarray:

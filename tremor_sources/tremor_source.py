@@ -28,6 +28,7 @@ import numpy as np
 
 from cosim_common.contract import PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
+from tremor_sources.grid_table import GridTable
 from tremor_sources.observation import DelayedSensor
 from tremor_sources.options import check_unused_fields
 from tremor_sources.synthetic_tremor import TREMOR_PRESETS, SyntheticTremor, TremorPreset
@@ -137,6 +138,12 @@ class TremorSourceSettings:
             p.append(f"f_high must equal f_low with one component, got {self.f_low!r} and {self.f_high!r} Hz")
 
 
+def _whole_steps(delay: float, h: float) -> int | None:
+    """``delay`` (s) in steps of ``h`` (s) when it is a whole number of them, else None."""
+    steps = round(delay / h)
+    return steps if abs(delay - steps * h) <= 1e-12 * h else None
+
+
 def _finite(value) -> bool:
     return isinstance(value, (int, float)) and np.isfinite(value)
 
@@ -187,6 +194,13 @@ class TremorSourceCore:
                                            settings.tremor_noise, rng)
         self.emg_sensor = DelayedSensor(self.signal.envelopes, 2, settings.emg_delay, start_time)
         self.preview_offsets = settings.sample_time * np.arange(1, PREVIEW_STEPS + 1)
+        # the signal tabulated on the loop's grid (tremor_sources.grid_table); a sensor delay of
+        # whole steps reads rows behind the current one, any other is evaluated when read
+        self._tremor_lag = _whole_steps(settings.tremor_delay, settings.sample_time)
+        self._emg_lag = _whole_steps(settings.emg_delay, settings.sample_time)
+        limit = self.signal.duration if settings.mode == "replay" else None
+        self._torque_table = GridTable(self.signal.torque, start_time, settings.sample_time, limit=limit)
+        self._emg_table = GridTable(self.signal.envelopes, start_time, settings.sample_time, limit=limit)
         self._no_preview = np.zeros((PREVIEW_STEPS, 2))
         self.warnings = [] if settings.tremor_delay > 0 else [
             "tremor_delay = 0: tau_tremor_obs_* is the very sample the plant integrates over the same step, so a "
@@ -194,15 +208,40 @@ class TremorSourceCore:
             f"sample_time ({settings.sample_time:g} s) for an honest loop"]
 
     def make_step(self, t: float) -> TremorSample:
-        signal, h, sensor = self.signal, self.settings.sample_time, self.tremor_sensor
-        # one evaluation of the signal for every time this step needs: now, one step ahead
-        # (the slope), where the sensor reads it, and the oracle's preview
-        times = [t, t + h, sensor.measured_time(t)]
-        if self.settings.oracle_preview:
-            torques = signal.torque(np.concatenate([times, t + self.preview_offsets]))
-            future = torques[3:]
+        h, sensor = self.settings.sample_time, self.tremor_sensor
+        preview = self.settings.oracle_preview
+        # every time this step needs the signal at: now, one step ahead (the slope), where the
+        # sensor reads it and the oracle's preview; on the grid, rows of the tabulated signal
+        rows = self._grid_rows(self._torque_table, t, self._tremor_lag, PREVIEW_STEPS if preview else 1)
+        if rows is not None:
+            torque, ahead, measured = rows
+            future = ahead[:PREVIEW_STEPS] if preview else self._no_preview
+        else:   # off the grid (or past a replayed record's end): one evaluation for all the times
+            times = [t, t + h, sensor.measured_time(t)]
+            if preview:
+                torques = self.signal.torque(np.concatenate([times, t + self.preview_offsets]))
+                future = torques[3:]
+            else:
+                torques, future = self.signal.torque(np.array(times)), self._no_preview
+            torque, ahead, measured = torques[0], torques[1:2], torques[2]
+        rows = self._grid_rows(self._emg_table, t, self._emg_lag, 0)
+        if rows is not None:
+            emg, _, emg_measured = rows
         else:
-            torques, future = signal.torque(np.array(times)), self._no_preview
-        torque = torques[0]
-        return TremorSample(torque, signal.envelopes(t), sensor.read(t, torques[2]),
-                            self.emg_sensor.read(t), future, (torques[1] - torque) / h)
+            emg, emg_measured = self.signal.envelopes(t), None
+        return TremorSample(torque, emg, sensor.read(t, measured), self.emg_sensor.read(t, emg_measured), future,
+                            (ahead[0] - torque) / h)
+
+    @staticmethod
+    def _grid_rows(table: GridTable, t: float, lag: int | None, ahead: int):
+        """``(value at t, values at t + h .. t + ahead h, value where a sensor lag steps late
+        reads it)`` from ``table``, or None off the grid (or where the table cannot give
+        them); a ``lag`` of None (a delay that is not a whole number of steps) is off the grid."""
+        k = table.index(t) if lag is not None else None
+        if k is None:
+            return None
+        low = max(k - lag, 0)   # before the first measurement the sensor reads the start time
+        rows = table.rows(low, k + ahead)
+        if rows is None:
+            return None
+        return rows[k - low], rows[k - low + 1:], rows[0]

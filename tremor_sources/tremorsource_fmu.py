@@ -16,6 +16,7 @@ A zero ``tremor_delay`` is logged as a warning at initialisation (it shows in th
 The FMU's script is ``tremorcosim_tremorsource.py`` (see
 ``plant_exudyn/tremorcosim_wristplant.py`` for why it only subclasses this class).
 """
+import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from cosim_common.contract import AXES, AXIS_WORDS, PREVIEW_STEPS
@@ -28,6 +29,8 @@ EMG_NAMES = tuple(f"emg_{muscle}" for muscle in MUSCLES)
 TORQUE_RATE_NAMES = tuple(f"dtau_tremor_{axis}" for axis in AXES)
 TORQUE_OBS_NAMES = tuple(f"tau_tremor_obs_{axis}" for axis in AXES)
 EMG_OBS_NAMES = tuple(f"emg_obs_{muscle}" for muscle in MUSCLES)
+# the outputs of every step, in TremorSample's order (torque, rate, EMG, observed torque and EMG)
+SAMPLE_NAMES = TORQUE_NAMES + TORQUE_RATE_NAMES + EMG_NAMES + TORQUE_OBS_NAMES + EMG_OBS_NAMES
 # (axis, k) -> name; columns of TremorSample.future
 FUTURE_NAMES = tuple(tuple(f"tau_tremor_future_{axis}[{k}]" for k in range(1, PREVIEW_STEPS + 1)) for axis in AXES)
 
@@ -70,15 +73,11 @@ class TremorSourceFacade(CosimFacade):
     def _publish(self, t: float) -> None:
         sample = self.core.make_step(t)
         values = self.values
-        for names, row in ((TORQUE_NAMES, sample.torque), (TORQUE_RATE_NAMES, sample.torque_rate),
-                           (EMG_NAMES, sample.emg),
-                           (TORQUE_OBS_NAMES, sample.torque_obs), (EMG_OBS_NAMES, sample.emg_obs)):
-            for name, value in zip(names, row.tolist()):
-                values[name] = value
+        values.update(zip(SAMPLE_NAMES, np.concatenate((sample.torque, sample.torque_rate, sample.emg,
+                                                        sample.torque_obs, sample.emg_obs)).tolist()))
         if self.core.settings.oracle_preview:
             for names, column in zip(FUTURE_NAMES, sample.future.T):
-                for name, value in zip(names, column.tolist()):
-                    values[name] = value
+                values.update(zip(names, column.tolist()))
 
     def step(self, current_time: float, step_size: float) -> None:
         sample_time = self.core.settings.sample_time

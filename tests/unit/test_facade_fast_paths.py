@@ -1,7 +1,8 @@
 """The facade's per-step paths (``cosim_common.fmi_facade``) against the PD law and the gain
 they wrap, called in-process: the set path that keeps the names of a repeated reference list
-follows a master that changes its list, and the Integer and Boolean gets name a bad reference
-as the checked path does."""
+follows a master that changes its list, the Real get that keeps a getter per reference list
+returns what each list names, and the Integer and Boolean gets name a bad reference as the
+checked path does."""
 import math
 
 import pytest
@@ -54,3 +55,15 @@ def test_integer_and_boolean_gets_return_the_values_and_name_a_bad_reference():
     assert facade.get_boolean([refs["negative"], 12345]) == [True, False]
     assert any("value reference 12345 does not exist" in m for m in messages)
     assert math.isfinite(facade.get_real([refs["y"]])[0])
+
+
+def test_real_gets_follow_any_reference_list_and_name_a_bad_reference():
+    facade, refs, messages = stepping(facades.TestPdControllerFacade)
+    facade.set_real([refs["q_rud"], refs["q_fe"]], [0.1, -0.2])
+    names = ["tau_exo_rud", "tau_exo_fe", "q_rud"]
+    lists = [names, names[1:], names[:1], [], names[::-1], names * 2] * 2   # repeated: the kept getters
+    for chosen in lists:
+        assert facade.get_real([refs[n] for n in chosen]) == [facade.values[n] for n in chosen]
+    assert not messages
+    assert facade.get_real([refs["q_rud"], 12345])[0] == 0.1   # a bad reference: NaN in its place, named
+    assert any("value reference 12345 does not exist" in m for m in messages)

@@ -133,3 +133,47 @@ def test_torque_rate_is_the_slope_over_the_coming_step():
     secant = np.hstack([np.sin(np.outer(t + h, omega)) - np.sin(np.outer(t, omega)),
                         np.cos(np.outer(t + h, omega)) - np.cos(np.outer(t, omega))]) / h
     assert_allclose(rates, secant @ amplitudes, rtol=0, atol=1e-9)
+
+
+def _direct_sample(core, t):
+    """The source's outputs at ``t`` from its signal evaluated at the very times asked for
+    (what the core computed before it tabulated the signal on the loop's grid)."""
+    s, signal, h = core.settings, core.signal, core.settings.sample_time
+    times = np.array([t, t + h, core.tremor_sensor.measured_time(t), core.emg_sensor.measured_time(t)])
+    torque = signal.torque(np.concatenate([times, t + h * np.arange(1, 21)]))
+    emg = signal.envelopes(np.array([t, times[3]]))
+    arrived = [t - delay >= -1e-12 for delay in (s.tremor_delay, s.emg_delay)]
+    return np.concatenate([torque[0], (torque[1] - torque[0]) / h, emg[0], torque[2] * arrived[0],
+                           emg[1] * arrived[1], *(torque[4:] if s.oracle_preview else np.zeros((20, 2)))])
+
+
+@pytest.mark.parametrize("parameters", [
+    {"seed": 3}, {"preset": "essential", "seed": 2, "oracle_preview": True}, {"seed": 6, "tremor_delay": 0.02},
+    {"seed": 1, "tremor_delay": 0.0}, {"seed": 1, "tremor_delay": 0.0075}, "replay",
+], ids=["parkinsonian", "essential-oracle", "delay-20ms", "no-delay", "delay-off-grid", "replay"])
+def test_the_signal_tabulated_on_the_grid_equals_its_direct_evaluation(parameters, tmp_path):
+    """On the loop's clock (the master's t0 + k h, plus the step) the core reads its signal
+    from a table evaluated block by block; every output equals the signal evaluated at the
+    times asked for to 1e-13 N*m (the grid time and the asked-for one differ by a few units
+    in the last place), and off the grid (a delay of 1.5 steps) exactly."""
+    if parameters == "replay":
+        from tremor_data import SubjectSettings, write_subject
+
+        path, _ = write_subject(SubjectSettings(subject="S2", duration_s=4.0), tmp_path)
+        parameters = {"mode": "replay", "record_file": str(path), "replay_start": 0.5, "oracle_preview": True,
+                      "emg_delay": 0.01}
+    core = TremorSourceCore(TremorSourceSettings(**parameters))
+    calls = []
+    signal_torque = core.signal.torque
+    core._torque_table.signal = lambda t: calls.append(len(t)) or signal_torque(t)
+    worst = 0.0
+    for k in range(600):
+        t = k * H + H
+        s = core.make_step(t)
+        got = np.concatenate([s.torque, s.torque_rate * H, s.emg, s.torque_obs, s.emg_obs, *s.future])
+        expected = _direct_sample(core, t)
+        expected[2:4] *= H
+        worst = max(worst, np.max(np.abs(got - expected)))
+    assert worst <= (0.0 if parameters.get("tremor_delay") == 0.0075 else 1e-13), worst
+    if parameters.get("tremor_delay") != 0.0075:
+        assert 3 <= len(calls) <= 8   # one evaluation per block of 100 steps
