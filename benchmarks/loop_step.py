@@ -9,13 +9,17 @@ master thread's CPU time (``time.thread_time``; less sensitive to the machine's 
 which make the wall time wait). Goal: MPC + network <= 0.5 ms median and <= 1.5 ms p99 wall
 per step on a quiet machine, MPC + BMFLC lower.
 
+With ``--nn-weights float16,int8`` the network loop runs again with the predictor's large
+Dense weights in those formats (``nn_weights``: faster, slightly less accurate; the shipped
+scenario runs float32), as rows of their own.
+
 With ``--c-plant`` the same loops run with the C plant (``WristPlantC``, the plant's C
 counterpart, RK4 on the same equations) swapped in for the Exudyn plant, as rows of their own.
 After set-up the garbage collector's view of the objects made so far is frozen, as a paced
 run does (``orchestrator.pacing``; ``--no-gc-freeze`` leaves it as it is).
 
     python benchmarks/loop_step.py [--seconds 3] [--chunk 0.5] [--numpy-kernels] [--c-plant]
-                                   [--no-gc-freeze] [--json out.json]
+                                   [--nn-weights float16,int8] [--no-gc-freeze] [--json out.json]
 """
 from __future__ import annotations
 
@@ -90,11 +94,16 @@ def main(argv=None) -> int:
                         help="also run the MPC loops with the controller's numpy kernels (kernels = numpy)")
     parser.add_argument("--c-plant", action="store_true",
                         help="also run every loop with the C plant (WristPlantC) swapped in for the Exudyn plant")
+    parser.add_argument("--nn-weights", default="",
+                        help="comma-separated weight formats (float16, int8, ...) of the predictor's network to "
+                             "run the network loop with as well (nn_weights; default: none)")
     parser.add_argument("--no-gc-freeze", action="store_true",
                         help="leave the garbage collector's generations as they are after set-up")
     args = parser.parse_args(argv)
 
     scenarios = {**SCENARIOS, **(NUMPY_KERNELS if args.numpy_kernels else {})}
+    scenarios.update({f"MPC + network, {w} weights": ("posture_tremor_mpc_network", {"predictor.nn_weights": w})
+                      for w in filter(None, args.nn_weights.split(","))})
     if args.c_plant:
         scenarios.update({label + C_PLANT: loop for label, loop in scenarios.items()})
     load_before = os.getloadavg()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+FMI2_WARNING = 1
 
 
 def status_name(version: str, status: int) -> str:
@@ -50,6 +51,7 @@ class Fmi2Connection:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self.slave.instantiate(loggingOn=False, callbacks=self._callbacks)
+        self._do_step = self.slave.dll.fmi2DoStep   # FMPy's function, called without its wrapper
 
     def set_parameter(self, var, value) -> None:
         setter = {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
@@ -64,23 +66,38 @@ class Fmi2Connection:
     def exit_initialization(self) -> None:
         self.slave.exitInitializationMode()
 
+    def _checked(self, name: str, vr_array, n: int, values):
+        """A callable that calls the FMU's C function ``name`` (a per-step array call) on
+        these arrays: straight into the library FMPy loaded, whose argument types FMPy set,
+        without FMPy's Python wrapper, raising FMPy's ``FMICallException`` on a status worse
+        than fmi2Warning as that wrapper does."""
+        from fmpy.fmi1 import FMICallException
+
+        function, component = getattr(self.slave.dll, name), self.slave.component
+
+        def call():
+            status = function(component, vr_array, n, values)
+            if status > FMI2_WARNING:
+                raise FMICallException(function=name, status=status)
+        return call
+
     def real_setter(self, vrs: list[int]):
         """(values array to fill, callable that sends it)."""
         vr_array, values = (ctypes.c_uint * len(vrs))(*vrs), (ctypes.c_double * len(vrs))()
-        function, component, n = self.slave.fmi2SetReal, self.slave.component, len(vrs)
-        return values, lambda: function(component, vr_array, n, values)
+        return values, self._checked("fmi2SetReal", vr_array, len(vrs), values)
 
     def getter(self, fmi_type: str, vrs: list[int]):
         """(values array, callable that fills it) for Real, Integer or Boolean outputs."""
-        c_type, function = {"Real": (ctypes.c_double, self.slave.fmi2GetReal),
-                            "Integer": (ctypes.c_int, self.slave.fmi2GetInteger),
-                            "Boolean": (ctypes.c_int, self.slave.fmi2GetBoolean)}[fmi_type]
-        vr_array, values, component, n = (ctypes.c_uint * len(vrs))(*vrs), (c_type * len(vrs))(), \
-            self.slave.component, len(vrs)
-        return values, lambda: function(component, vr_array, n, values)
+        c_type = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}[fmi_type]
+        vr_array, values = (ctypes.c_uint * len(vrs))(*vrs), (c_type * len(vrs))()
+        return values, self._checked(f"fmi2Get{fmi_type}", vr_array, len(vrs), values)
 
     def do_step(self, t: float, h: float) -> None:
-        self.slave.fmi2DoStep(self.slave.component, t, h, 1)
+        status = self._do_step(self.slave.component, t, h, 1)
+        if status > FMI2_WARNING:
+            from fmpy.fmi1 import FMICallException
+
+            raise FMICallException(function="fmi2DoStep", status=status)
 
     def close(self) -> None:
         for action in (self.slave.terminate, self.slave.freeInstance):

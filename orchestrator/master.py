@@ -86,6 +86,8 @@ class _Runtime:
     send_inputs: object = None
     in_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     outputs: list[_OutputGroup] = field(default_factory=list)  # Real first; others only if recorded
+    fresh_outputs: list[_OutputGroup] = field(default_factory=list)  # read before doStep
+    later_outputs: list[_OutputGroup] = field(default_factory=list)  # read after doStep
 
     @property
     def log(self) -> list[str]:
@@ -177,6 +179,7 @@ class CoSimulation:
                       else [i.name for i in scenario.instances])
         self._unzipped = {}
         self.runtimes: dict[str, _Runtime] = {}
+        self._stepping: list[_Runtime] = []   # the runtimes in stepping order, once initialised
         self._finished = False
         self.recorder: Recorder | None = None
         # the folder first: a busy or unwritable one is refused before any FMU is set up
@@ -219,11 +222,12 @@ class CoSimulation:
         for name in self.order:
             rt = self.runtimes[name]
             self._call(rt, "enterInitializationMode", lambda: rt.fmu.enter_initialization(self.t0))
+        self._stepping = [self.runtimes[name] for name in self.order]
         for name in self.order:  # upstream FMUs first, so inputs see initialised outputs
             rt = self.runtimes[name]
             self._prepare_transfers(rt)
             if rt.in_slots.size:
-                np.take(self.table, rt.in_slots, out=rt.in_view)
+                self.table.take(rt.in_slots, out=rt.in_view)
                 self._call(rt, "set inputs", rt.send_inputs)
             self._call(rt, "exitInitializationMode", rt.fmu.exit_initialization)
             for group in rt.outputs:
@@ -263,6 +267,8 @@ class CoSimulation:
                     values, read = rt.fmu.getter(fmi_type, [variables[v].value_reference for _, v in keys])
                     rt.outputs.append(_OutputGroup(
                         read, values, np.array([self._slots[key] for key in keys], dtype=np.intp), fresh))
+        rt.fresh_outputs = [group for group in rt.outputs if group.fresh]
+        rt.later_outputs = [group for group in rt.outputs if not group.fresh]
 
     def _call(self, rt: _Runtime, function: str, action):
         from fmpy.fmi1 import FMICallException
@@ -280,35 +286,33 @@ class CoSimulation:
 
         t, h, table, pending = self.time, self.h, self.table, self._pending
         start = table.copy() if self.scenario.algorithm == "jacobi" else table
+        times, clock = self.dostep_times, time.perf_counter
         rt, function = None, ""
         try:
-            for i, name in enumerate(self.order):
-                rt = self.runtimes[name]
-                t_start = time.perf_counter()
+            for i, rt in enumerate(self._stepping):
+                t_start = clock()
                 if rt.in_view is not None:
-                    np.take(start, rt.in_slots, out=rt.in_view)
+                    start.take(rt.in_slots, out=rt.in_view)
                     function = "set inputs"
                     rt.send_inputs()
                 function = "get outputs"
-                for group in rt.outputs:
-                    if group.fresh:  # computed from the inputs just set: values at t_k
-                        group.read()
-                        table[group.slots] = group.view
+                for group in rt.fresh_outputs:   # computed from the inputs just set: values at t_k
+                    group.read()
+                    table.put(group.slots, group.view)
                 function = "doStep"
                 rt.fmu.do_step(t, h)
                 function = "get outputs"
-                for group in rt.outputs:
-                    if not group.fresh:  # values at t_k+1, passed on after this step (a copy:
-                        group.read()     # the next read refills the view)
-                        pending.append((group.slots, group.view.copy()))
-                self.dostep_times[i] = time.perf_counter() - t_start
+                for group in rt.later_outputs:   # values at t_k+1, passed on after this step (a
+                    group.read()                 # copy: the next read refills the view)
+                    pending.append((group.slots, group.view.copy()))
+                times[i] = clock() - t_start
         except FMICallException as exc:
             self._pending.clear()
             label = f"fmi{rt.fmu.version}DoStep" if function == "doStep" else function
             raise CosimulationError(rt.instance.name, label, t, exc.status, rt.log, rt.fmu.version) from None
         row = [t] + table[self._record_slots].tolist() + self.dostep_times
         for slots, values in pending:
-            table[slots] = values
+            table.put(slots, values)
         pending.clear()
         self.k += 1
         return row
@@ -448,6 +452,7 @@ class CoSimulation:
         for rt in self.runtimes.values():
             rt.fmu.close()
         self.runtimes.clear()
+        self._stepping = []
         for folder in self._unzipped.values():
             atexit.register(shutil.rmtree, folder, True)
         self._unzipped.clear()

@@ -259,6 +259,7 @@ class WristPlantSimulator:
         self._nw = wrist_joint_count(self.settings)
         self._state_cache = None   # (coordinates, rates) -> wrist state, for repeated reads
         self._coordinate_cache = None   # (coordinates, rates) as Exudyn gave them, for repeated reads
+        self._internal_for = (None, 0)   # (macro step, its internal steps), for the step size in use
         self._handles = self._setup()
 
     def _setup(self) -> _ExudynHandles:
@@ -279,6 +280,7 @@ class WristPlantSimulator:
         solver.InitializeSolver(mbs, ss)
         self._rud_axis = tuple(float(v) for v in self.hand.R_FW[:, 2])
         self._initial = exu.ConfigurationType.Initial
+        self._settings_start = ss.timeIntegration.startTime   # s: where a restart starts the solver
         self._damping = np.zeros((self._nw + (len(TAWE_JOINTS) if self.with_exoskeleton else 0),) * 2)
         return _ExudynHandles(sc, mbs, solver, ss, node, tree, damper, loads, ramp)
 
@@ -376,7 +378,9 @@ class WristPlantSimulator:
         if self._h is None or h != self._h:
             self._t_base, self._k, self._h = self.time, 0, h
         wrist = [float(tau_tremor[i]) + float(tau_user[i]) for i in range(2)]
-        t0, t1, n = self.time, self._t_base + (self._k + 1) * h, self.internal_steps(h)
+        if h != self._internal_for[0]:
+            self._internal_for = (h, self.internal_steps(h))
+        t0, t1, n = self.time, self._t_base + (self._k + 1) * h, self._internal_for[1]
         ramp = (float(dtau_tremor[0]), float(dtau_tremor[1]))
         dt = h / n
         hd = self._handles
@@ -439,7 +443,7 @@ class WristPlantSimulator:
         damping[0, 0] = d_rud * ca[0] * ca[0] + d_sup * ca[1] * ca[1] + d_fe * ca[2] * ca[2]
         damping[0, 1] = damping[1, 0] = d_rud * ca[0] * cb[0] + d_sup * ca[1] * cb[1] + d_fe * ca[2] * cb[2]
         damping[1, 1] = d_rud * cb[0] * cb[0] + d_sup * cb[1] * cb[1] + d_fe * cb[2] * cb[2]
-        hd.mbs.SetObjectParameter(hd.damper, "dampingMatrix", damping)
+        hd.mbs.SetObjectParameter(hd.damper, "dampingMatrix", damping.tolist())   # (a list converts faster)
         rud, axis = float(wrist[0]), self._rud_axis
         hd.mbs.SetLoadParameter(hd.torque_loads[0], "loadVector", [axis[0] * rud, axis[1] * rud, axis[2] * rud])
         hd.mbs.SetLoadParameter(hd.torque_loads[1], "loadVector", [float(wrist[1]), 0.0, 0.0])
@@ -458,9 +462,9 @@ class WristPlantSimulator:
         data.SetODE2Coordinates_t(dp, initial)
         data.SetAECoordinates(data.GetAECoordinates(), initial)
         data.SetDataCoordinates(data.GetDataCoordinates(), initial)
-        hd.solver.it.currentTime = hd.solver.it.startTime = t_start
+        # (the solver's times are the settings' after this; _solve sets this step's)
         if hd.ramp:   # the initial accelerations see the loads at the settings' start time: ramp at 0
-            hd.ramp[0].SetValue(hd.simulation_settings.timeIntegration.startTime)
+            hd.ramp[0].SetValue(self._settings_start)
         hd.solver.InitializeSolverInitialConditions(hd.mbs, hd.simulation_settings)
         if hd.ramp:
             hd.ramp[0].SetValue(t_start)

@@ -54,8 +54,7 @@ class WristPlantFacade(CosimFacade):
 
     def _publish(self, state) -> None:
         values = self.values
-        for name, value in zip(self.OUTPUT_NAMES, state):
-            values[name] = float(value)
+        values.update(zip(self.OUTPUT_NAMES, state.tolist()))
         values["q_sup"] = float(self.core.supination)
         if self.core.with_exoskeleton:
             for name, value in zip(self.EXO_NAMES, self.core.exo_angles):
