@@ -484,21 +484,34 @@ class CosimFacade(Fmi2Slave):
 
     def redo_safely(self, current_time: float, compute) -> None:
         """Run ``compute()``, which takes the inputs of ``current_time`` into a stateful core,
-        once per input change: a repeat at the same time starts again from a copy of the
-        core taken before the first (for cores with no undo of their own)."""
-        import copy
-
-        redo = getattr(self, "_redo", None)
+        once per input change: a repeat at the same time starts again from the core as it
+        was before the first. The core's state is kept by its own ``checkpoint()`` and
+        ``restore(checkpoint)`` where it has them (a few arrays and its random streams'
+        states, taken every step), else by a deep copy of the core (its ``settings`` shared:
+        a step never changes them)."""
+        core, redo = self.core, getattr(self, "_redo", None)
+        own = hasattr(core, "checkpoint") and hasattr(core, "restore")
         if redo is not None and redo[0] == current_time:
-            self.core = copy.deepcopy(redo[1])
+            if own:
+                core.restore(redo[1])
+            else:
+                self.core = _copy_of_core(redo[1])
         else:
-            self._redo = (current_time, copy.deepcopy(self.core))
+            self._redo = (current_time, core.checkpoint() if own else _copy_of_core(core))
         compute()
 
     def step(self, current_time: float, step_size: float) -> None:
         """Advance the core from ``current_time`` by ``step_size`` (after ``evaluate`` at
         ``current_time``); write the outputs without feedthrough, values at the new time."""
         raise NotImplementedError
+
+
+def _copy_of_core(core):
+    """A deep copy of ``core`` sharing its ``settings`` (which no step changes)."""
+    import copy
+
+    settings = getattr(core, "settings", None)
+    return copy.deepcopy(core, {id(settings): settings})
 
 
 def follow_resources(script_module: str, resources: str) -> None:

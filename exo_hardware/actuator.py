@@ -134,6 +134,14 @@ class ActuatorCore:
         # commands issued (time, value); the one in force at s is the last issued at or before s - dead_time
         self._commands: deque = deque([(float(start_time) - 1.0, (0.0, 0.0))])
 
+    def checkpoint(self):
+        """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
+        return self.motor.copy(), tuple(self._commands)
+
+    def restore(self, checkpoint) -> None:
+        motor, commands = checkpoint
+        self.motor, self._commands = motor.copy(), deque(commands)
+
     def _command_at(self, time_s: float) -> tuple[float, float]:
         commands = self._commands
         while len(commands) > 1 and commands[1][0] <= time_s + 1e-12:

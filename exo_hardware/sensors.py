@@ -115,6 +115,19 @@ class SensorsCore:
         self._last_dq = np.zeros(N_AXES)
         self._in_flight: deque = deque()      # (arrival time, rate sample, bias in it)
         self._reading = (np.zeros(N_AXES), np.zeros(N_AXES))
+        self._rngs = (self._encoder_rng, self._gyro_rng, self._bias_rng)
+
+    def checkpoint(self):
+        """What ``make_step`` changes (the random streams' states included), for ``restore``:
+        a step redone from it draws the same noise."""
+        return (tuple(rng.bit_generator.state for rng in self._rngs), self._bias.copy(), self._next_sample,
+                self._last_t, self._last_dq.copy(), tuple(self._in_flight), self._reading)
+
+    def restore(self, checkpoint) -> None:
+        states, bias, self._next_sample, self._last_t, last_dq, in_flight, self._reading = checkpoint
+        for rng, state in zip(self._rngs, states):
+            rng.bit_generator.state = state
+        self._bias, self._last_dq, self._in_flight = bias.copy(), last_dq.copy(), deque(in_flight)
 
     def make_step(self, t: float, q, dq) -> Measurement:
         s = self.settings
