@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from controller_fmu.actuator_model import ActuatorLag
 from controller_fmu.model import N_INPUTS, N_STATES
 from cosim_common.contract import FIRST_ORDER
 from controller_fmu.nominal_model import nominal_model_from_settings
@@ -165,6 +166,13 @@ class MpcCore:
         self.qp, self.fused = self._make_qp()
         self._plan: np.ndarray | None = None   # last optimal input sequence (N, 2)
         self._plan_age = 0                     # samples since it was computed
+        # with actuator_model = "lag": the lag's torque at the next step's time, run open-loop
+        # on the commands this controller applied (the model the QP predicts with); and the
+        # joint torque the model expects over the step of the last command (its mean; the
+        # command itself with the ideal actuator)
+        self.actuator = ActuatorLag.from_settings(self.settings)
+        self.actuator_torque = np.zeros(N_INPUTS)
+        self.applied_torque = np.zeros(N_INPUTS)
 
     def _make_qp(self):
         """A fresh QP of the settings' backend, and whether its step is fused (``fuse_step``)."""
@@ -176,11 +184,13 @@ class MpcCore:
 
     def checkpoint(self):
         """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""
-        return self.command.last.copy(), self._plan, self._plan_age
+        return (self.command.last.copy(), self._plan, self._plan_age, self.actuator_torque.copy(),
+                self.applied_torque.copy())
 
     def restore(self, checkpoint) -> None:
-        last, self._plan, self._plan_age = checkpoint
+        last, self._plan, self._plan_age, torque, applied = checkpoint
         self.command.last = last.copy()
+        self.actuator_torque, self.applied_torque = torque.copy(), applied.copy()
 
     def warm_up(self) -> float:
         """Import, allocate and run every part of a step once on a throwaway QP of the same
@@ -192,11 +202,11 @@ class MpcCore:
         x0, tremor, reference = np.zeros(N_STATES), np.zeros((s.horizon, N_INPUTS)), np.zeros((s.horizon, N_STATES))
         qp, fused = self._make_qp()
         if fused:
-            qp.solve_from_state(x0, self.command.last, reference, tremor, np.zeros(N_INPUTS))
+            qp.solve_from_state(x0, self.command.last, reference, tremor, np.zeros(N_INPUTS), self.actuator_torque)
         else:
             lin = self.model.discretize(x0, self.command.last, s.sample_time, s.discretisation)
             affine = lin.K + stage_tremor(tremor, s.tremor_hold) @ lin.E.T
-            qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
+            qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last, self.actuator_torque)
         return time.perf_counter() - start
 
     def make_step(self, t: float, x0, reference, tremor=None, bias=None) -> ControlStep:
@@ -204,7 +214,18 @@ class MpcCore:
         (rad, rad/s) at t, ``reference`` (N, 4) = x_1^des..x_N^des, the predicted tremor
         torque ``tremor`` (N, 2) N*m (None: no predictor, zero) for t + h .. t + N h and the
         estimated slow disturbance torque ``bias`` [RUD, FE] (N*m at the wrist joints; used
-        with ``disturbance_compensation``, held over the horizon: the offset-free model)."""
+        with ``disturbance_compensation``, held over the horizon: the offset-free model).
+        The actuator's model then advances by the step with the command returned
+        (``applied_torque``, and with ``actuator_model = "lag"`` ``actuator_torque``)."""
+        previous = self.command.last.copy()
+        result = self._make_step(t, x0, reference, tremor, bias)
+        if self.actuator is not None:
+            self.actuator_torque, self.applied_torque = self.actuator.step(self.actuator_torque, previous, result.u)
+        else:
+            self.applied_torque = result.u.copy()
+        return result
+
+    def _make_step(self, t: float, x0, reference, tremor, bias) -> ControlStep:
         s = self.settings
         N = s.horizon
         x0 = np.asarray(x0, dtype=float)
@@ -223,7 +244,7 @@ class MpcCore:
             if s.disturbance_compensation and bias is not None:
                 disturbance = disturbance + _finite_bias(bias)
             affine = lin.K + disturbance @ lin.E.T
-            solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last)
+            solution = self.qp.solve(lin.A, lin.B, x0, affine, reference, self.command.last, self.actuator_torque)
         if solution.status is QpStatus.SOLVED and not np.isfinite(solution.u).all():
             solution = replace(solution, u=None, x=None, slack=None, phi=None, status=QpStatus.NUMERICAL)
             self.qp, self.fused = self._make_qp()
@@ -260,7 +281,7 @@ class MpcCore:
         else:
             bias = _NO_BIAS
         try:
-            return self.qp.solve_from_state(x0, self.command.last, reference, tremor, bias)
+            return self.qp.solve_from_state(x0, self.command.last, reference, tremor, bias, self.actuator_torque)
         except ValueError:
             _check_previews(reference, tremor, N)   # raises the message of the separate step
             if self.command.state_fault(x0):
@@ -284,6 +305,12 @@ class PdCore:
         self.model = nominal_model_from_settings(self.settings)
         self.kp, self.kd = self.settings.pd_gains
         self.command = _SafeCommand(self.settings)
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """The joint torque this controller expects over the step (N*m): its last command
+        (no actuator model)."""
+        return self.command.last
 
     def checkpoint(self):
         """What ``make_step`` changes, for ``restore`` (to redo a step at the same time)."""

@@ -122,13 +122,14 @@ class CondensingKernel:
         state_lower, state_upper: the soft state bounds (N * 4,).
         rows, lower, upper: the least-distance rows (N * 6, N * 2 + p) and their bounds (N * 6,),
             which ``condense`` fills (the torque bounds' entries of lower, upper are left as set).
+        actuator: the ``ActuatorLag`` between the commands and the wrist, or None (ideal).
 
     The weights must be those of ``QpSetup.stage_weights`` (Q at every stage but the last):
     the inputs' Hessian block is summed along its Toeplitz diagonals.
     """
 
     def __init__(self, library: ctypes.CDLL, horizon: int, regressors, weights, cost, rate_hessian, rate_weights,
-                 state_lower, state_upper, rows, lower, upper):
+                 state_lower, state_upper, rows, lower, upper, actuator=None):
         N, n_phi = horizon, 0 if regressors is None else regressors.shape[2]
         nz, nx = 2 * N + n_phi, 4 * N
         f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)
@@ -152,21 +153,29 @@ class CondensingKernel:
         self.tremor, self.bias, self.continuous = np.zeros((N, 2)), np.zeros(2), np.zeros(36)
         self.box_lower, self.box_upper = np.full(4, -np.inf), np.full(4, np.inf)
         self.state = np.zeros(7)
+        # the actuator lag: its six coefficients, the mean torques after a unit command and a_0
+        lag = np.zeros(6) if actuator is None else f64([actuator.decay, actuator.from_previous,
+                                                        actuator.from_command, actuator.mean_torque,
+                                                        actuator.mean_previous, actuator.mean_command])
+        lag_response = np.zeros(N) if actuator is None else f64(actuator.impulse_response(N))
+        self.actuator_torque = np.zeros(2)
         buffers = [self.A, self.B, self.x0, self.affine, self.reference, self.previous, *constants,
                    self.G_transposed, self.c, self.H, self.R, self.R_inverse, rows, self.linear, lower, upper,
                    self.y, self.z, self.X, self.slack, *scratch,
-                   self.tremor, self.bias, self.box_lower, self.box_upper, self.continuous]
+                   self.tremor, self.bias, self.box_lower, self.box_upper, self.continuous,
+                   lag, lag_response, self.actuator_torque]
         self._keep = buffers  # the C side holds their addresses
         self._pointers = np.array([address(b) for b in buffers], dtype=np.uintp)
-        self._dims = np.array([N, n_phi, rate_hessian is not None, 0], dtype=np.int32)
+        self._dims = np.array([N, n_phi, rate_hessian is not None, 0, actuator is not None], dtype=np.int32)
         self._library = library
         self._condense = functools.partial(library.condense, self._pointers.ctypes.data, address(self._dims))
         self._recover = functools.partial(library.recover, self._pointers.ctypes.data, address(self._dims))
         self._linearise_and_condense = None
 
-    def condense(self, A, B, x0, affine, reference, previous_input) -> bool:
+    def condense(self, A, B, x0, affine, reference, previous_input, actuator_torque=(0.0, 0.0)) -> bool:
         """Fill rows, linear, lower, upper (and c, R_inverse) for one step; False when the
-        Hessian is not positive definite."""
+        Hessian is not positive definite. ``actuator_torque``: the lag's a_0 (used with one)."""
+        self.actuator_torque[...] = actuator_torque
         self.A[...] = A
         self.B[...] = B
         self.x0[...] = x0
@@ -187,11 +196,12 @@ class CondensingKernel:
             self._library.linearise_and_condense, self._pointers.ctypes.data, address(self._dims), table.address,
             address(self.state))
 
-    def linearise_and_condense(self, x0, previous_input, reference, tremor, bias) -> int:
+    def linearise_and_condense(self, x0, previous_input, reference, tremor, bias, actuator_torque=(0.0, 0.0)) -> int:
         """Linearise, discretise and condense for one step (after ``bind``): fills what
         ``condense`` fills. Returns 0, or the C function's failure code: 1 H not positive
         definite, 2 a broken table, 3 a non-finite preview or bias, 4 a state outside the
         plausible box."""
+        self.actuator_torque[...] = actuator_torque
         state = self.state
         state[:4] = x0
         state[4:6] = previous_input

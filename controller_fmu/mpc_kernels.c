@@ -187,9 +187,15 @@ enum {
     P_Y, P_Z, P_X, P_SLACK,                                             /* recover */
     P_BJ, P_LAMBDA,                                                     /* scratch */
     P_TREMOR, P_BIAS, P_STATE_LOWER, P_STATE_UPPER, P_CONTINUOUS,       /* linearise_and_condense */
+    P_LAG, P_LAG_RESPONSE, P_ACTUATOR,                                  /* the actuator lag */
     P_COUNT
 };
-/* dims: [N, n_phi, has_rate, first_order_hold] */
+/* dims: [N, n_phi, has_rate, first_order_hold, has_lag]. With has_lag the wrist is driven by
+ * the actuator's mean torque v_k = c_a a_k + c_p p_k + c_u u_k, a_{k+1} = alpha a_k + beta_p p_k
+ * + beta_u u_k, p_{k+1} = u_k (controller_fmu/actuator_model.py): p[P_LAG] holds [alpha,
+ * beta_p, beta_u, c_a, c_p, c_u], p[P_LAG_RESPONSE] the mean torques m_0..m_{N-1} after a unit
+ * command at stage 0 (v = M u + v_free, M Toeplitz with first column m), p[P_ACTUATOR] a_0;
+ * p_0 is the previous command. */
 
 /* out = A x (4 x 4 times 4) */
 static void apply_A(const double *A, const double *x, double *out)
@@ -212,11 +218,20 @@ static void backward(const double *A, const double *W, const double *g, int N, d
 
 /* b~_m' lambda_m summed for decision variable i: an input (axis a, stage k) enters at stage k
  * through B[:, a]; an amplitude q at every stage through (B J_m)[:, q]. */
-static double input_dot(int i, int N, int nu, int n_phi, const double *B, const double *BJ, const double *lam)
+static double input_dot(int i, int N, int nu, int n_phi, const double *B, const double *BJ, const double *lam,
+                        const double *lag_response)
 {
     double sum = 0.0;
     if (i < nu) {
         int a = i / N, k = i % N;
+        if (lag_response) {   /* through the actuator: the command of stage k drives stages k.. by m */
+            for (int l = k; l < N; l++) {
+                double at = 0.0;
+                for (int s = 0; s < NX; s++) at += B[NU * s + a] * lam[NX * l + s];
+                sum += lag_response[l - k] * at;
+            }
+            return sum;
+        }
         for (int s = 0; s < NX; s++) sum += B[NU * s + a] * lam[NX * k + s];
         return sum;
     }
@@ -273,25 +288,46 @@ static void input_hessian(const double *Gt, const double *W, int N, int nz, doub
  * definite (broken data). */
 int condense(double **p, const int *dims)
 {
-    const int N = dims[0], n_phi = dims[1], has_rate = dims[2];
+    const int N = dims[0], n_phi = dims[1], has_rate = dims[2], has_lag = dims[4];
+    const double *lag = p[P_LAG], *m = has_lag ? p[P_LAG_RESPONSE] : NULL;
     const int nu = N * NU, nz = nu + n_phi, nx = N * NX;
     const double *A = p[P_A], *B = p[P_B], *x0 = p[P_X0], *affine = p[P_AFFINE], *ref = p[P_REFERENCE];
     const double *W = p[P_WEIGHTS], *J = p[P_REGRESSORS];  /* J: (N, NU, n_phi) */
     double *Gt = p[P_GT], *c = p[P_C], *H = p[P_H], *R = p[P_R], *Ri = p[P_RINV], *rows = p[P_ROWS];
     double *linear = p[P_LINEAR], *BJ = p[P_BJ], *lam = p[P_LAMBDA];
 
-    /* c: the free response, c_0 = e_0 + A x0, c_k = A c_{k-1} + e_k */
-    apply_A(A, x0, c);
-    for (int s = 0; s < NX; s++) c[s] += affine[s];
-    for (int k = 1; k < N; k++) {
-        apply_A(A, c + NX * (k - 1), c + NX * k);
+    /* c: the free response, c_0 = e_0 + A x0, c_k = A c_{k-1} + e_k, plus with the lag the
+     * response B v_free,k to the actuator's torque a_0 and the previous command p_0 */
+    double torque[NU] = {0.0, 0.0}, held[NU] = {0.0, 0.0};
+    if (has_lag)
+        for (int a = 0; a < NU; a++) { torque[a] = p[P_ACTUATOR][a]; held[a] = p[P_PREVIOUS][a]; }
+    for (int k = 0; k < N; k++) {
+        if (k) apply_A(A, c + NX * (k - 1), c + NX * k);
+        else apply_A(A, x0, c);
         for (int s = 0; s < NX; s++) c[NX * k + s] += affine[NX * k + s];
+        if (has_lag) {
+            double v[NU];
+            for (int a = 0; a < NU; a++) {
+                v[a] = lag[3] * torque[a] + lag[4] * held[a];
+                torque[a] = lag[0] * torque[a] + lag[1] * held[a];
+                held[a] = 0.0;
+            }
+            for (int s = 0; s < NX; s++) c[NX * k + s] += B[NU * s] * v[0] + B[NU * s + 1] * v[1];
+        }
     }
     /* G's input columns (axis a, stage j): zero above stage j, then A^{k-j} B[:, a] */
     for (int a = 0; a < NU; a++) {
         double *first = Gt + (size_t)(a * N) * nx;   /* column (a, 0): B[:, a], A B[:, a], ... */
         for (int s = 0; s < NX; s++) first[s] = B[NU * s + a];
         for (int k = 1; k < N; k++) apply_A(A, first + NX * (k - 1), first + NX * k);
+        /* through the actuator: the states after a unit command at stage 0 are the wrist's
+         * impulse responses weighted by the mean torques m (in place, from the last stage) */
+        for (int k = N - 1; k >= 0 && has_lag; k--)
+            for (int s = 0; s < NX; s++) {
+                double sum = 0.0;
+                for (int l = 0; l <= k; l++) sum += m[l] * first[NX * (k - l) + s];
+                first[NX * k + s] = sum;
+            }
         for (int j = 1; j < N; j++) {
             double *column = Gt + (size_t)(a * N + j) * nx;
             memset(column, 0, (size_t)NX * j * sizeof(double));
@@ -318,17 +354,13 @@ int condense(double **p, const int *dims)
     input_hessian(Gt, W, N, nz, H);
     for (int j = nu; j < nz; j++) {
         backward(A, W, Gt + (size_t)j * nx, N, lam);
-        for (int a = 0; a < NU; a++)   /* the input rows (a, k) */
-            for (int k = 0; k < N; k++)
-                H[(size_t)(a * N + k) * nz + j] = B[a] * lam[NX * k] + B[NU + a] * lam[NX * k + 1]
-                                                   + B[2 * NU + a] * lam[NX * k + 2] + B[3 * NU + a] * lam[NX * k + 3];
-        for (int i = nu; i <= j; i++) H[(size_t)i * nz + j] = input_dot(i, N, nu, n_phi, B, BJ, lam);
+        for (int i = 0; i <= j; i++) H[(size_t)i * nz + j] = input_dot(i, N, nu, n_phi, B, BJ, lam, m);
     }
     for (int j = 0; j < nz; j++) H[(size_t)j * nz + j] += cost[j];
     double residual[nx];
     for (int r = 0; r < nx; r++) residual[r] = c[r] - ref[r];
     backward(A, W, residual, N, lam);
-    for (int i = 0; i < nz; i++) linear[i] = input_dot(i, N, nu, n_phi, B, BJ, lam);
+    for (int i = 0; i < nz; i++) linear[i] = input_dot(i, N, nu, n_phi, B, BJ, lam, m);
     if (has_rate) {
         const double *rate = p[P_RATE_HESSIAN], *rate_w = p[P_RATE_WEIGHTS], *prev = p[P_PREVIOUS];
         for (int i = 0; i < nu; i++)
@@ -362,13 +394,25 @@ int condense(double **p, const int *dims)
         xi[i] = inv;
     }
     /* rows: the inputs' rows of Rinv, then G Rinv by the forward recursion on z = Rinv y:
-     * block k = A block_{k-1} + B V_k, V_k = Rinv's rows of u_k plus J_k times its rows of phi */
+     * block k = A block_{k-1} + B V_k, V_k = Rinv's rows of u_k plus J_k times its rows of phi;
+     * with the lag, V_k has the mean torque c_a a_k + c_p u_{k-1} + c_u u_k in place of u_k,
+     * with the rows of a_k from their own recursion (a_0 = 0: its value is in c) */
     memcpy(rows, Ri, (size_t)nu * nz * sizeof(double));
-    double V[NU][nz];
+    double V[NU][nz], act[NU][has_lag ? nz : 1];
+    if (has_lag) memset(act, 0, sizeof act);
     const double *Phi = Ri + (size_t)nu * nz;
     for (int k = 0; k < N; k++) {
         for (int a = 0; a < NU; a++) {
-            memcpy(V[a], Ri + (size_t)(a * N + k) * nz, (size_t)nz * sizeof(double));
+            const double *now = Ri + (size_t)(a * N + k) * nz, *before = k ? now - nz : NULL;
+            if (has_lag) {
+                for (int j = 0; j < nz; j++) {
+                    const double prior = before ? before[j] : 0.0;
+                    V[a][j] = lag[3] * act[a][j] + lag[4] * prior + lag[5] * now[j];
+                    act[a][j] = lag[0] * act[a][j] + lag[1] * prior + lag[2] * now[j];
+                }
+            } else {
+                memcpy(V[a], now, (size_t)nz * sizeof(double));
+            }
             for (int q = 0; q < n_phi; q++)
                 axpy(n_phi - q, J[(size_t)(k * NU + a) * n_phi + q], Phi + (size_t)q * nz + nu + q, V[a] + nu + q);
         }

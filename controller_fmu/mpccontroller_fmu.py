@@ -61,6 +61,9 @@ class MPCControllerFacade(CosimFacade):
         *(Var(f"tau_exo_{axis}", "output", 0.0, "N.m",
               f"exoskeleton torque command {AXIS_WORDS[axis]}, inside the torque limits", feedthrough=None)
           for axis in AXES),
+        *(Var(f"tau_exo_pred_{axis}", "output", 0.0, "N.m", f"the joint torque {AXIS_WORDS[axis]} the "
+              "controller's actuator model expects over the coming step (its mean; tau_exo itself with "
+              "actuator_model = ideal)", feedthrough=None) for axis in AXES),
         Var("solve_time", "output", 0.0, "s", "wall time of this step's QP set-up and solve (the "
             "linearisation included in the compiled fused step)",
             feedthrough=None),
@@ -129,7 +132,7 @@ class MPCControllerFacade(CosimFacade):
 
             x0, reference, tremor = self._inputs()
             x0 = np.asarray(x0, dtype=float)
-            predicted = predict_state(core.model, x0, core.command.last, tremor, h, core.settings.tremor_hold,
+            predicted = predict_state(core.model, x0, core.applied_torque, tremor, h, core.settings.tremor_hold,
                                       self.tremor_now)
             # what the model missed over the last step (an unforecast tremor, the user's
             # torque) is assumed to act over the next one as well
@@ -143,6 +146,8 @@ class MPCControllerFacade(CosimFacade):
         v = self.values
         result = self.core.make_step(t, x0, reference, tremor, [v[name] for name in BIAS_INPUTS])
         v["tau_exo_rud"], v["tau_exo_fe"] = float(result.u[0]), float(result.u[1])
+        applied = self.core.applied_torque
+        v["tau_exo_pred_rud"], v["tau_exo_pred_fe"] = float(applied[0]), float(applied[1])
         v["solve_time"] = result.solve_time
         v["qp_status"] = int(result.status)
         v["qp_iterations"] = result.iterations

@@ -12,6 +12,14 @@ With ``tremor_model = bmflc_naive`` (thesis 3.2.4) the BMFLC amplitudes phi are 
 decision variables: ``e_k`` gains ``B J_phi,k^T phi`` (eq. 3.20) and the cost
 ``bmflc_reg |phi|^2`` (eq. 3.21).
 
+With an actuator model (``actuator_model = "lag"``, ``controller_fmu.actuator_model``) the
+wrist is driven by the lag's mean torque over each step instead of the command: the sparse
+backends carry the lag's torque and the previous command as four more states per stage
+(``QpSetup.augmented``; cost, bounds and slacks stay on the wrist's four), the condensed one
+maps the commands onto the mean torques with the lag's Toeplitz matrix and adds the response
+to the lag's present torque to the free response. The BMFLC amplitudes, a tremor, act on
+the wrist directly.
+
 ``u_{-1}`` is the command applied last. The input-rate weight ``R_d`` (the thesis has none:
 zero by default, and then the QP is exactly the thesis's) damps step-to-step changes of the
 command, which a high-gain MPC on a plant lighter than its model otherwise alternates at
@@ -44,10 +52,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller_fmu.actuator_model import N_ACTUATOR_STATES, ActuatorLag
 from controller_fmu.model import N_INPUTS, N_STATES
 from cosim_common.contract import FIRST_ORDER
 
-STAGE_SIZE = N_INPUTS + 2 * N_STATES  # u_k, x_{k+1}, s_{k+1}
 # PIQP's relative tolerance: its residuals are relative to the largest cost and multiplier
 # terms (2 Q r ~ 3e3, the slack penalty ~ 1e4), and u0 is determined only to residual / 2R,
 # so the default 1e-9 leaves errors near 1e-5 N*m; 1e-11 gives about 4e-6 N*m on the
@@ -91,6 +99,7 @@ class QpSetup:
     tremor_regressors: np.ndarray | None = None   # (N, 2, p) J_phi^T per stage (bmflc_naive)
     tremor_regularisation: float = 0.0            # S = this * I on the p amplitudes
     input_rate_weights: np.ndarray | None = None  # R_d on [u_rud, u_fe] changes; None: no such term
+    actuator: ActuatorLag | None = None           # the actuator between command and joint; None: ideal
 
     @classmethod
     def from_settings(cls, settings) -> "QpSetup":
@@ -100,7 +109,26 @@ class QpSetup:
                    settings.input_weights, state_lower, state_upper, torque_lower, torque_upper,
                    float(settings.slack_penalty_linear), float(settings.slack_penalty_quadratic),
                    int(settings.max_iterations), settings.bmflc_regressors(), float(settings.bmflc_reg),
-                   settings.input_rate_weights if np.any(settings.input_rate_weights) else None)
+                   settings.input_rate_weights if np.any(settings.input_rate_weights) else None,
+                   ActuatorLag.from_settings(settings))
+
+    @property
+    def n_model_states(self) -> int:
+        """States of the prediction model: the wrist's 4, plus the actuator's with a lag."""
+        return N_STATES + (0 if self.actuator is None else N_ACTUATOR_STATES)
+
+    def augmented(self, A, B, x0, affine, previous_input, actuator_torque):
+        """The prediction model on the sparse backends' states: ``(A, B, x0, affine)`` as given
+        for the ideal actuator; with a lag, those of ``[x, a, p]`` (``ActuatorLag.augment``),
+        ``a_0 = actuator_torque`` (zero when None) and ``p_0 = previous_input``."""
+        if self.actuator is None:
+            return A, B, np.asarray(x0, dtype=float), affine
+        A_aug, B_aug = self.actuator.augment(A, B)
+        torque = np.zeros(N_INPUTS) if actuator_torque is None else np.asarray(actuator_torque, dtype=float)
+        x0_aug = np.concatenate([np.asarray(x0, dtype=float), torque, np.asarray(previous_input, dtype=float)])
+        affine_aug = np.zeros((self.horizon, self.n_model_states))
+        affine_aug[:, :N_STATES] = affine
+        return A_aug, B_aug, x0_aug, affine_aug
 
     @property
     def n_amplitudes(self) -> int:
@@ -156,18 +184,21 @@ class PiqpSparseQP:
         import scipy.sparse as sp
 
         self.weights = w = weights
-        N, n, m, n_phi = w.horizon, N_STATES, N_INPUTS, w.n_amplitudes
-        nz = N * STAGE_SIZE + n_phi  # the BMFLC amplitudes, if any, come last
-        self._phi_idx = N * STAGE_SIZE + np.arange(n_phi)
-        self._u_idx = np.array([k * STAGE_SIZE + np.arange(m) for k in range(N)])
-        self._x_idx = np.array([k * STAGE_SIZE + m + np.arange(n) for k in range(N)])
-        self._s_idx = self._x_idx + n
+        # n model states (the wrist's, and the actuator's with a lag), slacks on the wrist's only
+        N, n, m, n_phi = w.horizon, w.n_model_states, N_INPUTS, w.n_amplitudes
+        stage = m + n + N_STATES
+        nz = N * stage + n_phi  # the BMFLC amplitudes, if any, come last
+        self._phi_idx = N * stage + np.arange(n_phi)
+        self._u_idx = np.array([k * stage + np.arange(m) for k in range(N)])
+        self._x_idx = np.array([k * stage + m + np.arange(n) for k in range(N)])
+        self._wrist_idx = self._x_idx[:, :N_STATES]
+        self._s_idx = self._x_idx[:, -1:] + 1 + np.arange(N_STATES)
 
         # cost: 1/2 z^T P z + c^T z, P diagonal but for the input-rate couplings of u_k, u_{k-1};
         # PIQP reads only its upper triangle (a full P gave the same solutions)
         p_diag = np.zeros(nz)
         p_diag[self._u_idx] = 2.0 * w.input_weights
-        p_diag[self._x_idx] = 2.0 * w.stage_weights()
+        p_diag[self._wrist_idx] = 2.0 * w.stage_weights()
         p_diag[self._s_idx] = 2.0 * w.slack_quadratic
         p_diag[self._phi_idx] = 2.0 * w.tremor_regularisation
         self._cost_weights = w.stage_weights()
@@ -206,14 +237,15 @@ class PiqpSparseQP:
         # limit once in the 20 s closed loop and lost 3e-5 N*m of accuracy on the recorded
         # instances, so it was dropped.)
         g_rows, g_cols, g_vals = [], [], []
+        nw = N_STATES
         for k in range(N):
-            base = 2 * n * k
-            for i in range(n):
-                g_rows += [base + i, base + i, base + n + i, base + n + i]
-                g_cols += [self._x_idx[k, i], self._s_idx[k, i], self._x_idx[k, i], self._s_idx[k, i]]
+            base = 2 * nw * k
+            for i in range(nw):
+                g_rows += [base + i, base + i, base + nw + i, base + nw + i]
+                g_cols += [self._wrist_idx[k, i], self._s_idx[k, i], self._wrist_idx[k, i], self._s_idx[k, i]]
                 g_vals += [1.0, -1.0, 1.0, 1.0]
-        G = sp.csc_matrix((g_vals, (g_rows, g_cols)), shape=(2 * n * N, nz))
-        inf = np.full(n, np.inf)
+        G = sp.csc_matrix((g_vals, (g_rows, g_cols)), shape=(2 * nw * N, nz))
+        inf = np.full(nw, np.inf)
         h_u = np.tile(np.concatenate([w.state_upper, inf]), N)
         h_l = np.tile(np.concatenate([-inf, w.state_lower]), N)
         x_l, x_u = np.full(nz, -np.inf), np.full(nz, np.inf)
@@ -242,24 +274,30 @@ class PiqpSparseQP:
                             piqp.PIQP_PRIMAL_INFEASIBLE: QpStatus.INFEASIBLE,
                             piqp.PIQP_DUAL_INFEASIBLE: QpStatus.INFEASIBLE}
 
-    def _fill_equality(self, A: np.ndarray, B: np.ndarray) -> None:
+    def _fill_equality(self, A: np.ndarray, B: np.ndarray, B_wrist: np.ndarray) -> None:
         values, N = self._eq_values, self.weights.horizon
         values[self._b_start:self._a_start] = np.tile(-B.ravel(), N)
         values[self._a_start:self._phi_start] = np.tile(-A.ravel(), N - 1)
-        if self._phi_idx.size:
-            values[self._phi_start:] = -self.weights.tremor_input(B).ravel()
+        if self._phi_idx.size:  # the amplitudes act on the wrist's rows (tremor: not through the actuator)
+            tremor = np.zeros((N, A.shape[0], self._phi_idx.size))
+            tremor[:, :N_STATES] = self.weights.tremor_input(B_wrist)
+            values[self._phi_start:] = -tremor.ravel()
         self._Aeq.data[:] = values[self._eq_order]
 
-    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
-        """Solve for the linear model ``(A, B)``, initial state ``x0`` (4,), per-stage
-        affine terms ``affine`` (N, 4), reference ``reference`` = r_1..r_N (N, 4) and the
-        command applied last ``previous_input`` = u_{-1} (N*m; used by the input-rate term)."""
+    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0), actuator_torque=None) -> QpSolution:
+        """Solve for the linear wrist model ``(A, B)``, initial state ``x0`` (4,), per-stage
+        affine terms ``affine`` (N, 4), reference ``reference`` = r_1..r_N (N, 4), the
+        command applied last ``previous_input`` = u_{-1} (N*m; used by the input-rate term and
+        the actuator model) and, with an actuator lag in the set-up, the lag's torque now
+        ``actuator_torque`` (N*m per axis; None: zero)."""
         start = time.perf_counter()
-        self._fill_equality(A, B)
+        B_wrist = B
+        A, B, x0, affine = self.weights.augmented(A, B, x0, affine, previous_input, actuator_torque)
+        self._fill_equality(A, B, B_wrist)
         b = np.array(affine, dtype=float)
         b[0] += A @ x0
         c = self._c
-        c[self._x_idx] = -2.0 * self._cost_weights * reference
+        c[self._wrist_idx] = -2.0 * self._cost_weights * reference
         if self.weights.input_rate_weights is not None:
             c[self._u_idx[0]] = self.weights.rate_linear(previous_input)
         if self._is_setup:
@@ -275,7 +313,7 @@ class PiqpSparseQP:
         if qp_status is not QpStatus.SOLVED:
             return QpSolution(None, None, None, qp_status, int(result.info.iter), solve_time)
         z = result.x
-        return QpSolution(z[self._u_idx], z[self._x_idx], np.maximum(z[self._s_idx], 0.0),
+        return QpSolution(z[self._u_idx], z[self._wrist_idx], np.maximum(z[self._s_idx], 0.0),
                           qp_status, int(result.info.iter), solve_time,
                           z[self._phi_idx] if self._phi_idx.size else None)
 
@@ -288,19 +326,20 @@ class CvxpyQP:
 
         self.weights = w = weights
         self.solver_name = solver
-        N, n, m = w.horizon, N_STATES, N_INPUTS
+        # n model states (the wrist's, and the actuator's with a lag); cost and bounds on the wrist's
+        N, n, nw, m = w.horizon, w.n_model_states, N_STATES, N_INPUTS
         self.A = cp.Parameter((n, n), name="A")
         self.B = cp.Parameter((n, m), name="B")
         self.x0 = cp.Parameter(n, name="x0")
         self.affine = cp.Parameter((n, N), name="affine")
-        self.reference = cp.Parameter((n, N), name="reference")
+        self.reference = cp.Parameter((nw, N), name="reference")
         self.X = cp.Variable((n, N + 1), name="x")
         self.U = cp.Variable((m, N), name="u")
-        self.S = cp.Variable((n, N), nonneg=True, name="slack")
-        X1 = self.X[:, 1:]
+        self.S = cp.Variable((nw, N), nonneg=True, name="slack")
+        X1 = self.X[:nw, 1:]
         dynamics = self.A @ self.X[:, :-1] + self.B @ self.U + self.affine
         if w.n_amplitudes:
-            # B J_k stacked by stage (4 N x p): a parameter times the amplitude variable
+            # B J_k stacked by stage (n N x p): a parameter times the amplitude variable
             self.tremor_input = cp.Parameter((n * N, w.n_amplitudes), name="B_J_phi")
             self.phi = cp.Variable(w.n_amplitudes, name="phi")
             dynamics = dynamics + cp.reshape(self.tremor_input @ self.phi, (n, N), order="F")
@@ -317,7 +356,7 @@ class CvxpyQP:
             cost = cost + w.tremor_regularisation * cp.sum_squares(self.phi)
         constraints = [
             self.X[:, 0] == self.x0,
-            X1 == dynamics,
+            self.X[:, 1:] == dynamics,
             self.U >= np.tile(w.torque_lower[:, None], (1, N)),
             self.U <= np.tile(w.torque_upper[:, None], (1, N)),
             X1 <= np.tile(w.state_upper[:, None], (1, N)) + self.S,
@@ -329,16 +368,20 @@ class CvxpyQP:
         self._options = _cvxpy_options(solver, w.max_iterations)
         self._cp = cp
 
-    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
+    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0), actuator_torque=None) -> QpSolution:
         """Same arguments as ``PiqpSparseQP.solve``."""
         cp = self._cp
         start = time.perf_counter()
-        self.A.value, self.B.value, self.x0.value = A, B, np.asarray(x0, dtype=float)
+        w = self.weights
+        if self.phi is not None:  # on the wrist's rows only (tremor: not through the actuator)
+            tremor = np.zeros((w.horizon, w.n_model_states, w.n_amplitudes))
+            tremor[:, :N_STATES] = w.tremor_input(B)
+            self.tremor_input.value = tremor.reshape(-1, w.n_amplitudes)
+        A, B, x0, affine = w.augmented(A, B, x0, affine, previous_input, actuator_torque)
+        self.A.value, self.B.value, self.x0.value = A, B, x0
         self.previous_input.value = np.asarray(previous_input, dtype=float)
         self.affine.value = np.asarray(affine, dtype=float).T
         self.reference.value = np.asarray(reference, dtype=float).T
-        if self.phi is not None:
-            self.tremor_input.value = self.weights.tremor_input(B).reshape(-1, self.weights.n_amplitudes)
         try:
             self.problem.solve(solver=self.solver_name, **self._options)
             status = self.problem.status
@@ -351,7 +394,7 @@ class CvxpyQP:
             qp_status = {cp.INFEASIBLE: QpStatus.INFEASIBLE, cp.UNBOUNDED: QpStatus.INFEASIBLE,
                          cp.USER_LIMIT: QpStatus.MAX_ITERATIONS}.get(status, QpStatus.NUMERICAL)
             return QpSolution(None, None, None, qp_status, iterations, solve_time)
-        return QpSolution(self.U.value.T.copy(), self.X.value[:, 1:].T.copy(),
+        return QpSolution(self.U.value.T.copy(), self.X.value[:N_STATES, 1:].T.copy(),
                           np.maximum(self.S.value.T, 0.0), QpStatus.SOLVED, iterations, solve_time,
                           None if self.phi is None else self.phi.value.copy())
 
@@ -424,7 +467,9 @@ class DaqpCondensedQP:
         self._kernel = None if library is None else CondensingKernel(
             library, N, w.tremor_regressors, self._weights, self._cost_inputs, self._rate_hessian,
             np.zeros(2) if w.input_rate_weights is None else w.input_rate_weights,
-            self._x_lower, self._x_upper, self._rows, self._lower, self._upper)
+            self._x_lower, self._x_upper, self._rows, self._lower, self._upper, w.actuator)
+        # the actuator lag (numpy path): the commands' map onto the mean torques, by axis as z
+        self._command_map = None if w.actuator is None else np.kron(np.eye(m), w.actuator.command_map(N))
 
     def _fill_blocks(self, A: np.ndarray, B: np.ndarray) -> None:
         """S_k for k = 0..N-1 by doubling, ceil(log2 N) batched products each filling f more
@@ -440,11 +485,12 @@ class DaqpCondensedQP:
                 A_filled = A_filled @ A_filled
         self._blocks[:, :, N - 1::-1] = S.transpose(1, 2, 0)
 
-    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0)) -> QpSolution:
+    def solve(self, A, B, x0, affine, reference, previous_input=(0.0, 0.0), actuator_torque=None) -> QpSolution:
         """Same arguments as ``PiqpSparseQP.solve``."""
         start = time.perf_counter()
         condense = self._condense_numpy if self._kernel is None else self._kernel.condense
-        if not condense(A, B, x0, affine, reference, previous_input):  # H >= 2 R > 0: only broken data
+        torque = (0.0, 0.0) if actuator_torque is None else actuator_torque
+        if not condense(A, B, x0, affine, reference, previous_input, torque):  # H >= 2 R > 0: only broken data
             return QpSolution(None, None, None, QpStatus.NUMERICAL, 0, time.perf_counter() - start)
         return self._solve_condensed(start)
 
@@ -459,16 +505,17 @@ class DaqpCondensedQP:
         self._kernel.bind(table, sample_time, tremor_hold == FIRST_ORDER, *plausible_box)
         return True
 
-    def solve_from_state(self, x0, previous_input, reference, tremor, bias) -> QpSolution:
+    def solve_from_state(self, x0, previous_input, reference, tremor, bias, actuator_torque=(0.0, 0.0)) -> QpSolution:
         """The QP of one MPC step from its inputs (after ``fuse``): the state ``x0`` (4,),
         the command applied last (2,), the reference rows r_1..r_N (N, 4), the tremor
         forecast for t + h .. t + N h (N, 2) and the bias held over the horizon (2,), all in
-        the SI units of ``controller.MpcCore.make_step``. The same QP as ``solve`` on
+        the SI units of ``controller.MpcCore.make_step``, and the actuator lag's torque now
+        (2,; used with a lag in the set-up). The same QP as ``solve`` on
         ``model.discretize`` and ``controller.stage_tremor``; ``solve_time`` includes the
         linearisation. Status ``INVALID_STATE`` (nothing solved) for a state outside the
         plausible box; a non-finite preview or bias is a ValueError."""
         start = time.perf_counter()
-        code = self._kernel.linearise_and_condense(x0, previous_input, reference, tremor, bias)
+        code = self._kernel.linearise_and_condense(x0, previous_input, reference, tremor, bias, actuator_torque)
         if code:
             if code == 3:
                 raise ValueError("reference and tremor previews and the disturbance estimate must be finite "
@@ -504,7 +551,7 @@ class DaqpCondensedQP:
         linear = self._linear if self._kernel is None else self._kernel.linear
         return linear, self._lower, self._upper
 
-    def _condense_numpy(self, A, B, x0, affine, reference, previous_input) -> bool:
+    def _condense_numpy(self, A, B, x0, affine, reference, previous_input, actuator_torque=(0.0, 0.0)) -> bool:
         """The numpy reference of the compiled ``condense`` (controller_fmu/mpc_kernels.c):
         fills the least-distance rows and bounds, ``_linear``, ``_c`` and ``_L_inv``; False
         when the Hessian is not positive definite."""
@@ -518,6 +565,9 @@ class DaqpCondensedQP:
         if w.n_amplitudes:  # T times the B J_k stacked by (state, stage), as T's columns
             G[:, nu:] = self._T @ w.tremor_input(B).transpose(1, 0, 2).reshape(n * N, -1)
         e = np.array(affine, dtype=float)
+        if self._command_map is not None:  # the wrist driven by the mean torques M u + v_free
+            G[:, :nu] = G[:, :nu] @ self._command_map
+            e += w.actuator.free_response(actuator_torque, previous_input, N) @ B.T
         e[0] += A @ x0
         c = self._T @ e.T.ravel()
         WG = self._weights[:, None] * G

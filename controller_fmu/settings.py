@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller_fmu.actuator_model import ACTUATOR_MODELS
 from cosim_common.contract import SAMPLE_TIME, TREMOR_HOLDS, ZERO_ORDER
 from cosim_common.settings import ProblemList, setting
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS, RANGE_OF_MOTION
@@ -122,6 +123,13 @@ class ControllerSettings:
                                              "disturbance torque (input tau_bias_est_*) enters the "
                                              "prediction model as a constant over the horizon (MPC) or is "
                                              "subtracted from the command (PD); off: that input is unused")
+    actuator_model: str = setting("ideal", "", "the actuator in the MPC's prediction model: ideal (the command "
+                                  "is the joint torque) or lag (a dead time and a first-order lag per axis, "
+                                  "actuator_bandwidth and actuator_dead_time; controller_fmu.actuator_model)")
+    actuator_bandwidth: float = setting(50.0, "Hz", "actuator_model lag: the assumed torque bandwidth (-3 dB), "
+                                        "(0, 1e5]")
+    actuator_dead_time: float = setting(0.001, "s", "actuator_model lag: the assumed dead time from command to "
+                                        "torque, [0, sample_time]")
     time_budget: float = setting(0.005, "s", "QP wall-time budget; a later solution is replaced by "
                                              "the shifted plan, (0, 10]")
     max_iterations: int = setting(250, "", "QP iteration limit (PIQP's default; for daqp, active-set "
@@ -261,7 +269,23 @@ class ControllerSettings:
         p.check_ranges(self, ("pd_kd_rud", "pd_kd_fe"), 0.0, 1e3, "N*m*s/rad")
         p.check_bool("pd_gravity_feedforward", self.pd_gravity_feedforward)
         p.check_bool("disturbance_compensation", self.disturbance_compensation)
+        self._check_actuator_model(p)
         return p
+
+    def _check_actuator_model(self, p: ProblemList) -> None:
+        p.check_choice("actuator_model", self.actuator_model, ACTUATOR_MODELS)
+        p.check_range("actuator_bandwidth", self.actuator_bandwidth, 0.0, 1e5, "Hz", low_open=True)
+        if isinstance(self.sample_time, (int, float)) and self.sample_time > 0:
+            p.check_range("actuator_dead_time", self.actuator_dead_time, 0.0, self.sample_time,
+                          "s (at most one sample: the model holds one previous command)")
+        if self.actuator_model == "lag" and self.mode != "mpc":
+            p.append(f"actuator_model = 'lag' needs mode = 'mpc' (only the MPC predicts), got mode = {self.mode!r}")
+        if self.actuator_model == "ideal":
+            defaults = ControllerSettings()
+            for name in ("actuator_bandwidth", "actuator_dead_time"):
+                if getattr(self, name) != getattr(defaults, name):
+                    p.append(f"{name} is set to {getattr(self, name)!r} but actuator_model = 'ideal' does not "
+                             f"use it; set actuator_model = 'lag' or leave it at {getattr(defaults, name)!r}")
 
     def validate_or_raise(self) -> None:
         ProblemList(self.validate()).raise_if_any("controller settings")

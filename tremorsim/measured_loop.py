@@ -12,8 +12,14 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   or lighter than the model does not close a fast loop through the forecast, and told to
   the predictor as ``estimate_age`` old (an override of the low-pass sets that age too);
 * the command reaches the plant through an ``Actuator`` (preset ``direct_drive`` unless
-  told otherwise); the estimator is told the command, not the applied torque, and models
-  the actuator as a first-order lag (``actuator_time_constant``) of its nominal data;
+  told otherwise). The MPC predicts with the drive's nominal dead time and lag
+  (``actuator_model = "lag"``, ``controller_actuator_model``) and tells the estimator the
+  joint torque that model expects (``tau_exo_pred_*``), so that both work on one actuator
+  model; the estimator then models none (``actuator_time_constant = 0``). A PD controller has
+  no actuator model: its estimator is told the command and models the actuator as a
+  first-order lag of its nominal data (``actuator_time_constant``). An override of the
+  controller's ``actuator_model`` alone leaves the estimator as it is: set the estimator's
+  ``actuator_time_constant`` with it (``actuator_overrides`` gives both);
 * the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
   reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay;
 * with a UserIntent (the user moves towards the generator's reference), the controller's
@@ -78,6 +84,19 @@ def actuator_time_constant(preset: str, bandwidth: float | None = None) -> float
     return round(1.0 / (2.0 * math.pi * (bandwidth or preset_bandwidth)) + dead_time, 6)
 
 
+def controller_actuator_model(preset: str, bandwidth: float | None = None) -> dict:
+    """The MPC's actuator model (``ControllerSettings.actuator_model`` and its fields) for an
+    Actuator preset: its nominal lag and dead time (``bandwidth``: a custom one, the preset's
+    other fields), or none for ``ideal``."""
+    from exo_hardware.actuator import ACTUATOR_PRESETS
+
+    if preset == "ideal":
+        return {"actuator_model": "ideal"}
+    preset_bandwidth, dead_time = ACTUATOR_PRESETS[preset][:2]
+    return {"actuator_model": "lag", "actuator_bandwidth": float(bandwidth or preset_bandwidth),
+            "actuator_dead_time": dead_time}
+
+
 def friction_compensation(preset: str) -> float:
     """The Coulomb friction (N*m) the drive of Actuator preset ``preset`` compensates:
     ``FRICTION_COMPENSATION_SHARE`` of the preset's (0 for ``ideal``, which has none)."""
@@ -88,10 +107,12 @@ def friction_compensation(preset: str) -> float:
     return round(FRICTION_COMPENSATION_SHARE * ACTUATOR_PRESETS[preset][PRESET_FIELDS.index("coulomb_friction")], 9)
 
 
-def actuator_overrides(preset: str, bandwidth: float | None = None) -> dict:
+def actuator_overrides(preset: str, bandwidth: float | None = None, controller: str = "controller") -> dict:
     """Scenario overrides that put the Actuator preset ``preset`` (``bandwidth``: a custom
-    drive of this bandwidth, Hz, with the direct drive's other fields) into a measured
-    scenario, with its friction compensation and the lag the estimator assumes for it."""
+    drive of this bandwidth, Hz, with the direct drive's other fields) into a measured MPC
+    scenario (the controller instance ``controller``), with its friction compensation and
+    the MPC's model of it (``controller_actuator_model``), whose expected torque the estimator
+    reads (so it models no actuator of its own)."""
     from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
 
     if bandwidth is not None:
@@ -99,11 +120,13 @@ def actuator_overrides(preset: str, bandwidth: float | None = None) -> dict:
         return {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
                 "actuator.bandwidth": bandwidth,
                 "actuator.friction_compensation": friction_compensation("direct_drive"),
-                "estimator.actuator_time_constant": actuator_time_constant("direct_drive", bandwidth)}
+                "estimator.actuator_time_constant": 0.0,
+                **{f"{controller}.{k}": v for k, v in controller_actuator_model("direct_drive", bandwidth).items()}}
     if preset != "ideal" and preset not in ACTUATOR_PRESETS:
         raise ValueError(f"actuator must be one of {', '.join(['ideal', *ACTUATOR_PRESETS])}, got {preset!r}")
     return {"actuator.preset": preset, "actuator.friction_compensation": friction_compensation(preset),
-            "estimator.actuator_time_constant": actuator_time_constant(preset)}
+            "estimator.actuator_time_constant": 0.0,
+            **{f"{controller}.{k}": v for k, v in controller_actuator_model(preset).items()}}
 
 
 def estimate_age(estimator: dict | None = None) -> float:
@@ -141,13 +164,18 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
     user = _instance(d, "UserIntent")
     params = fmus[controller].setdefault("parameters", {})
     nominal = {key: params[key] for key in NOMINAL_MODEL_FIELDS if key in params}
+    mpc = params.get("mode", "mpc") == "mpc"
+    # the MPC models the drive (a custom drive's model comes with its fields, by overrides)
+    # and tells the estimator the torque it expects; PD's estimator models the drive itself
+    if mpc and actuator != "custom":
+        params.update(controller_actuator_model(actuator))
+    lag = 0.0 if mpc or actuator == "custom" else actuator_time_constant(actuator)
     fmus["sensors"] = {"fmu": "Sensors"}
     fmus["estimator"] = {"fmu": "StateEstimator",
-                         "parameters": {**nominal, "actuator_time_constant": actuator_time_constant(actuator),
-                                        "tremor_lowpass": TREMOR_LOWPASS}}
+                         "parameters": {**nominal, "actuator_time_constant": lag, "tremor_lowpass": TREMOR_LOWPASS}}
     fmus["actuator"] = {"fmu": "Actuator", "parameters": {
         "preset": actuator, "friction_compensation": 0.0 if actuator == "custom" else friction_compensation(actuator)}}
-    if offset_free and params.get("mode", "mpc") == "mpc":
+    if offset_free and mpc:
         params["disturbance_compensation"] = True
     connections = []
     for c in d["connections"]:
@@ -162,7 +190,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
                             {"from": "actuator.tau_exo_*", "to": c["to"]},
                             {"from": f"{plant}.dq_*", "to": "actuator.dq_*"},
                             {"from": FRICTION_RATE_SOURCE, "to": "actuator.dq_meas_*"},
-                            {"from": c["from"], "to": "estimator.tau_cmd_*"}]
+                            {"from": f"{controller}.tau_exo_pred_*", "to": "estimator.tau_cmd_*"}]
         elif user is not None and target == controller and _instance(d, "ReferenceTrajectory") == source:
             connections.append({"from": "estimator.ref_*", "to": f"{controller}.ref_*"})
         elif target == predictor and c["to"].startswith(f"{predictor}.tau_tremor_obs_"):

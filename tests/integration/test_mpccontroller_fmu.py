@@ -35,12 +35,13 @@ def preview(k):
     return reference, tremor
 
 
-def fmu_step(inst, k, x):
-    """FMI 2.0 order at t_k: set the inputs, get the command (computed from them), step."""
+def fmu_step(inst, k, x, outputs=("tau_exo_rud", "tau_exo_fe")):
+    """FMI 2.0 order at t_k: set the inputs, get the command (computed from them; or the
+    ``outputs`` named), step."""
     reference, tremor = preview(k)
     inst.slave.setReal([inst.vr[n] for n in (*STATE_INPUTS, *REFERENCE_NAMES, *TREMOR_NAMES)],
                        [*map(float, x), *reference.ravel(), *tremor.ravel()])
-    u = np.array(inst.get("tau_exo_rud", "tau_exo_fe"))
+    u = np.array(inst.get(*outputs))
     inst.slave.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
     return u
 
@@ -73,16 +74,21 @@ def test_model_description_follows_the_contract(controller):
     assert variables["tau_bias_est_rud"].unit == "N.m" and variables["tau_bias_est_fe"].start == "0.0"
     # every output depends directly on the inputs of the same step (no dependency list = all)
     names = [u.variable.name for u in controller.md.outputs]
-    assert names == ["tau_exo_rud", "tau_exo_fe", "solve_time", "qp_status", "qp_iterations",
-                     "slack_max", "fallback_active"]
+    assert names == ["tau_exo_rud", "tau_exo_fe", "tau_exo_pred_rud", "tau_exo_pred_fe", "solve_time", "qp_status",
+                     "qp_iterations", "slack_max", "fallback_active"]
+    assert variables["tau_exo_pred_fe"].unit == "N.m"
+    assert variables["actuator_model"].start == "ideal" and variables["actuator_bandwidth"].unit == "Hz"
     assert all(u.dependencies is None for u in controller.md.outputs)
 
 
 @pytest.mark.parametrize("options", [{"mode": "mpc"}, {"mode": "pd"},
                                      {"mode": "mpc", "tremor_model": "bmflc_naive", "discretisation": "zoh"},
                                      {"mode": "mpc", "solver": "daqp"},
-                                     {"mode": "mpc", "solver": "daqp", "tremor_model": "bmflc_naive"}])
+                                     {"mode": "mpc", "solver": "daqp", "tremor_model": "bmflc_naive"},
+                                     {"mode": "mpc", "solver": "daqp", "actuator_model": "lag",
+                                      "actuator_bandwidth": 20.0, "actuator_dead_time": 0.002}])
 def test_fmu_reproduces_the_core(controller, options):
+    """The command, and the joint torque the actuator model expects, step for step."""
     from plant_exudyn import WristPlantSimulator
 
     mode = options["mode"]
@@ -91,10 +97,12 @@ def test_fmu_reproduces_the_core(controller, options):
     plant = WristPlantSimulator()
     x = plant.state
     for k in range(100):
-        u_fmu = fmu_step(inst, k, x)
+        u_fmu, expected_fmu = np.split(fmu_step(inst, k, x, ("tau_exo_rud", "tau_exo_fe", "tau_exo_pred_rud",
+                                                              "tau_exo_pred_fe")), 2)
         reference, tremor = preview(k)
         u_core = core.make_step(plant.time, x, reference, tremor).u
         assert_allclose(u_fmu, u_core, rtol=0, atol=1e-12)
+        assert_allclose(expected_fmu, core.applied_torque, rtol=0, atol=1e-12)
         x = plant.make_step(plant.time + H, u_fmu)
     expected_status = QpStatus.SOLVED if mode == "mpc" else QpStatus.NO_QP
     assert integers(inst, "qp_status")[0] == expected_status

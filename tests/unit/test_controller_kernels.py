@@ -16,6 +16,8 @@ from controller_fmu.nominal_model import nominal_model_from_settings
 from tests.unit.test_controller_mpc import recorded_instances
 
 TERMS_RTOL = 1e-10   # measured: 6e-13 (the same Chebyshev sums in another order)
+LAG = {"actuator_model": "lag", "actuator_bandwidth": 20.0, "actuator_dead_time": 0.002}
+LAG_TORQUE = np.array([0.4, -0.3])   # the lag's torque now (N*m), for the cases with LAG
 PLAN_ATOL = 1e-9     # N*m, rad: measured 9e-12 on the recorded instances
 
 
@@ -47,6 +49,7 @@ def _condensed(settings, data, i):
     """The least-distance form and the plan of recorded instance i on one controller."""
     controller = MpcCore(settings)
     controller.command.last = data["u_last"][i].copy()
+    controller.actuator_torque = LAG_TORQUE.copy()
     step = controller.make_step(0.0, data["x0"][i], data["reference"][i], data["tremor"][i])
     qp = controller.qp
     linear, lower, upper = qp._linear_form()
@@ -55,7 +58,9 @@ def _condensed(settings, data, i):
 
 @pytest.mark.parametrize("overrides", [
     {}, {"rate_weight_rud": 5.0, "rate_weight_fe": 3.0}, {"tremor_model": "bmflc_naive", "bmflc_components": 4},
-    {"horizon": 7, "nominal_wrist_kinematics": "serial"}], ids=["default", "input_rate", "bmflc", "short_serial"])
+    {"horizon": 7, "nominal_wrist_kinematics": "serial"}, LAG,
+    {**LAG, "tremor_model": "bmflc_naive", "bmflc_components": 4, "rate_weight_fe": 3.0}],
+    ids=["default", "input_rate", "bmflc", "short_serial", "lag", "lag_bmflc_rate"])
 def test_compiled_condensing_equals_the_numpy_condensing(overrides):
     data, scenario_overrides = recorded_instances()
     horizon = overrides.get("horizon", 20)
@@ -100,11 +105,13 @@ def test_compiled_plan_states_are_a_rollout_of_the_linear_model():
 
 FUSED_CASES = [{}, {"tremor_hold": "first_order"}, {"rate_weight_rud": 5.0, "rate_weight_fe": 3.0},
                {"tremor_model": "bmflc_naive", "bmflc_components": 4}, {"with_exoskeleton": True},
-               {"disturbance_compensation": True}, {"horizon": 1}]
+               {"disturbance_compensation": True}, {"horizon": 1}, LAG, {**LAG, "with_exoskeleton": True},
+               {**LAG, "horizon": 1}]
 
 
 @pytest.mark.parametrize("overrides", FUSED_CASES,
-                         ids=["default", "first_order", "input_rate", "bmflc", "tawe", "bias", "horizon_1"])
+                         ids=["default", "first_order", "input_rate", "bmflc", "tawe", "bias", "horizon_1", "lag",
+                              "lag_tawe", "lag_horizon_1"])
 def test_fused_step_equals_the_step_in_separate_parts(overrides):
     """One compiled call (linearisation, Euler, stage tremor, condensing) against
     ``discretize``, ``stage_tremor`` and ``condense`` called one after the other."""
@@ -118,6 +125,7 @@ def test_fused_step_equals_the_step_in_separate_parts(overrides):
         steps = []
         for core in (fused, separate):
             core.command.last = data["u_last"][i].copy()
+            core.actuator_torque = LAG_TORQUE.copy()
             steps.append(core.make_step(0.0, data["x0"][i], data["reference"][i][:horizon],
                                         data["tremor"][i][:horizon], bias=[0.03, -0.05]))
         assert_plans_equal(steps[0].plan, steps[1].plan)

@@ -4,8 +4,8 @@ import tomllib
 
 import pytest
 
-from tremorsim.measured_loop import (MEASURED_SCENARIOS, actuator_overrides, load_definition, measured_definition,
-                                     to_toml)
+from tremorsim.measured_loop import (MEASURED_SCENARIOS, actuator_overrides, actuator_time_constant, load_definition,
+                                     measured_definition, to_toml)
 from tremorsim.catalog import SCENARIO_DIR
 
 
@@ -20,12 +20,16 @@ def test_the_controller_reads_the_estimator_and_the_plant_the_actuator():
     assert {("estimator.q_est_fe", "controller.q_fe"), ("estimator.dq_est_rud", "controller.dq_rud"),
             ("estimator.tau_bias_est_fe", "controller.tau_bias_est_fe"),
             ("controller.tau_exo_*", "actuator.tau_cmd_*"), ("actuator.tau_exo_*", "plant.tau_exo_*"),
-            ("controller.tau_exo_*", "estimator.tau_cmd_*"), ("plant.*", "sensors.*"),
+            ("controller.tau_exo_pred_*", "estimator.tau_cmd_*"), ("plant.*", "sensors.*"),
             ("estimator.dq_est_*", "actuator.dq_meas_*"),
             ("estimator.tau_tremor_est_*", "predictor.tau_tremor_obs_*")} <= links
     # nothing of the true tremor reaches the predictor any more
     assert not any(to.startswith("predictor.") and src.startswith("tremor.") for src, to in links)
     assert measured["fmus"]["controller"]["parameters"]["disturbance_compensation"] is True
+    # the MPC predicts with the direct drive's nominal lag and dead time
+    assert {k: measured["fmus"]["controller"]["parameters"][k] for k in
+            ("actuator_model", "actuator_bandwidth", "actuator_dead_time")} == {
+        "actuator_model": "lag", "actuator_bandwidth": 50.0, "actuator_dead_time": 0.001}
     assert measured["name"] == "measured_posture_tremor_mpc_bmflc"
     # the low-passed tremor estimate is 5 ms + the 16 Hz low-pass's 15.0 ms at 5 Hz old: 20 ms
     assert measured["fmus"]["estimator"]["parameters"]["tremor_lowpass"] == 16.0
@@ -34,12 +38,16 @@ def test_the_controller_reads_the_estimator_and_the_plant_the_actuator():
 
 def test_the_estimator_keeps_the_controllers_nominal_model_and_pd_stays_the_thesis_pd():
     robust = measured_definition(load_definition("robustness_p5_female"))
-    # and the direct drive as a first-order lag: 1 / (2 pi 50 Hz) + 1 ms
+    # the MPC's actuator model is the estimator's too (it reads the torque that model expects)
     assert robust["fmus"]["estimator"]["parameters"] == {"nominal_preset": "mannequin",
-                                                         "actuator_time_constant": 0.004183,
+                                                         "actuator_time_constant": 0.0,
                                                          "tremor_lowpass": 16.0}
     pd = measured_definition(load_definition("posture_tremor_pd"))
     assert "disturbance_compensation" not in pd["fmus"]["controller"]["parameters"]
+    assert "actuator_model" not in pd["fmus"]["controller"]["parameters"]
+    # PD has no actuator model: its estimator models the direct drive as a first-order lag,
+    # 1 / (2 pi 50 Hz) + 1 ms
+    assert pd["fmus"]["estimator"]["parameters"]["actuator_time_constant"] == 0.004183
     tawe = measured_definition(load_definition("tawe_tracking"))
     assert tawe["fmus"]["estimator"]["parameters"].get("with_exoskeleton") is True
 
@@ -72,11 +80,15 @@ def test_actuator_overrides_give_the_estimator_the_drives_lag_and_the_drive_its_
                             for k in ("bandwidth", "dead_time"))
     cable = actuator_overrides("cable_drive")
     assert cable["actuator.preset"] == "cable_drive"
-    assert cable["estimator.actuator_time_constant"] == pytest.approx(1 / (2 * math.pi * bandwidth) + dead_time,
-                                                                      abs=1e-6)
+    assert (cable["controller.actuator_model"], cable["controller.actuator_bandwidth"],
+            cable["controller.actuator_dead_time"]) == ("lag", bandwidth, dead_time)
+    assert cable["estimator.actuator_time_constant"] == 0.0   # it reads the MPC's model of the drive
+    assert actuator_time_constant("cable_drive") == pytest.approx(1 / (2 * math.pi * bandwidth) + dead_time, abs=1e-6)
     assert actuator_overrides("ideal")["estimator.actuator_time_constant"] == 0.0
+    assert actuator_overrides("ideal")["controller.actuator_model"] == "ideal"
     custom = actuator_overrides("custom", 5.0)
     assert custom["actuator.bandwidth"] == 5.0 and custom["actuator.preset"] == "custom"
+    assert custom["controller.actuator_bandwidth"] == 5.0 and custom["controller.actuator_dead_time"] == 0.001
     # the drive compensates 80 % of its preset's Coulomb friction (a nominal value, 20 % low)
     coulomb = PRESET_FIELDS.index("coulomb_friction")
     assert cable["actuator.friction_compensation"] == pytest.approx(0.8 * ACTUATOR_PRESETS["cable_drive"][coulomb])
