@@ -45,6 +45,7 @@ import numpy as np
 from cosim_common.contract import AXES, PREVIEW_STEPS, SAMPLE_TIME, TREMOR_DELAY
 from cosim_common.settings import ProblemList, setting
 from predictor_fmu.bmflc import BmflcPredictor, BmflcSettings
+from predictor_fmu.forecast_guard import ForecastGuard
 from tremor_networks.inference import DEFAULT_ENGINE as NN_DEFAULT_ENGINE   # torch-free at import
 from tremor_networks.inference import ENGINES as NN_ENGINES
 from tremor_networks.inference import WEIGHT_FORMATS as NN_WEIGHT_FORMATS
@@ -86,6 +87,12 @@ class PredictorSettings:
     nn_adapt_budget: float = setting(0.001, "s", "nn: the most time the online fine-tuning spends learning per "
                                      "step, (0, sample_time]: lessons it has no time for wait (the oldest dropped "
                                      "past the horizon), so adaptation cannot break the step's deadline")
+    guard_frequency: float = setting(0.0, "Hz", "forecast guard (predictor_fmu.forecast_guard; 0: none): cut-off "
+                                     "of its high-pass, above the tremor band; 0 or (0, 1 / (2 sample_time))")
+    guard_share: float = setting(0.15, "1", "forecast guard: an axis's forecast falls back to the hold for the "
+                                 "rest of the run once the observed tremor's RMS above guard_frequency exceeds "
+                                 "this share of its RMS (the loop through the forecast rings), (0, 1)")
+    guard_window: float = setting(0.25, "s", "forecast guard: time constant of its running mean squares, (0, 10]")
 
     @property
     def unmeasured_samples(self) -> int:
@@ -107,6 +114,12 @@ class PredictorSettings:
         p.check_range("nn_adapt_rate", self.nn_adapt_rate, 0.0, 1.0, "(-)", low_open=True)
         if sample_time_ok:
             p.check_range("nn_adapt_budget", self.nn_adapt_budget, 0.0, self.sample_time, "s", low_open=True)
+        p.check_range("guard_share", self.guard_share, 0.0, 1.0, "(-)", low_open=True, high_open=True)
+        p.check_range("guard_window", self.guard_window, 0.0, 10.0, "s", low_open=True)
+        if p.check_finite("guard_frequency", self.guard_frequency, "Hz") and self.guard_frequency != 0 and \
+                sample_time_ok and not 0 < self.guard_frequency < 0.5 / self.sample_time:
+            p.append(f"guard_frequency must be 0 (no guard) or within (0, {0.5 / self.sample_time:g}) Hz (below "
+                     f"the Nyquist frequency), got {self.guard_frequency!r}")
         if self.backend == "nn" and not self.model_file:
             p.append("model_file must name a tremor_networks checkpoint when backend is 'nn', got ''")
         p.check_range("sample_time", self.sample_time, 0.0, 1.0, "s", low_open=True)
@@ -295,6 +308,8 @@ class TremorPredictorCore:
             self.backend = DelayedNetworkForecast(settings, unmeasured, lead_samples)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
+        self.guard = (ForecastGuard(settings.guard_frequency, settings.guard_share, settings.guard_window,
+                                    settings.sample_time, len(AXES)) if settings.guard_frequency else None)
         self._next_time = start_time
 
     @property
@@ -326,4 +341,15 @@ class TremorPredictorCore:
             self.history.push(tremor)
         if self.needs_future:
             self.backend.set_future(future)
-        return self.backend.forecast(self.history)
+        forecast = self.backend.forecast(self.history)
+        if self.guard is None:
+            return forecast
+        ready = self.backend.ready(self.history)
+        self.guard.update(tremor, armed=ready, replace=replace)
+        return self.guard.apply(forecast, tremor)
+
+    @property
+    def guard_tripped(self) -> np.ndarray:
+        """Per axis, whether the forecast guard has handed the controller the hold (always
+        False without a guard)."""
+        return np.zeros(len(AXES), dtype=bool) if self.guard is None else self.guard.tripped.copy()

@@ -61,6 +61,9 @@ class TremorPredictorFacade(CosimFacade):
         Var("prediction_ready", "output", False, "",
             "True once the backend forecasts from data (bmflc: after bmflc_window samples)",
             feedthrough=TREMOR_INPUTS),
+        *(Var(f"guard_tripped_{axis}", "output", False, "", f"the forecast guard hands the controller the hold "
+              f"{AXIS_WORDS[axis]} (guard_frequency > 0; predictor_fmu.forecast_guard)", feedthrough=TREMOR_INPUTS)
+          for axis in AXES),
         *parameters_from_settings(PredictorSettings),
         *_bmflc_parameters(),
         output_timing_parameter("doStep(t, h) takes the sample at t and publishes the forecast for "
@@ -101,3 +104,4 @@ class TremorPredictorFacade(CosimFacade):
         self.evaluated = True
         v.update(zip(self.PREVIEW_ORDER, preview.T.ravel().tolist()))
         v["prediction_ready"] = core.ready
+        v["guard_tripped_rud"], v["guard_tripped_fe"] = (bool(b) for b in core.guard_tripped)

@@ -20,6 +20,10 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   first-order lag of its nominal data (``actuator_time_constant``). An override of the
   controller's ``actuator_model`` alone leaves the estimator as it is: set the estimator's
   ``actuator_time_constant`` with it (``actuator_overrides`` gives both);
+* the predictor's forecast guard (``predictor_fmu.forecast_guard``) hands the controller
+  the hold on an axis whose tremor estimate rings above the band (``GUARD_FREQUENCY``,
+  ``GUARD_SHARE``): with a hand heavier than the model the loop through the forecast has a
+  gain above one there for BMFLC and the networks, not for the hold (measured: README);
 * the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
   reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay;
 * with a UserIntent (the user moves towards the generator's reference), the controller's
@@ -65,6 +69,11 @@ TREMOR_LOWPASS = 16.0  # Hz
 # the estimator fields that decide how late its tremor output is (``estimate_age``): an
 # override of one of them sets the age of the predictor the estimator feeds (``linked_overrides``)
 AGE_FIELDS = ("tremor_lowpass", "tremor_f_low", "tremor_f_high")
+# the forecast guard's high-pass (Hz) and trip share: above the 2-8 Hz band with the band's leak
+# through the fourth-order high-pass small (measured on matched hands, the heavy hand with the
+# hold included: a share of 0.04-0.09 at 12 Hz; the runaway grows through it within 1-3 s)
+GUARD_FREQUENCY = 12.0
+GUARD_SHARE = 0.15
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 # the drive's friction compensation knows its Coulomb friction only nominally: this share of
 # the preset's (20 % under it, as drives are tuned so that a lower real friction does not
@@ -195,7 +204,9 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
             connections.append({"from": "estimator.ref_*", "to": f"{controller}.ref_*"})
         elif target == predictor and c["to"].startswith(f"{predictor}.tau_tremor_obs_"):
             connections.append({"from": "estimator.tau_tremor_est_*", "to": c["to"]})
-            fmus[predictor].setdefault("parameters", {})["tremor_delay"] = estimate_age(fmus["estimator"]["parameters"])
+            fmus[predictor].setdefault("parameters", {}).update(
+                tremor_delay=estimate_age(fmus["estimator"]["parameters"]), guard_frequency=GUARD_FREQUENCY,
+                guard_share=GUARD_SHARE)
         else:
             connections.append(c)
     connections += [{"from": f"{plant}.*", "to": "sensors.*"},
@@ -208,6 +219,8 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
                                            "estimator.nis", "sensors.gyro_bias_*"]
         if user is not None:
             d["record"] += ["estimator.ref_q_rud", "estimator.ref_q_fe"]
+        if predictor is not None:
+            d["record"] += [f"{predictor}.guard_tripped_*"]
     d["name"] = f"measured_{ideal['name']}"
     intent = ("; the controller's reference is the voluntary motion estimated from the measurements "
               "(the generator's reference drives only the user)" if user is not None else "")
