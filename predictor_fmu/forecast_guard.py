@@ -17,7 +17,11 @@ whose loop rang once keeps ringing with the forecast).
 Measure, per axis and sample: the observed sample ``x`` through a fourth-order
 Butterworth high-pass at ``guard_frequency`` (bilinear transform, cut-off pre-warped),
 ``y``; the running means (time constant ``guard_window``) of ``y^2`` and ``x^2``; the guard
-trips when ``mean(y^2) > guard_share^2 mean(x^2)``, once the backend forecasts from data.
+trips when ``mean(y^2) > max(guard_share^2 mean(x^2), guard_floor^2)``, once the backend
+forecasts from data. The floor keeps an axis without tremor, whose estimate is the
+filter's noise and lies mostly above the band, from tripping (measured on the replayed
+subjects' RUD, which has none: 0.003-0.008 N.m above 12 Hz, against 1-2 N.m in a runaway,
+which passes 0.02 N.m within about 0.3 s of starting to grow).
 The high-pass's fourth order keeps the band's own leak through it small (at half the
 cut-off, 1/16 of the amplitude), so that on a matched hand the share stays near its floor
 (0.04-0.09 measured, 12 Hz, the heavy hand with the hold included) and the threshold
@@ -52,9 +56,10 @@ class ForecastGuard:
     """``update(sample, armed)`` per observed sample; ``apply(forecast, sample)`` then gives
     the forecast the controller gets. ``tripped`` (per axis): the hold is in force."""
 
-    def __init__(self, frequency: float, share: float, window: float, sample_time: float, axes: int = 2):
+    def __init__(self, frequency: float, share: float, floor: float, window: float, sample_time: float,
+                 axes: int = 2):
         self.sections = highpass_sections(frequency, sample_time)
-        self.share_squared = share * share
+        self.share_squared, self.floor_squared = share * share, floor * floor
         self.weight = 1.0 - math.exp(-sample_time / window)
         self._state = np.zeros((len(self.sections), 2, axes))   # transposed direct form II, per section
         self._power = np.zeros((2, axes))                        # running means of y^2 and x^2
@@ -77,7 +82,7 @@ class ForecastGuard:
             y = out
         self._power += self.weight * (np.stack([y * y, x * x]) - self._power)
         if armed:
-            self.tripped |= self._power[0] > self.share_squared * self._power[1]
+            self.tripped |= self._power[0] > np.maximum(self.share_squared * self._power[1], self.floor_squared)
 
     @property
     def share(self) -> np.ndarray:

@@ -92,6 +92,8 @@ class PredictorSettings:
     guard_share: float = setting(0.15, "1", "forecast guard: an axis's forecast falls back to the hold for the "
                                  "rest of the run once the observed tremor's RMS above guard_frequency exceeds "
                                  "this share of its RMS (the loop through the forecast rings), (0, 1)")
+    guard_floor: float = setting(0.02, "N.m", "forecast guard: and once that RMS exceeds this too (above the "
+                                 "estimate's noise, so that an axis without tremor does not trip), [0, 100]")
     guard_window: float = setting(0.25, "s", "forecast guard: time constant of its running mean squares, (0, 10]")
 
     @property
@@ -115,6 +117,7 @@ class PredictorSettings:
         if sample_time_ok:
             p.check_range("nn_adapt_budget", self.nn_adapt_budget, 0.0, self.sample_time, "s", low_open=True)
         p.check_range("guard_share", self.guard_share, 0.0, 1.0, "(-)", low_open=True, high_open=True)
+        p.check_range("guard_floor", self.guard_floor, 0.0, 100.0, "N*m")
         p.check_range("guard_window", self.guard_window, 0.0, 10.0, "s", low_open=True)
         if p.check_finite("guard_frequency", self.guard_frequency, "Hz") and self.guard_frequency != 0 and \
                 sample_time_ok and not 0 < self.guard_frequency < 0.5 / self.sample_time:
@@ -308,8 +311,9 @@ class TremorPredictorCore:
             self.backend = DelayedNetworkForecast(settings, unmeasured, lead_samples)
         else:
             self.backend = ZeroForecast(PREVIEW_STEPS)
-        self.guard = (ForecastGuard(settings.guard_frequency, settings.guard_share, settings.guard_window,
-                                    settings.sample_time, len(AXES)) if settings.guard_frequency else None)
+        self.guard = (ForecastGuard(settings.guard_frequency, settings.guard_share, settings.guard_floor,
+                                    settings.guard_window, settings.sample_time, len(AXES))
+                      if settings.guard_frequency else None)
         self._next_time = start_time
 
     @property

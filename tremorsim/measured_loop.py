@@ -69,11 +69,13 @@ TREMOR_LOWPASS = 16.0  # Hz
 # the estimator fields that decide how late its tremor output is (``estimate_age``): an
 # override of one of them sets the age of the predictor the estimator feeds (``linked_overrides``)
 AGE_FIELDS = ("tremor_lowpass", "tremor_f_low", "tremor_f_high")
-# the forecast guard's high-pass (Hz) and trip share: above the 2-8 Hz band with the band's leak
-# through the fourth-order high-pass small (measured on matched hands, the heavy hand with the
-# hold included: a share of 0.04-0.09 at 12 Hz; the runaway grows through it within 1-3 s)
+# the forecast guard's high-pass (Hz), trip share and floor (N*m): above the 2-8 Hz band with the
+# band's leak through the fourth-order high-pass small (measured on matched hands, the heavy hand
+# with the hold included: a share of 0.04-0.09 at 12 Hz, 0.003-0.008 N*m; a runaway passes both
+# within 0.3 s of starting to grow)
 GUARD_FREQUENCY = 12.0
 GUARD_SHARE = 0.15
+GUARD_FLOOR = 0.02
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 # the drive's friction compensation knows its Coulomb friction only nominally: this share of
 # the preset's (20 % under it, as drives are tuned so that a lower real friction does not
@@ -206,7 +208,7 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
             connections.append({"from": "estimator.tau_tremor_est_*", "to": c["to"]})
             fmus[predictor].setdefault("parameters", {}).update(
                 tremor_delay=estimate_age(fmus["estimator"]["parameters"]), guard_frequency=GUARD_FREQUENCY,
-                guard_share=GUARD_SHARE)
+                guard_share=GUARD_SHARE, guard_floor=GUARD_FLOOR)
         else:
             connections.append(c)
     connections += [{"from": f"{plant}.*", "to": "sensors.*"},

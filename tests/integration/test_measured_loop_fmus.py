@@ -162,3 +162,35 @@ def test_the_drives_friction_compensation_removes_most_of_what_the_friction_cost
     compensated = rms({}, "compensated")
     assert np.all(uncompensated > 1.5 * friction_free)
     assert np.all(compensated - friction_free < 0.5 * (uncompensated - friction_free))
+
+
+@pytest.mark.slow
+def test_the_heavy_hand_runs_away_through_the_forecast_unless_the_guard_hands_over_the_hold(tmp_path):
+    """Measured loop, the mannequin model, the synthetic Parkinsonian tremor (both axes),
+    MPC + BMFLC, direct drive, 6 s. The p95_male hand (2.3 times the model's inertia) makes
+    the tremor estimate carry 1 - 1 / 2.3 = 0.56 of the command's own effect, which BMFLC
+    forecasts with a gain of 3-5 above its band: without the forecast guard the loop runs
+    away (measured at 10 s: tracking RMS 35.7 / 69.4 deg, ringing at 10-11 Hz); with it both
+    axes switch to the hold within 3 s and the hand tracks (0.55 / 0.30 deg at 10 s). The
+    light p5_female hand (0.42 times) stays bounded and never trips the guard."""
+    from orchestrator.recorder import load_run
+    from tremorsim.run import run_scenario
+
+    def run(hand, folder, extra=None):
+        run_scenario("measured_tracking_tremor_mpc_bmflc", tmp_path / folder, progress=False, stop_time=6.0,
+                     overrides={"plant.hand_preset": hand, "controller.nominal_preset": "mannequin", **(extra or {})})
+        record = load_run(tmp_path / folder)
+        after = record.time >= 1.0
+        rms = [np.degrees(np.sqrt(np.mean((record[f"reference.ref_q_{a}"] - record[f"plant.q_{a}"])[after] ** 2)))
+               for a in ("rud", "fe")]
+        tripped = [record.time[record[f"predictor.guard_tripped_{a}"] > 0.5] for a in ("rud", "fe")]
+        return np.array(rms), [t[0] if len(t) else None for t in tripped]
+
+    unguarded, _ = run("p95_male", "p95_unguarded", {"predictor.guard_frequency": 0.0})
+    assert unguarded.max() > 10.0
+    guarded, tripped = run("p95_male", "p95_guarded")
+    assert guarded.max() < 1.0
+    assert all(t is not None and t < 3.0 for t in tripped)
+    light, tripped = run("p5_female", "p5_guarded")
+    assert light.max() < 0.5
+    assert tripped == [None, None]

@@ -35,7 +35,7 @@ def two_tones(steps, low=(0.1, 5.0), high=(0.0, 20.0)):
 
 def test_the_measured_share_is_the_filters_response_to_two_tones():
     (a, f_low), (b, f_high) = (0.1, 5.0), (0.02, 20.0)
-    guard = ForecastGuard(12.0, 0.99, 1.0, H, axes=1)
+    guard = ForecastGuard(12.0, 0.99, 0.0, 1.0, H, axes=1)
     x = two_tones(4000, (a, f_low), (b, f_high))
     shares = []
     for k, value in enumerate(x):
@@ -76,8 +76,18 @@ def test_in_band_forecasts_pass_unchanged_and_a_ringing_axis_gets_the_hold():
     assert tripped_at is not None and 700 < tripped_at < 700 + 0.25 / H
 
 
+def test_an_axis_of_noise_alone_stays_below_the_floor_whatever_its_share():
+    guard = ForecastGuard(12.0, 0.15, 0.02, 0.25, H)
+    noise = np.random.default_rng(0).normal(0.0, 0.01, (2000, 2))   # white: most of it above 12 Hz
+    for k, sample in enumerate(noise):
+        guard.update(sample * (1.0 if k < 1000 else 4.0), armed=True)
+        if k == 999:
+            assert (guard.share > 0.5).all() and not guard.tripped.any()
+    assert guard.tripped.all()                                       # 0.04 N.m of it: past the floor
+
+
 def test_the_guard_waits_for_the_backend_and_a_replaced_sample_counts_once():
-    guard_a, guard_b = (ForecastGuard(12.0, 0.15, 0.25, H) for _ in range(2))
+    guard_a, guard_b = (ForecastGuard(12.0, 0.15, 0.02, 0.25, H) for _ in range(2))
     x = two_tones(300, (0.1, 5.0), (0.1, 30.0))
     for value in x:
         guard_a.update([value, value], armed=False)
@@ -91,8 +101,8 @@ def test_the_guard_waits_for_the_backend_and_a_replaced_sample_counts_once():
 
 def test_guard_settings_are_checked():
     with pytest.raises(SettingsError) as error:
-        guarded_predictor(guard_frequency=150.0, guard_share=1.0, guard_window=0.0)
+        guarded_predictor(guard_frequency=150.0, guard_share=1.0, guard_floor=-1.0, guard_window=0.0)
     text = str(error.value)
-    for field in ("guard_frequency", "guard_share", "guard_window"):
+    for field in ("guard_frequency", "guard_share", "guard_floor", "guard_window"):
         assert field in text
     assert guarded_predictor().guard is None

@@ -25,11 +25,11 @@ H = 0.005
 
 
 class LinearWrist(NominalModel):
-    """x' = A x + B (u + tau): two decoupled inertias (2e-3 kg m^2) on springs
+    """x' = A x + B (u + tau): two decoupled inertias (2e-3 kg m^2 unless told) on springs
     (0.5 N m/rad) with damping (0.1 N m s/rad): a linear plant."""
 
-    def __init__(self):
-        inertia, k, c = 2e-3, 0.5, 0.1
+    def __init__(self, inertia: float = 2e-3):
+        k, c = 0.5, 0.1
         self.A = np.zeros((4, 4))
         self.A[:2, 2:] = np.eye(2)
         self.A[2:, :2], self.A[2:, 2:] = -k / inertia * np.eye(2), -c / inertia * np.eye(2)
