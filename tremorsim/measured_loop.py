@@ -22,8 +22,9 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   ``actuator_time_constant`` with it (``actuator_overrides`` gives both);
 * the predictor's forecast guard (``predictor_fmu.forecast_guard``) hands the controller
   the hold on an axis whose tremor estimate rings above the band (``GUARD_FREQUENCY``,
-  ``GUARD_SHARE``): with a hand heavier than the model the loop through the forecast has a
-  gain above one there for BMFLC and the networks, not for the hold (measured: README);
+  ``GUARD_SHARE``, ``GUARD_FLOOR``): with a hand heavier than the model the loop through
+  the forecast has a gain above one there for BMFLC and the networks, not for the hold
+  (measured: README);
 * the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
   reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay;
 * with a UserIntent (the user moves towards the generator's reference), the controller's
