@@ -19,9 +19,9 @@ Butterworth high-pass at ``guard_frequency`` (bilinear transform, cut-off pre-wa
 ``y``; the running means (time constant ``guard_window``) of ``y^2`` and ``x^2``; the guard
 trips when ``mean(y^2) > max(guard_share^2 mean(x^2), guard_floor^2)``, once the backend
 forecasts from data. The floor keeps an axis without tremor, whose estimate is the
-filter's noise and lies mostly above the band, from tripping (measured on the replayed
-subjects' RUD, which has none: 0.003-0.008 N.m above 12 Hz, against 1-2 N.m in a runaway,
-which passes 0.02 N.m within about 0.3 s of starting to grow).
+filter's noise and lies mostly above the band, from tripping, and short bursts too
+(measured above 12 Hz: 0.003-0.008 N.m on the replayed subjects' RUD, which has none;
+1-2 N.m in a runaway, which passes 0.05 N.m within 0.2-0.5 s of starting to grow).
 The high-pass's fourth order keeps the band's own leak through it small (at half the
 cut-off, 1/16 of the amplitude), so that on a matched hand the share stays near its floor
 (0.04-0.09 measured, 12 Hz, the heavy hand with the hold included) and the threshold

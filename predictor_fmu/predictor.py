@@ -92,7 +92,7 @@ class PredictorSettings:
     guard_share: float = setting(0.15, "1", "forecast guard: an axis's forecast falls back to the hold for the "
                                  "rest of the run once the observed tremor's RMS above guard_frequency exceeds "
                                  "this share of its RMS (the loop through the forecast rings), (0, 1)")
-    guard_floor: float = setting(0.02, "N.m", "forecast guard: and once that RMS exceeds this too (above the "
+    guard_floor: float = setting(0.05, "N.m", "forecast guard: and once that RMS exceeds this too (above the "
                                  "estimate's noise, so that an axis without tremor does not trip), [0, 100]")
     guard_window: float = setting(0.25, "s", "forecast guard: time constant of its running mean squares, (0, 10]")
 

@@ -71,12 +71,15 @@ TREMOR_LOWPASS = 16.0  # Hz
 # override of one of them sets the age of the predictor the estimator feeds (``linked_overrides``)
 AGE_FIELDS = ("tremor_lowpass", "tremor_f_low", "tremor_f_high")
 # the forecast guard's high-pass (Hz), trip share and floor (N*m): above the 2-8 Hz band with the
-# band's leak through the fourth-order high-pass small (measured on matched hands, the heavy hand
-# with the hold included: a share of 0.04-0.09 at 12 Hz, 0.003-0.008 N*m; a runaway passes both
-# within 0.3 s of starting to grow)
+# band's leak through the fourth-order high-pass small. Measured at 12 Hz on matched hands (the
+# heavy hand with the hold included): a share of 0.04-0.09 and 0.003-0.008 N*m (0.017 in the
+# estimator's first second); a runaway passes 0.05 N*m within 0.2-0.5 s of starting to grow
+# (synthetic tremor, S1, S4). In the user-intent rows, where the MPC holds the voluntary angle
+# against the user, the matched hand's RUD estimate itself rings towards 10 s (0.06 N*m), and
+# the guard trips there
 GUARD_FREQUENCY = 12.0
 GUARD_SHARE = 0.15
-GUARD_FLOOR = 0.02
+GUARD_FLOOR = 0.05
 STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 # the drive's friction compensation knows its Coulomb friction only nominally: this share of
 # the preset's (20 % under it, as drives are tuned so that a lower real friction does not

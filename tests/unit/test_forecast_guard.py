@@ -58,7 +58,7 @@ def test_in_band_forecasts_pass_unchanged_and_a_ringing_axis_gets_the_hold():
     guarded, plain = guarded_predictor(guard_frequency=12.0, guard_share=0.15), guarded_predictor()
     steps = 1200
     calm = two_tones(steps)                                    # 5 Hz, nothing above the band
-    ring = calm + two_tones(steps, (0.0, 5.0), (0.05, 14.0)) * (np.arange(steps) >= 700)
+    ring = calm + two_tones(steps, (0.0, 5.0), (0.1, 14.0)) * (np.arange(steps) >= 700)
     tripped_at = None
     for k in range(steps):
         sample = (calm[k], ring[k])
@@ -71,19 +71,21 @@ def test_in_band_forecasts_pass_unchanged_and_a_ringing_axis_gets_the_hold():
         else:
             assert_array_equal(forecast[:, 1], reference[:, 1])
     assert not guarded.guard_tripped[0]
-    # a 14 Hz tone half the 5 Hz one's amplitude: its share through the high-pass (|H| = 0.88)
-    # is 0.40 in steady state, past 0.15 within a fraction of the 0.25 s window
-    assert tripped_at is not None and 700 < tripped_at < 700 + 0.25 / H
+    # a 14 Hz tone as large as the 5 Hz one: through the high-pass (|H| = 0.88) a share of 0.62
+    # and a mean square of 0.0039 (N.m)^2 in steady state, which the running mean (0.25 s)
+    # brings past the floor's 0.05^2 after 0.25 ln(1 / (1 - 0.0025 / 0.0039)) = 0.26 s, plus
+    # the high-pass's own delay (about 0.03 s)
+    assert tripped_at is not None and 0.24 < (tripped_at - 700) * H < 0.33
 
 
 def test_an_axis_of_noise_alone_stays_below_the_floor_whatever_its_share():
-    guard = ForecastGuard(12.0, 0.15, 0.02, 0.25, H)
+    guard = ForecastGuard(12.0, 0.15, 0.05, 0.25, H)
     noise = np.random.default_rng(0).normal(0.0, 0.01, (2000, 2))   # white: most of it above 12 Hz
     for k, sample in enumerate(noise):
-        guard.update(sample * (1.0 if k < 1000 else 4.0), armed=True)
+        guard.update(sample * (1.0 if k < 1000 else 8.0), armed=True)
         if k == 999:
             assert (guard.share > 0.5).all() and not guard.tripped.any()
-    assert guard.tripped.all()                                       # 0.04 N.m of it: past the floor
+    assert guard.tripped.all()                                       # 0.08 N.m of it: past the floor
 
 
 def test_the_guard_waits_for_the_backend_and_a_replaced_sample_counts_once():
