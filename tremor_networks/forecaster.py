@@ -202,7 +202,8 @@ class NetworkForecast:
         self.channel = ckpt.inputs[0]
         self.input_samples = ckpt.input_samples
         self.horizon = horizon
-        self._columns = list(AXES_CHOICES[axes])
+        self._columns = AXES_CHOICES[axes]
+        self._axis_slice = slice(self._columns[0], self._columns[-1] + 1)   # the same columns (adjacent)
         low, high = ckpt.scaler["low"][self.channel], ckpt.scaler["high"][self.channel]
         self._low, self._span = low, high - low
         model = ckpt.build_model()
@@ -231,11 +232,11 @@ class NetworkForecast:
             raise ValueError(f"the history keeps {history.length} samples; the network needs {self.input_samples}")
         window = history.last(self.input_samples)
         # every forecast axis in one numpy call each way (the same arithmetic per element)
-        self._x_values[:, :, 0] = (window[:, self._columns].T - self._low) / self._span
+        self._x_values[:, :, 0] = (window.T[self._axis_slice] - self._low) / self._span
         y = self._runner.run()
         if self.adapter is not None:
             return self._adapted_forecast(history, y)
-        self._forecast[:, self._columns] = (y * self._span + self._low).T
+        self._forecast[:, self._axis_slice] = (y * self._span + self._low).T
         return self._forecast
 
     def _adapted_forecast(self, history, parts: np.ndarray) -> np.ndarray:
