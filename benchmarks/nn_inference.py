@@ -15,7 +15,11 @@
    Dense input quantised per call to int16), each on the same window every call (as every
    other path) and, ``_stream``, on a stream: each call the window of a 1 kHz signal moved
    on by one sample (copied into the runner inside the timed call), where the engine reuses
-   the Conv and LSTM-projection rows of earlier calls (the same result to the bit).
+   the Conv and LSTM-projection rows of earlier calls (the same result to the bit); and, as
+   the old path in the same run, ``compiled_unfused`` (and ``compiled_stream_unfused``): the
+   LSTM layer and the Dense layer it feeds as two ops (``CompiledRunner(fuse=False)``),
+   where the default adds each LSTM step's outputs to the Dense sums right after the step
+   (the same result to the bit).
    With random weights only the timings mean anything; ``--checkpoint`` (a trained 1 kHz
    Seq CNN-LSTM 1, ``tremorsim nn train``) and ``--record`` time its weights and give each
    format's accuracy on the record's test windows (every ``--accuracy-stride``-th): its RMSE
@@ -54,8 +58,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, w
 GOAL_1KHZ_US = 250.0
 GOAL_LOOP_US = 100.0
 PARTS = ("1khz", "loop", "training")
-EXACT_PATHS = ("eager", "torchscript", "onnxruntime_disable", "onnxruntime_all", "compiled",
-               "compiled_stream")   # float32 weights
+EXACT_PATHS = ("eager", "torchscript", "onnxruntime_disable", "onnxruntime_all", "compiled", "compiled_unfused",
+               "compiled_stream", "compiled_stream_unfused")   # float32 weights
 
 
 def timings(call, calls: int, warmup: int = 100) -> np.ndarray:
@@ -135,8 +139,8 @@ def stream_calls(model, input_samples: int, n_inputs: int) -> dict:
 
     signal = np.random.default_rng(1).random((input_samples + 1000, n_inputs)).astype(np.float32)
     calls = {}
-    for w in COMPILED_WEIGHTS:
-        runner = CompiledRunner(model, input_samples, n_inputs, weights=w)
+    for w, fuse in [(w, True) for w in COMPILED_WEIGHTS] + [("float32", False)]:
+        runner = CompiledRunner(model, input_samples, n_inputs, weights=w, fuse=fuse)
         position = [0]
 
         def call(runner=runner, position=position):
@@ -144,7 +148,8 @@ def stream_calls(model, input_samples: int, n_inputs: int) -> dict:
             runner.input[0] = signal[k:k + input_samples]
             return runner.run()
 
-        calls["compiled_stream" if w == "float32" else f"compiled_{w}_stream"] = call
+        name = "compiled_stream" if w == "float32" else f"compiled_{w}_stream"
+        calls[name if fuse else f"{name}_unfused"] = call
     return calls
 
 
@@ -165,7 +170,8 @@ def engine_paths(model, input_samples: int, n_inputs: int, calls: int, formats: 
     runners = {"torchscript": TorchScriptRunner(model, input_samples, n_inputs),
                "onnxruntime_disable": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="disable"),
                "onnxruntime_all": OnnxRuntimeRunner(model, input_samples, n_inputs, optimisation="all"),
-               "compiled": CompiledRunner(model, input_samples, n_inputs)}
+               "compiled": CompiledRunner(model, input_samples, n_inputs),
+               "compiled_unfused": CompiledRunner(model, input_samples, n_inputs, fuse=False)}
     if formats:
         runners.update(inexact_runners(model, input_samples, n_inputs))
     else:
@@ -351,9 +357,11 @@ def main(argv=None) -> int:
                      "onnxruntime_all_rank8": "ONNX Runtime, fused, Dense by SVD rank 8",
                      "onnxruntime_all_features": "ONNX Runtime, without the final Dense (floor)",
                      "compiled": "compiled kernel, float32 (exact)",
+                     "compiled_unfused": "compiled, float32, LSTM and Dense apart (old)",
                      "compiled_float16": "compiled kernel, float16 Dense weights",
                      "compiled_int8": "compiled kernel, int8 Dense weights (per row)",
                      "compiled_stream": "compiled, float32, on a stream (reuse)",
+                     "compiled_stream_unfused": "compiled, float32, stream, LSTM and Dense apart",
                      "compiled_float16_stream": "compiled, float16, on a stream (reuse)",
                      "compiled_int8_stream": "compiled, int8, on a stream (reuse)"}
     if "1khz" in args.parts:

@@ -36,6 +36,12 @@ one moved on by one sample, compared bit for bit, reuses them and computes only 
 row, by the same sums: the same result to the bit. The 1 kHz Seq CNN-LSTM 1 then runs only
 its LSTM recurrence and the Dense layer in full each call.
 
+An LSTM layer and the Dense layer its flattened output feeds (float32 or float16 weights)
+run as one op (``CompiledRunner``'s ``fuse``, on by default): each step's outputs are added
+to the Dense sums right after the step, in the flattened order, so each output is the same
+chain of sums as in a separate pass (the same result to the bit), and the Dense weights are
+read while the recurrence waits on itself.
+
 ``KernelBuildError``: no compiler or a failing build; ``inference.batch_runner`` then falls
 back to ONNX Runtime with a warning.
 """
@@ -54,7 +60,7 @@ COMPILED_WEIGHTS = ("float32", "float16", "int8")
 INT8_MIN_WEIGHTS = 65_536       # weights of a Dense layer worth a smaller format (memory-bound at batch 1)
 FLOAT32_TOLERANCE = 2e-5        # largest |compiled - torch| / (1 + largest |torch output|), tested
 _OP_INTS = _OP_POINTERS = 8
-_OP_WINDOW, _OP_CONV, _OP_LSTM, _OP_DENSE, _OP_COMBINE = 1, 2, 3, 4, 5
+_OP_WINDOW, _OP_CONV, _OP_LSTM, _OP_DENSE, _OP_COMBINE, _OP_LSTM_DENSE = 1, 2, 3, 4, 5, 6
 _FORMAT_CODES = {"float32": 0, "float16": 1, "int8": 2}
 _INT32_MAX, _INT8_MAX = 2**31 - 1, 127
 _MAX_STORES, _HEADER_FLOATS, _REUSED = 4, 16, 14   # network_kernel.c's MAX_STORES, StoreHeader and its reused
@@ -225,10 +231,14 @@ class CompiledRunner:
     scaling): keep the rows of the Conv blocks and of the first LSTM layer's input
     projections that depend on one input row each, and when the next input is a kept one
     moved on by one sample (a stream's next window, compared bit for bit) compute only the
-    new ones: the same result to the bit (``network_kernel.c``, reuse along a stream)."""
+    new ones: the same result to the bit (``network_kernel.c``, reuse along a stream);
+    ``fuse``: an LSTM layer whose output feeds a Dense layer of float32 or float16 weights adds
+    each step's outputs to that layer's sums right after the step, the same sums in the same
+    order: the same result to the bit, with the Dense's weights read while the recurrence waits
+    on itself (False: two ops, one after the other)."""
 
     def __init__(self, model, input_samples: int, n_inputs: int, batch: int = 1, weights: str = "float32",
-                 portable: bool = False, reuse: bool = True):
+                 portable: bool = False, reuse: bool = True, fuse: bool = True):
         if weights not in COMPILED_WEIGHTS:
             raise ValueError(f"weights must be one of {', '.join(COMPILED_WEIGHTS)} for the compiled engine, "
                              f"got {weights!r}")
@@ -241,7 +251,7 @@ class CompiledRunner:
         self._output = _zeros((batch, _padded(width)))
         self._view = self._output[:, :width]
         program = _Program()
-        self._build(program, batch, reuse and batch == 1 and self._layers["window"] is None)
+        self._build(program, batch, reuse and batch == 1 and self._layers["window"] is None, fuse)
         self._keep = program.keep
         self._states = program.states
         self._ops = np.array(program.ints, dtype=np.int32)
@@ -249,11 +259,12 @@ class CompiledRunner:
         self._run = functools.partial(self._library.network_run, self._ops.ctypes.data, len(program.ints),
                                       self._pointers.ctypes.data)
 
-    def _build(self, program: _Program, batch: int, reuse: bool) -> None:
+    def _build(self, program: _Program, batch: int, reuse: bool, fuse: bool) -> None:
         """The ops layer by layer: the Conv, LSTM and window ops once per row, each Dense op
         once for every row (two rows per pass over its weights). Buffers are (batch, n).
         ``reuse``: the Conv blocks and the first LSTM layer keep their rows (``stores``: the
-        phases of their input, one per sample of the MaxPools before them)."""
+        phases of their input, one per sample of the MaxPools before them). ``fuse``: an LSTM
+        layer and the float32 or float16 Dense layer after it, one op per row."""
         stores = 1 if reuse else 0
         layers = self._layers
         rows = range(batch)
@@ -265,7 +276,15 @@ class CompiledRunner:
                 program.add([_OP_WINDOW, x.shape[1]], [x[r], z[r], ms[r]])
             x = z
         body = layers["body"]
+        fed = set()   # the Dense layers an LSTM op computes
+
+        def dense_output(k: int, spec: dict) -> np.ndarray:   # the last op's is the runner's output
+            final = k == len(body) - 1 and window is None
+            return self._output if final else _zeros((batch, _padded(spec["n_out"])))
+
         for k, (kind, spec) in enumerate(body):
+            if k in fed:
+                continue
             if kind == "conv":
                 out = _zeros((batch, spec["T_out"] * spec["C_out"]))
                 scratch = _zeros(spec["T_out"] * spec["pool"] * spec["C_pad"])
@@ -278,18 +297,26 @@ class CompiledRunner:
                 program.states += [] if state is None else [state]
                 stores *= spec["pool"]
             elif kind == "lstm":
-                out = _zeros((batch, spec["T"] * spec["U"]))
                 scratch = _zeros((spec["T"] + 1) * 4 * spec["Up"] + 2 * spec["Up"])
                 state = _state(stores, spec["T"] * spec["C_in"], spec["T"] * 4 * spec["Up"])
-                for r in rows:
-                    program.add([_OP_LSTM, spec["T"], spec["C_in"], spec["U"], spec["Up"]],
-                                [x[r], spec["W"], spec["b"], out[r], scratch, state])
+                dense = body[k + 1][1] if k + 1 < len(body) and body[k + 1][0] == "dense" else None
+                if fuse and dense is not None and dense["format"] != _FORMAT_CODES["int8"]:
+                    fed.add(k + 1)
+                    out = dense_output(k + 1, dense)
+                    for r in rows:
+                        program.add([_OP_LSTM_DENSE, spec["T"], spec["C_in"], spec["U"], spec["Up"], out.shape[1],
+                                     dense["act"], dense["format"]],
+                                    [x[r], spec["W"], spec["b"], scratch, state, dense["W"], dense["b"], out[r]])
+                else:
+                    out = _zeros((batch, spec["T"] * spec["U"]))
+                    for r in rows:
+                        program.add([_OP_LSTM, spec["T"], spec["C_in"], spec["U"], spec["Up"]],
+                                    [x[r], spec["W"], spec["b"], out[r], scratch, state])
                 program.states += [] if state is None else [state]
                 stores = 0   # its output, a whole new sequence each call, is never a moved-on one
             else:
                 stores = 0
-                final = k == len(body) - 1 and window is None
-                out = self._output if final else _zeros((batch, _padded(spec["n_out"])))
+                out = dense_output(k, spec)
                 self._add_dense(program, spec, x, out)
             x = out
         if window is not None:

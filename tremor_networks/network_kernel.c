@@ -5,7 +5,8 @@
  * Every layer is one kernel, y = b + W^T x: a Conv1D position is one over its window of
  * K x C_in contiguous inputs (two positions per pass, sharing each weight load), an LSTM
  * takes its input projections for all steps that way, then each step one over h_{t-1}, a
- * Dense layer one over its input.
+ * Dense layer one over its input; a Dense layer fed by an LSTM layer sums each step's outputs
+ * right after the step (OP_LSTM_DENSE).
  * Outputs are padded to a multiple of 8 and the weights stored as [chunk][n_in][width] with
  * chunks of 64, 32, 16, 8 outputs (compiled.py packs them in that order), so a chunk's
  * accumulators stay in registers for the whole pass over the inputs and its weights are
@@ -40,7 +41,7 @@
 
 enum { ACT_LINEAR = 0, ACT_TANH = 1, ACT_RELU = 2, ACT_SIGMOID = 3, ACT_LEAKY = 4 };
 enum { W_F32 = 0, W_F16 = 1, W_I8 = 2 };
-enum { OP_WINDOW = 1, OP_CONV = 2, OP_LSTM = 3, OP_DENSE = 4, OP_COMBINE = 5 };
+enum { OP_WINDOW = 1, OP_CONV = 2, OP_LSTM = 3, OP_DENSE = 4, OP_COMBINE = 5, OP_LSTM_DENSE = 6 };
 #define OP_INTS 8
 #define OP_POINTERS 8
 #define LEAKY_SLOPE 0.2f
@@ -239,16 +240,33 @@ NK_INLINE void chunk2(int NV, int fmt, int n_in, int ld, const void *W, const fl
 
 static size_t element_size(int fmt) { return fmt == W_F32 ? 4 : fmt == W_F16 ? 2 : 1; }
 
-/* y[0:n_pad] = b + W^T x over chunks of 64, 32, 16, 8 outputs (n_pad a multiple of 8), float32
- * or float16 weights */
-static void matvec(int fmt, int n_in, int n_pad, const void *W, const float *x, const float *b, float *y) {
+/* y[0:n_pad] = b + W[first:first+rows]^T x over chunks of 64, 32, 16, 8 outputs (n_pad a
+ * multiple of 8) of weights W with n_in rows, float32 or float16: rows ``first`` on of each
+ * chunk (b may be y: a sum carried on over further rows, each output by the same chain of
+ * FMAs as one pass over all of them) */
+static void matvec_rows(int fmt, int n_in, int first, int rows, int n_pad, const void *W, const float *x,
+                        const float *b, float *y) {
     const char *w = (const char *)W;
     size_t size = element_size(fmt);
     int o = 0;
-    for (; n_pad - o >= 64; o += 64, w += (size_t)n_in * 64 * size) chunk(8, fmt, n_in, w, x, b + o, y + o);
-    if (n_pad - o >= 32) { chunk(4, fmt, n_in, w, x, b + o, y + o); o += 32; w += (size_t)n_in * 32 * size; }
-    if (n_pad - o >= 16) { chunk(2, fmt, n_in, w, x, b + o, y + o); o += 16; w += (size_t)n_in * 16 * size; }
-    if (n_pad - o >= 8) chunk(1, fmt, n_in, w, x, b + o, y + o);
+    for (; n_pad - o >= 64; o += 64, w += (size_t)n_in * 64 * size)
+        chunk(8, fmt, rows, w + (size_t)first * 64 * size, x, b + o, y + o);
+    if (n_pad - o >= 32) {
+        chunk(4, fmt, rows, w + (size_t)first * 32 * size, x, b + o, y + o);
+        o += 32;
+        w += (size_t)n_in * 32 * size;
+    }
+    if (n_pad - o >= 16) {
+        chunk(2, fmt, rows, w + (size_t)first * 16 * size, x, b + o, y + o);
+        o += 16;
+        w += (size_t)n_in * 16 * size;
+    }
+    if (n_pad - o >= 8) chunk(1, fmt, rows, w + (size_t)first * 8 * size, x, b + o, y + o);
+}
+
+/* y[0:n_pad] = b + W^T x (matvec_rows over all rows) */
+static void matvec(int fmt, int n_in, int n_pad, const void *W, const float *x, const float *b, float *y) {
+    matvec_rows(fmt, n_in, 0, n_in, n_pad, W, x, b, y);
 }
 
 /* Y[r] = b + W^T X[r] for rows r < rows (X rows x_stride apart, Y rows n_pad apart), two rows per
@@ -490,8 +508,20 @@ NK_NOINLINE static void lstm_cells(int n, const float *gates, float *c, float *h
 #endif
 }
 
+/* The Dense layer an LSTM layer's flattened output feeds (OP_LSTM_DENSE): weights dW (float32 or
+ * float16, as matvec's), bias db, output y (n_pad), activation act; the LSTM adds each step's
+ * outputs to the sums right after the step, in the order of the flattened input (t U + u), so
+ * every output is the same chain of FMAs as the Dense op's own pass, the same result to the bit,
+ * and the weight stream overlaps the recurrence (whose steps wait on each other). */
+typedef struct {
+    int fmt, n_pad, act;
+    const void *W;
+    const float *b;
+    float *y;
+} FedDense;
+
 static void lstm_layer(int T, int C_in, int U, int Up, const float *in, const float *W, const float *b,
-                       float *out, float *scratch, float *state) {
+                       float *out, float *scratch, float *state, const FedDense *dense) {
     int G = 4 * Up, index = 0;
     size_t n_in = (size_t)T * C_in;
     float *h = scratch + (size_t)T * G, *c = h + Up, *gates = c + Up;
@@ -509,8 +539,12 @@ static void lstm_layer(int T, int C_in, int U, int Up, const float *in, const fl
         const float *step = ring_row(store.rows, store.start, T, t, (size_t)G);
         matvec(W_F32, Up, G, recurrent, h, step, gates);
         lstm_cells(Up, gates, c, h);
-        memcpy(out + (size_t)t * U, h, (size_t)U * sizeof(float));
+        if (dense)
+            matvec_rows(dense->fmt, T * U, t * U, U, dense->n_pad, dense->W, h, t ? dense->y : dense->b, dense->y);
+        else
+            memcpy(out + (size_t)t * U, h, (size_t)U * sizeof(float));
     }
+    if (dense) activate(dense->act, dense->y, dense->n_pad);
 }
 
 /* mode 0: y = m + s (base + head) (H); mode 1: y = [m, s, base (H), h (F)] */
@@ -539,8 +573,13 @@ int network_run(const int32_t *ops, int32_t n_ops, void *const *p) {
             conv_block(a[1], a[2], a[3], a[4], a[5], a[6], a[7], q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7]);
             break;
         case OP_LSTM:
-            lstm_layer(a[1], a[2], a[3], a[4], q[0], q[1], q[2], q[3], q[4], q[5]);
+            lstm_layer(a[1], a[2], a[3], a[4], q[0], q[1], q[2], q[3], q[4], q[5], NULL);
             break;
+        case OP_LSTM_DENSE: {   /* a[5] the Dense's n_pad, a[6] its activation, a[7] its format */
+            FedDense dense = {a[7], a[5], a[6], q[5], q[6], q[7]};
+            lstm_layer(a[1], a[2], a[3], a[4], q[0], q[1], q[2], NULL, q[3], q[4], &dense);
+            break;
+        }
         case OP_DENSE:   /* a[6] rows, a[7] floats apart at the input, a[3] at the output; q[5] int8's scratch */
             if (a[5] == W_I8) matmul_q(a[6], a[1], a[3], q[1], q[0], (size_t)a[7], q[2], q[3], q[4], q[5]);
             else matmul(a[6], a[5], a[1], a[3], q[1], q[0], (size_t)a[7], q[2], q[4]);

@@ -182,6 +182,31 @@ def test_a_stream_reuses_its_rows_and_gives_the_same_bits(architecture, samples,
     assert all(count >= 10 for count in reusing.reused()), reusing.reused()
 
 
+FUSED_CASES = [("seq_cnn_lstm1", 200, 1, 20, {}), ("seq_cnn_lstm1", 200, 1, 20, WINDOW), ("lstm1", 60, 2, 5, {}),
+               ("lstm1", 40, 1, 3, {"lstm_units": 20}), ("seq_cnn_lstm2", 150, 1, 20, {"activation": "sigmoid"})]
+
+
+@pytest.mark.parametrize("portable", [False, True], ids=["native", "portable"])
+@pytest.mark.parametrize("weights", ["float32", "float16"])
+@pytest.mark.parametrize("architecture, samples, channels, horizon, options", FUSED_CASES,
+                         ids=[f"{c[0]}-{c[4].get('scaling', 'minmax')}-{c[4].get('lstm_units', 32)}" for c in FUSED_CASES])
+def test_an_lstm_feeding_its_dense_layer_in_one_op_gives_the_same_bits(architecture, samples, channels, horizon,
+                                                                      options, weights, portable):
+    """The fused op (each LSTM step's outputs added to the Dense sums right after the step)
+    against the two ops one after the other, a batch of two and one window, and the fused
+    program holds no separate Dense op after its last LSTM layer."""
+    model = _network(architecture, samples, channels, horizon, **options)
+    for batch in (2, 1):
+        x = _inputs(batch, samples, channels, seed=5)
+        fused, apart = (CompiledRunner(model, samples, channels, batch, weights=weights, portable=portable, fuse=f)
+                        for f in (True, False))
+        for runner in (fused, apart):
+            runner.input[:] = x
+        assert np.array_equal(fused.run(), apart.run())
+        codes = fused._ops[:, 0].tolist()
+        assert codes.count(6) == batch and codes.count(4) == apart._ops[:, 0].tolist().count(4) - 1   # one for all rows
+
+
 def test_reuse_is_off_for_a_batch_and_for_window_scaled_networks():
     assert CompiledRunner(_network("seq_cnn_lstm1", 200, 1, 20), 200, 1, batch=2).reused() == []
     assert CompiledRunner(_network("seq_cnn_lstm1", 200, 1, 20, **WINDOW), 200, 1).reused() == []
