@@ -341,8 +341,8 @@ def main(argv=None) -> int:
                   + (f"   max |diff| {error:.1e}" if error is not None else ""))
         every = [k for k in labels if k != "onnxruntime_all_features"]
         for kind, keys in (("any path", every), ("exact", EXACT_PATHS),
-                           ("the same window each call", [k for k in every if not k.endswith("_stream")]),
-                           ("exact, the same window each call", [k for k in EXACT_PATHS if not k.endswith("_stream")])):
+                           ("the same window each call", [k for k in every if "_stream" not in k]),
+                           ("exact, the same window each call", [k for k in EXACT_PATHS if "_stream" not in k])):
             best = min((k for k in keys if k in paths), key=lambda k: paths[k]["median_us"])
             verdict = "met" if paths[best]["median_us"] <= goal_us else "NOT met"
             print(f"  goal <= {goal_us:g} us, {kind}: {verdict} (fastest: {labels[best]})")
