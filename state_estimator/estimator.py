@@ -30,9 +30,11 @@ disturbances at their mean over the step), then corrects with the readings.
 
 Outputs: the estimates and their standard deviations, ``tau_tremor_est`` (the bank's sum,
 through a low-pass of ``tremor_lowpass`` Hz when set; see below),
-``tau_bias_est`` (``b``), the innovation statistics (``kalman.Innovation``), and the
-estimated motion's voluntary part with the tremor separated out (``voluntary``), whose
-preview is the reference of a controller that follows the user's intent.
+``tau_bias_est`` (``b``), the innovation statistics (``kalman.Innovation``), the
+estimated motion's voluntary part with the tremor separated out (``voluntary``), and with
+``intent_reference = "admittance"`` an admittance driven by the user's torque in ``b``
+(``intent_admittance``); the one ``intent_reference`` names, with its preview, is the
+reference of a controller that follows the user's intent.
 
 Why the low-pass: the bank's sum is a posterior, so it moves at every sample by the gain
 times the innovation, at any frequency, not only in the tremor band. When the hand's inertia
@@ -72,6 +74,8 @@ import numpy as np
 from controller_fmu.settings import NOMINAL_MODEL_FIELDS, ControllerSettings
 from cosim_common.settings import ProblemList, setting
 from exo_hardware.sensors import SensorSettings
+from state_estimator.intent_admittance import (PREFIX, IntentAdmittance, IntentReference, admittance_settings,
+                                               prefixed_setting)
 from state_estimator.kalman import Innovation, KalmanFilter
 from state_estimator.voluntary import VoluntaryMotion, VoluntaryMotionEstimator
 from wrist_model.hand import DEFAULT_GRAVITY, HAND_PRESETS
@@ -81,6 +85,7 @@ _SENSORS = SensorSettings()
 # the input gain is held within these (1): a hand a tenth to ten times the model's inertia
 INPUT_GAIN_RANGE = (0.1, 10.0)
 TREMOR_DELAY_POINTS = 61  # frequencies over the tremor band that ``tremor_output_delay`` averages
+INTENT_REFERENCES = ("voluntary", "admittance")
 
 
 @dataclass
@@ -127,6 +132,19 @@ class EstimatorSettings:
                                     "higher follows faster and lets more tremor through, (0, 1e4]")
     voluntary_tremor_std: float = setting(0.01, "rad", "voluntary motion: RMS of the tremor-band motion "
                                           "separated from it (over the resonator band), (0, 1]")
+    intent_reference: str = setting("voluntary", "", "what the ref_* outputs (the reference of a controller "
+                                    "that follows the user) are: voluntary (the estimated motion's "
+                                    "voluntary part, held over the horizon) or admittance (a virtual "
+                                    "mass-spring-damper driven by the user's torque estimated from "
+                                    "tau_bias_est, state_estimator.intent_admittance)")
+    intent_inertia: float = prefixed_setting("inertia")
+    intent_damping: float = prefixed_setting("damping")
+    intent_stiffness: float = prefixed_setting("stiffness")
+    intent_torque_cutoff: float = prefixed_setting("torque_cutoff")
+    intent_offset_rud: float = prefixed_setting("offset_rud")
+    intent_offset_fe: float = prefixed_setting("offset_fe")
+    intent_gravity_share_rud: float = prefixed_setting("gravity_share_rud")
+    intent_gravity_share_fe: float = prefixed_setting("gravity_share_fe")
     tremor_lowpass: float = setting(0.0, "Hz", "cut-off of a second-order Butterworth low-pass on the "
                                     "tremor output (0: none): the band passes, the filter's fast "
                                     "moves do not (module docstring), 0 or (tremor_f_high, 1 / (2 sample_time))")
@@ -193,6 +211,8 @@ class EstimatorSettings:
                      f"(above the band, below the Nyquist frequency), got {self.tremor_lowpass!r}")
         p.check_range("voluntary_jerk", self.voluntary_jerk, 0.0, 1e4, "rad/s^3/sqrt(Hz)", low_open=True)
         p.check_range("voluntary_tremor_std", self.voluntary_tremor_std, 0.0, 1.0, "rad", low_open=True)
+        p.check_choice("intent_reference", self.intent_reference, INTENT_REFERENCES)
+        p.extend(PREFIX + problem for problem in admittance_settings(self).validate(self.sample_time))
         if p.check_finite("tremor_f_high", self.tremor_f_high, "Hz") and \
                 p.check_finite("tremor_f_low", self.tremor_f_low, "Hz") and \
                 isinstance(self.sample_time, (int, float)) and self.sample_time > 0:
@@ -258,6 +278,8 @@ class Estimate:
         innovation: the measurement update's statistics, measurement order
             ``[q_rud, q_fe, dq_rud, dq_fe]``.
         voluntary: the estimated motion's voluntary part (``state_estimator.voluntary``).
+        intent: with ``intent_reference = "admittance"`` the admittance's reference
+            (``state_estimator.intent_admittance``), else None.
         input_gain: the input gain [RUD, FE] (1; 1 without ``input_gain_adaptation``),
             ``input_gain_std`` its standard deviation; ``excited``: per axis, whether the
             command excited it in this step (else it was frozen).
@@ -275,6 +297,7 @@ class Estimate:
     input_gain: np.ndarray
     input_gain_std: np.ndarray
     excited: np.ndarray
+    intent: IntentReference | None = None
 
 
 class WristStateEstimator:
@@ -359,6 +382,7 @@ class WristStateEstimator:
         self.voluntary = VoluntaryMotionEstimator(h, s.voluntary_jerk, s.voluntary_tremor_std,
                                                   s.resonator_frequencies if n_res else [], s.resonator_damping,
                                                   s.encoder_std, s.gyro_std)
+        self.intent = IntentAdmittance(admittance_settings(s), h) if s.intent_reference == "admittance" else None
         self._started = False
         self._next_time: float | None = None
         self._lowpass = s.tremor_lowpass_coefficients()
@@ -481,12 +505,29 @@ class WristStateEstimator:
             tau_bias += (gain - 1.0) * slow
             tau_bias_std = np.sqrt(np.maximum(np.diag(P)[4:6] + slow ** 2 * P[g, g] + 2.0 * slow * P[[4, 5], g], 0.0))
             gain_std = np.sqrt(P[g, g])
+        intent = None
+        if self.intent is not None:
+            gravity = self.gravity_torque(z[:2]) if self.intent.settings.gravity_share.any() else np.zeros(2)
+            intent = self.intent.make_step(z[:2], tau_bias, gravity)
         return Estimate(
             x=z[:4].copy(), x_std=np.sqrt(np.diag(P)[:4]),
             tau_tremor=self._tremor_output(tremor), tau_tremor_std=tremor_std,
             tau_bias=tau_bias, tau_bias_std=tau_bias_std, gyro_bias=z[6:8].copy(), innovation=innovation,
             voluntary=self.voluntary.make_step(z[:2], z[2:4]), input_gain=gain, input_gain_std=gain_std,
-            excited=excited)
+            excited=excited, intent=intent)
+
+    def gravity_torque(self, q) -> np.ndarray:
+        """The nominal model's static torque at the joints at rest at ``q`` [RUD, FE] (rad),
+        with no command (N*m, the bias's units): gravity, what a wrong hand mass scales."""
+        x = np.concatenate([np.asarray(q, dtype=float), np.zeros(2)])
+        lin = self.model.linearize(x, np.zeros(2), np.zeros(2))
+        return np.linalg.solve(lin.E[2:4], (lin.A @ x + lin.K)[2:4])
+
+    def reference_preview(self, estimate: Estimate, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The ``ref_*`` outputs after the step that gave ``estimate`` (``intent_reference``):
+        ``[q_rud, q_fe, dq_rud, dq_fe]`` now and (steps, 4) rows at t + k h, k = 1..steps."""
+        now, source = (estimate.intent, self.intent) if self.intent is not None else (estimate.voluntary, self.voluntary)
+        return np.concatenate([now.q, now.dq]), source.preview(steps)
 
     def _excited(self, u) -> np.ndarray:
         """Per axis, whether the command excites the input gain: the RMS of its slow part

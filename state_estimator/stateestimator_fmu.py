@@ -8,8 +8,10 @@ estimates at t, after the readings at t (they depend directly on the readings, n
 master an FMU fed by the estimator's outputs that sends ``tau_cmd_*`` back steps after it,
 so the estimator reads the value sent in the previous step, which is the one it needs.
 ``ref_q_*``, ``ref_dq_*`` and their preview ``[k]`` (t + k h, k = 1..20, named as the
-controller's reference inputs): the estimated motion's voluntary part, tremor separated
-out, the reference of a controller that follows the user's intent.
+controller's reference inputs): the reference of a controller that follows the user's
+intent (``intent_reference``): the estimated motion's voluntary part, tremor separated out
+(``voluntary``), or an admittance driven by the user's torque estimated in
+``tau_bias_est_*`` (``admittance``, ``state_estimator.intent_admittance``).
 After initialisation the outputs are 0 (no reading processed yet). The FMU's script is
 ``tremorcosim_stateestimator.py`` (see ``plant_exudyn/tremorcosim_wristplant.py``).
 """
@@ -36,18 +38,18 @@ def _estimate_vars():
                       feedthrough=READINGS)
 
 
-# the voluntary motion as a reference: (quantity, unit, words), now and at t + k h
+# the user's intent as a reference: (quantity, unit, words), now and at t + k h
 INTENT = (("q", "rad", "angle"), ("dq", "rad/s", "rate"))
 
 
 def _intent_vars():
     for quantity, unit, word in INTENT:
         for axis in AXES:
-            yield Var(f"ref_{quantity}_{axis}", "output", 0.0, unit, f"voluntary {word} {AXIS_WORDS[axis]} "
-                      "(the estimated motion, tremor separated out)", feedthrough=READINGS)
+            yield Var(f"ref_{quantity}_{axis}", "output", 0.0, unit, f"intended {word} {AXIS_WORDS[axis]} "
+                      "(intent_reference: the admittance or the voluntary motion)", feedthrough=READINGS)
             for k in range(1, PREVIEW_STEPS + 1):
-                yield Var(f"ref_{quantity}_{axis}[{k}]", "output", 0.0, unit, f"voluntary {word} "
-                          f"{AXIS_WORDS[axis]} extrapolated to t + {k} h", feedthrough=READINGS)
+                yield Var(f"ref_{quantity}_{axis}[{k}]", "output", 0.0, unit, f"intended {word} "
+                          f"{AXIS_WORDS[axis]} forecast to t + {k} h", feedthrough=READINGS)
 
 
 class StateEstimatorFacade(CosimFacade):
@@ -104,9 +106,8 @@ class StateEstimatorFacade(CosimFacade):
         v["nis"] = innovation.nis
         for name, nu, variance in zip(READINGS, innovation.nu, innovation.S.diagonal()):
             v[f"innovation_{name}"] = float(nu / math.sqrt(variance))
-        now = est.voluntary
-        preview = self.core.voluntary.preview(PREVIEW_STEPS)
+        now, preview = self.core.reference_preview(est, PREVIEW_STEPS)
         for j, axis in enumerate(AXES):
-            v[f"ref_q_{axis}"], v[f"ref_dq_{axis}"] = float(now.q[j]), float(now.dq[j])
+            v[f"ref_q_{axis}"], v[f"ref_dq_{axis}"] = float(now[j]), float(now[2 + j])
             for k, (angle, rate) in enumerate(zip(preview[:, j].tolist(), preview[:, 2 + j].tolist()), start=1):
                 v[f"ref_q_{axis}[{k}]"], v[f"ref_dq_{axis}[{k}]"] = angle, rate

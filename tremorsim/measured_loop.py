@@ -27,10 +27,14 @@ true tremor torque (one step late), and the command acts on the wrist at once. H
   (measured: README);
 * the oracle predictor still reads the true future tremor (it is a bound), the PD baseline
   reads the estimate without compensation (the thesis's PD), and EMG keeps its own delay;
-* with a UserIntent (the user moves towards the generator's reference), the controller's
-  reference is the voluntary part of the estimated motion and its preview (the estimator's
-  ``ref_*`` outputs, ``state_estimator.voluntary``): the generator's trajectory reaches
-  only the user, and the tracking error against it is how well the user's intent is met.
+* with a UserIntent (the user moves towards the generator's reference), the generator's
+  trajectory reaches only the user, and the tracking error against it is how well the
+  user's intent is met. The controller's reference is the estimator's ``ref_*`` outputs
+  (``INTENT_ESTIMATOR``): an admittance driven by the user's torque estimated in the slow
+  disturbance (``state_estimator.intent_admittance``), the exoskeleton yielding to the user
+  below the tremor band; ``--set estimator.intent_reference=voluntary`` gives the earlier
+  reference, the voluntary part of the estimated motion held (``state_estimator.voluntary``),
+  with the estimator settings it had (``linked_overrides``).
 
 The estimator's nominal model is the controller's: ``measured_definition`` copies the
 controller's model fields (``NOMINAL_MODEL_FIELDS``) to it, and ``linked_overrides`` makes an
@@ -86,6 +90,12 @@ STATE = ("q_rud", "q_fe", "dq_rud", "dq_fe")
 # turn the compensation into a push at every reversal); it reads the estimated rate
 FRICTION_COMPENSATION_SHARE = 0.8
 FRICTION_RATE_SOURCE = "estimator.dq_est_*"
+# the estimator of a scenario with a user: its ref_* outputs are the admittance's, and its slow
+# disturbance follows faster (N*m/sqrt(s); the default 0.1 lags the user's torque by about
+# 0.15 s, and the admittance, 0.02 N*m*s^2/rad, oscillated on the user's own damping)
+INTENT_ESTIMATOR = {"intent_reference": "admittance", "bias_walk": 0.3}
+# what an override of the estimator's intent_reference brings with it (``linked_overrides``)
+INTENT_LINKED = {"admittance": INTENT_ESTIMATOR, "voluntary": {"intent_reference": "voluntary", "bias_walk": 0.1}}
 
 
 def actuator_time_constant(preset: str, bandwidth: float | None = None) -> float:
@@ -187,7 +197,8 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
     lag = 0.0 if mpc or actuator == "custom" else actuator_time_constant(actuator)
     fmus["sensors"] = {"fmu": "Sensors"}
     fmus["estimator"] = {"fmu": "StateEstimator",
-                         "parameters": {**nominal, "actuator_time_constant": lag, "tremor_lowpass": TREMOR_LOWPASS}}
+                         "parameters": {**nominal, "actuator_time_constant": lag, "tremor_lowpass": TREMOR_LOWPASS,
+                                        **(INTENT_ESTIMATOR if user else {})}}
     fmus["actuator"] = {"fmu": "Actuator", "parameters": {
         "preset": actuator, "friction_compensation": 0.0 if actuator == "custom" else friction_compensation(actuator)}}
     if offset_free and mpc:
@@ -228,8 +239,8 @@ def measured_definition(ideal: dict, actuator: str = "direct_drive", offset_free
         if predictor is not None:
             d["record"] += [f"{predictor}.guard_tripped_*"]
     d["name"] = f"measured_{ideal['name']}"
-    intent = ("; the controller's reference is the voluntary motion estimated from the measurements "
-              "(the generator's reference drives only the user)" if user is not None else "")
+    intent = ("; the controller's reference is an admittance driven by the user's torque estimated from the "
+              "measurements (the generator's reference drives only the user)" if user is not None else "")
     d["description"] = (f"Measured loop (sensors, state estimator, {actuator} actuator"
                         f"{', offset-free MPC' if params.get('disturbance_compensation') else ''}): "
                         f"{ideal.get('description', ideal['name'])}{intent}")
@@ -243,7 +254,9 @@ def linked_overrides(definition: dict, overrides: dict) -> dict:
       StateEstimator instance whose outputs feed that controller: one nominal model for
       both, set by one name;
     * for each override of a StateEstimator's ``AGE_FIELDS`` (its tremor low-pass or band), the ``tremor_delay`` of every predictor it feeds: ``estimate_age`` of
-      the estimator's parameters with the overrides."""
+      the estimator's parameters with the overrides;
+    * for an override of a StateEstimator's ``intent_reference``, the estimator settings that
+      go with that reference (``INTENT_LINKED``)."""
     fmus = definition.get("fmus", {})
     connections = [c for c in definition.get("connections", []) if isinstance(c, dict)]
     estimators = [name for name, entry in fmus.items() if isinstance(entry, dict) and entry.get("fmu") == "StateEstimator"]
@@ -255,6 +268,9 @@ def linked_overrides(definition: dict, overrides: dict) -> dict:
     linked = dict(overrides)
     for key, value in overrides.items():
         instance, _, field = key.partition(".")
+        if instance in estimators and field == "intent_reference" and value in INTENT_LINKED:
+            for name, linked_value in INTENT_LINKED[value].items():
+                linked.setdefault(f"{instance}.{name}", linked_value)
         if field not in NOMINAL_MODEL_FIELDS:
             continue
         for estimator in estimators:
