@@ -28,6 +28,17 @@ BASELINE = "posture_tremor_gravity_ff"
 MAX_LAG = 40  # samples searched for the tremor estimate's lag
 # the controller of any scenario as the gravity feed-forward-only baseline: PD with zero gains
 GRAVITY_FF = {"controller.mode": "pd", **{f"controller.pd_k{gain}_{axis}": 0.0 for gain in "pd" for axis in AXES}}
+
+
+def measured_gravity_support(actuator: str = "direct_drive") -> dict:
+    """``GRAVITY_FF`` for a measured MPC scenario on Actuator preset ``actuator``: the PD has
+    no actuator model, so its estimator models the drive itself (as in a measured PD scenario)."""
+    from tremorsim.measured_loop import actuator_time_constant
+
+    return {**GRAVITY_FF, "controller.actuator_model": "ideal",
+            "estimator.actuator_time_constant": actuator_time_constant(actuator)}
+
+
 NETWORK = {"predictor.backend": "nn", "predictor.model_file": "inloop_corpus_mlp"}   # the shipped in-loop network
 
 
@@ -239,3 +250,4 @@ def _plot_bandwidth(bandwidths, ratios: dict, path: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+

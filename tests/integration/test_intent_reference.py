@@ -56,10 +56,10 @@ def test_the_switch_back_to_the_voluntary_reference_brings_its_estimator_setting
 def test_the_admittance_meets_the_users_intent_better_than_gravity_support_alone(tmp_path):
     """measured_tracking_user_intent, 10 s, direct drive: tracking RMS against the user's
     intent (the generator's trajectory, which reaches only the user) after the first
-    second. Measured (README): admittance 5.7 / 5.8 deg, gravity support alone (the
-    controller's gains zero) 9.2 / 12.2, the voluntary-motion reference 10.7 / 12.4."""
+    second. Measured: admittance 5.69 / 5.84 deg, gravity support alone (the controller's
+    gains zero) 9.15 / 12.16 deg."""
     from orchestrator.recorder import load_run
-    from tremorsim.measured_studies import GRAVITY_FF
+    from tremorsim.measured_studies import measured_gravity_support
     from tremorsim.run import run_scenario
 
     def intent_rms(overrides, folder):
@@ -71,5 +71,5 @@ def test_the_admittance_meets_the_users_intent_better_than_gravity_support_alone
                            for a in ("rud", "fe")])
 
     admittance = intent_rms({}, "admittance")
-    gravity_support = intent_rms(GRAVITY_FF, "gravity_support")
+    gravity_support = intent_rms(measured_gravity_support(), "gravity_support")
     assert np.all(admittance < 0.8 * gravity_support), (admittance, gravity_support)
