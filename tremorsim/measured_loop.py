@@ -78,9 +78,9 @@ AGE_FIELDS = ("tremor_lowpass", "tremor_f_low", "tremor_f_high")
 # band's leak through the fourth-order high-pass small. Measured at 12 Hz on matched hands (the
 # heavy hand with the hold included): a share of 0.04-0.09 and 0.003-0.008 N*m (0.017 in the
 # estimator's first second); a runaway passes 0.05 N*m within 0.2-0.5 s of starting to grow
-# (synthetic tremor, S1, S4). In the user-intent rows, where the MPC holds the voluntary angle
-# against the user, the matched hand's RUD estimate itself rings towards 10 s (0.06 N*m), and
-# the guard trips there
+# (synthetic tremor, S1, S4). Before the user-intent rows' admittance reference, whose MPC held
+# the voluntary angle against the user, the matched hand's RUD estimate rang there towards 10 s
+# (0.06 N*m) and the guard tripped; with the admittance it does not
 GUARD_FREQUENCY = 12.0
 GUARD_SHARE = 0.15
 GUARD_FLOOR = 0.05
