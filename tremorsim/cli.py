@@ -218,12 +218,19 @@ def cmd_real_tremor(args) -> int:
                                           progress=not args.quiet, log=_study_log(args)))
 
 
+def _add_actuator_model_flag(p) -> None:
+    p.add_argument("--mpc-ignores-actuator", dest="mpc_actuator_model", action="store_false",
+                   help="the MPC assumes an ideal actuator and the estimator models the drive as a first-order "
+                   "lag (default: the MPC predicts with the drive's dead time and lag)")
+
+
 def cmd_robustness(args) -> int:
     from tremorsim.studies import robustness_study
 
     return _print_study(robustness_study(Path(args.out), tuple(args.hands), args.predictor, args.subject,
                                          args.record, args.stop_time, progress=not args.quiet,
-                                         log=_study_log(args), loop=args.loop, actuator=args.actuator))
+                                         log=_study_log(args), loop=args.loop, actuator=args.actuator,
+                                         mpc_models_actuator=args.mpc_actuator_model))
 
 
 def cmd_wrist_comparison(args) -> int:
@@ -256,7 +263,7 @@ def cmd_bandwidth_sweep(args) -> int:
     from tremorsim.measured_studies import bandwidth_sweep
 
     _, figure, table = bandwidth_sweep(Path(args.out), tuple(args.bandwidths), _sweep_overrides(args), progress=False,
-                                       log=_study_log(args), jobs=args.jobs)
+                                       log=_study_log(args), jobs=args.jobs, mpc_models_actuator=args.mpc_actuator_model)
     print(f"{table}\n\nfigure: {figure}")
     return 0
 
@@ -531,6 +538,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--actuator", choices=("direct_drive", "cable_drive", "ideal"), default="direct_drive",
                    help="--loop measured: the actuator preset (default direct_drive; ideal: the command "
                    "applied as it is)")
+    _add_actuator_model_flag(p)
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_robustness)
 
@@ -573,6 +581,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="actuator bandwidths in Hz (default 5 10 20 50; the ideal actuator is always added)")
     p.add_argument("--record", help="replay this tremor record instead of the synthetic tremor")
     p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
+    _add_actuator_model_flag(p)
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_bandwidth_sweep)
 

@@ -132,26 +132,32 @@ def friction_compensation(preset: str) -> float:
     return round(FRICTION_COMPENSATION_SHARE * ACTUATOR_PRESETS[preset][PRESET_FIELDS.index("coulomb_friction")], 9)
 
 
-def actuator_overrides(preset: str, bandwidth: float | None = None, controller: str = "controller") -> dict:
+def actuator_overrides(preset: str, bandwidth: float | None = None, controller: str = "controller",
+                       mpc_models_actuator: bool = True) -> dict:
     """Scenario overrides that put the Actuator preset ``preset`` (``bandwidth``: a custom
     drive of this bandwidth, Hz, with the direct drive's other fields) into a measured MPC
     scenario (the controller instance ``controller``), with its friction compensation and
     the MPC's model of it (``controller_actuator_model``), whose expected torque the estimator
-    reads (so it models no actuator of its own)."""
+    reads (so it models no actuator of its own). ``mpc_models_actuator = False``: the MPC
+    assumes an ideal actuator and the estimator models the drive as a first-order lag
+    (``actuator_time_constant``), the loop before the MPC had an actuator model."""
     from exo_hardware.actuator import ACTUATOR_PRESETS, PRESET_FIELDS
 
+    if preset != "ideal" and preset not in ACTUATOR_PRESETS and bandwidth is None:
+        raise ValueError(f"actuator must be one of {', '.join(['ideal', *ACTUATOR_PRESETS])}, got {preset!r}")
+    nominal = "direct_drive" if bandwidth is not None else preset
+    if mpc_models_actuator:
+        model = {"estimator.actuator_time_constant": 0.0,
+                 **{f"{controller}.{k}": v for k, v in controller_actuator_model(nominal, bandwidth).items()}}
+    else:
+        model = {"estimator.actuator_time_constant": actuator_time_constant(nominal, bandwidth),
+                 f"{controller}.actuator_model": "ideal"}
     if bandwidth is not None:
         drive = dict(zip(PRESET_FIELDS, ACTUATOR_PRESETS["direct_drive"]))
         return {"actuator.preset": "custom", **{f"actuator.{k}": v for k, v in drive.items()},
                 "actuator.bandwidth": bandwidth,
-                "actuator.friction_compensation": friction_compensation("direct_drive"),
-                "estimator.actuator_time_constant": 0.0,
-                **{f"{controller}.{k}": v for k, v in controller_actuator_model("direct_drive", bandwidth).items()}}
-    if preset != "ideal" and preset not in ACTUATOR_PRESETS:
-        raise ValueError(f"actuator must be one of {', '.join(['ideal', *ACTUATOR_PRESETS])}, got {preset!r}")
-    return {"actuator.preset": preset, "actuator.friction_compensation": friction_compensation(preset),
-            "estimator.actuator_time_constant": 0.0,
-            **{f"{controller}.{k}": v for k, v in controller_actuator_model(preset).items()}}
+                "actuator.friction_compensation": friction_compensation("direct_drive"), **model}
+    return {"actuator.preset": preset, "actuator.friction_compensation": friction_compensation(preset), **model}
 
 
 def estimate_age(estimator: dict | None = None) -> float:

@@ -195,10 +195,13 @@ def ideal_vs_measured(out_dir: Path, overrides: dict | None = None, rows: dict |
 
 
 def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides: dict | None = None,
-                    rows: dict | None = None, progress: bool = False, log=print, jobs: int = 1):
+                    rows: dict | None = None, progress: bool = False, log=print, jobs: int = 1,
+                    mpc_models_actuator: bool = True):
     """Suppression ratio (tremor-band RMS over the ideal gravity-FF run) of each MPC row in
     the measured loop with a custom actuator of each bandwidth (Hz; the other actuator
-    parameters the direct drive's), and with the ideal actuator. Returns (ratios, figure, table)."""
+    parameters the direct drive's), and with the ideal actuator; the MPC predicts with each
+    drive's dead time and lag unless ``mpc_models_actuator`` is False. Returns (ratios,
+    figure, table)."""
     from tremorsim.measured_loop import actuator_overrides
 
     out_dir = Path(out_dir)
@@ -209,7 +212,8 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
         folder = _slug(label)
         for bandwidth in (*bandwidths, math.inf):
             actuator = actuator_overrides("ideal" if bandwidth == math.inf else "custom",
-                                          None if bandwidth == math.inf else bandwidth)
+                                          None if bandwidth == math.inf else bandwidth,
+                                          mpc_models_actuator=mpc_models_actuator)
             runs[(label, bandwidth)] = (f"measured_{scenario}", out_dir / f"{folder}_{bandwidth:g}Hz",
                                         {**overrides, **actuator})
     results = run_many(runs, jobs, progress, log)
@@ -219,7 +223,7 @@ def bandwidth_sweep(out_dir: Path, bandwidths=(5.0, 10.0, 20.0, 50.0), overrides
     figure = _plot_bandwidth(bandwidths, ratios, out_dir / "bandwidth_sweep.png")
     head = "".join(f"{b:>14g}" for b in bandwidths) + f"{'ideal':>14}"
     lines = ["measured loop: tremor-band RMS over the ideal gravity-FF run, RUD / FE, against the actuator "
-             "bandwidth (Hz)", f"{'':<16}{head}"]
+             "bandwidth (Hz)" + ("" if mpc_models_actuator else "; the MPC ignores the actuator"), f"{'':<16}{head}"]
     lines += [f"{label:<16}" + "".join(f"{r[0]:>7.3f}/{r[1]:<6.3f}" for r in rs) for label, rs in ratios.items()]
     table = "\n".join(lines)
     (out_dir / "bandwidth_sweep.md").write_text(table + "\n")

@@ -204,7 +204,8 @@ class RobustnessStudy:
 
 def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "network", subject: str = "S5",
                      record: Path | None = None, stop_time: float | None = None, progress: bool = True,
-                     log=print, loop: str = "ideal", actuator: str = "direct_drive") -> RobustnessStudy:
+                     log=print, loop: str = "ideal", actuator: str = "direct_drive",
+                     mpc_models_actuator: bool = True) -> RobustnessStudy:
     """Thesis Fig. 3.14: the plant's hand swapped (``hands``, presets of ``wrist_model.hand``)
     while the MPC keeps the mannequin model; (a) tracking the quasi-periodic reference
     without tremor (the shipped ``robustness_*`` scenarios' setup), (b) the same with the
@@ -212,7 +213,9 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     replayed, and the MPC fed by ``predictor`` (``network``: the shipped in-loop model, or
     ``bmflc``). ``loop = "measured"``: the same in the measured loop (``measured_*``
     scenarios: sensors, an estimator that also keeps the mannequin model, offset-free MPC)
-    with the Actuator preset ``actuator`` (``ideal``: the command applied as it is)."""
+    with the Actuator preset ``actuator`` (``ideal``: the command applied as it is), whose
+    dead time and lag the MPC predicts with unless ``mpc_models_actuator`` is False
+    (``measured_loop.actuator_overrides``)."""
     from tremorsim.demo import replay_overrides, tremor_record
 
     if predictor not in ("network", "bmflc"):
@@ -224,7 +227,8 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
     if loop == "measured":
         from tremorsim.measured_loop import actuator_overrides
 
-        drive = actuator_overrides(actuator)   # an unknown preset is refused before anything runs
+        # an unknown preset is refused before anything runs
+        drive = actuator_overrides(actuator, mpc_models_actuator=mpc_models_actuator)
     out_dir = Path(out_dir)
     common = {} if stop_time is None else {"stop_time": stop_time}
     tremor = {"predictor.backend": "nn", "predictor.model_file": "inloop_corpus_mlp"} if predictor == "network" else {}
@@ -244,7 +248,8 @@ def robustness_study(out_dir: Path, hands=ROBUSTNESS_HANDS, predictor: str = "ne
         with_tremor[hand] = run(f"{prefix}tracking_tremor_mpc_bmflc", f"tremor_{hand}", {**plant, **nominal, **tremor})
     figure = _plot_robustness(tracking, with_tremor, predictor, out_dir / "robustness.png")
     deg = math.degrees
-    loop_words = f"measured loop ({actuator} actuator)" if loop == "measured" else f"{loop} loop"
+    model_words = "" if mpc_models_actuator or actuator == "ideal" else ", the MPC ignoring it"
+    loop_words = f"measured loop ({actuator} actuator{model_words})" if loop == "measured" else f"{loop} loop"
     lines = [f"{loop_words}: MPC with the mannequin model; tremor runs: {tremor['tremor.record_file']} replayed, MPC + {predictor}. "
              "Degrees, RUD / FE, after the first second", "",
              "| plant hand | tracking RMS | tracking max | with tremor: tracking RMS | with tremor: tremor-band RMS "

@@ -98,6 +98,12 @@ def test_actuator_overrides_give_the_estimator_the_drives_lag_and_the_drive_its_
         "preset": "direct_drive", "friction_compensation": pytest.approx(0.016)}
     with pytest.raises(ValueError, match="actuator must be one of ideal, direct_drive"):
         actuator_overrides("hydraulic")
+    # the loop before the MPC had an actuator model: the estimator models the drive
+    ignoring = actuator_overrides("cable_drive", mpc_models_actuator=False)
+    assert ignoring["controller.actuator_model"] == "ideal" and "controller.actuator_bandwidth" not in ignoring
+    assert ignoring["estimator.actuator_time_constant"] == actuator_time_constant("cable_drive")
+    assert actuator_overrides("custom", 5.0, mpc_models_actuator=False)["estimator.actuator_time_constant"] == \
+        actuator_time_constant("direct_drive", 5.0)
 
 
 def test_a_serial_controller_gets_a_serial_estimator():
