@@ -3,7 +3,10 @@ with the numpy and the compiled kernels), OSQP and Clarabel (through cvxpy) agai
 each with its largest error on the first command against the recorded PIQP solutions; and,
 on the same states with the default split nominal wrist, the DAQP step in separate parts
 beside the fused one (linearisation and condensing in one compiled call, the default), the
-fused one's error taken against the step in parts.
+fused one's error taken against the step in parts; and the same two with the actuator's lag
+and dead time in the prediction model (``actuator_model = "lag"``, the direct drive's 50 Hz and
+1 ms: four more states per stage, in the condensing a Toeplitz map), beside PIQP-direct with it
+(the augmented sparse form), their errors taken against the lag's step in parts.
 
 A controller step is ``MpcCore.make_step``: successive linearisation, discretisation,
 QP update and solve, fallback bookkeeping and clipping. All paths run the same recorded
@@ -32,6 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 INSTANCES = ROOT / "tests" / "data" / "controller" / "qp_instances.npz"
 GOAL_MEDIAN_US, GOAL_P99_US = 100.0, 300.0
 SPLIT = {"nominal_wrist_kinematics": "split"}
+LAG = {"actuator_model": "lag", "actuator_bandwidth": 50.0, "actuator_dead_time": 0.001}
 # path -> (label, settings, fuse_step): the baseline first
 PATHS = {"cvxpy": ("cvxpy+PIQP (baseline)", {"solver": "cvxpy"}, True),
          "piqp": ("PIQP-direct", {"solver": "piqp"}, True),
@@ -40,10 +44,16 @@ PATHS = {"cvxpy": ("cvxpy+PIQP (baseline)", {"solver": "cvxpy"}, True),
          "osqp": ("cvxpy+OSQP", {"solver": "cvxpy", "cvxpy_solver": "OSQP"}, True),
          "clarabel": ("cvxpy+Clarabel", {"solver": "cvxpy", "cvxpy_solver": "CLARABEL"}, True),
          "daqp-split-parts": ("split, DAQP compiled, in parts", {"solver": "daqp", "kernels": "c", **SPLIT}, False),
-         "daqp-split": ("split, DAQP compiled, fused (default)", {"solver": "daqp", "kernels": "c", **SPLIT}, True)}
-# the split paths' u0 error is taken against the split step in parts, the others' against
-# the recorded (serial) PIQP solutions
+         "daqp-split": ("split, DAQP compiled, fused (default)", {"solver": "daqp", "kernels": "c", **SPLIT}, True),
+         "piqp-lag": ("split, PIQP-direct, actuator lag", {"solver": "piqp", **SPLIT, **LAG}, True),
+         "daqp-split-lag-parts": ("split, DAQP compiled, in parts, lag", {"solver": "daqp", "kernels": "c", **SPLIT,
+                                                                          **LAG}, False),
+         "daqp-split-lag": ("split, DAQP compiled, fused, lag", {"solver": "daqp", "kernels": "c", **SPLIT, **LAG},
+                            True)}
+# the split paths' u0 error is taken against the split step in parts, the lag's against the
+# lag's in parts, the others' against the recorded (serial) PIQP solutions
 SPLIT_REFERENCE = "daqp-split-parts"
+LAG_REFERENCE = "daqp-split-lag-parts"
 
 
 def load_instances():
@@ -67,6 +77,7 @@ def bench_pass(controllers, data, total, qp, u0=None):
     for i, scenario in enumerate(data["scenario"]):
         controller = controllers[scenario]
         controller.command.last = data["u_last"][i].copy()
+        controller.actuator_torque = data["u_last"][i].copy()   # with a lag: at rest at the last command
         x0, reference, tremor = data["x0"][i], data["reference"][i], data["tremor"][i]
         t0 = time.perf_counter()
         step = controller.make_step(0.0, x0, reference, tremor)
@@ -171,8 +182,10 @@ def main(argv=None) -> int:
         rows.append((name, name, bench_fmu(data, args.rounds, path)))
     # accuracy: the first command against the recorded PIQP solutions (PIQP-direct at
     # eps_rel 1e-11, tests/unit/test_controller_mpc.py)
-    errors = {path: float(np.abs(steps[path][2] - (steps[SPLIT_REFERENCE][2] if "split" in path else data["u0"])).max())
-              for path in PATHS}
+    def reference(path):
+        return steps[LAG_REFERENCE][2] if "lag" in path else steps[SPLIT_REFERENCE][2] if "split" in path else data["u0"]
+
+    errors = {path: float(np.abs(steps[path][2] - reference(path)).max()) for path in PATHS}
     base_median = np.median(steps["cvxpy"][0])
     print(f"controller cost per step, {len(data['x0'])} recorded instances x {args.rounds} rounds\n")
     print(f"{'case':<42} {'median us':>10} {'p99 us':>9} {'median / baseline':>18}")
@@ -181,13 +194,14 @@ def main(argv=None) -> int:
         med, p99 = np.median(times) * 1e6, np.percentile(times, 99) * 1e6
         results[key] = {"median_us": med, "p99_us": p99, "ratio_to_baseline": med / (base_median * 1e6)}
         print(f"{label:<42} {med:>10.1f} {p99:>9.1f} {med / (base_median * 1e6):>18.3f}")
-    print("\nlargest |u0 - recorded PIQP u0| over the instances (N*m; the split rows: against the split step in parts):")
+    print("\nlargest |u0 - recorded PIQP u0| over the instances (N*m; the split rows: against the split step in parts, "
+          "the lag's against the lag's in parts):")
     for path, (name, _, _) in PATHS.items():
         print(f"  {name:<40} {errors[path]:.1e}")
         results[f"{name} step"]["u0_error_max"] = errors[path]
     print()
     goals = {}
-    for solver in ("piqp", "daqp-numpy", "daqp", "daqp-split-parts", "daqp-split"):
+    for solver in ("piqp", "daqp-numpy", "daqp", "daqp-split-parts", "daqp-split", "daqp-split-lag"):
         med, p99 = np.median(steps[solver][0]) * 1e6, np.percentile(steps[solver][0], 99) * 1e6
         goals[solver] = bool(med <= GOAL_MEDIAN_US and p99 <= GOAL_P99_US)
         print(f"{PATHS[solver][0]} is {base_median * 1e6 / med:.1f}x faster than cvxpy+PIQP (median); goal "
