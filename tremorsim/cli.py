@@ -259,6 +259,16 @@ def cmd_measured_loop(args) -> int:
     return 0
 
 
+def cmd_intent_calibration(args) -> int:
+    from tremorsim.measured_studies import intent_calibration
+
+    common = {"stop_time": args.stop_time} if args.stop_time else {}
+    result = intent_calibration(Path(args.out), tuple(args.hands), args.nominal_preset, common, progress=False,
+                                log=_study_log(args), jobs=args.jobs)
+    print(result.table)
+    return 0
+
+
 def cmd_bandwidth_sweep(args) -> int:
     from tremorsim.measured_studies import bandwidth_sweep
 
@@ -571,6 +581,21 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
     _add_run_length_and_quiet(p)
     p.set_defaults(func=cmd_measured_loop)
+
+    p = sub.add_parser("intent-calibration", help="measured loop, user intent: the admittance's model-error map "
+                       "fitted on a passive calibration run per plant hand, and the user's intent met without "
+                       "and with it (table)",
+                       epilog="examples:\n  tremorsim intent-calibration --stop-time 10\n"
+                       "  tremorsim intent-calibration --hands p95_male --nominal-preset cad",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/intent_calibration", help="folder (default runs/intent_calibration)")
+    p.add_argument("--hands", nargs="+", default=["mannequin", "p5_female", "p95_male"],
+                   help="plant hand presets (default mannequin p5_female p95_male)")
+    p.add_argument("--nominal-preset", default="mannequin",
+                   help="the hand of the model of controller and estimator (default mannequin)")
+    p.add_argument("--jobs", type=int, default=1, help="runs at a time, each in its own process (default 1)")
+    _add_run_length_and_quiet(p)
+    p.set_defaults(func=cmd_intent_calibration)
 
     p = sub.add_parser("bandwidth-sweep", help="measured loop: suppression ratio of MPC, MPC + hold / BMFLC / "
                        "network / oracle against the actuator bandwidth (figure and table)",

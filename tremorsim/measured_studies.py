@@ -255,3 +255,70 @@ def _plot_bandwidth(bandwidths, ratios: dict, path: Path) -> Path:
     plt.close(fig)
     return path
 
+
+# the passive calibration of the intent admittance's model-error map: no user, the device moves
+# the hand along the generator's trajectory (the measured loop's offset-free MPC)
+CALIBRATION_SCENARIO = "measured_mpc_tracking"
+INTENT_SCENARIO = "measured_tracking_user_intent"
+
+
+def intent_model_error(run, nominal: dict, settle: float = 1.0) -> dict:
+    """The estimator overrides (``estimator.intent_offset_*``, ``estimator.intent_gravity_share_*``)
+    that remove a model error from the user's torque (``state_estimator.intent_admittance``),
+    fitted on a passive calibration run (recorded ``estimator.q_est_*`` and
+    ``estimator.tau_bias_est_*``, after ``settle`` s) against the nominal gravity torque at
+    the estimated posture of the model with the ``NOMINAL_MODEL_FIELDS`` values ``nominal``."""
+    from state_estimator.estimator import EstimatorSettings, WristStateEstimator
+    from state_estimator.intent_admittance import identify_model_error
+
+    estimator = WristStateEstimator(EstimatorSettings(**nominal))
+    keep = run.time >= run.time[0] + settle
+    q = np.column_stack([run[f"estimator.q_est_{axis}"][keep] for axis in AXES])
+    bias = np.column_stack([run[f"estimator.tau_bias_est_{axis}"][keep] for axis in AXES])
+    offset, share = identify_model_error(np.array([estimator.gravity_torque(p) for p in q]), bias)
+    return {**{f"estimator.intent_offset_{axis}": round(float(o), 6) for axis, o in zip(AXES, offset)},
+            **{f"estimator.intent_gravity_share_{axis}": round(float(s), 4) for axis, s in zip(AXES, share)}}
+
+
+@dataclass(frozen=True)
+class IntentCalibration:
+    maps: dict[str, dict]                                   # hand -> the fitted overrides
+    intent_rms: dict[str, dict[str, tuple[float, float]]]   # hand -> run -> RMS, rad
+    table: str
+
+
+def intent_calibration(out_dir: Path, hands=ROBUSTNESS_HANDS, nominal_preset: str = "mannequin",
+                       overrides: dict | None = None, progress: bool = False, log=print,
+                       jobs: int = 1) -> IntentCalibration:
+    """For each plant hand under a model of ``nominal_preset``: the passive calibration run,
+    the map fitted on it (``intent_model_error``), and the user-intent scenario without the
+    map, with it, and with gravity support alone, as intent RMS (against the generator's
+    trajectory, the user's intent)."""
+    out_dir = Path(out_dir)
+    overrides = dict(overrides or {})
+    model = {"controller.nominal_preset": nominal_preset}
+    calibrations = run_many({hand: (CALIBRATION_SCENARIO, out_dir / f"{hand}_calibration",
+                                    {**overrides, **model, "plant.hand_preset": hand}) for hand in hands},
+                            jobs, progress, log)
+    maps = {hand: intent_model_error(calibrations[hand][1], {"nominal_preset": nominal_preset}) for hand in hands}
+    variants = {"without the map": lambda hand: {}, "with the map": lambda hand: maps[hand],
+                "gravity support only": lambda hand: measured_gravity_support()}
+    runs = {(hand, name): (INTENT_SCENARIO, out_dir / f"{hand}_{_slug(name)}",
+                           {**overrides, **model, "plant.hand_preset": hand, **extra(hand)})
+            for hand in hands for name, extra in variants.items()}
+    results = run_many(runs, jobs, progress, log)
+    rms = {hand: {name: results[(hand, name)][0].tracking_rms for name in variants} for hand in hands}
+    lines = [f"user intent with the admittance, model {nominal_preset}: intent RMS RUD / FE in degrees after the "
+             "first second; the map fitted on a passive calibration run (no user, the device moving the hand "
+             f"along the generator's trajectory, {CALIBRATION_SCENARIO})", "",
+             "| plant hand | map: offset (N·m), gravity share | " + " | ".join(variants) + " |",
+             "|---|---|" + "---|" * len(variants)]
+    for hand in hands:
+        m = maps[hand]
+        fitted = " / ".join(f"{m[f'estimator.intent_offset_{a}']:+.4f}, {m[f'estimator.intent_gravity_share_{a}']:+.3f}"
+                            for a in AXES)
+        lines.append(f"| {hand} | {fitted} | " + " | ".join(format_pair(rms[hand][name], 180 / math.pi)
+                                                            for name in variants) + " |")
+    table = "\n".join(lines)
+    (out_dir / "intent_calibration.md").write_text(table + "\n")
+    return IntentCalibration(maps, rms, table)

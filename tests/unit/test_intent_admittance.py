@@ -288,3 +288,24 @@ def test_the_estimators_gravity_torque_is_the_nominal_models():
     for q in ([0.0, 0.0], [0.2, -0.4], [-0.3, 0.6]):
         assert_allclose(est.gravity_torque(q), est.model.gravity_torque(q), rtol=1e-9, atol=1e-12)
     assert np.abs(est.gravity_torque([0.0, 0.6])).max() > 0.05     # the hand's weight, N*m
+
+
+def test_the_calibration_study_fits_the_map_the_bias_carries(tmp_path):
+    # a passive calibration run's records with a known model error on the nominal (cad)
+    # model's gravity torque: the study's fit returns it as the estimator's overrides
+    from orchestrator.recorder import RunData
+    from tremorsim.measured_studies import intent_model_error
+
+    est = WristStateEstimator(EstimatorSettings(nominal_preset="cad"))
+    t = np.arange(0.0, 6.0, H)
+    q = np.column_stack([0.1 * np.sin(2 * math.pi * 0.3 * t), 0.4 * np.sin(2 * math.pi * 0.2 * t + 0.5)])
+    offset, share = np.array([0.004, -0.006]), np.array([-0.35, 0.6])
+    bias = offset + share * np.array([est.gravity_torque(p) for p in q])
+    run = RunData(tmp_path, {"time": t, "estimator.q_est_rud": q[:, 0], "estimator.q_est_fe": q[:, 1],
+                             "estimator.tau_bias_est_rud": bias[:, 0], "estimator.tau_bias_est_fe": bias[:, 1]},
+                  {}, True)
+    fitted = intent_model_error(run, {"nominal_preset": "cad"})
+    assert fitted["estimator.intent_offset_rud"] == pytest.approx(offset[0], abs=2e-6)
+    assert fitted["estimator.intent_offset_fe"] == pytest.approx(offset[1], abs=2e-6)
+    assert fitted["estimator.intent_gravity_share_rud"] == pytest.approx(share[0], abs=2e-4)
+    assert fitted["estimator.intent_gravity_share_fe"] == pytest.approx(share[1], abs=2e-4)
