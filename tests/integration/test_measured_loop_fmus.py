@@ -113,7 +113,9 @@ def test_a_light_hand_tracks_under_tremor_with_the_low_passed_estimate_and_runs_
     corpus network forecasting the estimate, ideal actuator, 3 s. The estimate's fast moves
     carry 1 / 0.42 - 1 = 1.4 times the command's own effect back into the forecast: without
     the low-pass the loop ran away (measured over 1-3 s: FE RMS 28 deg at 20 s runs, 1.1 deg
-    within the first second); with it it tracks within 0.05 deg."""
+    within the first second); with it it tracks within 0.05 deg. The forecast guard, which
+    would catch the runaway by handing the controller the hold, is off in the unfiltered run:
+    the low-pass alone must hold the loop."""
     from orchestrator.recorder import load_run
     from tremorsim.demo import replay_overrides, tremor_record
     from tremorsim.measured_loop import actuator_overrides
@@ -132,7 +134,8 @@ def test_a_light_hand_tracks_under_tremor_with_the_low_passed_estimate_and_runs_
         return np.degrees(np.sqrt(np.mean((run["reference.ref_q_fe"] - run["plant.q_fe"])[after] ** 2)))
 
     assert fe_rms({}, "low_passed") < 0.05
-    assert fe_rms({"estimator.tremor_lowpass": 0.0, "predictor.tremor_delay": 0.005}, "unfiltered") > 1.0
+    assert fe_rms({"estimator.tremor_lowpass": 0.0, "predictor.tremor_delay": 0.005,
+                   "predictor.guard_frequency": 0.0}, "unfiltered") > 1.0
 
 
 @pytest.mark.slow
