@@ -26,7 +26,7 @@ to the resonator bank). It holds three parts:
   the bias, and the admittance subtracts that map (0 and 0 for a right model);
 * the user's voluntary torque: what is left.
 
-What is left goes through a first-order low-pass at ``torque_cutoff`` (below the tremor
+What is left goes through a second-order Butterworth low-pass at ``torque_cutoff`` (below the tremor
 band) into the admittance. The admittance's own response falls off above
 ``damping / inertia`` (rad/s; with ``stiffness`` its natural frequency), so the
 exoskeleton yields to slow torque and stays stiff inside the tremor band.
@@ -60,7 +60,7 @@ class AdmittanceSettings:
     damping: float = setting(0.01, "N.m.s/rad", "virtual damping of the admittance, [0, 100]")
     stiffness: float = setting(0.0, "N.m/rad", "virtual stiffness about the posture where the admittance "
                                "starts, [0, 1000]")
-    torque_cutoff: float = setting(1.5, "Hz", "cut-off of the first-order low-pass on the user-torque "
+    torque_cutoff: float = setting(1.5, "Hz", "cut-off of the second-order Butterworth low-pass on the user-torque "
                                    "estimate (below the tremor band), (0, 1 / (2 sample_time))")
     offset_rud: float = setting(0.0, "N.m", "model error: constant part of the disturbance about RUD "
                                 "(identified with the user relaxed), [-10, 10]")
